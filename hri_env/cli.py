@@ -1,0 +1,42 @@
+"""The ``hri-env`` command: one entry point, one subcommand per job.
+
+Each subcommand lives in the layer it belongs to and exposes
+``add_arguments(parser)`` and ``run(args) -> int``; this module only wires them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "thresholds": ("hri_env.commands.thresholds", "print the ISO/TS 15066 threshold derivation"),
+}
+"""Subcommand name -> (module with add_arguments/run, one-line help)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="hri-env",
+        description="Evaluate, train and deploy speed-modulation policies for an iiwa 7 cell.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module_name, help_text) in SUBCOMMANDS.items():
+        module = importlib.import_module(module_name)
+        sub_parser = sub.add_parser(name, help=help_text, description=module.__doc__)
+        module.add_arguments(sub_parser)
+        sub_parser.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``hri-env`` with ``argv`` (defaults to ``sys.argv[1:]``)."""
+    args = build_parser().parse_args(argv)
+    return int(args._run(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

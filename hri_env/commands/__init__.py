@@ -1,0 +1,1 @@
+"""Subcommands of ``hri-env``; each module has ``add_arguments`` and ``run``."""
