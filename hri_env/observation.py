@@ -1,0 +1,117 @@
+"""The observation every policy sees, in simulation and on hardware alike.
+
+An observation is a dict of numpy arrays (the Gymnasium ``Dict`` space below):
+
+- ``distances_m`` (12, 9) float32: distance between each observed human keypoint
+  (rows, :data:`~hri_env.keypoints.HUMAN_KEYPOINTS`) and each robot keypoint
+  (columns, :data:`~hri_env.keypoints.ROBOT_KEYPOINTS`); rows of keypoints that
+  are not visible hold :data:`DISTANCE_SENTINEL_M`.
+- ``visible`` (12,) int8: 1 where the human keypoint is currently tracked.
+- ``closing_speed_mps`` (12, 9) float32: rate at which each pair's distance
+  shrinks (positive = approaching); 0 where not visible.
+- ``robot_speed_fraction`` (1,) float32: the executor's path speed as a
+  fraction of the full-speed path speed at the current path point.
+- ``time_s`` (1,) float32: seconds since reset (policies use it for hold times).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+
+DISTANCE_SENTINEL_M = 10.0
+"""Distance reported for a keypoint that is not visible (beyond the sensor's range)."""
+
+MAX_CLOSING_SPEED_MPS = 20.0
+"""Bound of the closing-speed box; estimates beyond it are clipped."""
+
+MAX_TIME_S = 1.0e6
+"""Bound of the time box (about 11.5 days)."""
+
+ROWS: tuple[str, ...] = HUMAN_KEYPOINTS
+COLUMNS: tuple[str, ...] = ROBOT_KEYPOINTS
+
+Observation = dict[str, NDArray]
+
+
+def observation_space() -> gym.spaces.Dict:
+    """The Gymnasium space of :func:`make_observation`'s result."""
+    n_h, n_r = len(ROWS), len(COLUMNS)
+    return gym.spaces.Dict(
+        {
+            "distances_m": gym.spaces.Box(0.0, DISTANCE_SENTINEL_M, (n_h, n_r), np.float32),
+            "visible": gym.spaces.MultiBinary(n_h),
+            "closing_speed_mps": gym.spaces.Box(
+                -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS, (n_h, n_r), np.float32
+            ),
+            "robot_speed_fraction": gym.spaces.Box(0.0, 1.0, (1,), np.float32),
+            "time_s": gym.spaces.Box(0.0, MAX_TIME_S, (1,), np.float32),
+        }
+    )
+
+
+def make_observation(
+    human_positions_m: NDArray,
+    human_velocities_mps: NDArray,
+    robot_positions_m: NDArray,
+    robot_velocities_mps: NDArray,
+    robot_speed_fraction: float,
+    time_s: float,
+) -> Observation:
+    """Build an observation from keypoints in the robot base frame.
+
+    Args:
+        human_positions_m: (12, 3) observed human keypoints in ``ROWS`` order;
+            a row with any NaN counts as not visible.
+        human_velocities_mps: (12, 3) their velocity estimates (NaN allowed where
+            not visible; a visible keypoint with a NaN velocity gets zero velocity).
+        robot_positions_m: (9, 3) robot keypoints in ``COLUMNS`` order.
+        robot_velocities_mps: (9, 3) their velocities.
+        robot_speed_fraction: Current path speed over the full-speed path speed.
+        time_s: Seconds since reset.
+
+    Returns:
+        The observation dict, every value inside :func:`observation_space`.
+
+    Raises:
+        ValueError: on wrong shapes or non-finite robot state.
+    """
+    human_p = np.asarray(human_positions_m, dtype=np.float64)
+    human_v = np.asarray(human_velocities_mps, dtype=np.float64)
+    robot_p = np.asarray(robot_positions_m, dtype=np.float64)
+    robot_v = np.asarray(robot_velocities_mps, dtype=np.float64)
+    n_h, n_r = len(ROWS), len(COLUMNS)
+    for name, arr, rows in (
+        ("human_positions_m", human_p, n_h),
+        ("human_velocities_mps", human_v, n_h),
+        ("robot_positions_m", robot_p, n_r),
+        ("robot_velocities_mps", robot_v, n_r),
+    ):
+        if arr.shape != (rows, 3):
+            raise ValueError(f"{name} must have shape ({rows}, 3), got {arr.shape}")
+    if not (np.isfinite(robot_p).all() and np.isfinite(robot_v).all()):
+        raise ValueError("robot keypoint positions and velocities must be finite")
+
+    visible = np.isfinite(human_p).all(axis=1)
+    offset = human_p[:, None, :] - robot_p[None, :, :]
+    distance = np.sqrt(np.einsum("hrk,hrk->hr", offset, offset))
+    rel_velocity = np.nan_to_num(human_v, nan=0.0)[:, None, :] - robot_v[None, :, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        closing = -np.einsum("hrk,hrk->hr", offset, rel_velocity) / distance
+    closing = np.where(visible[:, None] & (distance > 0.0), closing, 0.0)
+    distance = np.where(
+        visible[:, None], np.minimum(distance, DISTANCE_SENTINEL_M), DISTANCE_SENTINEL_M
+    )
+    fraction = float(np.clip(robot_speed_fraction, 0.0, 1.0))
+    return {
+        "distances_m": distance.astype(np.float32),
+        "visible": visible.astype(np.int8),
+        "closing_speed_mps": np.clip(closing, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS).astype(
+            np.float32
+        ),
+        "robot_speed_fraction": np.array([fraction], dtype=np.float32),
+        "time_s": np.array([min(max(time_s, 0.0), MAX_TIME_S)], dtype=np.float32),
+    }
