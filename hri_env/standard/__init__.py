@@ -2,8 +2,21 @@
 
 - :mod:`~hri_env.standard.ssm`: speed and separation monitoring, the protective separation
   distance S_p (static, dynamic closed form, integral form).
+- :mod:`~hri_env.standard.pfl`: power and force limiting, the Annex A body model and the
+  maximum relative speed of a transient contact per body region.
 """
 
+from hri_env.standard.pfl import (
+    BODY_MODEL,
+    BodyRegion,
+    PflLimit,
+    body_region,
+    max_relative_speed,
+    pfl_table,
+    reduced_mass_kg,
+    robot_effective_mass_kg,
+    transfer_energy_j,
+)
 from hri_env.standard.ssm import (
     SeparationInputs,
     SeparationTerms,
@@ -16,12 +29,21 @@ from hri_env.standard.ssm import (
 )
 
 __all__ = [
+    "BODY_MODEL",
+    "BodyRegion",
+    "PflLimit",
     "SeparationInputs",
     "SeparationTerms",
     "SpeedProfile",
     "StoppingModel",
+    "body_region",
     "dynamic_protective_separation",
     "integral_protective_separation",
+    "max_relative_speed",
+    "pfl_table",
     "protective_separation",
+    "reduced_mass_kg",
+    "robot_effective_mass_kg",
     "round_half_up_cm",
+    "transfer_energy_j",
 ]
