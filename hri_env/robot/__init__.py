@@ -1,0 +1,1 @@
+"""The robot, shared by simulation and hardware: pinocchio model, task path, speed executor."""
