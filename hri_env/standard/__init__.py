@@ -4,6 +4,7 @@
   distance S_p (static, dynamic closed form, integral form).
 - :mod:`~hri_env.standard.pfl`: power and force limiting, the Annex A body model and the
   maximum relative speed of a transient contact per body region.
+- :mod:`~hri_env.standard.thresholds`: keypoint-pair threshold matrices h_i + S + r_j.
 """
 
 from hri_env.standard.pfl import (
@@ -27,6 +28,7 @@ from hri_env.standard.ssm import (
     protective_separation,
     round_half_up_cm,
 )
+from hri_env.standard.thresholds import pair_thresholds_m
 
 __all__ = [
     "BODY_MODEL",
@@ -40,6 +42,7 @@ __all__ = [
     "dynamic_protective_separation",
     "integral_protective_separation",
     "max_relative_speed",
+    "pair_thresholds_m",
     "pfl_table",
     "protective_separation",
     "reduced_mass_kg",
