@@ -159,6 +159,7 @@ def test_heavier_robot_allows_lower_speed(mass_a: float, mass_b: float, region: 
         (lambda: robot_effective_mass_kg(23.9, -1.0), "payload_kg must be a finite number >= 0"),
         (lambda: transfer_energy_j(-1.0, 25.0), "force_n must be a finite number >= 0"),
         (lambda: transfer_energy_j(1.0, 0.0), "spring_constant_n_per_mm .* > 0"),
+        (lambda: pfl_table("10"), "robot_effective_mass_kg .* got '10'"),
         (lambda: pfl_table("heavy"), "robot_effective_mass_kg .* got 'heavy'"),
     ],
 )

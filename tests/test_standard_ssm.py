@@ -277,6 +277,11 @@ def test_integral_validation(kwargs: dict, message: str) -> None:
             "stopping_time_s must be a finite number >= 0 \\(s\\), got 'fast'",
         ),
         (
+            "human_speed_mps",
+            "1.6",
+            r"human_speed_mps must be a finite number >= 0 \(m/s\), got '1.6'",
+        ),
+        (
             "intrusion_distance_m",
             -0.01,
             "intrusion_distance_m must be a finite number >= 0 \\(m\\)",

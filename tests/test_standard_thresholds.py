@@ -52,6 +52,7 @@ def test_empty_keypoint_sets_give_empty_matrix() -> None:
         ([0.1], -1.0, [0.1], r"stage_m must be a finite number >= 0 \(m\), got -1.0"),
         ([0.1], math.inf, [0.1], r"stage_m must be a finite number >= 0"),
         ([0.1], [1.0, 2.0], [0.1], r"stage_m must be a finite number >= 0"),
+        ([0.1], "1.0", [0.1], r"stage_m must be a finite number >= 0 \(m\), got '1.0'"),
     ],
 )
 def test_validation(human, stage, robot, message: str) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from numbers import Real
 from types import MappingProxyType
 from typing import Literal
 
@@ -84,10 +85,7 @@ BODY_MODEL: Mapping[str, BodyRegion] = MappingProxyType(
 
 def _number(name: str, value: float, *, positive: bool) -> float:
     """``value`` as a float, or ValueError naming it and the allowed range."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        number = math.nan
+    number = float(value) if isinstance(value, Real) else math.nan
     if not (math.isfinite(number) and (number > 0.0 if positive else number >= 0.0)):
         bound = "> 0" if positive else ">= 0"
         raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")

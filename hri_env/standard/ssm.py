@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 from decimal import ROUND_HALF_UP, Decimal
 from enum import StrEnum
+from numbers import Real
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -50,14 +51,11 @@ _SYMBOLS = ("S_h", "S_r", "S_s", "C", "Z_d", "Z_r")
 
 def _non_negative(owner: str, name: str, value: object) -> float:
     """``value`` as a float, or ValueError naming ``owner.name``, the range and the unit."""
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        number = math.nan
-    if not (math.isfinite(number) and number >= 0.0):
-        unit = _UNIT_OF_SUFFIX[name.rsplit("_", 1)[1]]
-        raise ValueError(f"{owner}.{name} must be a finite number >= 0 ({unit}), got {value!r}")
-    return number
+    is_number = type(value) is float or isinstance(value, Real)
+    if is_number and 0.0 <= value < math.inf:  # type: ignore[operator]
+        return float(value)  # type: ignore[arg-type]
+    unit = _UNIT_OF_SUFFIX[name.rsplit("_", 1)[1]]
+    raise ValueError(f"{owner}.{name} must be a finite number >= 0 ({unit}), got {value!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,16 +106,12 @@ class SeparationInputs:
         required = _REQUIRED_BY[model]
         for name in _CHECKED_FIELDS:
             value = getattr(self, name)
-            if value is None:
-                if name in required:
-                    raise ValueError(f"{owner}.{name} is required by stopping_model '{model}'")
-                continue
-            try:
-                valid = 0.0 <= value < math.inf  # False for NaN, raises for non-numbers
-            except (TypeError, ValueError):
-                valid = False
-            if not valid:
-                _non_negative(owner, name, value)  # raises the message
+            if type(value) is float and 0.0 <= value < math.inf:
+                continue  # the common case, kept cheap for per-step calls
+            if value is not None:
+                _non_negative(owner, name, value)
+            elif name in required:
+                raise ValueError(f"{owner}.{name} is required by stopping_model '{model}'")
         if model is StoppingModel.CONSTANT_DECELERATION:
             a = self.deceleration_mps2
             if a <= 0.0:  # type: ignore[operator]

@@ -12,6 +12,7 @@ Example (the method's worked example: a wrist and a robot keypoint of radius 0.1
 from __future__ import annotations
 
 import math
+from numbers import Real
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -49,10 +50,7 @@ def pair_thresholds_m(
     """
     human = _radii("human_radii_m", human_radii_m)
     robot = _radii("robot_radii_m", robot_radii_m)
-    try:
-        stage = float(stage_m)
-    except (TypeError, ValueError):
-        stage = math.nan
+    stage = float(stage_m) if isinstance(stage_m, Real) else math.nan
     if not (math.isfinite(stage) and stage >= 0.0):
         raise ValueError(f"stage_m must be a finite number >= 0 (m), got {stage_m!r}")
     return (human + stage)[:, np.newaxis] + robot[np.newaxis, :]
