@@ -1,18 +1,30 @@
-"""Capsule geometry shared by the robot's collision model, the human body model,
-the sensor's occlusion test and the ground-truth distance queries.
+"""Capsule geometry: distances, sight-line tests and containment, batched with numpy.
 
-A sphere is a capsule whose two end points coincide. Everything is batched over
-capsules with numpy so that per-frame queries stay in the tens of microseconds.
+The robot's collision model, the human body model, the sensor's occlusion test and
+the ground-truth distance queries share these functions. A sphere is a capsule whose
+two end points coincide. Everything is batched over capsules with numpy so that
+per-frame queries stay in the tens of microseconds.
+All functions broadcast over leading axes the way numpy does; the last axis of
+every point array holds x, y, z.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+_DEGENERATE_LENGTH_SQ_M2 = 1e-18
+"""Segments shorter than 1 nm are treated as points."""
+_PARALLEL_SIN_SQ = 1e-12
+"""Segments whose directions differ by less than 1 µrad are treated as parallel."""
+_TINY = 1e-300
+_UP = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -33,3 +45,307 @@ class CapsuleSet:
 
     def __len__(self) -> int:
         return len(self.names)
+
+
+def concatenate_capsules(sets: Sequence[CapsuleSet]) -> CapsuleSet:
+    """Join capsule sets into one, in order (indices of later sets are offset).
+
+    Args:
+        sets: The capsule sets; may be empty.
+
+    Returns:
+        One set holding every capsule.
+    """
+    if not sets:
+        empty = np.empty((0, 3))
+        return CapsuleSet((), empty, empty.copy(), np.empty(0))
+    if len(sets) == 1:
+        return sets[0]
+    return CapsuleSet(
+        names=tuple(n for s in sets for n in s.names),
+        start_m=np.concatenate([np.asarray(s.start_m, dtype=float).reshape(-1, 3) for s in sets]),
+        end_m=np.concatenate([np.asarray(s.end_m, dtype=float).reshape(-1, 3) for s in sets]),
+        radius_m=np.concatenate([np.asarray(s.radius_m, dtype=float).reshape(-1) for s in sets]),
+    )
+
+
+def _dot(x: FloatArray, y: FloatArray) -> FloatArray:
+    return np.einsum("...i,...i->...", x, y)
+
+
+def _closest_params(
+    a: FloatArray, e: FloatArray, b: FloatArray, c: FloatArray, f: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Closest-point parameters from the dot products of Ericson's segment-segment test.
+
+    With d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0: a = d1.d1, e = d2.d2, b = d1.d2,
+    c = d1.r, f = d2.r. The closest points of the infinite lines (s = 0 for parallel
+    lines: any s) are clamped to the segments, t is recomputed for s, then s for the
+    clamped t: Ericson's case analysis without branches. A segment shorter than 1 nm acts
+    as a point (its dot products vanish and the safe divisors keep the parameters finite).
+    """
+    ae = a * e
+    # For crossing lines the bound is below denom; for parallel lines (and points) any s
+    # is a valid start, and the clamped alternation below returns a closest pair.
+    denom = np.maximum(ae - b * b, _PARALLEL_SIN_SQ * ae + _TINY)
+    s = np.minimum(np.maximum((b * f - c * e) / denom, 0.0), 1.0)
+    t = np.minimum(np.maximum((b * s + f) / np.maximum(e, _DEGENERATE_LENGTH_SQ_M2), 0.0), 1.0)
+    s = np.minimum(np.maximum((b * t - c) / np.maximum(a, _DEGENERATE_LENGTH_SQ_M2), 0.0), 1.0)
+    return s, t
+
+
+def segment_segment_params(
+    p0: FloatArray, p1: FloatArray, q0: FloatArray, q1: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Parameters of the closest points between segments p0-p1 and q0-q1.
+
+    The closest points are ``p0 + s (p1 - p0)`` and ``q0 + t (q1 - q0)`` with
+    s, t in [0, 1]. Degenerate segments (points: s or t is 0) and parallel segments are
+    handled; for parallel segments one of the equally close pairs is returned.
+
+    Args:
+        p0: (..., 3) start of the first segments.
+        p1: (..., 3) end of the first segments.
+        q0: (..., 3) start of the second segments.
+        q1: (..., 3) end of the second segments.
+
+    Returns:
+        ``(s, t)``, each of the broadcast shape of the inputs without the last axis.
+    """
+    p0, p1, q0, q1 = (np.asarray(x, dtype=float) for x in (p0, p1, q0, q1))
+    d1 = p1 - p0
+    d2 = q1 - q0
+    r = p0 - q0
+    return _closest_params(_dot(d1, d1), _dot(d2, d2), _dot(d1, d2), _dot(d1, r), _dot(d2, r))
+
+
+def segment_segment_distance(
+    p0: FloatArray, p1: FloatArray, q0: FloatArray, q1: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Distance between segments p0-p1 and q0-q1 and the closest points on each.
+
+    Broadcasts like numpy: ``(N, 1, 3)`` against ``(1, M, 3)`` gives all N x M pairs.
+
+    Args:
+        p0: (..., 3) start of the first segments.
+        p1: (..., 3) end of the first segments.
+        q0: (..., 3) start of the second segments.
+        q1: (..., 3) end of the second segments.
+
+    Returns:
+        ``(distance_m (...), closest_p (..., 3), closest_q (..., 3))``.
+    """
+    p0, p1, q0, q1 = (np.asarray(x, dtype=float) for x in (p0, p1, q0, q1))
+    s, t = segment_segment_params(p0, p1, q0, q1)
+    closest_p = p0 + s[..., None] * (p1 - p0)
+    closest_q = q0 + t[..., None] * (q1 - q0)
+    diff = closest_q - closest_p
+    return np.sqrt(_dot(diff, diff)), closest_p, closest_q
+
+
+def _pair_dots(
+    p0: FloatArray, p1: FloatArray, q0: FloatArray, q1: FloatArray
+) -> tuple[FloatArray, ...]:
+    """Dot products of all segment pairs (N, 3) x (M, 3) for :func:`_closest_params`.
+
+    Returns ``(a (N, 1), e (1, M), b, c, f (N, M), d1 (N, 3), d2 (M, 3))``. Five small
+    matrix products replace (N, M, 3) temporaries, several times faster for tens of segments.
+    """
+    d1 = p1 - p0
+    d2 = q1 - q0
+    a = np.einsum("ij,ij->i", d1, d1)[:, None]
+    e = np.einsum("ij,ij->i", d2, d2)[None, :]
+    b = d1 @ d2.T
+    c = np.einsum("ij,ij->i", d1, p0)[:, None] - d1 @ q0.T
+    f = p0 @ d2.T - np.einsum("ij,ij->i", d2, q0)[None, :]
+    return a, e, b, c, f, d1, d2
+
+
+def _as_capsule_arrays(capsules: CapsuleSet) -> tuple[FloatArray, FloatArray, FloatArray]:
+    return (
+        np.asarray(capsules.start_m, dtype=float).reshape(-1, 3),
+        np.asarray(capsules.end_m, dtype=float).reshape(-1, 3),
+        np.asarray(capsules.radius_m, dtype=float).reshape(-1),
+    )
+
+
+def point_segment_distance(
+    points: FloatArray, q0: FloatArray, q1: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Distance from points to segments q0-q1 and the closest points on the segments.
+
+    Args:
+        points: (..., 3) query points.
+        q0: (..., 3) segment starts.
+        q1: (..., 3) segment ends.
+
+    Returns:
+        ``(distance_m (...), closest (..., 3))`` over the broadcast shape.
+    """
+    points, q0, q1 = (np.asarray(x, dtype=float) for x in (points, q0, q1))
+    d = q1 - q0
+    e = _dot(d, d)
+    e_ok = e > _DEGENERATE_LENGTH_SQ_M2
+    t = np.where(e_ok, np.clip(_dot(points - q0, d) / np.where(e_ok, e, 1.0), 0.0, 1.0), 0.0)
+    closest = q0 + t[..., None] * d
+    diff = points - closest
+    return np.sqrt(_dot(diff, diff)), closest
+
+
+def capsule_distances(
+    a: CapsuleSet, b: CapsuleSet
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Surface-to-surface distances between every capsule of ``a`` and every one of ``b``.
+
+    Args:
+        a: Na capsules.
+        b: Nb capsules.
+
+    Returns:
+        ``(distance_m, closest_a, closest_b, normal)``: ``distance_m`` (Na, Nb) is negative
+        when the capsules penetrate (minus the penetration depth); ``closest_a`` and
+        ``closest_b`` (Na, Nb, 3) are the points on the two surfaces along the normal (the
+        deepest points when penetrating); ``normal`` (Na, Nb, 3) is the unit vector from a
+        to b. Where the axes touch, the normal falls back to the direction between the
+        capsule centres, and to +z when those coincide too.
+    """
+    a0, a1, ra = _as_capsule_arrays(a)
+    b0, b1, rb = _as_capsule_arrays(b)
+    a_, e_, b_, c_, f_, d1, d2 = _pair_dots(a0, a1, b0, b1)
+    s, t = _closest_params(a_, e_, b_, c_, f_)
+    # Planar (3, Na, Nb) layout: one cheap broadcast per coordinate.
+    on_a = a0.T[:, :, None] + s[None] * d1.T[:, :, None]
+    on_b = b0.T[:, None, :] + t[None] * d2.T[:, None, :]
+    diff = on_b - on_a
+    axis_m = np.sqrt(np.einsum("kij,kij->ij", diff, diff))
+    touching = axis_m <= 1e-12
+    scale = axis_m
+    if touching.any():
+        centres = np.broadcast_to(
+            0.5 * (b0 + b1).T[:, None, :] - 0.5 * (a0 + a1).T[:, :, None], diff.shape
+        )
+        centre_m = np.sqrt(np.einsum("kij,kij->ij", centres, centres))
+        apart = centre_m > 1e-12
+        fallback = np.where(apart, centres / np.where(apart, centre_m, 1.0), _UP[:, None, None])
+        diff = np.where(touching, fallback, diff)
+        scale = np.where(touching, 1.0, axis_m)
+    normal = diff / scale
+    closest_a = on_a + ra[None, :, None] * normal
+    closest_b = on_b - rb[None, None, :] * normal
+    return (
+        axis_m - ra[:, None] - rb[None, :],
+        closest_a.transpose(1, 2, 0),
+        closest_b.transpose(1, 2, 0),
+        normal.transpose(1, 2, 0),
+    )
+
+
+def point_capsule_distances(points: FloatArray, capsules: CapsuleSet) -> FloatArray:
+    """Signed distance from each point to each capsule surface (negative inside).
+
+    Args:
+        points: (K, 3) query points.
+        capsules: N capsules.
+
+    Returns:
+        (K, N) distances in metres.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    q0, q1, radius = _as_capsule_arrays(capsules)
+    d = q1 - q0
+    e = np.maximum(np.einsum("ij,ij->i", d, d), _DEGENERATE_LENGTH_SQ_M2)
+    # |p - q0 - t d|^2 = |p - q0|^2 - 2 t (p - q0).d + t^2 e, from matrix products.
+    pd = pts @ d.T - np.einsum("ij,ij->i", q0, d)[None, :]
+    t = np.minimum(np.maximum(pd / e, 0.0), 1.0)
+    pq = (
+        np.einsum("ij,ij->i", pts, pts)[:, None]
+        - 2.0 * (pts @ q0.T)
+        + np.einsum("ij,ij->i", q0, q0)[None, :]
+    )
+    axis_sq = np.maximum(pq - 2.0 * t * pd + t * t * e, 0.0)
+    return np.sqrt(axis_sq) - radius[None, :]
+
+
+def _rowdot(x: FloatArray, y: FloatArray) -> FloatArray:
+    return np.einsum("ij,ij->i", x, y)
+
+
+def ray_capsule_clearance(
+    origins: FloatArray,
+    targets: FloatArray,
+    capsules: CapsuleSet,
+    target_margin_m: float = 0.0,
+) -> tuple[FloatArray, FloatArray]:
+    """How far each sight line origin -> target passes outside each capsule.
+
+    The last ``target_margin_m`` of every sight line (next to the target) is left out, so a
+    capsule that merely touches the target does not count as in the way.
+
+    Args:
+        origins: (K, 3) start of each sight line, or (3,) one start shared by all (a
+            camera's optical centre; the faster case).
+        targets: (K, 3) end of the sight lines.
+        capsules: N capsules.
+        target_margin_m: Length of sight line left out next to the target (>= 0).
+
+    Returns:
+        ``(clearance_m, along_m)``, each (K, N): ``clearance_m`` is the distance between
+        the (shortened) sight line and the capsule axis minus the radius, negative when the
+        line passes through the capsule; ``along_m`` is the distance from the origin to the
+        point of the line closest to the capsule axis.
+
+    Raises:
+        ValueError: If ``target_margin_m`` is negative or not finite.
+    """
+    if not np.isfinite(target_margin_m) or target_margin_m < 0.0:
+        raise ValueError(f"target_margin_m must be finite and >= 0, got {target_margin_m}")
+    origins = np.asarray(origins, dtype=float)
+    shared = origins.ndim == 1
+    q0, q1, radius = _as_capsule_arrays(capsules)
+    if shared:  # Work relative to the shared origin: every origin term vanishes.
+        q0 = q0 - origins
+        q1 = q1 - origins
+    rays = np.asarray(targets, dtype=float).reshape(-1, 3) - origins
+    length_m = np.sqrt(_rowdot(rays, rays))
+    kept_m = np.maximum(length_m - target_margin_m, 0.0)
+    rays = rays * (kept_m / np.maximum(length_m, _DEGENERATE_LENGTH_SQ_M2))[:, None]
+    d2 = q1 - q0
+    a = _rowdot(rays, rays)[:, None]
+    e = _rowdot(d2, d2)[None, :]
+    b = rays @ d2.T
+    # With r = origin - q0: c = d1.r, f = d2.r, rr = r.r (Ericson's notation).
+    if shared:
+        c = -(rays @ q0.T)
+        f = -_rowdot(d2, q0)[None, :]
+        rr = _rowdot(q0, q0)[None, :]
+    else:
+        c = _rowdot(rays, origins)[:, None] - rays @ q0.T
+        f = origins @ d2.T - _rowdot(d2, q0)[None, :]
+        rr = _rowdot(origins, origins)[:, None] - 2.0 * (origins @ q0.T) + _rowdot(q0, q0)
+    s, t = _closest_params(a, e, b, c, f)
+    # |r + s d1 - t d2|^2 expanded into the dot products above.
+    axis_sq = rr + s * (s * a + 2.0 * c) + t * (t * e - 2.0 * f) - 2.0 * s * t * b
+    clearance_m = np.sqrt(np.maximum(axis_sq, 0.0)) - radius
+    return clearance_m, s * kept_m[:, None]
+
+
+def ray_capsule_hit(
+    origins: FloatArray,
+    targets: FloatArray,
+    capsules: CapsuleSet,
+    target_margin_m: float = 0.0,
+) -> BoolArray:
+    """Whether each sight line origin -> target passes through each capsule.
+
+    Args:
+        origins: (K, 3) start of each sight line, or (3,) one start shared by all.
+        targets: (K, 3) end of the sight lines.
+        capsules: N capsules.
+        target_margin_m: Length of sight line left out next to the target, so that the
+            body part a keypoint sits on does not hide it (>= 0).
+
+    Returns:
+        (K, N) booleans, True where capsule n blocks sight line k.
+    """
+    clearance_m, _ = ray_capsule_clearance(origins, targets, capsules, target_margin_m)
+    return clearance_m < 0.0
