@@ -12,6 +12,8 @@ Example:
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ElementTree
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -366,6 +368,19 @@ def _capsules_from_geometry(
         Link name, parent joint index, axis end points in the joint frame and radius of
         each capsule.
     """
+    written = Counter(
+        link.get("name", "")
+        for link in ElementTree.parse(path).getroot().iter("link")
+        for _ in link.iter("collision")
+    )
+    parsed = Counter(model.frames[obj.parentFrame].name for obj in geometry.geometryObjects)
+    for link, count in written.items():
+        if parsed[link] != count:
+            raise ValueError(
+                f"{path}: link '{link}': could not parse {count - parsed[link]} of its {count} "
+                "collision elements (urdfdom knows box, cylinder, sphere, mesh; write capsules "
+                "as a cylinder plus two end spheres)"
+            )
     cylinders: list[tuple[str, int, FloatArray, FloatArray, float]] = []
     spheres: list[tuple[str, int, FloatArray, float]] = []
     for obj in geometry.geometryObjects:
