@@ -1,0 +1,25 @@
+"""Speed-modulation policies (layer L5).
+
+Policy files (``policies/*.toml``) are declarative: :func:`load_policy_spec` reads one and
+:func:`resolve` turns it into pair thresholds for a cell (see :mod:`hri_env.policies.spec`).
+"""
+
+from hri_env.policies.spec import (
+    PolicySpec,
+    ResolvedPolicy,
+    ResolvedRule,
+    RuleSpec,
+    available_policies,
+    load_policy_spec,
+    resolve,
+)
+
+__all__ = [
+    "PolicySpec",
+    "ResolvedPolicy",
+    "ResolvedRule",
+    "RuleSpec",
+    "available_policies",
+    "load_policy_spec",
+    "resolve",
+]
