@@ -12,6 +12,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ElementTree
 from collections import Counter
 from pathlib import Path
@@ -92,11 +93,13 @@ class RobotModel:
         self._keypoint_ids = [model.getFrameId(name) for name in ROBOT_KEYPOINTS]
         kp_frames = [model.frames[i] for i in self._keypoint_ids]
         self._kp_joint = np.array([f.parentJoint for f in kp_frames])
-        self._kp_local = np.array([f.placement.translation for f in kp_frames])
+        self._kp_local = _homogeneous([f.placement.translation for f in kp_frames])
         geometry = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION)
         names, joints, start, end, radius = _capsules_from_geometry(model, geometry, path)
         self.link_names: tuple[str, ...] = names
-        self._cap_joint, self._cap_start, self._cap_end = joints, start, end
+        # Start and end points in one batch: rows [0, n) are starts, [n, 2n) ends.
+        self._cap_joint = np.concatenate([joints, joints])
+        self._cap_local = _homogeneous(np.concatenate([start, end]))
         self._cap_radius = _frozen(radius)
         self._cached_q: bytes | None = None
         self._cached_placements = np.empty((model.njoints, 4, 4))
@@ -107,7 +110,7 @@ class RobotModel:
         arr = np.asarray(q, dtype=np.float64)
         if arr.shape != (self.nq,):
             raise ValueError(f"{name} must have shape ({self.nq},), got {arr.shape}")
-        if not np.isfinite(arr).all():
+        if not math.isfinite(arr.sum()):
             raise ValueError(f"{name} must be finite, got {arr}")
         return arr
 
@@ -132,17 +135,17 @@ class RobotModel:
         key = q.tobytes()
         if key != self._cached_q:
             pin.forwardKinematics(self._model, self._data, q)
-            for i, placement in enumerate(self._data.oMi):
-                self._cached_placements[i] = placement.homogeneous
+            placements = self._data.oMi  # indexing is ~30x faster than iterating
+            for i in range(self._model.njoints):
+                self._cached_placements[i] = placements[i].homogeneous
             self._cached_q = key
         return self._cached_placements
 
     def _transform_points(
-        self, q: FloatArray, joints: NDArray[np.int_], local_m: FloatArray
+        self, q: FloatArray, joints: NDArray[np.int_], local_h: FloatArray
     ) -> FloatArray:
-        placements = self._joint_placements(q)[joints]
-        rotated = np.einsum("nij,nj->ni", placements[:, :3, :3], local_m)
-        return rotated + placements[:, :3, 3]
+        """Base-frame positions of points given homogeneous (N, 4, 1) in their joint frames."""
+        return (self._joint_placements(q)[joints, :3] @ local_h)[..., 0]
 
     def keypoint_positions(self, q: ArrayLike) -> FloatArray:
         """(9, 3) positions of the robot keypoints in ``ROBOT_KEYPOINTS`` order."""
@@ -330,11 +333,12 @@ class RobotModel:
 
     def collision_capsules(self, q: ArrayLike) -> CapsuleSet:
         """The robot's collision capsules (one or more per link) in the base frame."""
-        q = self._check_q(q)
+        points = self._transform_points(self._check_q(q), self._cap_joint, self._cap_local)
+        count = len(self.link_names)
         return CapsuleSet(
             names=self.link_names,
-            start_m=self._transform_points(q, self._cap_joint, self._cap_start),
-            end_m=self._transform_points(q, self._cap_joint, self._cap_end),
+            start_m=points[:count],
+            end_m=points[count:],
             radius_m=self._cap_radius,
         )
 
@@ -343,6 +347,12 @@ def _frozen(values: ArrayLike) -> FloatArray:
     arr = np.array(values, dtype=np.float64)
     arr.flags.writeable = False
     return arr
+
+
+def _homogeneous(points_m: ArrayLike) -> FloatArray:
+    """(N, 3) points -> (N, 4, 1) homogeneous column vectors."""
+    points = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    return np.concatenate([points, np.ones((len(points), 1))], axis=1)[:, :, None]
 
 
 def _skew(v: FloatArray) -> FloatArray:
