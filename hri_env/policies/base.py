@@ -1,0 +1,43 @@
+"""The `Policy` protocol: what the env, the benchmark and the deploy runner call.
+
+A policy maps an :data:`~hri_env.observation.Observation` to a
+:data:`~hri_env.robot.command.SpeedCommand`. It never touches the simulator, so
+the same object runs in simulation and on the robot.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+from hri_env.observation import Observation
+from hri_env.robot.command import SpeedCommand
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """A speed-modulation policy.
+
+    Attributes:
+        name: Short identifier used in benchmark tables and logs.
+    """
+
+    name: str
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget all state (hold timers, memories) before a new episode.
+
+        Args:
+            seed: Seed for stochastic policies; deterministic ones ignore it.
+        """
+        ...
+
+    def act(self, observation: Observation) -> SpeedCommand:
+        """Return the speed command for one observation.
+
+        Args:
+            observation: One observation (see :mod:`hri_env.observation`).
+
+        Returns:
+            A :class:`~hri_env.robot.command.Regime` or a speed override in [0, 1].
+        """
+        ...
