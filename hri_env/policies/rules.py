@@ -1,0 +1,194 @@
+"""Rule policies: the method's scenarios, built from policy files.
+
+Each step, a regime is *triggered* when a visible human keypoint i of one of its rules is
+strictly closer than the pair threshold T[i, j] to one of the rule's robot keypoints j. The
+most restrictive triggered regime is the target, the policy's default regime when nothing
+triggers. A :class:`ReleaseFilter` then lets a more restrictive target act at once and a
+less restrictive one only after it has held for ``hold_time_s``.
+
+All rules of one regime are merged into one (12, 9) threshold matrix at construction
+(0 where no rule of that regime watches the pair), so :meth:`RulePolicy.act` is a few
+vectorised comparisons.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hri_env.observation import COLUMNS, ROWS, Observation
+from hri_env.policies.spec import ResolvedPolicy
+from hri_env.robot.command import Regime
+
+OnMissing = Literal["ignore", "hold"]
+ON_MISSING: tuple[str, ...] = ("ignore", "hold")
+
+TIME_TOLERANCE_S = 1.0e-6
+"""Slack on hold-time comparisons, so float32 time stamps do not add a frame of delay."""
+
+_SHAPE = (len(ROWS), len(COLUMNS))
+
+
+class ReleaseFilter:
+    """Apply restrictive regimes at once; release to less restrictive ones after a hold.
+
+    The output at time t is the most restrictive target seen in the window
+    [t - hold_time_s, t] (since the last :meth:`reset`): a less restrictive regime takes
+    effect only once the target has stayed at least that permissive for ``hold_time_s``.
+
+    Args:
+        hold_time_s: How long a less restrictive target must hold before it is applied.
+
+    Raises:
+        ValueError: If ``hold_time_s`` is not a finite number >= 0.
+    """
+
+    def __init__(self, hold_time_s: float) -> None:
+        if not (math.isfinite(hold_time_s) and hold_time_s >= 0.0):
+            raise ValueError(f"hold_time_s must be a finite number >= 0, got {hold_time_s!r}")
+        self.hold_time_s = float(hold_time_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new episode: the first target is applied as is."""
+        # _since[level]: since when the target has been >= level (None: it is not now).
+        self._since: list[float | None] = [-math.inf] * len(Regime)
+        self._last_time_s = -math.inf
+
+    def update(self, target: Regime, time_s: float) -> Regime:
+        """Feed the target at ``time_s`` and return the regime to apply.
+
+        Raises:
+            ValueError: If ``time_s`` is not finite or is earlier than the previous call's.
+        """
+        if not math.isfinite(time_s):
+            raise ValueError(f"observation time_s must be finite, got {time_s}")
+        if time_s < self._last_time_s:
+            raise ValueError(
+                f"observation time_s went back from {self._last_time_s:g} s to {time_s:g} s; "
+                "call reset() at the start of every episode"
+            )
+        self._last_time_s = time_s
+        applied = Regime.STOP
+        release_at_s = time_s - self.hold_time_s + TIME_TOLERANCE_S
+        for level in range(Regime.STOP + 1, len(Regime)):
+            if level > target:
+                self._since[level] = None
+                continue
+            since = self._since[level]
+            if since is None:
+                since = self._since[level] = time_s
+            if since <= release_at_s:
+                applied = Regime(level)
+        return applied
+
+
+class RulePolicy:
+    """A rule policy (scenarios 1-5 and user policy files).
+
+    Args:
+        resolved: The policy file resolved against a cell (thresholds in metres).
+        on_missing: What a keypoint that is not visible does. "ignore" (default, the
+            method): only visible keypoints count; the tracker already predicts through
+            short dropouts. "hold": a keypoint that was triggering when it disappeared
+            keeps triggering its last regime until it has been missing for the hold time.
+        hold_time_s: Overrides the policy file's hold time.
+
+    Raises:
+        ValueError: If ``on_missing`` or ``hold_time_s`` is invalid.
+    """
+
+    def __init__(
+        self,
+        resolved: ResolvedPolicy,
+        *,
+        on_missing: OnMissing = "ignore",
+        hold_time_s: float | None = None,
+    ) -> None:
+        if on_missing not in ON_MISSING:
+            raise ValueError(
+                f"on_missing must be one of {', '.join(ON_MISSING)}, got {on_missing!r}"
+            )
+        self.name = resolved.name
+        self.default_regime = Regime.parse(resolved.default_regime)
+        self.on_missing = on_missing
+        hold = resolved.hold_time_s if hold_time_s is None else hold_time_s
+        self._filter = ReleaseFilter(hold)
+        self.hold_time_s = self._filter.hold_time_s
+        self.regimes: tuple[Regime, ...] = tuple(sorted(resolved.thresholds_m))
+        """Regimes the rules can trigger, most restrictive first."""
+        stack = [np.asarray(resolved.thresholds_m[r], dtype=np.float64) for r in self.regimes]
+        self.thresholds_m: NDArray[np.float32] = np.array(stack, dtype=np.float32).reshape(
+            (len(self.regimes), *_SHAPE)
+        )
+        """(regimes, 12, 9) pair thresholds, 0 where a pair does not trigger the regime."""
+        self._watched = self.thresholds_m > 0.0
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the hold timer and the memory of missing keypoints; ``seed`` is ignored."""
+        self._filter.reset()
+        none = len(self.regimes)
+        self._last_level = np.full(len(ROWS), none, dtype=np.intp)
+        self._last_seen_s = np.full(len(ROWS), -math.inf)
+
+    def act(self, observation: Observation) -> Regime:
+        """Return the regime for one observation.
+
+        Raises:
+            ValueError: If the observation is malformed (missing keys, wrong shapes, NaN
+                distances on visible rows, non-finite or decreasing time). A NaN on a row
+                that is not visible counts as distance 0 (fail safe).
+        """
+        distances, visible, time_s = _unpack(observation)
+        close = (distances < self.thresholds_m) & visible[None, :, None]
+        nan = np.isnan(distances)
+        if nan.any():
+            if (nan & visible[:, None]).any():
+                raise ValueError("observation distances_m holds NaN on a visible keypoint's row")
+            close |= nan & self._watched
+            visible = visible | nan.any(axis=1)
+        if self.on_missing == "hold":
+            level = self._hold_level(close.any(axis=2), visible, time_s)
+        else:
+            hits = close.reshape(len(self.regimes), -1).any(axis=1)
+            level = int(hits.argmax()) if hits.any() else len(self.regimes)
+        target = self.regimes[level] if level < len(self.regimes) else self.default_regime
+        return self._filter.update(target, time_s)
+
+    def _hold_level(
+        self, row_hits: NDArray[np.bool_], visible: NDArray[np.bool_], time_s: float
+    ) -> int:
+        """Most restrictive level from visible rows and remembered missing ones."""
+        none = len(self.regimes)
+        row_level = np.where(row_hits.any(axis=0), row_hits.argmax(axis=0), none)
+        self._last_level = np.where(visible, row_level, self._last_level)
+        self._last_seen_s = np.where(visible, time_s, self._last_seen_s)
+        remembered = time_s - self._last_seen_s < self.hold_time_s - TIME_TOLERANCE_S
+        return int(np.where(visible | remembered, self._last_level, none).min())
+
+    def __repr__(self) -> str:
+        return (
+            f"RulePolicy({self.name!r}, default={self.default_regime.name.lower()}, "
+            f"hold_time_s={self.hold_time_s:g}, on_missing={self.on_missing!r})"
+        )
+
+
+def _unpack(observation: Observation) -> tuple[NDArray, NDArray[np.bool_], float]:
+    """Distances, visibility mask and time of an observation, with shape checks."""
+    try:
+        distances = np.asarray(observation["distances_m"])
+        visible = np.asarray(observation["visible"])
+        time = np.asarray(observation["time_s"])
+    except KeyError as exc:
+        raise ValueError(f"observation lacks key {exc.args[0]!r}") from None
+    if distances.shape != _SHAPE:
+        raise ValueError(f"observation distances_m must have shape {_SHAPE}, got {distances.shape}")
+    if visible.shape != _SHAPE[:1]:
+        raise ValueError(f"observation visible must have shape {_SHAPE[:1]}, got {visible.shape}")
+    if time.size != 1:
+        raise ValueError(f"observation time_s must hold one value, got shape {time.shape}")
+    return distances, visible != 0, float(time.reshape(-1)[0])
