@@ -23,3 +23,11 @@ __all__ = [
     "load_policy_spec",
     "resolve",
 ]
+
+from hri_env.policies.base import Policy
+from hri_env.policies.constant import ConstantPolicy
+from hri_env.policies.loading import load
+from hri_env.policies.rules import RulePolicy
+from hri_env.policies.sb3 import SB3Policy
+
+__all__ += ["ConstantPolicy", "Policy", "RulePolicy", "SB3Policy", "load"]
