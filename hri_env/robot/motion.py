@@ -139,8 +139,9 @@ class SpeedExecutor:
         self._full = _Curve(timing.full)
         self._reduced = _Curve(timing.reduced)
         gain = timing.ee_gain
+        cell_slope = (timing.ee_gain_arriving[1:] - gain[:-1]) / np.diff(timing.s_grid)
         self._gain: list[float] = gain.tolist()
-        self._gain_slope: list[float] = (np.diff(gain) / np.diff(timing.s_grid)).tolist()
+        self._gain_slope: list[float] = cell_slope.tolist()
         self._rest: list[float] = path.rest_s.tolist()
         self._piece_start: list[float] = path.piece_starts_s.tolist()
         ends = path.piece_starts_s[1:]

@@ -151,13 +151,15 @@ class JointPath:
         """Curvature |d2q/ds2| of each piece (0 for straight pieces)."""
         return self._curvature.copy()
 
-    def _pieces(self, s: ArrayLike) -> tuple[FloatArray, NDArray[np.intp], FloatArray]:
+    def _pieces(
+        self, s: ArrayLike, side: str = "right"
+    ) -> tuple[FloatArray, NDArray[np.intp], FloatArray]:
         s_arr = np.asarray(s, dtype=np.float64)
         if not np.isfinite(s_arr).all():
             raise ValueError("path parameter s must be finite")
         if s_arr.size and (s_arr.min() < -1e-12 or s_arr.max() > self.length + 1e-12):
             raise ValueError(f"path parameter s must lie in [0, {self.length:.6g}]")
-        index = np.clip(np.searchsorted(self._s0, s_arr, side="right") - 1, 0, len(self._s0) - 1)
+        index = np.clip(np.searchsorted(self._s0, s_arr, side=side) - 1, 0, len(self._s0) - 1)
         return s_arr, index, s_arr - self._s0[index]
 
     def positions(self, s: ArrayLike) -> FloatArray:
@@ -174,9 +176,15 @@ class JointPath:
             + across[..., None] * self._normal[index]
         )
 
-    def tangents(self, s: ArrayLike) -> FloatArray:
-        """dq/ds(s): (..., nq), unit length."""
-        _, index, t = self._pieces(s)
+    def tangents(self, s: ArrayLike, side: str = "right") -> FloatArray:
+        """dq/ds(s): (..., nq), unit length.
+
+        Args:
+            s: Path parameters.
+            side: At a piece boundary, the later piece ("right") or the earlier
+                one ("left"); they differ only at rest points.
+        """
+        _, index, t = self._pieces(s, side)
         phi = self._curvature[index] * t
         return (
             np.cos(phi)[..., None] * self._tangent[index]
@@ -333,8 +341,15 @@ class PathTiming:
         self.curvature = path.curvatures(self.s_grid)
         jac = np.stack([ee_jacobian(q) for q in path.positions(self.s_grid)])
         self.ee_gain = np.linalg.norm(np.einsum("nij,nj->ni", jac, self.tangent), axis=1)
-        """(N,) end-effector speed per unit path speed, |J_v dq/ds| (m/rad)."""
+        """(N,) end-effector speed per unit path speed, |J_v dq/ds| (m/rad), leaving each point."""
         self._rest_mask = np.isin(self.s_grid, path.rest_s)
+        rest = np.flatnonzero(self._rest_mask)
+        arriving = path.tangents(self.s_grid[rest], side="left")
+        self.ee_gain_arriving = self.ee_gain.copy()
+        """(N,) as ``ee_gain`` but arriving at each point; differs only at rest points."""
+        self.ee_gain_arriving[rest] = np.linalg.norm(
+            np.einsum("nij,nj->ni", jac[rest], arriving), axis=1
+        )
         self.full = self.profile(full_speed_mps)
         reduced = self.profile(reduced_speed_mps)
         self.reduced = SpeedProfile(
