@@ -1,0 +1,135 @@
+"""PickPlaceTask on the real robot model and the paper cell."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hri_env.cell import load_cell
+from hri_env.robot.command import Regime
+from hri_env.robot.model import FLANGE_DOWN_ROTATION, FLANGE_FRAME, RobotModel
+from hri_env.robot.task import REST_WAYPOINTS, WAYPOINT_NAMES, PickPlaceTask
+
+DT = 0.005
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell()
+
+
+@pytest.fixture(scope="module")
+def model():
+    return RobotModel()
+
+
+@pytest.fixture(scope="module")
+def task(cell, model):
+    return PickPlaceTask.from_cell(cell, model, cycles=2)
+
+
+def run_cycles(task, command):
+    executor = task.make_executor()
+    executor.reset(command=command)
+    states = [executor.state]
+    while not executor.finished:
+        states.append(executor.step())
+    return states
+
+
+def test_waypoints_put_the_flange_down_at_grasp_and_approach(task, model, cell):
+    objects = np.array(cell.layout.objects.positions_m)
+    up = np.array([0.0, 0.0, 1.0])
+    expected = {
+        "grasp_a": objects[0] + 0.10 * up,
+        "above_a": objects[0] + 0.25 * up,
+        "grasp_b": objects[1] + 0.10 * up,
+        "above_b": objects[1] + 0.25 * up,
+    }
+    for name, q in zip(WAYPOINT_NAMES, task.waypoints_rad, strict=True):
+        position, rotation = model.frame_placement(q, FLANGE_FRAME)
+        np.testing.assert_allclose(position, expected[name], atol=2e-4)
+        np.testing.assert_allclose(rotation, FLANGE_DOWN_ROTATION, atol=2e-3)
+
+
+def test_path_is_closed_rests_at_the_grasps_and_stays_within_limits(task, model):
+    path = task.path
+    np.testing.assert_allclose(path.positions(0.0), path.positions(path.length), atol=1e-12)
+    assert path.rest_indices == REST_WAYPOINTS
+    q = path.positions(np.linspace(0.0, path.length, 2000))
+    assert np.all(q >= model.lower_limits_rad) and np.all(q <= model.upper_limits_rad)
+    # the flange never goes below the grasp height (it stays clear of the objects and table)
+    heights = np.array([model.ee_position(x)[2] for x in q[::10]])
+    assert heights.min() >= task.object_positions_m[:, 2].max() + 0.10 - 1e-3
+
+
+@pytest.mark.parametrize(("command", "limit"), [(Regime.FULL, 1.0), (Regime.REDUCED, 0.42)])
+def test_cycles_within_ee_speed_and_joint_limits(task, model, cell, command, limit):
+    states = run_cycles(task, command)
+    q = np.array([s.q_rad for s in states])
+    qdot = np.array([s.qdot_radps for s in states])
+    ee = np.array([np.linalg.norm(model.ee_velocity(a, b)) for a, b in zip(q, qdot, strict=True)])
+    ee_fd = np.linalg.norm(np.diff([model.ee_position(x) for x in q], axis=0), axis=1) / DT
+    assert ee.max() <= limit
+    assert ee_fd.max() <= limit
+    assert np.all(np.abs(qdot) <= model.velocity_limits_radps)
+    accel = np.array(cell.robot.joint_acceleration_limit_radps2)
+    fd_accel = (q[2:] - 2 * q[1:-1] + q[:-2]) / DT**2
+    assert np.all(np.abs(fd_accel) <= accel * 1.002)
+    profile = task.timing.full if command is Regime.FULL else task.timing.reduced
+    assert states[-1].t_s == pytest.approx(2 * profile.duration_s(), abs=4 * DT)
+
+
+def test_reduced_speed_binds_on_the_task(task):
+    ee = np.sqrt(task.timing.reduced.sdot_sq) * task.timing.ee_gain
+    assert ee.max() == pytest.approx(0.42, rel=1e-3)
+
+
+def test_cycle_counting_and_progress(task):
+    states = run_cycles(task, Regime.FULL)
+    total = np.array([task.total_progress(s) for s in states])
+    progress = np.array([task.progress(s) for s in states])
+    assert total[0] == 0.0 and total[-1] == 2.0
+    assert np.all(np.diff(total) >= 0.0)
+    assert np.all((progress >= 0.0) & (progress <= 1.0))
+    cycles = [task.cycles_completed(s) for s in states]
+    assert cycles[0] == 0 and cycles[-1] == 2
+    assert sorted(set(cycles)) == [0, 1, 2]
+    # progress is proportional to s: a cycle's halfway mark is the middle of the path
+    middle = next(s for s in states if s.s_rad >= task.cycle_length_rad / 2)
+    assert task.progress(middle) == pytest.approx(0.5, abs=0.01)
+
+
+def test_construction_is_deterministic(cell, model, task):
+    again = PickPlaceTask.from_cell(cell, model, cycles=2)
+    np.testing.assert_array_equal(again.waypoints_rad, task.waypoints_rad)
+    np.testing.assert_array_equal(again.timing.full.sdot_sq, task.timing.full.sdot_sq)
+
+
+def test_cell_with_one_object_is_rejected(cell, model):
+    objects = dataclasses.replace(cell.layout.objects, positions_m=((0.55, 0.0, 0.025),))
+    layout = dataclasses.replace(cell.layout, objects=objects)
+    with pytest.raises(ValueError, match="exactly 2 objects, got 1"):
+        PickPlaceTask.from_cell(dataclasses.replace(cell, layout=layout), model)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"object_positions_m": [[0.5, 0.0, 0.0]]}, "object_positions_m"),
+        ({"cycles": 0}, "cycles"),
+        ({"grasp_clearance_m": -0.1}, "grasp_clearance_m"),
+        ({"approach_height_m": float("nan")}, "approach_height_m"),
+        ({"reduced_speed_mps": 2.0}, "reduced_speed_mps"),
+    ],
+)
+def test_bad_task_arguments_raise(model, kwargs, message):
+    args = {
+        "object_positions_m": [[0.55, -0.30, 0.025], [0.55, 0.30, 0.025]],
+        "full_speed_mps": 1.0,
+        "reduced_speed_mps": 0.42,
+        "joint_acceleration_limit_radps2": [1.5] * 7,
+        **kwargs,
+    }
+    with pytest.raises(ValueError, match=message):
+        PickPlaceTask(model, **args)
