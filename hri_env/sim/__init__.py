@@ -1,0 +1,1 @@
+"""The PyBullet world of the cell, its ground truth and its renderings."""
