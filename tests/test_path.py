@@ -53,7 +53,7 @@ def test_straight_two_point_path_is_the_segment():
 
 
 def test_blend_geometry_matches_hand_calculation():
-    # 90-degree corners are rest points; a 45-degree corner gets an arc of
+    # a 45-degree corner gets an arc of
     # radius d / tan(theta / 2) and length R * theta, trimming d from each side.
     path = JointPath([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]], blend_radius_rad=0.2)
     theta = math.pi / 4
@@ -89,6 +89,15 @@ def test_derivatives_match_finite_differences(path):
     near_knot = np.min(np.abs(s[:, None] - path.piece_starts_s[None, :]), axis=1) < 2 * h
     np.testing.assert_allclose(fd_tangent[~near_knot], path.tangents(s)[~near_knot], atol=1e-6)
     np.testing.assert_allclose(fd_curvature[~near_knot], path.curvatures(s)[~near_knot], atol=1e-5)
+
+
+def test_sharp_turns_become_rest_points_and_right_angles_are_blended():
+    right_angle = JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], blend_radius_rad=0.2)
+    assert right_angle.rest_indices == (0, 2)
+    np.testing.assert_allclose(right_angle.piece_curvatures, [0.0, 1.0 / 0.2, 0.0])
+    sharp = JointPath([[0.0, 0.0], [1.0, 0.0], [0.0, 0.5]])  # turns by about 153 degrees
+    assert sharp.rest_indices == (0, 1, 2)
+    np.testing.assert_array_equal(sharp.piece_curvatures, [0.0, 0.0])
 
 
 def test_segment_between_rest_points_stays_straight():

@@ -49,7 +49,14 @@ def test_waypoints_put_the_flange_down_at_grasp_and_approach(task, model, cell):
     for name, q in zip(WAYPOINT_NAMES, task.waypoints_rad, strict=True):
         position, rotation = model.frame_placement(q, FLANGE_FRAME)
         np.testing.assert_allclose(position, expected[name], atol=2e-4)
-        np.testing.assert_allclose(rotation, FLANGE_DOWN_ROTATION, atol=2e-3)
+        # pointing down, turned about the vertical to the object's azimuth
+        azimuth = np.arctan2(position[1], position[0])
+        c, s = np.cos(azimuth), np.sin(azimuth)
+        turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        np.testing.assert_allclose(rotation, turn @ FLANGE_DOWN_ROTATION, atol=2e-3)
+    # so joint 7 does not counter-rotate joint 1 during the transfer
+    above_a, above_b = task.waypoints_rad[1], task.waypoints_rad[2]
+    assert abs(above_b[6] - above_a[6]) < 1e-3
 
 
 def test_path_is_closed_rests_at_the_grasps_and_stays_within_limits(task, model):

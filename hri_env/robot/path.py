@@ -38,6 +38,8 @@ EeJacobian = Callable[[FloatArray], FloatArray]
 _MIN_SEGMENT_RAD = 1e-9
 _PARALLEL_TOL = 1e-9
 _TINY = 1e-12
+_REVERSAL_COS = math.cos(0.75 * math.pi)
+"""A turn sharper than 135 degrees is a reversal: the robot rests there instead of blending."""
 
 EE_SPEED_MARGIN = 1e-4
 """Relative margin kept below an end-effector speed limit by every profile.
@@ -54,7 +56,7 @@ class JointPath:
         waypoints_rad: (K, nq) joint-space waypoints, K >= 2.
         rest_indices: Waypoints where the robot comes to rest (no blend). The
             first and last waypoints always are; so is every waypoint where the
-            direction turns by 90 degrees or more (a reversal such as grasp/place).
+            direction turns by more than 135 degrees (a reversal such as grasp/place).
         blend_radius_rad: Largest distance (joint-space rad) from a blended
             waypoint to where its arc starts; capped at half of each adjacent segment.
 
@@ -96,7 +98,7 @@ class JointPath:
         turn = np.zeros(count)
         for k in range(1, count - 1):
             cos_turn = float(np.clip(direction[k - 1] @ direction[k], -1.0, 1.0))
-            if cos_turn <= 0.0:
+            if cos_turn < _REVERSAL_COS:
                 rest.add(k)
             if k in rest or cos_turn > 1.0 - _PARALLEL_TOL:
                 continue

@@ -7,7 +7,8 @@ closed and cycles chain without a seam::
       -> 4 above B -> 5 above A -> 6 grasp A (rest, = waypoint 0)
 
 "Grasp" is the flange ``grasp_clearance_m`` above the object centre (no
-gripper), pointing down; "above" is ``approach_height_m`` higher. The robot
+gripper), pointing down and turned to face the object from the base (its yaw
+follows the object's azimuth); "above" is ``approach_height_m`` higher. The robot
 rests at each grasp (the motion reverses there); the corners above the objects
 are blended. Progress is measured along the path parameter s (joint-space arc
 length), so reward can be spread evenly along the motion.
@@ -91,17 +92,18 @@ class PickPlaceTask:
         self.object_positions_m: FloatArray = objects
         self.cycles = cycles
         up = np.array([0.0, 0.0, 1.0])
-        grasp_a, grasp_b = objects + grasp_clearance_m * up
-        above_a = model.inverse_kinematics(
-            grasp_a + approach_height_m * up, FLANGE_DOWN_ROTATION, READY_CONFIGURATION_RAD
-        )
-        above_b = model.inverse_kinematics(
-            grasp_b + approach_height_m * up, FLANGE_DOWN_ROTATION, READY_CONFIGURATION_RAD
-        )
-        q_grasp_a = model.inverse_kinematics(grasp_a, FLANGE_DOWN_ROTATION, above_a)
-        q_grasp_b = model.inverse_kinematics(grasp_b, FLANGE_DOWN_ROTATION, above_b)
+        above, grasp = [], []
+        for position in objects:
+            rotation, seed = _facing(position)
+            q_above = model.inverse_kinematics(
+                position + (grasp_clearance_m + approach_height_m) * up, rotation, seed
+            )
+            above.append(q_above)
+            grasp.append(
+                model.inverse_kinematics(position + grasp_clearance_m * up, rotation, q_above)
+            )
         self.waypoints_rad: FloatArray = np.array(
-            [q_grasp_a, above_a, above_b, q_grasp_b, above_b, above_a, q_grasp_a]
+            [grasp[0], above[0], above[1], grasp[1], above[1], above[0], grasp[0]]
         )
         self.path = JointPath(
             self.waypoints_rad, rest_indices=REST_WAYPOINTS, blend_radius_rad=blend_radius_rad
@@ -169,3 +171,17 @@ class PickPlaceTask:
     def cycles_completed(self, state: JointState) -> int:
         """Number of cycles completed."""
         return state.pass_index + (1 if state.s_rad >= self.path.length else 0)
+
+
+def _facing(position_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Flange-down orientation turned to the object's azimuth, and an IK seed facing it.
+
+    Turning the flange with the arm (a symmetric grasp) keeps joint 7 still: with a
+    fixed flange yaw, joint 7 would counter-rotate joint 1 through every transfer.
+    """
+    azimuth = float(np.arctan2(position_m[1], position_m[0]))
+    c, s = np.cos(azimuth), np.sin(azimuth)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    seed = READY_CONFIGURATION_RAD.copy()
+    seed[0] = azimuth
+    return turn @ FLANGE_DOWN_ROTATION, seed
