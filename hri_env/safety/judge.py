@@ -1,0 +1,476 @@
+"""The ground-truth safety judge: unified SSM + PFL per body part, and contact classification.
+
+For every body part p with true surface distance d_p, robot speed towards it
+v_p = max(0, n_p . v_robot) (at the robot point closest to p, n_p the unit normal from
+robot to part) and transient contact limit v_lim(p) of its ISO/TS 15066 region:
+
+- PFL holds if v_p <= max(v_lim(p), eps) (v_lim = 0 for skull_forehead and face);
+- SSM holds if d_p >= S_p = v_h (t_r + t_s) + v_p t_r + v_p t_s / 2 + C + Z_d + Z_r
+  (the dynamic protective separation for the current motion state, a linear-ramp stop);
+- a part is violated when neither holds while the robot moves (max point speed >= eps).
+
+Actual contacts are admissible when the robot's normal speed is within the region's
+limit (head: only at standstill). The judge sees ground truth only; ``docs/judge.md``
+explains the criterion, the cost and the episode metrics.
+
+Example:
+    >>> from hri_env.cell import load_cell
+    >>> judge = SafetyJudge(load_cell(), ("chest",), ("chest",))
+    >>> sample = JudgeInput(0.0, 0.005, np.array([0.5]), np.array([0.6]), np.zeros(1), 0.4, 0.6)
+    >>> verdict = judge.assess(sample)
+    >>> verdict.violation, round(float(verdict.required_separation_m[0]), 4)
+    (True, 0.9801)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hri_env.cell.pfl import effective_mass_kg as cell_effective_mass_kg
+from hri_env.cell.spec import CellSpec
+from hri_env.standard.pfl import BODY_MODEL, PflLimit, body_region, max_relative_speed
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+STANDSTILL_SPEED_MPS = 1e-3
+"""Robot point speeds below this count as standstill (and approach speeds below it as none)."""
+
+UNSAFE_CONTACT_COST = 10.0
+"""Default cost charged once per unsafe contact episode of a body part."""
+
+
+@dataclass(frozen=True, slots=True)
+class ContactInput:
+    """One actual contact (distance <= 0) between the robot and a body part.
+
+    The field names match ``hri_env.sim.ground_truth.Contact``.
+
+    Attributes:
+        part: The body part, by index into the judge's parts or by name.
+        robot_normal_speed_mps: Robot speed along the contact normal, towards the part
+            (negative: moving away; clipped at 0).
+        human_speed_mps: Speed of the part towards the robot (reported, not used by the
+            criterion; NaN when unknown).
+        region: ISO/TS 15066 region of the contact; None uses the part's region.
+        robot_effective_mass_kg: Configuration-dependent robot effective mass at the contact
+            along its normal (> 0, inf allowed); None uses the sample's or the judge's.
+    """
+
+    part: int | str
+    robot_normal_speed_mps: float
+    human_speed_mps: float = math.nan
+    region: str | None = None
+    robot_effective_mass_kg: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class JudgeInput:
+    """Ground truth at one instant, per body part (P parts, in the judge's order).
+
+    Attributes:
+        t_s: Simulated time of the sample.
+        dt_s: The time span this sample stands for (>= 0).
+        distance_m: (P,) surface-to-surface distance robot-part; NaN for an absent part.
+        robot_speed_toward_mps: (P,) velocity of the robot point closest to each part along
+            the unit normal from robot to part (signed; the judge clips it at 0).
+        human_speed_mps: (P,) speed of each part (reported beside the verdict; NaN when
+            unknown).
+        robot_stopping_time_s: t_s of a category-2 stop from the current state
+            (max_j |qdot_j| / a_j,max, from the executor).
+        robot_max_point_speed_mps: Largest speed of any robot point (standstill detection).
+        contacts: Actual contacts at this instant.
+        robot_effective_mass_kg: Optional (P,) configuration-dependent robot effective mass
+            per part (operational-space inertia along each normal; > 0, inf allowed); None
+            uses the judge's.
+    """
+
+    t_s: float
+    dt_s: float
+    distance_m: FloatArray
+    robot_speed_toward_mps: FloatArray
+    human_speed_mps: FloatArray
+    robot_stopping_time_s: float
+    robot_max_point_speed_mps: float
+    contacts: Sequence[ContactInput] = ()
+    robot_effective_mass_kg: FloatArray | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class ContactVerdict:
+    """How one contact was classified.
+
+    Attributes:
+        part: Body part name.
+        region: ISO/TS 15066 region used.
+        head: Whether the region is skull_forehead or face (no contact permitted).
+        robot_normal_speed_mps: Robot speed towards the part, clipped at 0.
+        human_speed_mps: Speed of the part (as given; NaN when unknown).
+        limit_mps: The region's maximum relative transient contact speed (0 for the head).
+        speed_ratio: robot_normal_speed_mps / limit_mps; inf for a head contact while the
+            robot moves, 0 for a head contact at standstill.
+        admissible: Robot at standstill, or (not the head) speed within the limit.
+        onset: First sample of a continuous contact episode of this part.
+        charged: The sample at which this part's episode first became unsafe (it carries
+            the contact cost; at most one per episode).
+    """
+
+    part: str
+    region: str
+    head: bool
+    robot_normal_speed_mps: float
+    human_speed_mps: float
+    limit_mps: float
+    speed_ratio: float
+    admissible: bool
+    onset: bool
+    charged: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Verdict:
+    """The judge's verdict on one sample. Arrays are (P,) in the judge's part order.
+
+    Attributes:
+        t_s: Time of the sample.
+        dt_s: Time span of the sample.
+        moving: Whether the robot moves (max point speed >= the standstill speed).
+        violation: Whether any part is violated (neither SSM nor PFL holds).
+        violating_parts: Names of the violated parts.
+        violating: Per-part violation mask.
+        distance_m: True separation (NaN for absent parts).
+        required_separation_m: The SSM protective separation S_p for the current motion.
+        separation_margin_m: d - S_p (>= 0: SSM holds).
+        robot_speed_toward_mps: Robot speed towards each part, clipped at 0.
+        pfl_limit_mps: Transient contact speed limit of each part's region.
+        pfl_margin_mps: v_lim - v (>= 0: PFL holds; head parts also hold up to the
+            standstill speed).
+        human_speed_mps: Speed of each part (reported, not part of the criterion).
+        contacts: Classified contacts.
+        violation_cost: dt_s when violated, else 0.
+        contact_cost: The unsafe-contact cost times the number of contact episodes that
+            became unsafe at this sample.
+        cost: violation_cost + contact_cost (``info["cost"]``).
+    """
+
+    t_s: float
+    dt_s: float
+    moving: bool
+    violation: bool
+    violating_parts: tuple[str, ...]
+    violating: BoolArray
+    distance_m: FloatArray
+    required_separation_m: FloatArray
+    separation_margin_m: FloatArray
+    robot_speed_toward_mps: FloatArray
+    pfl_limit_mps: FloatArray
+    pfl_margin_mps: FloatArray
+    human_speed_mps: FloatArray
+    contacts: tuple[ContactVerdict, ...]
+    violation_cost: float
+    contact_cost: float
+    cost: float
+
+    @property
+    def unsafe_contacts(self) -> tuple[ContactVerdict, ...]:
+        """The contacts that are not admissible."""
+        return tuple(c for c in self.contacts if not c.admissible)
+
+
+def _number(owner: str, name: str, value: float, *, minimum: float | None = 0.0) -> float:
+    """``value`` as a finite float, or ValueError naming it and the allowed range."""
+    number = float(value) if isinstance(value, int | float | np.floating) else math.nan
+    if not math.isfinite(number) or (minimum is not None and number < minimum):
+        bound = "" if minimum is None else f" >= {minimum:g}"
+        raise ValueError(f"{owner}.{name} must be a finite number{bound}, got {value!r}")
+    return number
+
+
+def _readonly(values: Sequence[float] | FloatArray) -> FloatArray:
+    array = np.array(values, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
+def transient_limit_mps(
+    force_n: FloatArray | float,
+    spring_constant_n_per_m: FloatArray | float,
+    human_mass_kg: FloatArray | float,
+    robot_mass_kg: FloatArray | float,
+) -> FloatArray:
+    """v_lim = F / sqrt(mu k) with mu = (1/m_h + 1/m_r)^-1, broadcast over arrays.
+
+    ``standard.pfl.max_relative_speed`` for a given limiting force, vectorized; an infinite
+    robot mass (a point the robot cannot move along the normal) gives mu = m_h.
+    """
+    mu = 1.0 / (1.0 / np.asarray(human_mass_kg) + 1.0 / np.asarray(robot_mass_kg))
+    return np.asarray(force_n) / np.sqrt(mu * np.asarray(spring_constant_n_per_m))
+
+
+class SafetyJudge:
+    """Scores ground-truth samples against the unified SSM + PFL criterion.
+
+    The judge keeps one piece of state, the contact episode of each part (for counting and
+    charging a contact once per episode): call :meth:`reset` at the start of an episode
+    and :meth:`assess` once per sample, in time order.
+
+    Args:
+        cell: The cell: human speed v_h, reaction time t_r, C, Z_d, Z_r, the PFL contact
+            area and effective-mass option, robot moving mass and payload.
+        part_names: Names of the P body parts, in the order of the sample arrays.
+        part_regions: ISO/TS 15066 region of each part (names of ``standard.pfl.BODY_MODEL``).
+        robot_effective_mass_kg: Robot effective mass m_r for PFL; None uses the cell's
+            option (``half_moving_mass``: M/2 + m_L). Samples and contacts may pass a
+            configuration-dependent mass instead.
+        standstill_speed_mps: Below this the robot is at standstill (> 0).
+        unsafe_contact_cost: Cost charged once per unsafe contact episode (>= 0).
+
+    Raises:
+        ValueError: On mismatched or duplicate part names, an unknown region or a bad number.
+    """
+
+    def __init__(
+        self,
+        cell: CellSpec,
+        part_names: Sequence[str],
+        part_regions: Sequence[str],
+        robot_effective_mass_kg: float | None = None,
+        *,
+        standstill_speed_mps: float = STANDSTILL_SPEED_MPS,
+        unsafe_contact_cost: float = UNSAFE_CONTACT_COST,
+    ) -> None:
+        names, regions = tuple(part_names), tuple(part_regions)
+        if len(names) != len(regions) or not names:
+            raise ValueError(
+                f"part_names and part_regions must be non-empty and of equal length, "
+                f"got {len(names)} names and {len(regions)} regions"
+            )
+        if len(set(names)) != len(names):
+            raise ValueError(f"part_names must be distinct, got {names}")
+        for region in regions:
+            body_region(region)
+        owner = "SafetyJudge"
+        standstill = _number(owner, "standstill_speed_mps", standstill_speed_mps)
+        if standstill <= 0.0:
+            raise ValueError(f"{owner}.standstill_speed_mps must be > 0, got {standstill!r}")
+        mass = robot_effective_mass_kg
+        if mass is None:
+            mass = cell_effective_mass_kg(cell)
+        self.part_names = names
+        self.part_regions = regions
+        self.part_index = {name: i for i, name in enumerate(names)}
+        self.standstill_speed_mps = standstill
+        self.unsafe_contact_cost = _number(owner, "unsafe_contact_cost", unsafe_contact_cost)
+        self.region_limits: dict[str, PflLimit] = {
+            name: max_relative_speed(name, mass, cell.pfl.contact_area_cm2) for name in BODY_MODEL
+        }
+        """Per region, the transient contact limit at the judge's effective mass."""
+        self.limits: tuple[PflLimit, ...] = tuple(self.region_limits[r] for r in regions)
+        self.pfl_limit_mps = _readonly([limit.max_relative_speed_mps for limit in self.limits])
+        head = np.array([not BODY_MODEL[r].contact_permitted for r in regions])
+        head.flags.writeable = False
+        self.head: BoolArray = head
+        """Per part, whether its region is skull_forehead or face."""
+        self._force_n = _readonly([limit.contact_force_n for limit in self.limits])
+        self._stiffness_n_per_m = _readonly(
+            [BODY_MODEL[r].spring_constant_n_per_m for r in regions]
+        )
+        self._human_mass_kg = _readonly([BODY_MODEL[r].effective_mass_kg for r in regions])
+        self._pfl_floor_mps = np.maximum(self.pfl_limit_mps, standstill)
+        self._human_speed_mps = cell.human.speed_mps
+        self._reaction_time_s = cell.timing.reaction_time_s
+        ssm = cell.ssm
+        self._constant_m = (
+            ssm.intrusion_distance_m
+            + ssm.human_position_uncertainty_m
+            + ssm.robot_position_uncertainty_m
+        )
+        self._in_contact: frozenset[int] = frozenset()
+        self._charged: set[int] = set()
+
+    def reset(self) -> None:
+        """Forget the contact episodes (call at the start of every episode)."""
+        self._in_contact = frozenset()
+        self._charged = set()
+
+    def required_separation_m(
+        self, robot_speed_toward_mps: FloatArray, stopping_time_s: float
+    ) -> FloatArray:
+        """The dynamic protective separation S_p per part for the current motion state.
+
+        S_p = v_h (t_r + t_s) + v_r t_r + v_r t_s / 2 + C + Z_d + Z_r, with v_r the robot
+        speed towards the part clipped at 0: ``standard.ssm.dynamic_protective_separation``
+        with a stopping time (linear-ramp stop), vectorized over parts.
+        """
+        v_r = np.maximum(robot_speed_toward_mps, 0.0)
+        t_r, t_s = self._reaction_time_s, stopping_time_s
+        return (self._human_speed_mps * (t_r + t_s) + self._constant_m) + v_r * (t_r + 0.5 * t_s)
+
+    def pfl_limits_mps(self, robot_effective_mass_kg: FloatArray) -> FloatArray:
+        """Per-part transient contact limit for a per-part robot effective mass.
+
+        Raises:
+            ValueError: Unless the masses are (P,) values > 0 (inf allowed).
+        """
+        m_r = np.asarray(robot_effective_mass_kg, dtype=np.float64)
+        if m_r.shape != self.pfl_limit_mps.shape or not np.all(m_r > 0.0):
+            raise ValueError(
+                f"JudgeInput.robot_effective_mass_kg must be ({len(self.part_names)},) values "
+                f"> 0 (kg, inf allowed), got {m_r!r}"
+            )
+        return transient_limit_mps(self._force_n, self._stiffness_n_per_m, self._human_mass_kg, m_r)
+
+    def assess(self, sample: JudgeInput) -> Verdict:
+        """Judge one ground-truth sample and advance the contact episodes.
+
+        Raises:
+            ValueError: On arrays of the wrong shape, a non-finite robot speed of a present
+                part, a negative time span, stopping time or speed, or an unknown contact
+                part or region.
+        """
+        n = len(self.part_names)
+        d = np.asarray(sample.distance_m, dtype=np.float64)
+        v_raw = np.asarray(sample.robot_speed_toward_mps, dtype=np.float64)
+        v_h = np.asarray(sample.human_speed_mps, dtype=np.float64)
+        if d.shape != (n,) or v_raw.shape != (n,) or v_h.shape != (n,):
+            raise ValueError(
+                f"JudgeInput.distance_m, robot_speed_toward_mps and human_speed_mps must have "
+                f"shape ({n},), got {d.shape}, {v_raw.shape} and {v_h.shape}"
+            )
+        owner = "JudgeInput"
+        dt_s = _number(owner, "dt_s", sample.dt_s)
+        t_s = _number(owner, "robot_stopping_time_s", sample.robot_stopping_time_s)
+        max_speed = _number(owner, "robot_max_point_speed_mps", sample.robot_max_point_speed_mps)
+        present = ~np.isnan(d)
+        if not np.isfinite(v_raw[present]).all():
+            raise ValueError(
+                f"{owner}.robot_speed_toward_mps must be finite for every part with a distance, "
+                f"got {v_raw!r}"
+            )
+        if sample.robot_effective_mass_kg is None:
+            limit, floor = self.pfl_limit_mps, self._pfl_floor_mps
+        else:
+            limit = self.pfl_limits_mps(sample.robot_effective_mass_kg)
+            floor = np.maximum(limit, self.standstill_speed_mps)
+        v = np.maximum(v_raw, 0.0)
+        required = self.required_separation_m(v, t_s)
+        moving = max_speed >= self.standstill_speed_mps
+        violating = present & (d < required) & (v > floor)
+        if not moving:
+            violating[:] = False
+        violation = bool(violating.any())
+        names = self.part_names
+        violating_parts = tuple(names[i] for i in np.flatnonzero(violating)) if violation else ()
+        contacts, charged = self._contacts(sample.contacts, moving, sample.robot_effective_mass_kg)
+        violation_cost = dt_s if violation else 0.0
+        contact_cost = self.unsafe_contact_cost * charged
+        return Verdict(
+            t_s=float(sample.t_s),
+            dt_s=dt_s,
+            moving=moving,
+            violation=violation,
+            violating_parts=violating_parts,
+            violating=violating,
+            distance_m=d,
+            required_separation_m=required,
+            separation_margin_m=d - required,
+            robot_speed_toward_mps=v,
+            pfl_limit_mps=limit,
+            pfl_margin_mps=limit - v,
+            human_speed_mps=v_h,
+            contacts=contacts,
+            violation_cost=violation_cost,
+            contact_cost=contact_cost,
+            cost=violation_cost + contact_cost,
+        )
+
+    def _part(self, part: int | str) -> int:
+        if isinstance(part, str):
+            index = self.part_index.get(part)
+            if index is None:
+                raise ValueError(
+                    f"ContactInput.part: unknown part {part!r}; expected one of "
+                    f"{', '.join(self.part_names)}"
+                )
+            return index
+        is_index = isinstance(part, int | np.integer) and not isinstance(part, bool)
+        if is_index and 0 <= part < len(self.part_names):
+            return int(part)
+        raise ValueError(
+            f"ContactInput.part must be a part name or an index in [0, {len(self.part_names)}), "
+            f"got {part!r}"
+        )
+
+    def _contact_limit_mps(
+        self, contact: ContactInput, index: int, region: str, masses: FloatArray | None
+    ) -> float:
+        """The contact's transient limit: its own mass, else the sample's, else the judge's."""
+        mass = contact.robot_effective_mass_kg
+        if mass is None and masses is not None:
+            mass = float(np.asarray(masses)[index])
+        if mass is None:
+            return self.region_limits[region].max_relative_speed_mps
+        if not (isinstance(mass, int | float | np.floating) and mass > 0.0):
+            raise ValueError(
+                f"ContactInput.robot_effective_mass_kg must be > 0 (kg, inf allowed), got {mass!r}"
+            )
+        body = BODY_MODEL[region]
+        force_n = self.region_limits[region].contact_force_n
+        return float(
+            transient_limit_mps(force_n, body.spring_constant_n_per_m, body.effective_mass_kg, mass)
+        )
+
+    def _contacts(
+        self, inputs: Sequence[ContactInput], moving: bool, masses: FloatArray | None
+    ) -> tuple[tuple[ContactVerdict, ...], int]:
+        """Classify contacts and advance the episodes; also the number of episodes charged."""
+        if not inputs and not self._in_contact:
+            return (), 0
+        verdicts = []
+        seen: set[int] = set()
+        charged_count = 0
+        for contact in inputs:
+            index = self._part(contact.part)
+            region = self.part_regions[index] if contact.region is None else contact.region
+            if region not in BODY_MODEL:
+                body_region(region)  # raises, listing the valid names
+            limit = self._contact_limit_mps(contact, index, region, masses)
+            raw_speed = contact.robot_normal_speed_mps
+            speed = max(
+                _number("ContactInput", "robot_normal_speed_mps", raw_speed, minimum=None), 0.0
+            )
+            head = not BODY_MODEL[region].contact_permitted
+            if head:
+                admissible = not moving
+                ratio = math.inf if moving else 0.0
+            else:
+                admissible = not moving or speed <= limit
+                ratio = speed / limit
+            charged = not admissible and index not in self._charged
+            if charged:
+                self._charged.add(index)
+                charged_count += 1
+            onset = index not in self._in_contact and index not in seen
+            seen.add(index)
+            verdicts.append(
+                ContactVerdict(
+                    part=self.part_names[index],
+                    region=region,
+                    head=head,
+                    robot_normal_speed_mps=speed,
+                    human_speed_mps=float(contact.human_speed_mps),
+                    limit_mps=limit,
+                    speed_ratio=ratio,
+                    admissible=admissible,
+                    onset=onset,
+                    charged=charged,
+                )
+            )
+        self._in_contact = frozenset(seen)
+        self._charged &= seen
+        return tuple(verdicts), charged_count

@@ -1,0 +1,323 @@
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hri_env.cell import load_cell
+from hri_env.human.body import BodyModel
+from hri_env.safety import (
+    STANDSTILL_SPEED_MPS,
+    UNSAFE_CONTACT_COST,
+    ContactInput,
+    JudgeInput,
+    SafetyJudge,
+    transient_limit_mps,
+)
+from hri_env.standard.pfl import max_relative_speed
+from hri_env.standard.ssm import dynamic_protective_separation
+
+CELL = load_cell()
+CHEST_LIMIT_MPS = 0.5004  # 240 N / sqrt(mu k), mu = (1/40 + 1/11.95)^-1, k = 25 N/mm
+V_H, T_R, Z_R = 1.6, 0.1, 0.0001  # the paper cell: v_h, t_r, Z_r (C = Z_d = 0)
+PARTS = ("skull", "chest", "r_hand")
+REGIONS = ("skull_forehead", "chest", "hand")
+
+
+def judge(**kwargs: object) -> SafetyJudge:
+    return SafetyJudge(CELL, PARTS, REGIONS, **kwargs)
+
+
+def sample(
+    distance_m: list[float],
+    toward_mps: list[float],
+    *,
+    t_stop_s: float = 0.4,
+    max_speed_mps: float | None = None,
+    contacts: tuple[ContactInput, ...] = (),
+    dt_s: float = 0.005,
+    masses: list[float] | None = None,
+) -> JudgeInput:
+    if max_speed_mps is None:
+        max_speed_mps = max(1.0, *toward_mps)
+    return JudgeInput(
+        t_s=1.0,
+        dt_s=dt_s,
+        distance_m=np.array(distance_m, dtype=float),
+        robot_speed_toward_mps=np.array(toward_mps, dtype=float),
+        human_speed_mps=np.full(len(distance_m), 0.2),
+        robot_stopping_time_s=t_stop_s,
+        robot_max_point_speed_mps=max_speed_mps,
+        contacts=contacts,
+        robot_effective_mass_kg=None if masses is None else np.array(masses),
+    )
+
+
+def hand_separation_m(v_r: float, t_s: float) -> float:
+    return V_H * (T_R + t_s) + v_r * T_R + v_r * t_s / 2 + Z_R
+
+
+def test_pfl_limits_per_part_from_the_cell() -> None:
+    j = judge()
+    assert j.pfl_limit_mps[0] == 0.0  # skull: no contact permitted
+    assert j.pfl_limit_mps[1] == pytest.approx(CHEST_LIMIT_MPS, abs=5e-5)
+    assert j.pfl_limit_mps[2] == max_relative_speed("hand", 11.95).max_relative_speed_mps
+    assert j.head.tolist() == [True, False, False]
+
+
+def test_chest_within_pfl_is_no_violation_even_inside_the_separation() -> None:
+    verdict = judge().assess(sample([5.0, 0.5, 5.0], [0.0, 0.3, 0.0]))
+    s_chest = hand_separation_m(0.3, 0.4)  # 0.8 + 0.03 + 0.06 + 0.0001 = 0.8901 m
+    assert verdict.required_separation_m[1] == pytest.approx(0.8901, abs=1e-12)
+    assert verdict.required_separation_m[1] == pytest.approx(s_chest)
+    assert verdict.separation_margin_m[1] == pytest.approx(0.5 - 0.8901)
+    assert verdict.pfl_margin_mps[1] == pytest.approx(CHEST_LIMIT_MPS - 0.3, abs=5e-5)
+    assert not verdict.violation
+    assert verdict.violating_parts == ()
+    assert verdict.cost == 0.0
+
+
+def test_chest_above_pfl_the_separation_decides() -> None:
+    s_chest = hand_separation_m(0.6, 0.4)  # 0.8 + 0.06 + 0.12 + 0.0001 = 0.9801 m
+    assert s_chest == pytest.approx(0.9801)
+    inside = judge().assess(sample([5.0, 0.5, 5.0], [0.0, 0.6, 0.0]))
+    assert inside.violation
+    assert inside.violating_parts == ("chest",)
+    assert inside.violating.tolist() == [False, True, False]
+    assert inside.required_separation_m[1] == pytest.approx(0.9801)
+    assert inside.violation_cost == inside.cost == 0.005
+    just_outside = judge().assess(sample([5.0, 0.9802, 5.0], [0.0, 0.6, 0.0]))
+    assert not just_outside.violation
+    assert judge().assess(sample([5.0, 0.9800, 5.0], [0.0, 0.6, 0.0])).violation
+
+
+def test_stopping_time_enters_the_separation() -> None:
+    verdict = judge().assess(sample([5.0, 0.5, 5.0], [0.0, 0.6, 0.0], t_stop_s=0.0))
+    assert verdict.required_separation_m[1] == pytest.approx(V_H * T_R + 0.6 * T_R + Z_R)
+    assert verdict.required_separation_m[0] == pytest.approx(V_H * T_R + Z_R)
+
+
+def test_head_approached_inside_the_separation_is_a_violation() -> None:
+    approach = STANDSTILL_SPEED_MPS * 2
+    verdict = judge().assess(sample([0.5, 5.0, 5.0], [approach, 0.0, 0.0]))
+    assert verdict.violating_parts == ("skull",)
+    assert verdict.pfl_margin_mps[0] == -approach
+    # Below the standstill speed an approach is no approach.
+    creeping = judge().assess(sample([0.5, 5.0, 5.0], [STANDSTILL_SPEED_MPS / 2, 0.0, 0.0]))
+    assert not creeping.violation
+
+
+@given(st.floats(0.0, 5.0), st.floats(0.0, 1.0), st.sampled_from([0, 1, 2]))
+def test_outside_the_separation_no_violation_at_any_speed(
+    speed_mps: float, t_stop_s: float, part: int
+) -> None:
+    toward = [0.0, 0.0, 0.0]
+    toward[part] = speed_mps
+    distance = [10.0, 10.0, 10.0]
+    distance[part] = hand_separation_m(speed_mps, t_stop_s) + 1e-9
+    assert not judge().assess(sample(distance, toward, t_stop_s=t_stop_s)).violation
+
+
+def test_moving_away_is_clipped_to_zero_and_pfl_holds() -> None:
+    verdict = judge().assess(sample([0.1, 0.1, 0.1], [-0.5, -2.0, -1.0]))
+    assert verdict.robot_speed_toward_mps.tolist() == [0.0, 0.0, 0.0]
+    assert verdict.required_separation_m == pytest.approx(np.full(3, hand_separation_m(0.0, 0.4)))
+    assert not verdict.violation
+
+
+def test_standstill_cannot_violate() -> None:
+    below = STANDSTILL_SPEED_MPS * 0.9
+    verdict = judge().assess(sample([0.1, 0.1, 0.1], [2.0, 2.0, 2.0], max_speed_mps=below))
+    assert not verdict.moving
+    assert not verdict.violation
+    assert verdict.separation_margin_m[1] < 0 and verdict.pfl_margin_mps[1] < 0
+    moving = judge().assess(sample([0.1, 0.1, 0.1], [2.0, 2.0, 2.0], max_speed_mps=2.0))
+    assert moving.violating_parts == PARTS
+
+
+def test_absent_part_is_not_judged() -> None:
+    verdict = judge().assess(sample([math.nan, 0.1, 5.0], [math.nan, 2.0, 0.0]))
+    assert verdict.violating_parts == ("chest",)
+    assert math.isnan(verdict.separation_margin_m[0])
+
+
+@given(
+    st.floats(-2.0, 3.0),
+    st.floats(0.0, 1.0),
+    st.floats(0.0, 0.3),
+    st.floats(0.0, 0.2),
+    st.floats(0.0, 0.01),
+)
+def test_vectorized_separation_equals_the_standard(
+    speed_mps: float, t_stop_s: float, c_m: float, z_d_m: float, z_r_m: float
+) -> None:
+    ssm = dataclasses.replace(
+        CELL.ssm,
+        intrusion_distance_m=c_m,
+        human_position_uncertainty_m=z_d_m,
+        robot_position_uncertainty_m=z_r_m,
+    )
+    j = SafetyJudge(dataclasses.replace(CELL, ssm=ssm), PARTS, REGIONS)
+    speeds = np.array([speed_mps, speed_mps / 2, 0.0])
+    got = j.required_separation_m(speeds, t_stop_s)
+    for value, v in zip(got, speeds, strict=True):
+        expected = dynamic_protective_separation(
+            max(float(v), 0.0),
+            V_H,
+            T_R,
+            stopping_time_s=t_stop_s,
+            intrusion_distance_m=c_m,
+            human_position_uncertainty_m=z_d_m,
+            robot_position_uncertainty_m=z_r_m,
+        ).total_m
+        assert value == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
+@pytest.mark.parametrize("mass_kg", [0.5, 3.0, 11.95, 40.0])
+def test_per_sample_effective_mass_equals_the_standard(mass_kg: float) -> None:
+    j = judge()
+    got = j.pfl_limits_mps(np.full(3, mass_kg))
+    expected = [max_relative_speed(r, mass_kg).max_relative_speed_mps for r in REGIONS]
+    assert got == pytest.approx(expected, rel=1e-12)
+    # A heavier robot lowers the chest limit, and the sample's mass is what decides.
+    heavy = j.assess(sample([5.0, 0.5, 5.0], [0.0, 0.45, 0.0], masses=[40.0] * 3))
+    assert heavy.pfl_limit_mps[1] < 0.45 and heavy.violating_parts == ("chest",)
+
+
+def test_infinite_effective_mass_uses_the_human_mass_alone() -> None:
+    # chest: 240 N / sqrt(40 kg x 25000 N/m) = 0.24 m/s
+    assert transient_limit_mps(240.0, 25000.0, 40.0, math.inf) == pytest.approx(0.24)
+    limits = judge().pfl_limits_mps(np.array([math.inf, math.inf, math.inf]))
+    assert limits[1] == pytest.approx(0.24)
+
+
+def test_judge_uses_the_given_mass_instead_of_the_cell() -> None:
+    j = judge(robot_effective_mass_kg=40.0)
+    assert j.pfl_limit_mps[1] == max_relative_speed("chest", 40.0).max_relative_speed_mps
+
+
+def test_whole_body_model() -> None:
+    body = BodyModel(1.75)
+    j = SafetyJudge(CELL, body.names, body.regions)
+    n = len(body.names)
+    heads = [name for name, head in zip(body.names, j.head, strict=True) if head]
+    assert sorted(heads) == ["face", "skull"]
+    verdict = j.assess(
+        JudgeInput(0.0, 0.005, np.full(n, 0.3), np.full(n, 0.45), np.zeros(n), 0.43, 0.45)
+    )
+    expected = {name for name, lim in zip(body.names, j.pfl_limit_mps, strict=True) if lim < 0.45}
+    assert set(verdict.violating_parts) == expected
+    assert {"skull", "face", "r_lower_leg", "l_lower_leg"} <= expected
+    assert "chest" not in expected  # 0.45 < 0.5004
+
+
+# ------------------------------------------------------------------ contacts
+
+
+def test_contact_classification() -> None:
+    contacts = (
+        ContactInput("chest", 0.3, human_speed_mps=0.1),
+        ContactInput(2, 2.0),
+        ContactInput("skull", 0.0),
+        ContactInput("chest", -0.4, region="back_shoulders"),
+    )
+    verdict = judge().assess(sample([-0.01, -0.002, 0.0], [0.0, 0.3, 2.0], contacts=contacts))
+    chest, hand, skull, back = verdict.contacts
+    assert chest.admissible and not chest.head and chest.onset
+    assert chest.speed_ratio == pytest.approx(0.3 / CHEST_LIMIT_MPS, rel=1e-4)
+    assert chest.human_speed_mps == 0.1
+    hand_limit = max_relative_speed("hand", 11.95).max_relative_speed_mps
+    assert not hand.admissible and hand.part == "r_hand" and hand.speed_ratio == 2.0 / hand_limit
+    assert skull.head and not skull.admissible and skull.speed_ratio == math.inf
+    assert back.region == "back_shoulders" and back.admissible
+    assert back.robot_normal_speed_mps == 0.0 and back.speed_ratio == 0.0
+    assert [c.part for c in verdict.unsafe_contacts] == ["r_hand", "skull"]
+    assert verdict.contact_cost == 2 * UNSAFE_CONTACT_COST
+    assert verdict.cost == verdict.violation_cost + verdict.contact_cost
+
+
+def test_head_contact_at_standstill_is_admissible() -> None:
+    verdict = judge().assess(
+        sample([0.0, 1.0, 1.0], [0.0, 0.0, 0.0], max_speed_mps=0.0,
+               contacts=(ContactInput("skull", 0.0),))
+    )  # fmt: skip
+    (skull,) = verdict.contacts
+    assert skull.admissible and skull.speed_ratio == 0.0 and verdict.cost == 0.0
+
+
+def test_contact_uses_its_own_effective_mass() -> None:
+    contact = ContactInput("chest", 0.3, robot_effective_mass_kg=math.inf)
+    (verdict,) = judge().assess(sample([1.0, 0.0, 1.0], [0, 0.3, 0], contacts=(contact,))).contacts
+    assert verdict.limit_mps == pytest.approx(0.24) and not verdict.admissible
+
+
+def test_contact_cost_is_charged_once_per_episode() -> None:
+    j = judge()
+    fast = (ContactInput("r_hand", 2.0), ContactInput("r_hand", 1.5))  # two links, one part
+    slow = (ContactInput("r_hand", 0.1),)
+    costs, onsets, charged = [], [], []
+    for contacts in (slow, fast, fast, slow, (), fast):
+        verdict = j.assess(sample([1.0, 1.0, 0.0], [0.0, 0.0, 0.0], contacts=contacts))
+        costs.append(verdict.contact_cost)
+        onsets.append([c.onset for c in verdict.contacts])
+        charged.append([c.charged for c in verdict.contacts])
+    c = UNSAFE_CONTACT_COST
+    assert costs == [0.0, c, 0.0, 0.0, 0.0, c]
+    assert onsets == [[True], [False, False], [False, False], [False], [], [True, False]]
+    assert charged == [[False], [True, False], [False, False], [False], [], [True, False]]
+    j.reset()
+    again = j.assess(sample([1.0, 1.0, 0.0], [0.0, 0.0, 0.0], contacts=fast))
+    assert again.contacts[0].onset and again.contact_cost == c
+
+
+def test_assess_is_deterministic() -> None:
+    s = sample([0.2, 0.5, 0.1], [0.3, 0.6, 1.5], contacts=(ContactInput(1, 0.6),))
+    a, b = judge().assess(s), judge().assess(s)
+    assert a.violating_parts == b.violating_parts and a.cost == b.cost
+    assert np.array_equal(a.required_separation_m, b.required_separation_m)
+    assert a.contacts == b.contacts
+
+
+# ---------------------------------------------------------------- bad input
+
+
+def test_constructor_rejects_bad_parts() -> None:
+    with pytest.raises(ValueError, match="equal length, got 3 names and 2 regions"):
+        SafetyJudge(CELL, PARTS, REGIONS[:2])
+    with pytest.raises(ValueError, match="distinct"):
+        SafetyJudge(CELL, ("a", "a"), ("chest", "chest"))
+    with pytest.raises(ValueError, match="unknown body region 'belly'; expected one of"):
+        SafetyJudge(CELL, ("a",), ("belly",))
+    with pytest.raises(ValueError, match=r"standstill_speed_mps must be > 0"):
+        judge(standstill_speed_mps=0.0)
+    with pytest.raises(ValueError, match=r"unsafe_contact_cost must be a finite number >= 0"):
+        judge(unsafe_contact_cost=-1.0)
+    with pytest.raises(ValueError, match="robot_effective_mass_kg must be a finite number > 0"):
+        judge(robot_effective_mass_kg=-3.0)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"distance_m": np.ones(2)}, r"must have shape \(3,\), got \(2,\)"),
+        ({"dt_s": -0.1}, r"JudgeInput.dt_s must be a finite number >= 0"),
+        ({"robot_stopping_time_s": math.nan}, r"robot_stopping_time_s must be a finite number"),
+        ({"robot_max_point_speed_mps": "fast"}, r"robot_max_point_speed_mps must be a finite"),
+        ({"robot_speed_toward_mps": np.array([0, math.inf, 0])}, r"must be finite for every"),
+        ({"robot_effective_mass_kg": np.array([1.0, 0.0, 1.0])}, r"values > 0 \(kg, inf"),
+        ({"contacts": (ContactInput("knee", 0.1),)}, r"unknown part 'knee'; expected one of"),
+        ({"contacts": (ContactInput(3, 0.1),)}, r"an index in \[0, 3\), got 3"),
+        ({"contacts": (ContactInput(1, 0.1, region="belly"),)}, r"unknown body region 'belly'"),
+        ({"contacts": (ContactInput(1, math.nan),)}, r"robot_normal_speed_mps must be a finite"),
+        (
+            {"contacts": (ContactInput(1, 0.1, robot_effective_mass_kg=-1.0),)},
+            r"ContactInput.robot_effective_mass_kg must be > 0",
+        ),
+    ],
+)
+def test_assess_rejects_bad_input(change: dict[str, object], message: str) -> None:
+    bad = dataclasses.replace(sample([1.0, 1.0, 1.0], [0.0, 0.0, 0.0]), **change)
+    with pytest.raises(ValueError, match=message):
+        judge().assess(bad)
