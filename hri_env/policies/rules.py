@@ -30,6 +30,9 @@ TIME_TOLERANCE_S = 1.0e-6
 """Slack on hold-time comparisons, so float32 time stamps do not add a frame of delay."""
 
 _SHAPE = (len(ROWS), len(COLUMNS))
+_PAIRS = len(ROWS) * len(COLUMNS)
+_HIDE_M = np.array([[np.inf], [0.0]], dtype=np.float32)
+"""Added to a row's distances: +inf when the keypoint is not visible (index 0), 0 when it is."""
 
 
 class ReleaseFilter:
@@ -57,6 +60,8 @@ class ReleaseFilter:
         # _since[level]: since when the target has been >= level (None: it is not now).
         self._since: list[float | None] = [-math.inf] * len(Regime)
         self._last_time_s = -math.inf
+        self._last_target: Regime | None = None
+        self._applied: Regime | None = None
 
     def update(self, target: Regime, time_s: float) -> Regime:
         """Feed the target at ``time_s`` and return the regime to apply.
@@ -72,6 +77,9 @@ class ReleaseFilter:
                 "call reset() at the start of every episode"
             )
         self._last_time_s = time_s
+        if target == self._last_target == self._applied:
+            return target  # steady state: nothing pending
+        self._last_target = target
         applied = Regime.STOP
         release_at_s = time_s - self.hold_time_s + TIME_TOLERANCE_S
         for level in range(Regime.STOP + 1, len(Regime)):
@@ -83,6 +91,7 @@ class ReleaseFilter:
                 since = self._since[level] = time_s
             if since <= release_at_s:
                 applied = Regime(level)
+        self._applied = applied
         return applied
 
 
@@ -126,49 +135,78 @@ class RulePolicy:
         )
         """(regimes, 12, 9) pair thresholds, 0 where a pair does not trigger the regime."""
         self._watched = self.thresholds_m > 0.0
+        self._limits = np.where(self._watched, self.thresholds_m, np.float32(-np.inf))
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the hold timer and the memory of missing keypoints; ``seed`` is ignored."""
         self._filter.reset()
-        none = len(self.regimes)
-        self._last_level = np.full(len(ROWS), none, dtype=np.intp)
+        self._last_level = np.full(len(ROWS), len(self.regimes), dtype=np.intp)
         self._last_seen_s = np.full(len(ROWS), -math.inf)
+        self._remembering = False
 
     def act(self, observation: Observation) -> Regime:
         """Return the regime for one observation.
 
         Raises:
-            ValueError: If the observation is malformed (missing keys, wrong shapes, NaN
-                distances on visible rows, non-finite or decreasing time). A NaN on a row
-                that is not visible counts as distance 0 (fail safe).
+            ValueError: If the observation is malformed (missing keys, wrong shapes, a
+                ``visible`` entry other than 0/1, NaN distances on visible rows, non-finite
+                or decreasing time). A NaN on a row that is not visible counts as distance 0
+                (fail safe).
         """
         distances, visible, time_s = _unpack(observation)
-        close = (distances < self.thresholds_m) & visible[None, :, None]
+        try:
+            masked = distances + _HIDE_M[visible]  # rows not visible -> +inf; NaN stays NaN
+        except IndexError:
+            raise ValueError("observation visible must hold 0 or 1 per keypoint") from None
+        # NaN compares False, so a pair that is not `beyond` is close or NaN. Regimes are
+        # stacked most restrictive first, so the first such pair gives the target.
+        beyond = masked >= self._limits
+        first = int(beyond.argmin())
+        quiet = bool(beyond.ravel()[first])  # nothing close, no NaN anywhere
+        if self.on_missing == "hold" and (self._remembering or not quiet):
+            close, seen = self._close_pairs(distances, beyond, visible != 0)
+            level = self._hold_level(close.any(axis=2), seen, time_s)
+        elif quiet:
+            level = len(self.regimes)
+        elif not np.isnan(distances).any():
+            level = first // _PAIRS
+        else:
+            close, _ = self._close_pairs(distances, beyond, visible != 0)
+            first = int(close.argmax())
+            level = first // _PAIRS if close.ravel()[first] else len(self.regimes)
+        target = self.regimes[level] if level < len(self.regimes) else self.default_regime
+        return self._filter.update(target, time_s)
+
+    def _close_pairs(
+        self, distances: NDArray, beyond: NDArray[np.bool_], visible: NDArray[np.bool_]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """(regimes, 12, 9) pairs below their threshold, and the rows that count as seen.
+
+        Raises:
+            ValueError: On NaN in a visible row. NaN elsewhere is distance 0 (fail safe).
+        """
+        close = ~beyond
         nan = np.isnan(distances)
         if nan.any():
             if (nan & visible[:, None]).any():
                 raise ValueError("observation distances_m holds NaN on a visible keypoint's row")
-            close |= nan & self._watched
+            close &= ~nan | self._watched
             visible = visible | nan.any(axis=1)
-        if self.on_missing == "hold":
-            level = self._hold_level(close.any(axis=2), visible, time_s)
-        else:
-            hits = close.reshape(len(self.regimes), -1).any(axis=1)
-            level = int(hits.argmax()) if hits.any() else len(self.regimes)
-        target = self.regimes[level] if level < len(self.regimes) else self.default_regime
-        return self._filter.update(target, time_s)
+        return close, visible
 
     def _hold_level(
-        self, row_hits: NDArray[np.bool_], visible: NDArray[np.bool_], time_s: float
+        self, row_hits: NDArray[np.bool_], seen: NDArray[np.bool_], time_s: float
     ) -> int:
-        """Most restrictive level from visible rows and remembered missing ones."""
+        """Most restrictive level from seen rows and remembered missing ones."""
         none = len(self.regimes)
         row_level = np.where(row_hits.any(axis=0), row_hits.argmax(axis=0), none)
-        self._last_level = np.where(visible, row_level, self._last_level)
-        self._last_seen_s = np.where(visible, time_s, self._last_seen_s)
+        self._last_level = np.where(seen, row_level, self._last_level)
+        self._last_seen_s = np.where(seen, time_s, self._last_seen_s)
         remembered = time_s - self._last_seen_s < self.hold_time_s - TIME_TOLERANCE_S
-        return int(np.where(visible | remembered, self._last_level, none).min())
+        level = int(np.where(seen | remembered, self._last_level, none).min())
+        self._remembering = bool((self._last_level < none).any())
+        return level
 
     def __repr__(self) -> str:
         return (
@@ -177,8 +215,8 @@ class RulePolicy:
         )
 
 
-def _unpack(observation: Observation) -> tuple[NDArray, NDArray[np.bool_], float]:
-    """Distances, visibility mask and time of an observation, with shape checks."""
+def _unpack(observation: Observation) -> tuple[NDArray, NDArray[np.integer], float]:
+    """Distances, visibility flags (integers) and time of an observation, with shape checks."""
     try:
         distances = np.asarray(observation["distances_m"])
         visible = np.asarray(observation["visible"])
@@ -189,6 +227,12 @@ def _unpack(observation: Observation) -> tuple[NDArray, NDArray[np.bool_], float
         raise ValueError(f"observation distances_m must have shape {_SHAPE}, got {distances.shape}")
     if visible.shape != _SHAPE[:1]:
         raise ValueError(f"observation visible must have shape {_SHAPE[:1]}, got {visible.shape}")
+    if visible.dtype.kind not in "biu":
+        raise ValueError(f"observation visible must hold integers 0/1, got dtype {visible.dtype}")
     if time.size != 1:
         raise ValueError(f"observation time_s must hold one value, got shape {time.shape}")
-    return distances, visible != 0, float(time.reshape(-1)[0])
+    return (
+        distances,
+        visible.view(np.int8) if visible.dtype.kind == "b" else visible,
+        float(time.reshape(-1)[0]),
+    )
