@@ -1,0 +1,503 @@
+"""Ground-truth geometry between the robot and the operator, for the judge.
+
+Distances come from the analytic capsule distances of :mod:`hri_env.geometry` on
+the robot's collision capsules (:meth:`RobotModel.collision_capsules`) and the
+operator's body parts (:meth:`BodyModel.capsules`); PyBullet computes the same
+numbers on the same primitives (:meth:`BulletWorld.robot_human_distances`) 35x
+slower and serves as the cross-check. How contacts between perception frames are
+caught (a conservative swept bound, refined at the control rate only when it
+can reach contact) is explained in ``docs/ground-truth.md``.
+
+Example:
+    >>> truth = GroundTruth(RobotModel(), body.names, body.regions)
+    >>> first = truth.reset(0.0, q0, qdot0, body.capsules(keypoints_at(0.0)))
+    >>> samples = truth.advance(times_s, q, qdot, body.capsules(keypoints_at(times_s[-1])))
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hri_env.geometry import CapsuleSet, FloatArray, capsule_distances
+from hri_env.robot.model import RobotModel
+
+DEFAULT_CONTACT_MARGIN_M = 1e-3
+"""Surfaces closer than 1 mm count as touching."""
+
+DEFAULT_HUMAN_SPEED_BOUND_MPS = 4.0
+"""Fastest a body part may move between two samples: walking (1.6 m/s) plus arm motion
+relative to the trunk (2.0 m/s), rounded up (FACTS.md section 4)."""
+
+_GENERIC_Q_RAD = np.array([0.3, 0.5, -0.4, -1.0, 0.6, 0.8, -0.5])
+"""A configuration without aligned axes, to find which joints move which capsule."""
+_PROBE_RAD = 1e-3
+_MOVED_M = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class PairDistances:
+    """Surface distances between every robot capsule and every human body part.
+
+    Attributes:
+        links: Robot link of each row.
+        parts: Human body part of each column.
+        distance_m: (L, P) signed distances, negative when penetrating; NaN for absent parts.
+        robot_point_m: (L, P, 3) closest point on the robot surface.
+        human_point_m: (L, P, 3) closest point on the part's surface.
+        normal: (L, P, 3) unit vector from the robot towards the part.
+    """
+
+    links: tuple[str, ...]
+    parts: tuple[str, ...]
+    distance_m: FloatArray
+    robot_point_m: FloatArray
+    human_point_m: FloatArray
+    normal: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class Contact:
+    """A robot link touching (or within the contact margin of) a human body part.
+
+    Attributes:
+        part: The body part.
+        region: Its ISO/TS 15066 Annex A body region.
+        link: The robot link.
+        point_m: (3,) contact point, midway between the two surfaces.
+        normal: (3,) unit contact normal, from the robot towards the part.
+        robot_normal_speed_mps: Speed of the robot's point along ``normal`` (positive
+            towards the human): the speed the PFL limits constrain.
+        human_speed_mps: Speed of the part's point along ``-normal`` (positive towards
+            the robot), by finite difference from the previous sample; NaN on the
+            first sample or when the part was absent before.
+        robot_effective_mass_kg: Operational-space mass of the robot at the point along
+            ``normal`` (inf where the robot cannot move the point along it).
+        penetration_m: Overlap depth; 0 for surfaces within the margin but apart.
+    """
+
+    part: str
+    region: str
+    link: str
+    point_m: FloatArray
+    normal: FloatArray
+    robot_normal_speed_mps: float
+    human_speed_mps: float
+    robot_effective_mass_kg: float
+    penetration_m: float
+
+    @property
+    def relative_speed_mps(self) -> float:
+        """Approach speed of the two surfaces along the normal (robot plus human)."""
+        return self.robot_normal_speed_mps + self.human_speed_mps
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruthSample:
+    """The ground truth at one instant.
+
+    Attributes:
+        t_s: Simulated time.
+        min_distance_m: Smallest surface distance robot-human (inf with no part present).
+        region_distance_m: Smallest distance per body region (inf where none present).
+        closest_link: Robot link of the closest pair (None with no part present).
+        closest_part: Body part of the closest pair (None with no part present).
+        contacts: Every pair within the contact margin.
+        pairs: The full link x part distance matrix with closest points and normals.
+    """
+
+    t_s: float
+    min_distance_m: float
+    region_distance_m: dict[str, float]
+    closest_link: str | None
+    closest_part: str | None
+    contacts: list[Contact]
+    pairs: PairDistances
+
+
+HumanAt = Callable[[float], CapsuleSet]
+"""The operator's body capsules at a time (e.g. ``lambda t: body.capsules(op.keypoints_at(t))``)."""
+
+
+class GroundTruth:
+    """Robot-human distances and contacts, sampled without missing a contact.
+
+    Call :meth:`reset` at the start of an episode and :meth:`advance` once per
+    perception frame with the control-rate robot states of that frame.
+
+    Args:
+        robot: The robot model (collision capsules, point velocities, effective mass).
+        part_names: The body parts, in the order of the human capsule sets.
+        part_regions: ISO/TS 15066 region of each part (e.g. ``BodyModel.regions``).
+        contact_margin_m: Pairs closer than this are contacts (>= 0).
+        human_speed_bound_mps: Bound on the speed of any body part (>= 0), for the
+            swept check between samples.
+
+    Raises:
+        ValueError: On mismatched part lists or invalid margins and bounds.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        part_names: Sequence[str],
+        part_regions: Sequence[str],
+        *,
+        contact_margin_m: float = DEFAULT_CONTACT_MARGIN_M,
+        human_speed_bound_mps: float = DEFAULT_HUMAN_SPEED_BOUND_MPS,
+    ) -> None:
+        if len(part_names) != len(part_regions):
+            raise ValueError(
+                f"need one region per part: {len(part_names)} parts, {len(part_regions)} regions"
+            )
+        _check_non_negative("contact_margin_m", contact_margin_m)
+        _check_non_negative("human_speed_bound_mps", human_speed_bound_mps)
+        self.robot = robot
+        self.part_names = tuple(part_names)
+        self.part_regions = tuple(part_regions)
+        self.contact_margin_m = float(contact_margin_m)
+        self.human_speed_bound_mps = float(human_speed_bound_mps)
+        self.regions: tuple[str, ...] = tuple(dict.fromkeys(self.part_regions))
+        order = np.argsort([self.regions.index(r) for r in self.part_regions], kind="stable")
+        counts = np.bincount([self.regions.index(r) for r in self.part_regions])
+        self._region_order = order
+        self._region_starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self._sweep_radius_m = link_sweep_radii(robot)
+        self._last: _State | None = None
+
+    # ------------------------------------------------------------------ public
+
+    def reset(
+        self,
+        t_s: float,
+        q: ArrayLike,
+        qdot: ArrayLike,
+        human: CapsuleSet,
+        *,
+        robot_capsules: CapsuleSet | None = None,
+    ) -> GroundTruthSample:
+        """Start an episode: the ground truth at ``t_s``.
+
+        Args:
+            t_s: Simulated time.
+            q: (7,) joint positions (rad).
+            qdot: (7,) joint velocities (rad/s).
+            human: The body parts at ``t_s`` (absent parts NaN).
+            robot_capsules: ``robot.collision_capsules(q)`` when the caller has it already.
+
+        Returns:
+            The sample at ``t_s``; human speeds are NaN (no earlier sample).
+        """
+        self._last = None
+        q_arr = self._check_q(q, "q")
+        qdot_arr = self._check_q(qdot, "qdot")
+        self._check_human(human)
+        return self._sample(float(t_s), q_arr, qdot_arr, human, robot_capsules)
+
+    def advance(
+        self,
+        t_s: ArrayLike,
+        q: ArrayLike,
+        qdot: ArrayLike,
+        human: CapsuleSet,
+        *,
+        human_at: HumanAt | None = None,
+        robot_capsules: CapsuleSet | None = None,
+    ) -> list[GroundTruthSample]:
+        """The ground truth over one frame: from the last sample to ``t_s[-1]``.
+
+        The frame's end is always sampled. The control instants inside the frame are
+        sampled too, but only when the swept bound says some pair could come within
+        the contact margin during the frame.
+
+        Args:
+            t_s: (K,) increasing control instants after the last sample; the last is
+                the frame's end.
+            q: (K, 7) joint positions at those instants.
+            qdot: (K, 7) joint velocities at those instants.
+            human: The body parts at ``t_s[-1]``.
+            human_at: Body parts at an inner instant; None interpolates the part end
+                points linearly between the last sample and ``human``.
+            robot_capsules: ``robot.collision_capsules(q[-1])`` when the caller has it.
+
+        Returns:
+            The samples in time order: the refined inner instants (if any), then the
+            frame's end.
+
+        Raises:
+            RuntimeError: Before :meth:`reset`.
+            ValueError: On malformed or non-increasing inputs.
+        """
+        last = self._last
+        if last is None:
+            raise RuntimeError("GroundTruth.advance called before reset")
+        times, q_arr, qdot_arr = self._check_frame(t_s, q, qdot, last.t_s)
+        self._check_human(human)
+        end_robot = robot_capsules
+        if end_robot is None:
+            end_robot = self.robot.collision_capsules(q_arr[-1])
+        end_pairs = _pair_distances(end_robot, human)
+        samples: list[GroundTruthSample] = []
+        if len(times) > 1 and self._may_touch(last, times[-1], q_arr, human, end_pairs):
+            for k in range(len(times) - 1):
+                if human_at is None:
+                    inner = _interpolate(
+                        last.human, human, (times[k] - last.t_s) / (times[-1] - last.t_s)
+                    )
+                else:
+                    inner = human_at(float(times[k]))
+                    self._check_human(inner)
+                samples.append(self._sample(float(times[k]), q_arr[k], qdot_arr[k], inner, None))
+        samples.append(
+            self._sample(float(times[-1]), q_arr[-1], qdot_arr[-1], human, end_robot, end_pairs)
+        )
+        return samples
+
+    # ---------------------------------------------------------------- sampling
+
+    def _sample(
+        self,
+        t_s: float,
+        q: FloatArray,
+        qdot: FloatArray,
+        human: CapsuleSet,
+        robot_capsules: CapsuleSet | None,
+        pairs: PairDistances | None = None,
+    ) -> GroundTruthSample:
+        if pairs is None:
+            if robot_capsules is None:
+                robot_capsules = self.robot.collision_capsules(q)
+            pairs = _pair_distances(robot_capsules, human)
+        distance = pairs.distance_m
+        finite = np.where(np.isnan(distance), np.inf, distance)
+        part_min = finite.min(axis=0)
+        region_min = np.minimum.reduceat(part_min[self._region_order], self._region_starts)
+        closest_link = closest_part = None
+        min_distance = math.inf
+        if np.isfinite(part_min).any():
+            row, column = np.unravel_index(int(np.argmin(finite)), finite.shape)
+            min_distance = float(finite[row, column])
+            closest_link, closest_part = pairs.links[row], pairs.parts[column]
+        contacts: list[Contact] = []
+        if min_distance <= self.contact_margin_m:
+            contacts = self._contacts(t_s, q, qdot, human, pairs)
+        self._last = _State(t_s, q, human, pairs)
+        return GroundTruthSample(
+            t_s=t_s,
+            min_distance_m=min_distance,
+            region_distance_m=dict(zip(self.regions, region_min.tolist(), strict=True)),
+            closest_link=closest_link,
+            closest_part=closest_part,
+            contacts=contacts,
+            pairs=pairs,
+        )
+
+    def _contacts(
+        self, t_s: float, q: FloatArray, qdot: FloatArray, human: CapsuleSet, pairs: PairDistances
+    ) -> list[Contact]:
+        rows, columns = np.nonzero(pairs.distance_m <= self.contact_margin_m)
+        normal = pairs.normal[rows, columns]
+        point = 0.5 * (pairs.robot_point_m[rows, columns] + pairs.human_point_m[rows, columns])
+        radius = np.asarray(human.radius_m, dtype=np.float64)[columns]
+        axis_point = pairs.human_point_m[rows, columns] + radius[:, None] * normal
+        human_speed = self._human_normal_speeds(t_s, human, columns, axis_point, normal)
+        contacts = []
+        for n, (i, j) in enumerate(zip(rows.tolist(), columns.tolist(), strict=True)):
+            link = pairs.links[i]
+            velocity = self.robot.point_velocity(q, qdot, link, point[n])
+            contacts.append(
+                Contact(
+                    part=pairs.parts[j],
+                    region=self.part_regions[j],
+                    link=link,
+                    point_m=point[n],
+                    normal=normal[n],
+                    robot_normal_speed_mps=float(velocity @ normal[n]),
+                    human_speed_mps=float(human_speed[n]),
+                    robot_effective_mass_kg=self.robot.effective_mass_kg(
+                        q, link, point[n], normal[n]
+                    ),
+                    penetration_m=max(0.0, -float(pairs.distance_m[i, j])),
+                )
+            )
+        return contacts
+
+    def _human_normal_speeds(
+        self,
+        t_s: float,
+        human: CapsuleSet,
+        parts: NDArray[np.intp],
+        axis_point: FloatArray,
+        normal: FloatArray,
+    ) -> FloatArray:
+        """Speed towards the robot of each part's axis point, by finite difference."""
+        last = self._last
+        if last is None or t_s <= last.t_s:
+            return np.full(len(parts), np.nan)
+        start = np.asarray(human.start_m, dtype=np.float64)[parts]
+        axis = np.asarray(human.end_m, dtype=np.float64)[parts] - start
+        length_sq = (axis * axis).sum(axis=1)
+        along = ((axis_point - start) * axis).sum(axis=1)
+        fraction = np.clip(
+            np.divide(along, length_sq, out=np.zeros_like(along), where=length_sq > 0.0), 0.0, 1.0
+        )
+        before_start = np.asarray(last.human.start_m, dtype=np.float64)[parts]
+        before_end = np.asarray(last.human.end_m, dtype=np.float64)[parts]
+        before = before_start + fraction[:, None] * (before_end - before_start)
+        velocity = (axis_point - before) / (t_s - last.t_s)
+        return -(velocity * normal).sum(axis=1)
+
+    # ------------------------------------------------------------ swept bound
+
+    def _may_touch(
+        self,
+        last: _State,
+        t_end_s: float,
+        q: FloatArray,
+        human: CapsuleSet,
+        end_pairs: PairDistances,
+    ) -> bool:
+        """Whether any pair could come within the contact margin during the frame.
+
+        A surface distance changes no faster than the two surfaces move, so over the
+        frame d(t) >= max(d0 - X(t), d1 - (X - X(t))) with X the largest path length
+        both surfaces can cover together; its minimum is (d0 + d1 - X) / 2.
+        """
+        joint_travel_rad = np.abs(np.diff(np.vstack([last.q, q]), axis=0)).sum(axis=0)
+        robot_path_m = self._sweep_radius_m @ joint_travel_rad
+        human_path_m = _human_path_bound_m(
+            last.human, human, self.human_speed_bound_mps * (t_end_s - last.t_s)
+        )
+        travel = robot_path_m[:, None] + human_path_m[None, :]
+        d0, d1 = last.pairs.distance_m, end_pairs.distance_m
+        both = (d0 + d1 - travel) / 2.0
+        bound = np.where(np.isnan(d0), d1 - travel, np.where(np.isnan(d1), d0 - travel, both))
+        return bool((bound <= self.contact_margin_m).any())
+
+    # -------------------------------------------------------------- validation
+
+    def _check_q(self, value: ArrayLike, name: str) -> FloatArray:
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != (self.robot.nq,) or not np.isfinite(arr).all():
+            raise ValueError(f"{name} must be {self.robot.nq} finite numbers, got {value!r}")
+        return arr
+
+    def _check_frame(
+        self, t_s: ArrayLike, q: ArrayLike, qdot: ArrayLike, last_t_s: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        times = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        k, nq = len(times), self.robot.nq
+        q_arr = np.asarray(q, dtype=np.float64).reshape(-1, nq) if np.size(q) else None
+        qdot_arr = np.asarray(qdot, dtype=np.float64).reshape(-1, nq) if np.size(qdot) else None
+        if times.ndim != 1 or k == 0 or not np.isfinite(times).all():
+            raise ValueError(f"t_s must be a non-empty 1-D array of finite times, got {t_s!r}")
+        for name, arr in (("q", q_arr), ("qdot", qdot_arr)):
+            if arr is None or arr.shape != (k, nq) or not np.isfinite(arr).all():
+                raise ValueError(f"{name} must be ({k}, {nq}) finite numbers, one row per time")
+        steps = np.diff(np.concatenate([[last_t_s], times]))
+        if not (steps > 0.0).all():
+            raise ValueError(
+                f"t_s must increase strictly from the last sample at {last_t_s} s, got {times}"
+            )
+        return times, q_arr, qdot_arr
+
+    def _check_human(self, human: CapsuleSet) -> None:
+        if human.names != self.part_names:
+            raise ValueError(f"human parts must be {self.part_names}, got {human.names}")
+
+
+@dataclass(frozen=True, eq=False)
+class _State:
+    """What the next sample needs from the last one."""
+
+    t_s: float
+    q: FloatArray
+    human: CapsuleSet
+    pairs: PairDistances
+
+
+def _pair_distances(robot: CapsuleSet, human: CapsuleSet) -> PairDistances:
+    distance, on_robot, on_human, normal = capsule_distances(robot, human)
+    return PairDistances(robot.names, human.names, distance, on_robot, on_human, normal)
+
+
+def link_sweep_radii(robot: RobotModel) -> FloatArray:
+    """(L, nq) bound on how far each robot capsule's surface moves per radian of each joint.
+
+    A point x of a link turns about joint j's axis at |qdot_j| dist(x, axis_j) <=
+    |qdot_j| |x - o_j|. For a serial chain, |x - o_j| <= sum of the (constant) distances
+    between consecutive joint origins from j to the link's last moving joint m, plus
+    the farthest capsule end from o_m, plus the radius. The joints that move a
+    capsule are found by turning each joint a little at a generic configuration.
+
+    Args:
+        robot: The robot model; keypoints ``j1``..``j<nq>`` are the joint origins.
+
+    Returns:
+        rho with ``rho @ |delta q|`` bounding each capsule's surface path length (m/rad).
+    """
+    nq = robot.nq
+    q = np.clip(_GENERIC_Q_RAD[:nq], robot.lower_limits_rad, robot.upper_limits_rad)
+    base = robot.collision_capsules(q)
+    start, end = base.start_m.copy(), base.end_m.copy()
+    moved = np.zeros((len(base), nq), dtype=bool)
+    for j in range(nq):
+        probe = robot.collision_capsules(q + _PROBE_RAD * np.eye(nq)[j])
+        shift = np.maximum(
+            np.linalg.norm(probe.start_m - start, axis=1), np.linalg.norm(probe.end_m - end, axis=1)
+        )
+        moved[:, j] = shift > _MOVED_M
+    origins = robot.keypoint_positions(q)[
+        [robot.keypoint_names.index(f"j{j + 1}") for j in range(nq)]
+    ]
+    hops = np.linalg.norm(np.diff(origins, axis=0), axis=1)
+    radii = np.zeros((len(base), nq))
+    for i in range(len(base)):
+        moving = np.flatnonzero(moved[i])
+        if not len(moving):
+            continue
+        last = int(moving[-1])
+        reach = max(
+            np.linalg.norm(start[i] - origins[last]), np.linalg.norm(end[i] - origins[last])
+        )
+        reach += float(base.radius_m[i])
+        for j in range(last + 1):
+            radii[i, j] = hops[j:last].sum() + reach
+    return radii
+
+
+def _human_path_bound_m(before: CapsuleSet, after: CapsuleSet, speed_path_m: float) -> FloatArray:
+    """(P,) bound on each part's surface path over the frame.
+
+    The larger of the speed bound's path and the straight-line motion of the part's
+    ends and radius, so that a part faster than the bound still counts its chord.
+    """
+    start_shift = np.linalg.norm(after.start_m - before.start_m, axis=1)
+    end_shift = np.linalg.norm(after.end_m - before.end_m, axis=1)
+    radius_shift = np.abs(np.asarray(after.radius_m) - np.asarray(before.radius_m))
+    chord = np.fmax(start_shift, end_shift) + radius_shift
+    return np.fmax(chord, speed_path_m)
+
+
+def _interpolate(before: CapsuleSet, after: CapsuleSet, fraction: float) -> CapsuleSet:
+    """Capsules part way from ``before`` to ``after`` (NaN where either is absent)."""
+
+    def mix(a: ArrayLike, b: ArrayLike) -> FloatArray:
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        return a + fraction * (b - a)
+
+    return CapsuleSet(
+        after.names,
+        mix(before.start_m, after.start_m),
+        mix(before.end_m, after.end_m),
+        mix(before.radius_m, after.radius_m),
+    )
+
+
+def _check_non_negative(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ValueError(f"{name} must be finite and >= 0, got {value}")
