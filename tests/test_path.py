@@ -63,6 +63,7 @@ def test_blend_geometry_matches_hand_calculation():
     np.testing.assert_allclose(path.piece_curvatures, [0.0, 1.0 / radius, 0.0])
     # the arc is tangent to both segments and its mid point lies on the bisector
     s_mid = 0.8 + 0.5 * radius * theta
+    np.testing.assert_allclose(path.waypoint_s, [0.0, s_mid, path.length])
     mid = path.positions(s_mid)
     corner_to_centre = radius / math.cos(theta / 2)
     assert np.linalg.norm(mid - [1.0, 0.0]) == pytest.approx(corner_to_centre - radius)

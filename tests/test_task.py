@@ -1,6 +1,7 @@
 """PickPlaceTask on the real robot model and the paper cell."""
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -140,3 +141,11 @@ def test_bad_task_arguments_raise(model, kwargs, message):
     }
     with pytest.raises(ValueError, match=message):
         PickPlaceTask(model, **args)
+
+
+def test_segment_names_along_the_cycle(task):
+    waypoint_s = task.path.waypoint_s
+    middles = 0.5 * (waypoint_s[:-1] + waypoint_s[1:])
+    names = [task.segment_at(s) for s in middles]
+    assert names == [f"{a} -> {b}" for a, b in itertools.pairwise(WAYPOINT_NAMES)]
+    assert task.segment_at(task.cycle_length_rad) == "above_a -> grasp_a"

@@ -107,6 +107,7 @@ class JointPath:
 
         origins, tangents, normals, curvatures, lengths = [], [], [], [], []
         rest_pieces = [0]
+        waypoint_at = [(0, 0.0)]
         for k in range(count - 1):
             start = waypoints[k] + blend[k] * direction[k]
             straight = seg_len[k] - blend[k] - blend[k + 1]
@@ -124,6 +125,9 @@ class JointPath:
                 normals.append((u_out - math.cos(theta) * u_in) / math.sin(theta))
                 curvatures.append(1.0 / radius)
                 lengths.append(radius * theta)
+                waypoint_at.append((len(lengths) - 1, 0.5 * radius * theta))
+            else:
+                waypoint_at.append((len(lengths), 0.0))
             if k + 1 in rest:
                 rest_pieces.append(len(lengths))
         bounds = np.concatenate(([0.0], np.cumsum(lengths)))
@@ -132,6 +136,8 @@ class JointPath:
         self.rest_indices: tuple[int, ...] = tuple(sorted(rest))
         self.rest_s: FloatArray = bounds[rest_pieces]
         """Arc length of every rest point, increasing, from 0 to ``length``."""
+        self.waypoint_s: FloatArray = np.array([bounds[i] + offset for i, offset in waypoint_at])
+        """Arc length at each waypoint, or at the middle of its blend."""
         self.nq: int = waypoints.shape[1]
         self.length: float = float(bounds[-1])
         self._origin = np.array(origins)

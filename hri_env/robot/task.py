@@ -149,6 +149,12 @@ class PickPlaceTask:
         """Length of one cycle in s (joint-space arc length)."""
         return self.path.length
 
+    def segment_at(self, s_rad: float) -> str:
+        """The stretch of the cycle holding ``s_rad``, e.g. ``"above_a -> above_b"``."""
+        index = int(np.searchsorted(self.path.waypoint_s, s_rad, side="right")) - 1
+        index = min(max(index, 0), len(WAYPOINT_NAMES) - 2)
+        return f"{WAYPOINT_NAMES[index]} -> {WAYPOINT_NAMES[index + 1]}"
+
     def make_executor(
         self, *, control_period_s: float = 0.005, planning_time_s: float = 0.02
     ) -> SpeedExecutor:

@@ -1,0 +1,137 @@
+"""Measure the executor's stopping time and distance on the cell's pick-and-place task.
+
+Each transition (stop from full speed, full -> reduced, stop from reduced speed)
+is triggered at many points along one task cycle while the robot runs on its
+initial regime's profile, as ISO 10218-1 Annex B gathers stopping data; the
+maximum (with where it occurs) and the median are printed. Times run from the
+command, so they include the planning time t_calc. With --write, the maxima go
+into a copy of the cell file as its [stopping_measured] table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from hri_env.cell import CellSpec, load_cell, write_measured_stopping
+from hri_env.config import ConfigError
+from hri_env.robot.stopping import StoppingCharacterization, characterize_stops
+from hri_env.robot.task import PickPlaceTask
+
+FORMATS = ("table", "json")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the command's options."""
+    parser.add_argument(
+        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
+    )
+    parser.add_argument(
+        "--points", type=int, default=200, metavar="N", help="trigger points per transition"
+    )
+    parser.add_argument(
+        "--control-period-s",
+        type=float,
+        default=0.005,
+        metavar="T",
+        help="executor control period (0.005 in simulation, 0.001 for FRI)",
+    )
+    parser.add_argument(
+        "--write",
+        metavar="CELL_OUT",
+        help="write a copy of the cell file with the measured data as [stopping_measured]",
+    )
+    parser.add_argument("--format", choices=FORMATS, default="table", help="output format")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Measure and print; 2 with a message on stderr for bad input."""
+    try:
+        cell = load_cell(args.cell)
+        task = PickPlaceTask.from_cell(cell, cycles=1)
+        result = characterize_stops(
+            task.timing,
+            control_period_s=args.control_period_s,
+            planning_time_s=cell.timing.planning_time_s,
+            points=args.points,
+        )
+        data = report(cell, task, result)
+        if args.write:
+            source = (
+                f"hri-env characterize-stop: maxima over {args.points} trigger points of the "
+                f"pick-and-place cycle, control period {result.control_period_s:g} s, "
+                f"t_calc {result.planning_time_s:g} s"
+            )
+            data["written"] = str(
+                write_measured_stopping(cell.path, args.write, result.measured(source))
+            )
+    except (ConfigError, ValueError, OSError) as exc:
+        print(f"hri-env characterize-stop: error: {exc}", file=sys.stderr)
+        return 2
+    if args.format == "json":
+        print(json.dumps(data, indent=2))
+    else:
+        print(render(data), end="")
+    return 0
+
+
+def report(cell: CellSpec, task: PickPlaceTask, result: StoppingCharacterization) -> dict[str, Any]:
+    """The command's output as a JSON-ready dict: settings, then per transition its summary."""
+    data: dict[str, Any] = {
+        "cell": _display(cell.path),
+        **result.as_dict(),
+        "cycle_time_full_s": task.timing.full.duration_s(),
+        "cycle_time_reduced_s": task.timing.reduced.duration_s(),
+        "stated_stopping_time_full_s": cell.ssm.stopping_time_full_s,
+    }
+    for summary in data["transitions"].values():
+        for key in [k for k in summary if k.endswith("_at_s_rad")]:
+            summary[key.replace("_at_s_rad", "_at")] = task.segment_at(summary[key])
+    return data
+
+
+def _display(path: Path) -> str:
+    """``path`` relative to the working directory when inside it, else absolute."""
+    absolute = path.resolve()
+    try:
+        return str(absolute.relative_to(Path.cwd()))
+    except ValueError:
+        return str(absolute)
+
+
+def render(data: dict[str, Any]) -> str:
+    """The table format."""
+    lines = [
+        f"Stopping data of the executor on the pick-and-place cycle of {data['cell']}",
+        f"{data['points']} trigger points per transition, control period "
+        f"{data['control_period_s']:g} s, t_calc {data['planning_time_s']:g} s (included); "
+        f"cycle {data['path_length_rad']:.3f} rad, {data['cycle_time_full_s']:.2f} s at full, "
+        f"{data['cycle_time_reduced_s']:.2f} s at reduced speed",
+        "",
+        f"{'transition':<16} {'quantity':<20} {'max':>8} {'median':>8}  worst at",
+    ]
+    quantities = (
+        ("time_s", "time (s)"),
+        ("ee_distance_m", "EE distance (m)"),
+        ("joint_distance_rad", "joint distance (rad)"),
+    )
+    for name, summary in data["transitions"].items():
+        for index, (key, label) in enumerate(quantities):
+            where = f"s = {summary[f'max_{key}_at_s_rad']:.3f} rad ({summary[f'max_{key}_at']})"
+            lines.append(
+                f"{name if index == 0 else '':<16} {label:<20} {summary[f'max_{key}']:>8.3f} "
+                f"{summary[f'median_{key}']:>8.3f}  {where}"
+            )
+        lines.append(
+            f"{'':<16} {'start EE speed (m/s)':<20} {summary['max_initial_ee_speed_mps']:>8.3f}"
+        )
+    lines += [
+        "",
+        f"The cell states t_s = {data['stated_stopping_time_full_s']:g} s from full speed.",
+    ]
+    if "written" in data:
+        lines.append(f"Wrote the maxima as [stopping_measured] to {data['written']}")
+    return "\n".join(lines) + "\n"
