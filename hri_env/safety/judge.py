@@ -132,9 +132,11 @@ class ContactVerdict:
     charged: bool
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True, eq=False)
 class Verdict:
     """The judge's verdict on one sample. Arrays are (P,) in the judge's part order.
+
+    Read it, do not change it (not frozen, which keeps :meth:`SafetyJudge.assess` cheap).
 
     Attributes:
         t_s: Time of the sample.
@@ -184,6 +186,8 @@ class Verdict:
 
 def _number(owner: str, name: str, value: float, *, minimum: float | None = 0.0) -> float:
     """``value`` as a finite float, or ValueError naming it and the allowed range."""
+    if type(value) is float and math.isfinite(value) and (minimum is None or value >= minimum):
+        return value  # the common case, kept cheap for per-sample calls
     number = float(value) if isinstance(value, int | float | np.floating) else math.nan
     if not math.isfinite(number) or (minimum is not None and number < minimum):
         bound = "" if minimum is None else f" >= {minimum:g}"
@@ -307,9 +311,12 @@ class SafetyJudge:
         speed towards the part clipped at 0: ``standard.ssm.dynamic_protective_separation``
         with a stopping time (linear-ramp stop), vectorized over parts.
         """
-        v_r = np.maximum(robot_speed_toward_mps, 0.0)
-        t_r, t_s = self._reaction_time_s, stopping_time_s
-        return (self._human_speed_mps * (t_r + t_s) + self._constant_m) + v_r * (t_r + 0.5 * t_s)
+        return self._separation_m(np.maximum(robot_speed_toward_mps, 0.0), stopping_time_s)
+
+    def _separation_m(self, v_r: FloatArray, t_s: float) -> FloatArray:
+        """:meth:`required_separation_m` for speeds already clipped at 0."""
+        t_r = self._reaction_time_s
+        return v_r * (t_r + 0.5 * t_s) + (self._human_speed_mps * (t_r + t_s) + self._constant_m)
 
     def pfl_limits_mps(self, robot_effective_mass_kg: FloatArray) -> FloatArray:
         """Per-part transient contact limit for a per-part robot effective mass.
@@ -346,8 +353,8 @@ class SafetyJudge:
         dt_s = _number(owner, "dt_s", sample.dt_s)
         t_s = _number(owner, "robot_stopping_time_s", sample.robot_stopping_time_s)
         max_speed = _number(owner, "robot_max_point_speed_mps", sample.robot_max_point_speed_mps)
-        present = ~np.isnan(d)
-        if not np.isfinite(v_raw[present]).all():
+        finite_sum = math.isfinite(np.add.reduce(v_raw))  # cheap test, exact one below
+        if not finite_sum and not np.isfinite(v_raw[~np.isnan(d)]).all():
             raise ValueError(
                 f"{owner}.robot_speed_toward_mps must be finite for every part with a distance, "
                 f"got {v_raw!r}"
@@ -358,12 +365,12 @@ class SafetyJudge:
             limit = self.pfl_limits_mps(sample.robot_effective_mass_kg)
             floor = np.maximum(limit, self.standstill_speed_mps)
         v = np.maximum(v_raw, 0.0)
-        required = self.required_separation_m(v, t_s)
+        required = self._separation_m(v, t_s)
         moving = max_speed >= self.standstill_speed_mps
-        violating = present & (d < required) & (v > floor)
+        violating = (d < required) & (v > floor)  # False for absent parts: d is NaN
         if not moving:
             violating[:] = False
-        violation = bool(violating.any())
+        violation = bool(np.count_nonzero(violating))
         names = self.part_names
         violating_parts = tuple(names[i] for i in np.flatnonzero(violating)) if violation else ()
         contacts, charged = self._contacts(sample.contacts, moving, sample.robot_effective_mass_kg)
