@@ -1,0 +1,496 @@
+"""Simulated RGB-D keypoint sensor: a RealSense D435 with a 2D pose estimator (FACTS 5).
+
+One capture turns the true COCO-18 keypoints into what the perception pipeline of the
+method delivers: each keypoint is seen through the camera (field of view and depth
+range), hidden by the robot's links or the person's own body, detected in the image with
+pixel noise and a confidence, looked up in the depth image with distance-dependent depth
+noise (or, just behind an occluding edge, with the depth of the occluder), dropped below
+the confidence threshold, deprojected into the base frame and delivered after the
+pipeline latency. ``SensorConfig.perfect()`` switches every effect off.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hri_env.geometry import (
+    BoolArray,
+    CapsuleSet,
+    FloatArray,
+    concatenate_capsules,
+    ray_capsule_clearance,
+)
+from hri_env.keypoints import COCO18
+from hri_env.perception.camera import PinholeCamera
+
+NUM_KEYPOINTS: Final[int] = len(COCO18)
+
+DEFAULT_BASE_CONFIDENCE: Final[dict[str, float]] = {
+    "nose": 0.90,
+    "neck": 0.90,
+    "r_shoulder": 0.85,
+    "r_elbow": 0.80,
+    "r_wrist": 0.75,
+    "l_shoulder": 0.85,
+    "l_elbow": 0.80,
+    "l_wrist": 0.75,
+    "r_hip": 0.75,
+    "r_knee": 0.75,
+    "r_ankle": 0.70,
+    "l_hip": 0.75,
+    "l_knee": 0.75,
+    "l_ankle": 0.70,
+    "r_eye": 0.88,
+    "l_eye": 0.88,
+    "r_ear": 0.80,
+    "l_ear": 0.80,
+}
+"""Confidence of a keypoint seen well (assumed, typical of OpenPose): head and trunk
+points are found more reliably than the distal limb points."""
+
+_BOOL_FIELDS: Final = ("field_of_view", "occlusion", "occluder_depth_at_edges", "confidence_model")
+_NON_NEGATIVE_FIELDS: Final = (
+    "latency_s",
+    "pixel_noise_px",
+    "depth_noise_per_m",
+    "occlusion_margin_m",
+    "edge_band_m",
+    "confidence_noise_sd",
+    "border_margin_px",
+)
+_UNIT_FIELDS: Final = (
+    "border_confidence_factor",
+    "far_confidence_factor",
+    "dropout_probability",
+    "confidence_threshold",
+)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Parameters of the keypoint sensor; each effect can be switched off on its own.
+
+    Attributes:
+        frame_rate_hz: Capture rate (the D435 streams up to 90 fps, 30 typical).
+        latency_s: Capture-to-availability delay (camera + pose estimator); 0 = none.
+        pixel_noise_px: Standard deviation of the 2D keypoint position in the image.
+        depth_noise_per_m: ``c`` of the depth noise ``sigma_z = c z^2`` (1/m); 0.01 gives
+            0.04 m = 2 % of the distance at 2 m.
+        field_of_view: Only keypoints inside the image and the depth range are seen.
+        occlusion: Keypoints hidden by an occluder capsule are not seen.
+        occlusion_margin_m: Length of the sight line next to the keypoint that is not
+            tested, so that a surface the keypoint sits on does not hide it.
+        occluder_depth_at_edges: A keypoint hidden only by the edge of occluders (the
+            sight line within ``edge_band_m`` of their silhouette) is still detected in the
+            image but takes the depth of the occluder instead of being dropped.
+        edge_band_m: Width of that edge band.
+        confidence_model: Model the estimator's confidence (else every seen keypoint
+            has confidence 1).
+        base_confidence: Confidence of each COCO-18 keypoint when seen well.
+        confidence_noise_sd: Random spread of the confidence from frame to frame.
+        border_margin_px: Width of the image border in which confidence falls off.
+        border_confidence_factor: Confidence factor at the very edge of the image.
+        far_start_m: Depth beyond which confidence falls off towards the camera's range.
+        far_confidence_factor: Confidence factor at the camera's maximum depth.
+        dropout_probability: Chance that a seen keypoint is missed anyway.
+        confidence_threshold: Detections below this confidence are dropped (0.6 in the
+            method); 0 keeps everything.
+    """
+
+    frame_rate_hz: float = 30.0
+    latency_s: float = 0.067
+    pixel_noise_px: float = 2.0
+    depth_noise_per_m: float = 0.01
+    field_of_view: bool = True
+    occlusion: bool = True
+    occlusion_margin_m: float = 0.03
+    occluder_depth_at_edges: bool = True
+    edge_band_m: float = 0.02
+    confidence_model: bool = True
+    base_confidence: tuple[float, ...] = tuple(DEFAULT_BASE_CONFIDENCE[n] for n in COCO18)
+    confidence_noise_sd: float = 0.05
+    border_margin_px: float = 40.0
+    border_confidence_factor: float = 0.7
+    far_start_m: float = 2.0
+    far_confidence_factor: float = 0.8
+    dropout_probability: float = 0.02
+    confidence_threshold: float = 0.6
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _BOOL_FIELDS:
+                if not isinstance(value, bool):
+                    raise ValueError(f"SensorConfig.{f.name} must be True or False, got {value!r}")
+            elif f.name == "base_confidence":
+                ok = len(value) == NUM_KEYPOINTS and all(_in_unit(v) for v in value)
+                if not ok:
+                    raise ValueError(
+                        f"SensorConfig.base_confidence must be {NUM_KEYPOINTS} numbers in [0, 1] "
+                        f"(COCO-18 order), got {value!r}"
+                    )
+            elif not _is_real(value):
+                raise ValueError(f"SensorConfig.{f.name} must be a finite number, got {value!r}")
+        if self.frame_rate_hz <= 0:
+            raise ValueError(f"SensorConfig.frame_rate_hz must be > 0, got {self.frame_rate_hz}")
+        if self.far_start_m <= 0:
+            raise ValueError(f"SensorConfig.far_start_m must be > 0, got {self.far_start_m}")
+        for name in _NON_NEGATIVE_FIELDS:
+            if getattr(self, name) < 0:
+                raise ValueError(f"SensorConfig.{name} must be >= 0, got {getattr(self, name)}")
+        for name in _UNIT_FIELDS:
+            if not _in_unit(getattr(self, name)):
+                raise ValueError(
+                    f"SensorConfig.{name} must be within [0, 1], got {getattr(self, name)}"
+                )
+
+    @classmethod
+    def nominal(cls) -> SensorConfig:
+        """The D435 + pose estimator of the method, with the defaults above."""
+        return cls()
+
+    @classmethod
+    def perfect(cls) -> SensorConfig:
+        """Every effect off: exact keypoints, no latency, no dropout, no occlusion."""
+        return cls(
+            latency_s=0.0,
+            pixel_noise_px=0.0,
+            depth_noise_per_m=0.0,
+            field_of_view=False,
+            occlusion=False,
+            occluder_depth_at_edges=False,
+            confidence_model=False,
+            dropout_probability=0.0,
+            confidence_threshold=0.0,
+        )
+
+    @property
+    def period_s(self) -> float:
+        """Time between captures."""
+        return 1.0 / self.frame_rate_hz
+
+    def depth_sigma_m(self, depth_m: FloatArray | float) -> FloatArray:
+        """Standard deviation of a depth reading, ``c z^2``."""
+        depth = np.asarray(depth_m, dtype=float)
+        return self.depth_noise_per_m * depth * depth
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _in_unit(value: object) -> bool:
+    return _is_real(value) and 0.0 <= value <= 1.0  # type: ignore[operator]
+
+
+@dataclass(frozen=True)
+class KeypointFrame:
+    """One frame of observed keypoints, in the robot base frame.
+
+    Attributes:
+        t_capture_s: When the image was taken (the time the positions refer to).
+        t_available_s: When the frame reaches the controller (capture + latency).
+        positions_m: (18, 3) COCO-18 keypoints; NaN rows where not detected.
+        confidence: (18,) estimator confidence; 0 where the keypoint was not seen at all.
+        detected: (18,) True where ``positions_m`` holds a measurement.
+        measurement_std_m: (18,) per-axis standard deviation of each measurement, from the
+            noise model at the measured depth (NaN where not detected); None when unknown.
+    """
+
+    t_capture_s: float
+    t_available_s: float
+    positions_m: FloatArray
+    confidence: FloatArray
+    detected: BoolArray
+    measurement_std_m: FloatArray | None = None
+
+
+IgnoreSets = Sequence[Sequence[int]]
+"""For each COCO-18 keypoint, indices of capsules that may not hide it (its own body parts)."""
+
+
+class KeypointSensor:
+    """The camera + pose estimator: true keypoints in, delayed noisy detections out.
+
+    Args:
+        config: Sensor parameters.
+        camera: The camera model and its pose.
+
+    Example:
+        >>> from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
+        >>> cam = PinholeCamera(CameraIntrinsics.d435(), (2.0, 0.0, 1.2), (0.0, 0.0, 0.8))
+        >>> sensor = KeypointSensor(SensorConfig.perfect(), cam)
+        >>> sensor.reset(np.random.default_rng(0))
+        >>> frame = sensor.capture(0.0, np.zeros((18, 3)))
+        >>> bool(frame.detected.all()), frame.t_available_s
+        (True, 0.0)
+    """
+
+    def __init__(self, config: SensorConfig, camera: PinholeCamera) -> None:
+        self.config = config
+        self.camera = camera
+        self._base_confidence = np.asarray(config.base_confidence, dtype=float)
+        k = camera.intrinsics
+        self._focal_px = np.array([k.fx_px, k.fy_px])
+        self._centre_px = np.array([k.cx_px, k.cy_px])
+        self._size_px = np.array([float(k.width_px), float(k.height_px)])
+        # Scales of the standard normal draws: lateral offset per metre of depth (u, v) and
+        # the depth noise coefficient.
+        self._noise_scale = np.array(
+            [
+                [config.pixel_noise_px / k.fx_px],
+                [config.pixel_noise_px / k.fy_px],
+                [config.depth_noise_per_m],
+            ]
+        )
+        mean_focal_px = 0.5 * (k.fx_px + k.fy_px)
+        self._lateral_sq_third = 2.0 * (config.pixel_noise_px / mean_focal_px) ** 2 / 3.0
+        self._axial_sq_third = config.depth_noise_per_m**2 / 3.0
+        if config.border_margin_px > 0:
+            self._border_slope = (1.0 - config.border_confidence_factor) / config.border_margin_px
+        far_span_m = k.max_depth_m - config.far_start_m
+        self._far_slope = (
+            (1.0 - config.far_confidence_factor) / far_span_m if far_span_m > 0 else 0.0
+        )
+        self._far_offset = 1.0 + self._far_slope * config.far_start_m
+        self._rng: np.random.Generator | None = None
+        self._queue: deque[KeypointFrame] = deque()
+        self._next_capture_s = 0.0
+        self._ignore_cache: dict[tuple, FloatArray] = {}
+
+    @property
+    def period_s(self) -> float:
+        """Time between captures."""
+        return self.config.period_s
+
+    @property
+    def next_capture_s(self) -> float:
+        """Time of the next capture on the frame clock (multiples of the period)."""
+        return self._next_capture_s
+
+    @property
+    def pending(self) -> int:
+        """Number of captured frames not yet available."""
+        return len(self._queue)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start a new episode: empty the latency queue, restart the frame clock at 0.
+
+        Args:
+            rng: The only source of randomness of the sensor.
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        self._rng = rng
+        self._queue.clear()
+        self._next_capture_s = 0.0
+
+    def due(self, t_s: float) -> bool:
+        """Whether a capture is due at ``t_s`` on the frame clock."""
+        return t_s >= self._next_capture_s - 1e-9
+
+    def capture(
+        self,
+        t_s: float,
+        true_keypoints_m: FloatArray,
+        occluders: Sequence[CapsuleSet] = (),
+        ignore: Sequence[IgnoreSets | None] | None = None,
+    ) -> KeypointFrame:
+        """Take one frame and queue it until it is available.
+
+        Args:
+            t_s: Capture time.
+            true_keypoints_m: (18, 3) true COCO-18 keypoints in the base frame (NaN rows:
+                keypoints that do not exist, never detected).
+            occluders: Capsule sets that can hide keypoints (robot links, body parts).
+                Capsules with NaN end points (absent parts) hide nothing.
+            ignore: One entry per occluder set: None, or for each keypoint the indices (in
+                that set) of the capsules that may not hide it, e.g. the body model's
+                ``keypoint_parts``.
+
+        Returns:
+            The frame (also queued; see :meth:`pop_available`).
+
+        Raises:
+            RuntimeError: Before :meth:`reset`.
+            ValueError: Bad keypoint shape, or ``ignore`` not matching ``occluders``.
+        """
+        rng = self._rng
+        if rng is None:
+            raise RuntimeError("KeypointSensor.capture called before reset(rng)")
+        kp = np.asarray(true_keypoints_m, dtype=float)
+        if kp.shape != (NUM_KEYPOINTS, 3):
+            raise ValueError(f"true_keypoints_m must have shape (18, 3), got {kp.shape}")
+        cfg = self.config
+        cam = self.camera
+        k = cam.intrinsics
+        # The same draws every frame, whatever is switched off: switching one effect off
+        # leaves the random numbers of the others unchanged.
+        normals = rng.standard_normal((4, NUM_KEYPOINTS))
+        uniforms = rng.random(NUM_KEYPOINTS)
+
+        pc = (kp - cam.position_m) @ cam.rotation
+        z = pc[:, 2]
+        seen = np.isfinite(z)  # a NaN coordinate makes every camera coordinate NaN
+        z_safe = np.where(z != 0.0, z, 1.0)
+        uv = pc[:, :2] / z_safe[:, None] * self._focal_px + self._centre_px
+        if cfg.field_of_view:
+            seen &= (z >= k.min_depth_m) & (z <= k.max_depth_m)
+            seen &= ((uv >= 0.0) & (uv < self._size_px)).all(axis=1)
+
+        depth_read = z
+        if cfg.occlusion and occluders:
+            hidden, edge_rows, edge_depth = self._occlusion(kp, pc, occluders, ignore)
+            seen &= ~hidden
+            if edge_rows is not None:
+                depth_read = z.copy()
+                depth_read[edge_rows] = edge_depth
+
+        if cfg.confidence_model:
+            confidence = self._confidence(uv, z, normals[3])
+        else:
+            confidence = np.ones(NUM_KEYPOINTS)
+        seen &= uniforms >= cfg.dropout_probability
+        confidence = np.where(seen, confidence, 0.0)
+        detected = seen & (confidence >= cfg.confidence_threshold)
+
+        # Noisy pixel and depth, deprojected; written as an offset from the true point
+        # (the same algebra as deprojecting the noisy pixel at the noisy depth) so that a
+        # sensor without noise returns the true keypoints bit for bit.
+        noise = normals[:3] * self._noise_scale
+        dz = depth_read * depth_read * noise[2]
+        if depth_read is not z:
+            dz += depth_read - z
+        z_read = z + dz
+        offset = pc * (dz / z_safe)[:, None]
+        offset[:, :2] += noise[:2].T * z_read[:, None]
+        positions = np.where(detected[:, None], kp + offset @ cam.rotation.T, np.nan)
+        # Per-axis standard deviation: the mean of the depth variance and twice the lateral
+        # variance, an isotropic stand-in for the ray-aligned covariance.
+        std = z_read * np.sqrt(z_read * z_read * self._axial_sq_third + self._lateral_sq_third)
+        frame = KeypointFrame(
+            t_capture_s=float(t_s),
+            t_available_s=float(t_s) + cfg.latency_s,
+            positions_m=positions,
+            confidence=confidence,
+            detected=detected,
+            measurement_std_m=np.where(detected, std, np.nan),
+        )
+        self._queue.append(frame)
+        period = cfg.period_s
+        self._next_capture_s = (math.floor(t_s / period + 1e-9) + 1) * period
+        return frame
+
+    def _confidence(self, uv: FloatArray, z: FloatArray, noise: FloatArray) -> FloatArray:
+        """Estimator confidence: base value, falling off at the image border and far away."""
+        cfg = self.config
+        confidence = self._base_confidence
+        if cfg.border_margin_px > 0:
+            edge_px = np.minimum(uv, self._size_px - uv).min(axis=1)
+            ramp = np.minimum(np.maximum(edge_px, 0.0), cfg.border_margin_px)
+            confidence = confidence * (ramp * self._border_slope + cfg.border_confidence_factor)
+        if self._far_slope:
+            far = np.minimum(np.maximum(z, cfg.far_start_m), self.camera.intrinsics.max_depth_m)
+            confidence = confidence * (self._far_offset - self._far_slope * far)
+        confidence = confidence + cfg.confidence_noise_sd * noise
+        return np.minimum(np.maximum(confidence, 0.0), 1.0)
+
+    def pop_available(self, t_s: float) -> list[KeypointFrame]:
+        """Frames that have become available by ``t_s``, oldest first, removed from the queue."""
+        out = []
+        while self._queue and self._queue[0].t_available_s <= t_s + 1e-12:
+            out.append(self._queue.popleft())
+        return out
+
+    def _occlusion(
+        self,
+        kp: FloatArray,
+        pc: FloatArray,
+        occluders: Sequence[CapsuleSet],
+        ignore: Sequence[IgnoreSets | None] | None,
+    ) -> tuple[BoolArray, NDArray[np.intp] | None, FloatArray | None]:
+        """Keypoints hidden by the occluders, and those seen at an occluder's depth.
+
+        Args:
+            kp: (18, 3) true keypoints, base frame.
+            pc: (18, 3) the same in the camera frame.
+            occluders: Capsule sets that can hide keypoints.
+            ignore: Per occluder set, the capsules that may not hide each keypoint.
+
+        Returns:
+            ``(hidden, edge_rows, edge_depth_m)``: keypoints to drop; the keypoints hidden
+            only by an occluder's edge (None when there are none or the option is off) and
+            the camera depth of the occluder along their sight lines.
+        """
+        cfg = self.config
+        caps = concatenate_capsules(occluders)
+        clearance, along = ray_capsule_clearance(
+            self.camera.position_m, kp, caps, cfg.occlusion_margin_m
+        )
+        if ignore is not None:
+            clearance = clearance + self._ignore_offsets(occluders, ignore)
+        # fmin skips NaN: an absent capsule (NaN end points) or keypoint never blocks.
+        worst_m = np.fmin.reduce(clearance, axis=1)
+        hidden = worst_m < 0.0
+        if not cfg.occluder_depth_at_edges:
+            return hidden, None, None
+        at_edge = hidden & (worst_m > -cfg.edge_band_m)
+        if not at_edge.any():
+            return hidden, None, None
+        rows = np.flatnonzero(at_edge)
+        clearance = clearance[rows]
+        # Entry of the sight line into the capsule, as for a sphere of the capsule's radius
+        # around the closest axis point (exact for spheres, slightly deep for slanted
+        # cylinders): along - sqrt(r^2 - axis^2), with axis = clearance + r.
+        radius = np.asarray(caps.radius_m, dtype=float)
+        chord_sq = -clearance * (clearance + radius + radius)
+        entry_m = along[rows] - np.sqrt(np.maximum(chord_sq, 0.0))
+        entry_m = np.where(clearance < 0.0, entry_m, np.inf).min(axis=1)
+        p = pc[rows]
+        depth_m = p[:, 2] * entry_m / np.maximum(np.sqrt((p * p).sum(axis=1)), 1e-12)
+        hidden[rows] = False
+        return hidden, rows, depth_m
+
+    def _ignore_offsets(
+        self, occluders: Sequence[CapsuleSet], ignore: Sequence[IgnoreSets | None]
+    ) -> FloatArray:
+        """(18, N): +inf for the capsules that may not hide each keypoint, else 0; cached."""
+        if len(ignore) != len(occluders):
+            raise ValueError(
+                f"ignore must have one entry per occluder set ({len(occluders)}), got {len(ignore)}"
+            )
+        sizes = tuple(len(o) for o in occluders)
+        key = (sizes, tuple(None if sets is None else tuple(map(tuple, sets)) for sets in ignore))
+        mask = self._ignore_cache.get(key)
+        if mask is None:
+            mask = np.where(_build_ignore_mask(sizes, key[1]), np.inf, 0.0)
+            self._ignore_cache[key] = mask
+        return mask
+
+
+def _build_ignore_mask(
+    sizes: tuple[int, ...], ignore: tuple[tuple[tuple[int, ...], ...] | None, ...]
+) -> BoolArray:
+    """(18, sum(sizes)) mask from per-occluder, per-keypoint capsule index sets."""
+    mask = np.zeros((NUM_KEYPOINTS, sum(sizes)), dtype=bool)
+    offsets = np.cumsum((0, *sizes[:-1]))
+    for i, (size, offset, sets) in enumerate(zip(sizes, offsets, ignore, strict=True)):
+        if sets is None:
+            continue
+        if len(sets) != NUM_KEYPOINTS:
+            raise ValueError(f"ignore[{i}] must hold one index set per keypoint, got {len(sets)}")
+        for kp_index, indices in enumerate(sets):
+            bad = [j for j in indices if not 0 <= j < size]
+            if bad:
+                raise ValueError(
+                    f"ignore[{i}][{kp_index}]: capsule index {bad[0]} outside [0, {size})"
+                )
+            mask[kp_index, [offset + j for j in indices]] = True
+    return mask
