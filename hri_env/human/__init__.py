@@ -1,0 +1,67 @@
+"""The person in the cell: body model, skeleton synthesis and operators.
+
+- :mod:`~hri_env.human.anthropometry`: segment lengths, radii and masses from stature.
+- :mod:`~hri_env.human.skeleton`: a compact :class:`Pose` -> COCO-18 keypoints, arm IK.
+- :mod:`~hri_env.human.body`: COCO-18 keypoints -> body-part capsules with ISO/TS 15066
+  regions and masses.
+- :mod:`~hri_env.human.operator`: the :class:`Operator` protocol, :class:`NoOperator`,
+  :class:`HumanState`.
+- :mod:`~hri_env.human.scripted`: scripted operators and :func:`make_operator`.
+- :mod:`~hri_env.human.replay`: the recording format, :class:`KeypointRecorder`,
+  :class:`ReplayOperator`.
+"""
+
+from hri_env.human.anthropometry import Anthropometry
+from hri_env.human.body import (
+    KEYPOINT_PARTS,
+    PART_NAMES,
+    PART_REGIONS,
+    BodyModel,
+    grasp_points,
+    present_parts,
+)
+from hri_env.human.operator import HumanState, NoOperator, Operator
+from hri_env.human.replay import (
+    FORMAT_VERSION,
+    KeypointRecorder,
+    Recording,
+    ReplayOperator,
+    load_recording,
+    save_recording,
+)
+from hri_env.human.scripted import (
+    OPERATOR_NAMES,
+    SCRIPTED_VARIANTS,
+    ScriptedOperator,
+    Visit,
+    make_operator,
+)
+from hri_env.human.skeleton import ArmPose, Pose, solve_arm, synthesize_skeleton
+
+__all__ = [
+    "FORMAT_VERSION",
+    "KEYPOINT_PARTS",
+    "OPERATOR_NAMES",
+    "PART_NAMES",
+    "PART_REGIONS",
+    "SCRIPTED_VARIANTS",
+    "Anthropometry",
+    "ArmPose",
+    "BodyModel",
+    "HumanState",
+    "KeypointRecorder",
+    "NoOperator",
+    "Operator",
+    "Pose",
+    "Recording",
+    "ReplayOperator",
+    "ScriptedOperator",
+    "Visit",
+    "grasp_points",
+    "load_recording",
+    "make_operator",
+    "present_parts",
+    "save_recording",
+    "solve_arm",
+    "synthesize_skeleton",
+]

@@ -1,0 +1,642 @@
+"""Scripted operators: a person who waits outside the cell and visits it now and then.
+
+At ``reset`` the operator draws its stature, standby spot and a private random
+generator; visits are then planned one at a time as simulated time reaches them,
+each as a chain of motion segments. A segment interpolates the whole pose vector
+(``skeleton.Pose``) from one pose to the next with a minimum-jerk profile
+s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (zero velocity and acceleration at both
+ends), so ``keypoints_at`` is a closed-form evaluation. Each segment is given the
+shortest duration at which its sampled keypoint speeds and accelerations respect
+the limits of the segment kind (walking, turning, reaching), with a 1 % margin.
+
+Variants (``SCRIPTED_VARIANTS``):
+
+- ``replace_object``: walks to the table edge in front of one of the objects,
+  reaches it with the hand on its side (middle of the hand at the object centre),
+  dwells, retracts and walks back.
+- ``lean_in``: walks to the table edge, leans the trunk and head over the table
+  toward the robot with both hands on the table, dwells, straightens up, leaves.
+- ``reach_across``: reaches into the robot's path between the objects and sweeps
+  the hand across it to the other side of the path, then leaves.
+- ``walk_past``: walks along the table edge from one side of the cell to the other
+  without reaching, then returns to the standby spot.
+
+The operator works from the +x edge of the table, facing -x (the robot base at the
+origin); the standby spot lies beyond it (larger x).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+import numpy as np
+
+from hri_env.geometry import FloatArray
+from hri_env.human.anthropometry import MAX_HEIGHT_M, MIN_HEIGHT_M, Anthropometry
+from hri_env.human.operator import NoOperator, Operator, check_time
+from hri_env.human.replay import ReplayOperator
+from hri_env.human.skeleton import (
+    ARM_SLICE,
+    HEAD_PITCH,
+    HEAD_YAW,
+    PELVIS_X,
+    PELVIS_Y,
+    PITCH,
+    SHOULDER_INDEX,
+    YAW,
+    Pose,
+    Side,
+    head_pivot,
+    solve_arm,
+    synthesize_skeleton,
+    trunk_rotation,
+)
+from hri_env.keypoints import COCO18_INDEX
+
+SCRIPTED_VARIANTS: Final = ("replace_object", "lean_in", "reach_across", "walk_past")
+OPERATOR_NAMES: Final = (*SCRIPTED_VARIANTS, "none")
+"""Names accepted by :func:`make_operator` (besides the path of a recording)."""
+
+MAX_WALKING_SPEED_MPS: Final = 1.6
+"""Human walking speed of ISO 13855 (FACTS.md section 1): the upper bound for walking."""
+MAX_HAND_SPEED_MPS: Final = 2.0
+"""Arm-reach speed of ISO 13855: the upper bound for the hands."""
+MAX_ARM_ACCEL_MPS2: Final = 50.0
+"""Upper end of the 20-50 m/s^2 arm accelerations of human motion models (FACTS.md 4)."""
+
+_SAMPLES: Final = 32
+_MARGIN: Final = 1.01
+_TAU: Final = np.linspace(0.0, 1.0, _SAMPLES + 1)
+_MIN_JERK: Final = _TAU**3 * (10.0 + _TAU * (-15.0 + 6.0 * _TAU))
+_ARM_POINTS: Final = np.array(
+    [COCO18_INDEX[n] for n in ("r_elbow", "r_wrist", "l_elbow", "l_wrist")]
+)
+_BODY_POINTS: Final = np.setdiff1d(np.arange(18), _ARM_POINTS)
+_REST: Final = Pose().as_vector()
+_FACING_CELL_RAD: Final = math.pi
+_MAX_LEAN_RAD: Final = 1.3
+_REACH_FRACTION: Final = 0.9
+"""Targets are reached with the shoulder-to-hand distance at most this share of the arm."""
+_WORK_OFFSET_M: Final = 0.05
+"""Largest sideways offset of the work position from in front of the object."""
+_TURN_MIN_S: Final = 0.6
+_REACH_MIN_S: Final = 0.4
+
+
+def _min_jerk(tau: float) -> float:
+    return tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+
+
+@dataclass(frozen=True)
+class _Limits:
+    """Speed and acceleration caps of one segment, for trunk/head/legs and for the arms."""
+
+    body_speed_mps: float
+    body_accel_mps2: float
+    arm_speed_mps: float
+    arm_accel_mps2: float
+
+
+@dataclass(frozen=True)
+class _Segment:
+    t0_s: float
+    duration_s: float
+    start: FloatArray
+    delta: FloatArray | None
+    """Pose change over the segment; None for a hold."""
+
+
+@dataclass(frozen=True)
+class Visit:
+    """One visit of the cell, as planned.
+
+    Attributes:
+        variant: The scripted variant.
+        start_s: The operator leaves the standby spot.
+        dwell_start_s: Reached the dwell pose (hand at the target, or fully leaned in).
+        dwell_end_s: Starts retracting.
+        end_s: Back at the standby spot, facing the cell.
+        arm: The reaching arm, or None.
+        target_m: (3,) grasp target of the hand during the dwell; None when the visit
+            has none or it was out of reach (the arm then stretches toward it).
+        object_index: Index of the object reached (``replace_object``), or None.
+    """
+
+    variant: str
+    start_s: float
+    dwell_start_s: float
+    dwell_end_s: float
+    end_s: float
+    arm: Side | None
+    target_m: FloatArray | None
+    object_index: int | None
+
+
+class _Schedule:
+    """Contiguous motion segments from t = 0, extended at the end."""
+
+    def __init__(self, body: Anthropometry, floor_z_m: float, pose: FloatArray) -> None:
+        self.body = body
+        self.floor_z_m = floor_z_m
+        self.pose = pose.copy()
+        self.end_s = 0.0
+        self.segments: list[_Segment] = []
+        self.starts: list[float] = []
+
+    def _append(self, duration_s: float, target: FloatArray | None) -> None:
+        delta = None if target is None else target - self.pose
+        self.segments.append(_Segment(self.end_s, duration_s, self.pose, delta))
+        self.starts.append(self.end_s)
+        self.end_s += duration_s
+        if target is not None:
+            self.pose = target.copy()
+
+    def hold(self, duration_s: float) -> None:
+        """Keep the current pose."""
+        if duration_s > 0.0:
+            self._append(duration_s, None)
+
+    def move(self, target: FloatArray, limits: _Limits, min_duration_s: float) -> None:
+        """Minimum-jerk motion to ``target``, as fast as the limits allow."""
+        if np.array_equal(target, self.pose):
+            return
+        self._append(max(min_duration_s, self.duration_s(target, limits)), target)
+
+    def duration_s(self, target: FloatArray, limits: _Limits) -> float:
+        """Shortest duration of a minimum-jerk move to ``target`` within the limits.
+
+        The keypoint path does not depend on the duration T, so speeds scale as 1/T
+        and accelerations as 1/T^2 of those sampled over unit time.
+        """
+        poses = self.pose + np.outer(_MIN_JERK, target - self.pose)
+        keypoints = synthesize_skeleton(poses, self.body, self.floor_z_m)
+        speed = np.linalg.norm(np.diff(keypoints, axis=0), axis=-1) * _SAMPLES
+        accel = np.linalg.norm(np.diff(keypoints, 2, axis=0), axis=-1) * _SAMPLES**2
+        return _MARGIN * max(
+            speed[:, _BODY_POINTS].max() / limits.body_speed_mps,
+            speed[:, _ARM_POINTS].max() / limits.arm_speed_mps,
+            math.sqrt(accel[:, _BODY_POINTS].max() / limits.body_accel_mps2),
+            math.sqrt(accel[:, _ARM_POINTS].max() / limits.arm_accel_mps2),
+        )
+
+    def pose_at(self, t_s: float) -> tuple[int, FloatArray]:
+        """Index of the segment holding ``t_s`` and the pose vector there."""
+        i = bisect.bisect_right(self.starts, t_s) - 1
+        segment = self.segments[i]
+        if segment.delta is None:
+            return i, segment.start
+        tau = min((t_s - segment.t0_s) / segment.duration_s, 1.0)
+        return i, segment.start + segment.delta * _min_jerk(tau)
+
+
+def _check_range(
+    name: str, value: tuple[float, float], low: float, high: float
+) -> tuple[float, float]:
+    lo, hi = (float(v) for v in value)
+    if not (math.isfinite(lo) and math.isfinite(hi) and low <= lo <= hi <= high):
+        raise ValueError(
+            f"{name} must be (min, max) with {low:g} <= min <= max <= {high:g}, got {value}"
+        )
+    return lo, hi
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class ScriptedOperator:
+    """A scripted person visiting the cell (see the module docstring for the variants).
+
+    Args:
+        variant: One of ``SCRIPTED_VARIANTS``.
+        object_positions_m: (K, 3) centres of the task objects, base frame.
+        standby_xy_m: (x, y) of the standby point on the floor, outside the cell.
+        table_edge_x_m: x of the table edge the operator works from.
+        floor_z_m: Height of the floor in the base frame.
+        standby_radius_m: The standby spot is drawn in the half-disc of this radius
+            behind the standby point (away from the cell).
+        table_y_range_m: (min, max) y of the table edge.
+        table_top_z_m: Height of the table top.
+        height_range_m: Stature range, drawn uniformly per episode.
+        walking_speed_range_mps: Peak walking speed range, drawn per walk.
+        hand_speed_range_mps: Peak hand (elbow, wrist) speed range, drawn per visit.
+        walking_accel_max_mps2: Acceleration cap of trunk and head while walking.
+        arm_accel_max_mps2: Acceleration cap of elbows and wrists.
+        first_visit_range_s: Wait before the first visit, drawn per episode.
+        interval_range_s: Wait at the standby spot between visits, drawn per visit.
+        dwell_range_s: Time at the target, drawn per visit.
+
+    Raises:
+        ValueError: A value out of range, an unknown variant, or an object out of reach
+            from the table edge for the shortest operator.
+    """
+
+    def __init__(
+        self,
+        variant: str = "replace_object",
+        *,
+        object_positions_m: FloatArray,
+        standby_xy_m: FloatArray,
+        table_edge_x_m: float,
+        floor_z_m: float,
+        standby_radius_m: float = 0.3,
+        table_y_range_m: tuple[float, float] = (-0.6, 0.6),
+        table_top_z_m: float = 0.0,
+        height_range_m: tuple[float, float] = (1.55, 1.95),
+        walking_speed_range_mps: tuple[float, float] = (1.0, 1.6),
+        hand_speed_range_mps: tuple[float, float] = (1.2, 1.9),
+        walking_accel_max_mps2: float = 4.0,
+        arm_accel_max_mps2: float = 25.0,
+        first_visit_range_s: tuple[float, float] = (1.0, 5.0),
+        interval_range_s: tuple[float, float] = (5.0, 15.0),
+        dwell_range_s: tuple[float, float] = (0.5, 2.0),
+    ) -> None:
+        if variant not in SCRIPTED_VARIANTS:
+            hint = " (use NoOperator or make_operator('none'))" if variant == "none" else ""
+            raise ValueError(
+                f"unknown scripted variant {variant!r}{hint}: "
+                f"expected one of {', '.join(SCRIPTED_VARIANTS)}"
+            )
+        self._variant = variant
+        objects = np.asarray(object_positions_m, dtype=float)
+        if objects.ndim != 2 or objects.shape[1] != 3 or len(objects) == 0:
+            raise ValueError(
+                f"object_positions_m must have shape (K, 3), K >= 1, got {objects.shape}"
+            )
+        standby = np.asarray(standby_xy_m, dtype=float)
+        if standby.shape != (2,):
+            raise ValueError(f"standby_xy_m must be (x, y), got shape {standby.shape}")
+        scalars = {
+            "table_edge_x_m": table_edge_x_m,
+            "floor_z_m": floor_z_m,
+            "table_top_z_m": table_top_z_m,
+        }
+        for name, value in scalars.items():
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
+        if not (np.isfinite(objects).all() and np.isfinite(standby).all()):
+            raise ValueError("object_positions_m and standby_xy_m must be finite")
+        if not (math.isfinite(standby_radius_m) and standby_radius_m >= 0.0):
+            raise ValueError(f"standby_radius_m must be >= 0, got {standby_radius_m}")
+        if standby[0] <= table_edge_x_m + 0.5:
+            raise ValueError(
+                f"standby_xy_m x ({standby[0]:g}) must be beyond the table edge "
+                f"(table_edge_x_m + 0.5 = {table_edge_x_m + 0.5:g}): the operator works from +x"
+            )
+        if not floor_z_m < table_top_z_m:
+            raise ValueError(
+                f"floor_z_m ({floor_z_m}) must be below table_top_z_m ({table_top_z_m})"
+            )
+        self._objects = objects
+        self._standby = standby
+        self._standby_radius_m = float(standby_radius_m)
+        self._edge_x = float(table_edge_x_m)
+        self._floor_z = float(floor_z_m)
+        self._table_top_z = float(table_top_z_m)
+        self._table_y = _check_range("table_y_range_m", table_y_range_m, -math.inf, math.inf)
+        self._heights = _check_range("height_range_m", height_range_m, MIN_HEIGHT_M, MAX_HEIGHT_M)
+        self._walk_speeds = _check_range(
+            "walking_speed_range_mps", walking_speed_range_mps, 0.1, MAX_WALKING_SPEED_MPS
+        )
+        self._hand_speeds = _check_range(
+            "hand_speed_range_mps", hand_speed_range_mps, 0.1, MAX_HAND_SPEED_MPS
+        )
+        self._walk_accel = _check_range(
+            "walking_accel_max_mps2", (walking_accel_max_mps2,) * 2, 0.1, MAX_ARM_ACCEL_MPS2
+        )[0]
+        self._arm_accel = _check_range(
+            "arm_accel_max_mps2", (arm_accel_max_mps2,) * 2, 1.0, MAX_ARM_ACCEL_MPS2
+        )[0]
+        self._first_visit = _check_range("first_visit_range_s", first_visit_range_s, 0.0, math.inf)
+        self._intervals = _check_range("interval_range_s", interval_range_s, 0.0, math.inf)
+        self._dwells = _check_range("dwell_range_s", dwell_range_s, 0.0, math.inf)
+        if variant == "replace_object":
+            self._check_objects_reachable()
+        self._rng: np.random.Generator | None = None
+        self._body: Anthropometry | None = None
+        self._schedule: _Schedule | None = None
+        self._visits: list[Visit] = []
+        self._cache: tuple[int, FloatArray] | None = None
+
+    @property
+    def name(self) -> str:
+        """The variant name."""
+        return self._variant
+
+    @property
+    def height_m(self) -> float:
+        """Stature drawn at the last reset."""
+        return self._require_reset()[0].height_m
+
+    @property
+    def visits(self) -> tuple[Visit, ...]:
+        """Visits planned so far (they are planned as simulated time reaches them)."""
+        return tuple(self._visits)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw stature and standby spot, and plan the wait before the first visit.
+
+        Takes one draw from ``rng`` to seed a private generator, so the operator's
+        episode does not depend on what else consumes ``rng``.
+        """
+        self._rng = np.random.default_rng(int(rng.integers(0, 2**63)))
+        self._body = Anthropometry(float(self._rng.uniform(*self._heights)))
+        radius = self._standby_radius_m * math.sqrt(self._rng.uniform())
+        bearing = self._rng.uniform(-0.5 * math.pi, 0.5 * math.pi)
+        self._standby_spot = self._standby + radius * np.array(
+            [math.cos(bearing), math.sin(bearing)]
+        )
+        pose = self._rest_at(self._standby_spot, _FACING_CELL_RAD)
+        self._schedule = _Schedule(self._body, self._floor_z, pose)
+        self._schedule.hold(self._rng.uniform(*self._first_visit))
+        self._visits = []
+        self._cache = None
+
+    def keypoints_at(self, t_s: float) -> FloatArray:
+        """(18, 3) keypoints at ``t_s`` seconds after reset (plans visits as needed)."""
+        t = check_time(t_s)
+        _, schedule = self._require_reset()
+        while t >= schedule.end_s:
+            self._plan_visit()
+        index, pose = schedule.pose_at(t)
+        if schedule.segments[index].delta is None:
+            if self._cache is None or self._cache[0] != index:
+                self._cache = (index, synthesize_skeleton(pose, schedule.body, self._floor_z))
+            return self._cache[1].copy()
+        return synthesize_skeleton(pose, schedule.body, self._floor_z)
+
+    def _require_reset(self) -> tuple[Anthropometry, _Schedule]:
+        if self._body is None or self._schedule is None:
+            raise RuntimeError("call reset(rng) before using the operator")
+        return self._body, self._schedule
+
+    # -- planning -----------------------------------------------------------------
+
+    def _rest_at(self, xy: FloatArray, yaw: float) -> FloatArray:
+        pose = _REST.copy()
+        pose[PELVIS_X], pose[PELVIS_Y], pose[YAW] = xy[0], xy[1], yaw
+        return pose
+
+    def _work_x(self, body: Anthropometry) -> float:
+        """Pelvis x when standing at the table edge (belly just clear of it)."""
+        return self._edge_x + body.radius_m("chest") + 0.02
+
+    def _walk_limits(self, speed_mps: float) -> _Limits:
+        return _Limits(speed_mps, self._walk_accel, MAX_HAND_SPEED_MPS * 0.95, self._arm_accel)
+
+    def _reach_limits(self, hand_speed_mps: float) -> _Limits:
+        return _Limits(
+            MAX_WALKING_SPEED_MPS * 0.75, 2.5 * self._walk_accel, hand_speed_mps, self._arm_accel
+        )
+
+    def _turn_to(self, schedule: _Schedule, yaw: float, limits: _Limits) -> None:
+        target = schedule.pose.copy()
+        target[YAW] = schedule.pose[YAW] + _wrap(yaw - schedule.pose[YAW])
+        schedule.move(target, limits, _TURN_MIN_S)
+
+    def _walk_to(
+        self,
+        schedule: _Schedule,
+        rng: np.random.Generator,
+        xy: FloatArray,
+        final_yaw: float | None,
+    ) -> None:
+        """Turn toward ``xy``, walk there at a peak speed drawn per walk, turn to ``final_yaw``."""
+        limits = self._walk_limits(rng.uniform(*self._walk_speeds))
+        step = np.asarray(xy, dtype=float) - schedule.pose[[PELVIS_X, PELVIS_Y]]
+        if np.linalg.norm(step) > 1e-3:
+            self._turn_to(schedule, math.atan2(step[1], step[0]), limits)
+            target = schedule.pose.copy()
+            target[[PELVIS_X, PELVIS_Y]] = xy
+            schedule.move(target, limits, 0.0)
+        if final_yaw is not None:
+            self._turn_to(schedule, final_yaw, limits)
+
+    def _lean_for(
+        self, pose: FloatArray, body: Anthropometry, side: Side, target: FloatArray
+    ) -> float | None:
+        """Smallest forward lean that brings ``target`` within comfortable reach, or None."""
+        leans = np.linspace(0.0, _MAX_LEAN_RAD, 53)
+        poses = np.repeat(pose[None], len(leans), axis=0)
+        poses[:, PITCH] = leans
+        shoulders = synthesize_skeleton(poses, body, self._floor_z)[:, SHOULDER_INDEX[side]]
+        reach = _REACH_FRACTION * (body.upper_arm_m + body.forearm_m + body.grasp_offset_m)
+        ok = np.linalg.norm(shoulders - target, axis=1) <= reach
+        return float(leans[np.argmax(ok)]) if ok.any() else None
+
+    def _look_at(self, pose: FloatArray, body: Anthropometry, target: FloatArray) -> None:
+        """Turn the head of ``pose`` (in place) toward ``target``."""
+        gaze = trunk_rotation(pose).T @ (target - head_pivot(pose, body, self._floor_z))
+        pose[HEAD_YAW] = float(np.clip(math.atan2(gaze[1], gaze[0]), -1.2, 1.2))
+        pose[HEAD_PITCH] = float(
+            np.clip(math.atan2(-gaze[2], math.hypot(gaze[0], gaze[1])), -0.5, 1.0)
+        )
+
+    def _with_arm(
+        self, pose: FloatArray, body: Anthropometry, side: Side, target: FloatArray
+    ) -> bool:
+        """Put the grasp point of one arm of ``pose`` (in place) at ``target``."""
+        solution = solve_arm(pose, side, target, body, self._floor_z)
+        pose[ARM_SLICE[side]] = solution.angles
+        return solution.reached
+
+    def _support_target(
+        self, pose: FloatArray, body: Anthropometry, side: Side, rng: np.random.Generator
+    ) -> FloatArray:
+        """Where a free hand rests on the table top, near the edge beside the body."""
+        outward = 1.0 if side == "right" else -1.0
+        return np.array(
+            [
+                self._edge_x - rng.uniform(0.08, 0.2),
+                pose[PELVIS_Y] + outward * rng.uniform(0.2, 0.3) * body.scale,
+                self._table_top_z + body.radius_m("hand"),
+            ]
+        )
+
+    def _reach_pose(
+        self,
+        start: FloatArray,
+        body: Anthropometry,
+        side: Side,
+        targets: list[FloatArray],
+        rng: np.random.Generator,
+    ) -> tuple[FloatArray, bool]:
+        """Pose with the ``side`` hand at ``targets[0]``, leaning enough for every target.
+
+        The other hand rests on the table. Also returns whether the hand got there
+        (if not, the lean is the deepest and the arm is stretched toward the target).
+        """
+        leans = [self._lean_for(start, body, side, t) for t in targets]
+        pose = start.copy()
+        pose[PITCH] = max([0.15] + [_MAX_LEAN_RAD if lean is None else lean for lean in leans])
+        other: Side = "left" if side == "right" else "right"
+        self._with_arm(pose, body, other, self._support_target(pose, body, other, rng))
+        self._look_at(pose, body, targets[0])
+        return pose, self._with_arm(pose, body, side, targets[0])
+
+    def _check_objects_reachable(self) -> None:
+        for height in self._heights:
+            body = Anthropometry(height)
+            for i, obj in enumerate(self._objects):
+                side = self._arm_for(obj, None)
+                for offset_m in (-_WORK_OFFSET_M, _WORK_OFFSET_M):
+                    start = self._rest_at(
+                        self._work_position(body, side, obj, offset_m), _FACING_CELL_RAD
+                    )
+                    if self._lean_for(start, body, side, obj) is None:
+                        raise ValueError(
+                            f"object {i} at {obj.tolist()} is out of reach for a {height:g} m "
+                            f"operator at the table edge x = {self._edge_x:g} m (leaning up to "
+                            f"{math.degrees(_MAX_LEAN_RAD):.0f} deg)"
+                        )
+
+    def _arm_for(self, target: FloatArray, rng: np.random.Generator | None) -> Side:
+        """The hand on the target's side (facing -x, the right hand is at +y)."""
+        centre = 0.5 * (self._table_y[0] + self._table_y[1])
+        if target[1] == centre and rng is not None:
+            return "right" if rng.uniform() < 0.5 else "left"
+        return "right" if target[1] >= centre else "left"
+
+    def _work_position(
+        self, body: Anthropometry, side: Side, target: FloatArray, offset_m: float
+    ) -> FloatArray:
+        """Pelvis position at the table edge with the ``side`` shoulder in line with the target."""
+        outward = 1.0 if side == "right" else -1.0
+        return np.array(
+            [self._work_x(body), target[1] - outward * 0.5 * body.shoulder_width_m + offset_m]
+        )
+
+    def _plan_visit(self) -> None:
+        body, schedule = self._require_reset()
+        rng = self._rng
+        if rng is None:
+            raise RuntimeError("call reset(rng) before using the operator")
+        planners: dict[str, Callable[[Anthropometry, _Schedule, np.random.Generator], Visit]] = {
+            "replace_object": self._plan_replace_object,
+            "lean_in": self._plan_lean_in,
+            "reach_across": self._plan_reach_across,
+            "walk_past": self._plan_walk_past,
+        }
+        visit = planners[self._variant](body, schedule, rng)
+        self._visits.append(visit)
+        schedule.hold(rng.uniform(*self._intervals))
+
+    def _come_back(self, schedule: _Schedule, rng: np.random.Generator) -> None:
+        self._walk_to(schedule, rng, self._standby_spot, _FACING_CELL_RAD)
+
+    def _plan_replace_object(
+        self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
+    ) -> Visit:
+        start_s = schedule.end_s
+        index = int(rng.integers(len(self._objects)))
+        target = self._objects[index]
+        side = self._arm_for(target, rng)
+        work = self._work_position(body, side, target, rng.uniform(-_WORK_OFFSET_M, _WORK_OFFSET_M))
+        limits = self._reach_limits(rng.uniform(*self._hand_speeds))
+        self._walk_to(schedule, rng, work, _FACING_CELL_RAD)
+        schedule.hold(rng.uniform(0.2, 0.6))
+        rest = schedule.pose.copy()
+        reach, _ = self._reach_pose(rest, body, side, [target], rng)
+        schedule.move(reach, limits, _REACH_MIN_S)
+        dwell = (schedule.end_s, schedule.end_s + rng.uniform(*self._dwells))
+        schedule.hold(dwell[1] - dwell[0])
+        schedule.move(rest, limits, _REACH_MIN_S)
+        self._come_back(schedule, rng)
+        return Visit("replace_object", start_s, *dwell, schedule.end_s, side, target.copy(), index)
+
+    def _plan_lean_in(
+        self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
+    ) -> Visit:
+        start_s = schedule.end_s
+        y = rng.uniform(*self._table_y) * 0.5
+        limits = self._reach_limits(rng.uniform(*self._hand_speeds))
+        self._walk_to(schedule, rng, np.array([self._work_x(body), y]), _FACING_CELL_RAD)
+        schedule.hold(rng.uniform(0.2, 0.6))
+        rest = schedule.pose.copy()
+        lean = rest.copy()
+        lean[PITCH] = rng.uniform(0.5, 0.9)
+        for side in ("right", "left"):
+            self._with_arm(lean, body, side, self._support_target(lean, body, side, rng))
+        self._look_at(lean, body, np.array([0.0, 0.0, self._table_top_z + 0.4]))
+        schedule.move(lean, limits, _REACH_MIN_S)
+        dwell = (schedule.end_s, schedule.end_s + rng.uniform(*self._dwells))
+        schedule.hold(dwell[1] - dwell[0])
+        schedule.move(rest, limits, _REACH_MIN_S)
+        self._come_back(schedule, rng)
+        return Visit("lean_in", start_s, *dwell, schedule.end_s, None, None, None)
+
+    def _plan_reach_across(
+        self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
+    ) -> Visit:
+        start_s = schedule.end_s
+        side: Side = "right" if rng.uniform() < 0.5 else "left"
+        outward = 1.0 if side == "right" else -1.0
+        y_mid = float(self._objects[:, 1].mean())
+        x_path = float(self._objects[:, 0].mean())
+        limits = self._reach_limits(rng.uniform(*self._hand_speeds))
+        work = np.array([self._work_x(body), y_mid + rng.uniform(-0.1, 0.1)])
+        self._walk_to(schedule, rng, work, _FACING_CELL_RAD)
+        schedule.hold(rng.uniform(0.2, 0.6))
+        rest = schedule.pose.copy()
+        height = self._table_top_z + rng.uniform(0.1, 0.25, size=2)
+        near = np.array(
+            [x_path + rng.uniform(0.0, 0.1), y_mid + outward * rng.uniform(0.15, 0.25), height[0]]
+        )
+        far = np.array(
+            [x_path + rng.uniform(0.0, 0.1), y_mid - outward * rng.uniform(0.0, 0.15), height[1]]
+        )
+        first, _ = self._reach_pose(rest, body, side, [near, far], rng)
+        across = first.copy()
+        self._look_at(across, body, far)
+        reached = self._with_arm(across, body, side, far)
+        schedule.move(first, limits, _REACH_MIN_S)
+        schedule.move(across, limits, _REACH_MIN_S)
+        dwell = (schedule.end_s, schedule.end_s + 0.5 * rng.uniform(*self._dwells))
+        schedule.hold(dwell[1] - dwell[0])
+        schedule.move(rest, limits, _REACH_MIN_S)
+        self._come_back(schedule, rng)
+        target = far if reached else None
+        return Visit("reach_across", start_s, *dwell, schedule.end_s, side, target, None)
+
+    def _plan_walk_past(
+        self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
+    ) -> Visit:
+        start_s = schedule.end_s
+        x = self._edge_x + rng.uniform(0.25, 0.6)
+        ends = (self._table_y[0] - rng.uniform(0.6, 1.0), self._table_y[1] + rng.uniform(0.6, 1.0))
+        first, last = ends if rng.uniform() < 0.5 else ends[::-1]
+        self._walk_to(schedule, rng, np.array([x, first]), None)
+        dwell_start = schedule.end_s
+        self._walk_to(schedule, rng, np.array([x, last]), None)
+        dwell_end = schedule.end_s
+        self._come_back(schedule, rng)
+        return Visit("walk_past", start_s, dwell_start, dwell_end, schedule.end_s, None, None, None)
+
+
+def make_operator(name_or_path: str | Path, **layout: object) -> Operator:
+    """An operator by variant name, or a replay of a recording file.
+
+    Args:
+        name_or_path: One of ``OPERATOR_NAMES``, or the path of a recording (.npz).
+        **layout: Keyword arguments of :class:`ScriptedOperator` (cell layout and
+            ranges); ignored by "none" and by replays.
+
+    Raises:
+        ValueError: Neither a known name nor an existing file.
+    """
+    if isinstance(name_or_path, str) and name_or_path in SCRIPTED_VARIANTS:
+        return ScriptedOperator(name_or_path, **layout)  # type: ignore[arg-type]
+    if name_or_path == "none":
+        return NoOperator()
+    path = Path(name_or_path)
+    if path.is_file():
+        return ReplayOperator(path)
+    raise ValueError(
+        f"unknown operator {str(name_or_path)!r}: expected one of {', '.join(OPERATOR_NAMES)} "
+        "or the path of an existing recording file (.npz)"
+    )
