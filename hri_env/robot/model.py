@@ -44,6 +44,8 @@ READY_CONFIGURATION_RAD: FloatArray = np.array([0.0, 0.4, 0.0, -1.6, 0.0, np.pi 
 """An elbow-up pose with the flange pointing down in front of the robot (default IK seed)."""
 
 _GEOMETRY_TOLERANCE_M = 1e-9
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
 _EE_INDEX = ROBOT_KEYPOINTS.index("ee")
 
 
@@ -160,6 +162,33 @@ class RobotModel:
         return np.array(
             [pin.getFrameVelocity(model, data, i, frame).linear for i in self._keypoint_ids]
         )
+
+    def capsule_point_velocities(
+        self, q: ArrayLike, qdot: ArrayLike, capsule_index: ArrayLike, points_m: ArrayLike
+    ) -> FloatArray:
+        """(N, 3) velocities of points carried by collision capsules, batched.
+
+        Rigid-body kinematics per link: v(x) = v + omega x x, with (v, omega) the link's
+        spatial velocity at the base origin (one Jacobian evaluation for all points).
+
+        Args:
+            q: Joint positions (rad).
+            qdot: Joint velocities (rad/s).
+            capsule_index: (N,) index into :meth:`collision_capsules` of each point's capsule.
+            points_m: (N, 3) the points in the base frame at configuration ``q``.
+        """
+        q, qdot = self._check_q(q), self._check_q(qdot, "qdot")
+        index = np.asarray(capsule_index, dtype=np.intp)
+        points = np.asarray(points_m, dtype=np.float64).reshape(len(index), 3)
+        # WORLD-frame joint Jacobian columns are spatial velocities at the base origin;
+        # in a serial chain, link i moves with the sum of columns 1..i times qdot.
+        jacobian = pin.computeJointJacobians(self._model, self._data, q)
+        self._cached_q = None
+        spatial = np.zeros((self._model.njoints, 6))
+        spatial[1:] = np.cumsum((jacobian * qdot).T, axis=0)
+        link = spatial[self._cap_joint[index]]
+        w = link[:, 3:]  # omega x p, written out: np.cross costs ~25 us per call
+        return link[:, :3] + w[:, _NEXT] * points[:, _PREV] - w[:, _PREV] * points[:, _NEXT]
 
     def frame_jacobian(self, q: ArrayLike, frame_name: str) -> FloatArray:
         """(6, nq) Jacobian of a frame, LOCAL_WORLD_ALIGNED: rows v (m/s) then omega (rad/s)."""
