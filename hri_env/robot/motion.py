@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from collections import deque
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,9 +39,8 @@ _SNAP_RAD = 1e-12
 _TIME_TOL_S = 1e-9
 
 
-@dataclass(frozen=True, slots=True)
-class JointState:
-    """The executor's state at the end of a control period.
+class JointState(NamedTuple):
+    """The executor's state at the end of a control period (a NamedTuple: cheap to build).
 
     Attributes:
         t_s: Time since reset.
@@ -135,7 +134,7 @@ class SpeedExecutor:
         self.control_period_s = float(control_period_s)
         self.planning_time_s = float(planning_time_s)
         self.passes = passes
-        self._accel = timing.acceleration_limits_radps2
+        self._accel: list[float] = timing.acceleration_limits_radps2.tolist()
         self._full = _Curve(timing.full)
         self._reduced = _Curve(timing.reduced)
         gain = timing.ee_gain
@@ -152,7 +151,7 @@ class SpeedExecutor:
         """End of each piece where the path runs on into the next one (inf at rest points)."""
         self._straight_bound: list[float] = [
             acceleration_bounds(u, None, 0.0, self._accel)[1]
-            for u in path.tangents(path.piece_starts_s)
+            for u in path.tangents(path.piece_starts_s).tolist()
         ]
         self.reset()
 
@@ -255,21 +254,20 @@ class SpeedExecutor:
             self._evaluate()
             return self._state
         s_rest = self._rest[rest_index]
-        if self._curvature is None:
+        arc = self._arc
+        if arc is None:
             high = self._straight_bound[self._piece]
             low = -high
         else:
-            low, high = acceleration_bounds(self._tangent, self._curvature, v * v, self._accel)
+            low, high = acceleration_bounds(arc[0], arc[1], v * v, self._accel)
         boundary = self._piece_end[self._piece]
         if s + v * dt + 0.5 * high * dt * dt > boundary:
             low_next, high_next = self._bounds_at_start(self._piece + 1, v)
             low, high = max(low, low_next), min(high, high_next)
         accel = self._choose_acceleration(s, v, s_rest - s, low, high, dt)
-        if self._curvature is not None:
+        if arc is not None:
             v_end = max(v + accel * dt, 0.0)
-            low_end, high_end = acceleration_bounds(
-                self._tangent, self._curvature, v_end * v_end, self._accel
-            )
+            low_end, high_end = acceleration_bounds(arc[0], arc[1], v_end * v_end, self._accel)
             accel = min(max(accel, low_end), high_end)
         v_next = v + accel * dt
         if v_next <= 0.0 < v or (v == 0.0 and accel <= 0.0):
@@ -296,7 +294,8 @@ class SpeedExecutor:
     def _bounds_at_start(self, piece: int, v: float) -> tuple[float, float]:
         """Acceleration bounds at the start of ``piece`` (a step that crosses into it)."""
         _, tangent, curvature = self.path.point(self._piece_start[piece], piece)
-        return acceleration_bounds(tangent, curvature, v * v, self._accel)
+        bend = None if curvature is None else curvature.tolist()
+        return acceleration_bounds(tangent.tolist(), bend, v * v, self._accel)
 
     def _choose_acceleration(
         self, s: float, v: float, gap: float, low: float, high: float, dt: float
@@ -335,7 +334,8 @@ class SpeedExecutor:
     def _evaluate(self) -> None:
         s, v = self._s, self._sdot
         self._piece = piece = self.path.piece_index(s)
-        q, self._tangent, self._curvature = self.path.point(s, piece)
+        q, self._tangent, curvature = self.path.point(s, piece)
+        self._arc = None if curvature is None else (self._tangent.tolist(), curvature.tolist())
         full = self._full
         i = min(max(bisect_right(full.grid, s) - 1, 0), full.last)
         offset = s - full.grid[i]

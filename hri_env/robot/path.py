@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 
@@ -236,12 +236,16 @@ class JointPath:
 
 
 def acceleration_bounds(
-    tangent: FloatArray, curvature: FloatArray | None, sdot_sq: float, accel_limits: FloatArray
+    tangent: Sequence[float],
+    curvature: Sequence[float] | None,
+    sdot_sq: float,
+    accel_limits: Sequence[float],
 ) -> tuple[float, float]:
     """Bounds on the path acceleration sddot so that every joint stays within its limit.
 
     Joint acceleration is ``d2q/ds2 sdot^2 + dq/ds sddot``; each joint gives an
-    interval for sddot, and the result is their intersection.
+    interval for sddot, and the result is their intersection. Plain float loop:
+    on 7 joints it is several times faster than numpy (it runs every control period).
 
     Args:
         tangent: dq/ds at the current point.
@@ -252,14 +256,21 @@ def acceleration_bounds(
     Returns:
         (lowest, highest) admissible sddot in rad/s^2.
     """
-    magnitude = np.abs(tangent)
-    moving = magnitude > _TINY
-    half = np.where(moving, accel_limits / np.where(moving, magnitude, 1.0), np.inf)
+    low, high = -math.inf, math.inf
     if curvature is None:
-        high = float(half.min())
+        for t, a in zip(tangent, accel_limits, strict=True):
+            if abs(t) > _TINY:
+                high = min(high, a / abs(t))
         return -high, high
-    center = np.where(moving, -curvature * sdot_sq / np.where(moving, tangent, 1.0), 0.0)
-    return float((center - half).max()), float((center + half).min())
+    for t, c, a in zip(tangent, curvature, accel_limits, strict=True):
+        if abs(t) > _TINY:
+            centripetal = c * sdot_sq
+            first, second = (-a - centripetal) / t, (a - centripetal) / t
+            if t < 0.0:
+                first, second = second, first
+            low = max(low, first)
+            high = min(high, second)
+    return low, high
 
 
 @dataclass(frozen=True)
@@ -387,20 +398,22 @@ class PathTiming:
             )
         ceiling = limits.min(axis=1)
         ceiling[self._rest_mask] = 0.0
-        accel = self.acceleration_limits_radps2
+        accel = self.acceleration_limits_radps2.tolist()
+        tangent = self.tangent.tolist()
         curved = np.abs(self.curvature).max(axis=1) > 0.0
-        ds = np.diff(self.s_grid)
-        x = ceiling.copy()
+        curvature = [
+            c if bent else None for c, bent in zip(self.curvature.tolist(), curved, strict=True)
+        ]
+        ds = np.diff(self.s_grid).tolist()
+        x = ceiling.tolist()
         x[0] = 0.0
         for i in range(len(ds)):
-            curvature = self.curvature[i] if curved[i] else None
-            _, high = acceleration_bounds(self.tangent[i], curvature, x[i], accel)
-            x[i + 1] = min(ceiling[i + 1], x[i] + 2.0 * high * ds[i])
+            _, high = acceleration_bounds(tangent[i], curvature[i], x[i], accel)
+            x[i + 1] = min(x[i + 1], x[i] + 2.0 * high * ds[i])
         for i in range(len(ds) - 1, -1, -1):
-            curvature = self.curvature[i] if curved[i] else None
-            low, _ = acceleration_bounds(self.tangent[i], curvature, x[i + 1], accel)
+            low, _ = acceleration_bounds(tangent[i], curvature[i], x[i + 1], accel)
             x[i] = min(x[i], x[i + 1] - 2.0 * low * ds[i])
-        return SpeedProfile(ee_speed_limit_mps, self.s_grid, x)
+        return SpeedProfile(ee_speed_limit_mps, self.s_grid, np.array(x))
 
 
 def _positive_vector(values: ArrayLike, length: int, name: str) -> FloatArray:
