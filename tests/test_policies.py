@@ -196,19 +196,25 @@ def sb3():
     return pytest.importorskip("stable_baselines3")
 
 
-def save_tiny_model(sb3, path: Path, action_space: gym.Space, action_type: str) -> Path:
+def tiny_model(sb3, algorithm: str, action_space: gym.Space):
+    kwargs = {"n_steps": 8, "batch_size": 8} if algorithm == "PPO" else {"buffer_size": 8}
+    return getattr(sb3, algorithm)("MultiInputPolicy", TinyEnv(action_space), seed=1, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def discrete_zip(sb3, tmp_path_factory) -> Path:
     from hri_env.policies.sb3 import save_with_metadata
 
-    model = sb3.PPO("MultiInputPolicy", TinyEnv(action_space), n_steps=8, batch_size=8, seed=0)
-    return save_with_metadata(model, path, metadata(action_type))
+    path = tmp_path_factory.mktemp("models") / "tiny"
+    return save_with_metadata(tiny_model(sb3, "PPO", gym.spaces.Discrete(3)), path, metadata())
 
 
-def test_discrete_model_round_trip_gives_deterministic_regimes(sb3, tmp_path):
-    zip_path = save_tiny_model(sb3, tmp_path / "tiny", gym.spaces.Discrete(3), "discrete")
-    assert zip_path == tmp_path / "tiny.zip"
-    assert read_metadata(zip_path) == metadata("discrete", created=read_metadata(zip_path).created)
+def test_discrete_model_round_trip_gives_deterministic_regimes(discrete_zip):
+    assert discrete_zip.name == "tiny.zip"
+    saved = read_metadata(discrete_zip)
+    assert saved == metadata("discrete", created=saved.created)
 
-    policy = load(zip_path)
+    policy = load(discrete_zip)
     assert isinstance(policy, Policy)
     assert policy.name == "tiny"
     first = [policy.act(observation(0.1 * i, seed=i)) for i in range(10)]
@@ -218,44 +224,63 @@ def test_discrete_model_round_trip_gives_deterministic_regimes(sb3, tmp_path):
     assert first == again
 
 
-def test_continuous_model_gives_overrides_in_unit_range_and_stops_on_nan(sb3, tmp_path):
-    space = gym.spaces.Box(-5.0, 5.0, (1,), np.float32)
-    zip_path = save_tiny_model(sb3, tmp_path / "cont.zip", space, "continuous")
-    policy = load(zip_path)
-    commands = [policy.act(observation(0.1 * i, seed=i)) for i in range(20)]
-    assert all(isinstance(c, float) and 0.0 <= c <= 1.0 for c in commands)
+@pytest.mark.parametrize(
+    ("algorithm", "space"),
+    [
+        ("PPO", gym.spaces.Box(-0.5, 1.5, (1,), np.float32)),  # clipped to the box, then [0, 1]
+        ("SAC", gym.spaces.Box(0.2, 0.9, (1,), np.float32)),  # squashed: rescaled to the box
+    ],
+)
+def test_continuous_models_give_predicts_action_within_unit_range(sb3, tmp_path, algorithm, space):
+    from hri_env.policies.sb3 import save_with_metadata
+
+    model = tiny_model(sb3, algorithm, space)
+    meta = metadata("continuous", algorithm=algorithm)
+    policy = load(save_with_metadata(model, tmp_path / "m", meta))
+    for i in range(20):
+        o = observation(0.1 * i, seed=i)
+        expected, _ = model.predict(o, deterministic=True)
+        command = policy.act(o)
+        assert isinstance(command, float) and 0.0 <= command <= 1.0
+        assert command == pytest.approx(float(np.clip(expected[0], 0.0, 1.0)), abs=1e-6)
     bad = observation()
     bad["distances_m"][3, 4] = np.nan
     assert policy.act(bad) == 0.0
 
 
-def test_discrete_model_stops_on_a_non_finite_observation(sb3, tmp_path):
-    policy = load(save_tiny_model(sb3, tmp_path / "m", gym.spaces.Discrete(3), "discrete"))
+def test_discrete_model_acts_as_predict_and_stops_on_non_finite_input(discrete_zip):
+    policy = load(discrete_zip)
+    for i in range(20):
+        o = observation(0.1 * i, seed=i)
+        assert policy.act(o) is Regime(int(policy.model.predict(o, deterministic=True)[0]))
     bad = observation()
     bad["closing_speed_mps"][0, 0] = np.inf
     assert policy.act(bad) is Regime.STOP
+    bad["visible"] = np.ones(11, np.int8)
+    with pytest.raises(ValueError, match=r"visible must have shape \(12,\), got \(11,\)"):
+        policy.act(bad)
     del bad["visible"]
     with pytest.raises(ValueError, match="lacks key 'visible'"):
         policy.act(bad)
 
 
-def test_saving_checks_metadata_against_the_model(sb3, tmp_path):
+def test_saving_checks_metadata_against_the_model(discrete_zip, tmp_path):
     from hri_env.policies.sb3 import save_with_metadata
 
-    model = sb3.PPO("MultiInputPolicy", TinyEnv(gym.spaces.Discrete(3)), n_steps=8, batch_size=8)
+    model = load(discrete_zip).model
     with pytest.raises(ValueError, match="action_type is 'continuous'"):
         save_with_metadata(model, tmp_path / "m.zip", metadata("continuous"))
     with pytest.raises(ValueError, match="algorithm is 'DQN' but the model is a PPO"):
         save_with_metadata(model, tmp_path / "m.zip", metadata(algorithm="DQN"))
 
 
-def test_loading_checks_metadata_against_the_model(sb3, tmp_path):
-    zip_path = save_tiny_model(sb3, tmp_path / "m", gym.spaces.Discrete(3), "discrete")
-    meta_file = metadata_path(zip_path)
-    data = json.loads(meta_file.read_text())
+def test_loading_checks_metadata_against_the_model(discrete_zip, tmp_path):
+    zip_path = tmp_path / "m.zip"
+    zip_path.write_bytes(discrete_zip.read_bytes())
+    data = json.loads(metadata_path(discrete_zip).read_text())
     data["observation_keys"] = ["distances_m", "visible"]
-    meta_file.write_text(json.dumps(data))
-    with pytest.raises(ConfigError, match=r"key 'observation_keys'.*do not match"):
+    metadata_path(zip_path).write_text(json.dumps(data))
+    with pytest.raises(ConfigError, match=r"m\.json: key 'observation_keys'.*do not match"):
         load(zip_path)
 
 

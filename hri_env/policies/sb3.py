@@ -220,6 +220,16 @@ class SB3Policy:
         self.deterministic = deterministic
         self.name = name if name is not None else self.model_path.stem
         self._discrete = self.metadata.action_type == "discrete"
+        # act() calls the network directly: model.predict() walks every module to set eval
+        # mode and re-validates the observation each call (about 2/3 of its ~450 us).
+        import torch
+
+        self._no_grad = torch.no_grad
+        self._as_tensor = torch.as_tensor
+        self._network = self.model.policy
+        self._network.set_training_mode(False)
+        spaces = self.model.observation_space.spaces
+        self._shapes = {k: spaces[k].shape for k in self.metadata.observation_keys}
 
     def _check_model(self) -> None:
         meta_file = metadata_path(self.model_path)
@@ -251,25 +261,38 @@ class SB3Policy:
     def act(self, observation: Observation) -> SpeedCommand:
         """Run the model on the observation keys it was trained on.
 
+        Gives the action ``model.predict`` gives, without DQN's epsilon-greedy exploration.
+
         Raises:
-            ValueError: If the observation lacks one of the model's keys.
+            ValueError: If the observation lacks one of the model's keys or has a wrong shape.
         """
-        try:
-            inputs = {k: np.asarray(observation[k]) for k in self.metadata.observation_keys}
-        except KeyError as exc:
-            raise ValueError(
-                f"observation lacks key {exc.args[0]!r} that model {self.name} needs"
-            ) from None
+        inputs = {}
+        for key, shape in self._shapes.items():
+            if key not in observation:
+                raise ValueError(f"observation lacks key {key!r} that model {self.name} needs")
+            value = np.asarray(observation[key])
+            if value.shape != shape:
+                raise ValueError(f"observation {key} must have shape {shape}, got {value.shape}")
+            inputs[key] = value
         stop: SpeedCommand = Regime.STOP if self._discrete else 0.0
         if not all(np.isfinite(v).all() for v in inputs.values()):
             return stop
-        action, _ = self.model.predict(inputs, deterministic=self.deterministic)
-        value = float(np.asarray(action).reshape(-1)[0])
-        if not np.isfinite(value):
+        with self._no_grad():
+            batch = {k: self._as_tensor(v[None]) for k, v in inputs.items()}
+            action = float(self._network._predict(batch, deterministic=self.deterministic)[0])
+        if not np.isfinite(action):
             return stop
         if self._discrete:
-            return Regime.parse(int(value))
-        return min(max(value, 0.0), 1.0)
+            return Regime.parse(int(action))
+        return min(max(self._rescale(action), 0.0), 1.0)
+
+    def _rescale(self, action: float) -> float:
+        """What ``model.predict`` does to a Box action: unsquash from [-1, 1], or clip."""
+        low = float(self.model.action_space.low[0])
+        high = float(self.model.action_space.high[0])
+        if self._network.squash_output:
+            return low + 0.5 * (action + 1.0) * (high - low)
+        return min(max(action, low), high)
 
     def __repr__(self) -> str:
         return f"SB3Policy({str(self.model_path)!r}, deterministic={self.deterministic})"
