@@ -37,6 +37,10 @@ _GENERIC_Q_RAD = np.array([0.3, 0.5, -0.4, -1.0, 0.6, 0.8, -0.5])
 """A configuration without aligned axes, to find which joints move which capsule."""
 _PROBE_RAD = 1e-3
 _MOVED_M = 1e-9
+_TINY_M2 = 1e-300
+"""Guards divisions by squared segment lengths (a sphere's axis has length 0)."""
+_VELOCITY_STEP_S = 1e-6
+"""Time step of the forward difference for the robot's point velocities."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,6 +112,12 @@ class GroundTruthSample:
         closest_part: Body part of the closest pair (None with no part present).
         contacts: Every pair within the contact margin.
         pairs: The full link x part distance matrix with closest points and normals.
+        part_distance_m: (P,) distance from the robot to each part (NaN when absent).
+        part_link_index: (P,) row in ``pairs`` of the link closest to each part.
+        part_robot_normal_speed_mps: (P,) speed of the robot's closest point towards
+            each part, along that pair's normal (0 for absent parts).
+        part_human_speed_mps: (P,) speed of each part's closest point towards the robot
+            (NaN when unknown: first sample, absent now or before).
     """
 
     t_s: float
@@ -117,6 +127,15 @@ class GroundTruthSample:
     closest_part: str | None
     contacts: list[Contact]
     pairs: PairDistances
+    part_distance_m: FloatArray
+    part_link_index: NDArray[np.intp]
+    part_robot_normal_speed_mps: FloatArray
+    part_human_speed_mps: FloatArray
+
+    @property
+    def part_links(self) -> tuple[str, ...]:
+        """Name of the robot link closest to each part."""
+        return tuple(self.pairs.links[i] for i in self.part_link_index.tolist())
 
 
 HumanAt = Callable[[float], CapsuleSet]
@@ -166,6 +185,7 @@ class GroundTruth:
         counts = np.bincount([self.regions.index(r) for r in self.part_regions])
         self._region_order = order
         self._region_starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self._part_index = np.arange(len(self.part_names))
         self._sweep_radius_m = link_sweep_radii(robot)
         self._last: _State | None = None
 
@@ -268,42 +288,94 @@ class GroundTruth:
         robot_capsules: CapsuleSet | None,
         pairs: PairDistances | None = None,
     ) -> GroundTruthSample:
+        if robot_capsules is None:
+            robot_capsules = self.robot.collision_capsules(q)
         if pairs is None:
-            if robot_capsules is None:
-                robot_capsules = self.robot.collision_capsules(q)
             pairs = _pair_distances(robot_capsules, human)
         distance = pairs.distance_m
+        parts = self._part_index
         finite = np.where(np.isnan(distance), np.inf, distance)
-        part_min = finite.min(axis=0)
-        region_min = np.minimum.reduceat(part_min[self._region_order], self._region_starts)
+        rows = finite.argmin(axis=0)
+        part_distance = distance[rows, parts]
+        normal = pairs.normal[rows, parts]
+        region_min = np.fmin.reduceat(part_distance[self._region_order], self._region_starts)
         closest_link = closest_part = None
         min_distance = math.inf
-        if np.isfinite(part_min).any():
-            row, column = np.unravel_index(int(np.argmin(finite)), finite.shape)
-            min_distance = float(finite[row, column])
-            closest_link, closest_part = pairs.links[row], pairs.parts[column]
+        present = ~np.isnan(part_distance)
+        if present.any():
+            column = int(finite[rows, parts].argmin())
+            min_distance = float(part_distance[column])
+            closest_link, closest_part = pairs.links[rows[column]], pairs.parts[column]
+        robot_speed = self._robot_normal_speeds(q, qdot, robot_capsules, pairs, rows, normal)
+        axis_point = pairs.human_point_m[rows, parts] + human.radius_m[:, None] * normal
+        human_speed = self._human_normal_speeds(t_s, human, parts, axis_point, normal)
         contacts: list[Contact] = []
         if min_distance <= self.contact_margin_m:
-            contacts = self._contacts(t_s, q, qdot, human, pairs)
-        self._last = _State(t_s, q, human, pairs)
+            contacts = self._contacts(q, qdot, human, pairs, t_s)
+        self._last = _State(t_s, q, human, pairs, min_distance)
         return GroundTruthSample(
             t_s=t_s,
             min_distance_m=min_distance,
-            region_distance_m=dict(zip(self.regions, region_min.tolist(), strict=True)),
+            region_distance_m={
+                region: value if value == value else math.inf  # NaN: no part present
+                for region, value in zip(self.regions, region_min.tolist(), strict=True)
+            },
             closest_link=closest_link,
             closest_part=closest_part,
             contacts=contacts,
             pairs=pairs,
+            part_distance_m=part_distance,
+            part_link_index=rows,
+            part_robot_normal_speed_mps=np.where(present, robot_speed, 0.0),
+            part_human_speed_mps=human_speed,
         )
 
+    def _robot_normal_speeds(
+        self,
+        q: FloatArray,
+        qdot: FloatArray,
+        capsules: CapsuleSet,
+        pairs: PairDistances,
+        rows: NDArray[np.intp],
+        normal: FloatArray,
+    ) -> FloatArray:
+        """Speed along ``normal`` of the robot's closest point to each part.
+
+        A rigid link's velocity field is affine, so the velocity of a point of the
+        capsule axis interpolates the axis ends' velocities; the surface point r n away
+        from it moves by an extra omega x (r n), which has no component along n. The end
+        velocities come from a forward difference of the capsules along qdot (errors
+        below 1e-6 m/s).
+        """
+        if not qdot.any():
+            return np.zeros(len(rows))
+        step_s = _VELOCITY_STEP_S
+        ahead = self.robot.collision_capsules(q + step_s * qdot)
+        start, end = capsules.start_m[rows], capsules.end_m[rows]
+        axis = end - start
+        length_sq = (axis * axis).sum(axis=1)
+        axis_point = (
+            pairs.robot_point_m[rows, self._part_index] - capsules.radius_m[rows, None] * normal
+        )
+        along = ((axis_point - start) * axis).sum(axis=1)
+        fraction = np.clip(along / np.maximum(length_sq, _TINY_M2), 0.0, 1.0)
+        start_velocity = ahead.start_m[rows] - start
+        end_velocity = ahead.end_m[rows] - end
+        velocity = start_velocity + fraction[:, None] * (end_velocity - start_velocity)
+        return (velocity * normal).sum(axis=1) / step_s
+
     def _contacts(
-        self, t_s: float, q: FloatArray, qdot: FloatArray, human: CapsuleSet, pairs: PairDistances
+        self,
+        q: FloatArray,
+        qdot: FloatArray,
+        human: CapsuleSet,
+        pairs: PairDistances,
+        t_s: float,
     ) -> list[Contact]:
         rows, columns = np.nonzero(pairs.distance_m <= self.contact_margin_m)
         normal = pairs.normal[rows, columns]
         point = 0.5 * (pairs.robot_point_m[rows, columns] + pairs.human_point_m[rows, columns])
-        radius = np.asarray(human.radius_m, dtype=np.float64)[columns]
-        axis_point = pairs.human_point_m[rows, columns] + radius[:, None] * normal
+        axis_point = pairs.human_point_m[rows, columns] + human.radius_m[columns, None] * normal
         human_speed = self._human_normal_speeds(t_s, human, columns, axis_point, normal)
         contacts = []
         for n, (i, j) in enumerate(zip(rows.tolist(), columns.tolist(), strict=True)):
@@ -342,9 +414,7 @@ class GroundTruth:
         axis = np.asarray(human.end_m, dtype=np.float64)[parts] - start
         length_sq = (axis * axis).sum(axis=1)
         along = ((axis_point - start) * axis).sum(axis=1)
-        fraction = np.clip(
-            np.divide(along, length_sq, out=np.zeros_like(along), where=length_sq > 0.0), 0.0, 1.0
-        )
+        fraction = np.clip(along / np.maximum(length_sq, _TINY_M2), 0.0, 1.0)
         before_start = np.asarray(last.human.start_m, dtype=np.float64)[parts]
         before_end = np.asarray(last.human.end_m, dtype=np.float64)[parts]
         before = before_start + fraction[:, None] * (before_end - before_start)
@@ -365,18 +435,26 @@ class GroundTruth:
 
         A surface distance changes no faster than the two surfaces move, so over the
         frame d(t) >= max(d0 - X(t), d1 - (X - X(t))) with X the largest path length
-        both surfaces can cover together; its minimum is (d0 + d1 - X) / 2.
+        both surfaces can cover together; its minimum is (d0 + d1 - X) / 2. The test
+        runs on the closest pair first: (min d0 + min d1 - max X) / 2 bounds every pair.
         """
-        joint_travel_rad = np.abs(np.diff(np.vstack([last.q, q]), axis=0)).sum(axis=0)
-        robot_path_m = self._sweep_radius_m @ joint_travel_rad
+        travel_rad = np.abs(q[0] - last.q) + np.abs(np.diff(q, axis=0)).sum(axis=0)
+        robot_path_m = self._sweep_radius_m @ travel_rad
         human_path_m = _human_path_bound_m(
             last.human, human, self.human_speed_bound_mps * (t_end_s - last.t_s)
         )
-        travel = robot_path_m[:, None] + human_path_m[None, :]
         d0, d1 = last.pairs.distance_m, end_pairs.distance_m
-        both = (d0 + d1 - travel) / 2.0
-        bound = np.where(np.isnan(d0), d1 - travel, np.where(np.isnan(d1), d0 - travel, both))
-        return bool((bound <= self.contact_margin_m).any())
+        same_parts = bool((np.isnan(d1[0]) == np.isnan(d0[0])).all())
+        if same_parts:
+            closest = last.min_distance_m + np.fmin.reduce(d1, axis=None)
+            quick = 0.5 * (closest - robot_path_m.max() - np.fmax.reduce(human_path_m))
+            if not quick <= self.contact_margin_m:  # also when nobody is present (NaN)
+                return False
+        travel = robot_path_m[:, None] + human_path_m[None, :]
+        bound = 0.5 * (d0 + d1 - travel)
+        if not same_parts:  # a part present at one end only: bound from that end
+            bound = np.where(np.isnan(bound), np.fmin(d0 - travel, d1 - travel), bound)
+        return bool(np.fmin.reduce(bound, axis=None) <= self.contact_margin_m)
 
     # -------------------------------------------------------------- validation
 
@@ -389,17 +467,16 @@ class GroundTruth:
     def _check_frame(
         self, t_s: ArrayLike, q: ArrayLike, qdot: ArrayLike, last_t_s: float
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        times = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
-        k, nq = len(times), self.robot.nq
-        q_arr = np.asarray(q, dtype=np.float64).reshape(-1, nq) if np.size(q) else None
-        qdot_arr = np.asarray(qdot, dtype=np.float64).reshape(-1, nq) if np.size(qdot) else None
-        if times.ndim != 1 or k == 0 or not np.isfinite(times).all():
+        times = np.asarray(t_s, dtype=np.float64)
+        q_arr = np.asarray(q, dtype=np.float64)
+        qdot_arr = np.asarray(qdot, dtype=np.float64)
+        if times.ndim != 1 or not len(times) or not np.isfinite(times).all():
             raise ValueError(f"t_s must be a non-empty 1-D array of finite times, got {t_s!r}")
+        shape = (len(times), self.robot.nq)
         for name, arr in (("q", q_arr), ("qdot", qdot_arr)):
-            if arr is None or arr.shape != (k, nq) or not np.isfinite(arr).all():
-                raise ValueError(f"{name} must be ({k}, {nq}) finite numbers, one row per time")
-        steps = np.diff(np.concatenate([[last_t_s], times]))
-        if not (steps > 0.0).all():
+            if arr.shape != shape or not np.isfinite(arr).all():
+                raise ValueError(f"{name} must be {shape} finite numbers, one row per time")
+        if times[0] <= last_t_s or (len(times) > 1 and not (np.diff(times) > 0.0).all()):
             raise ValueError(
                 f"t_s must increase strictly from the last sample at {last_t_s} s, got {times}"
             )
@@ -418,6 +495,7 @@ class _State:
     q: FloatArray
     human: CapsuleSet
     pairs: PairDistances
+    min_distance_m: float
 
 
 def _pair_distances(robot: CapsuleSet, human: CapsuleSet) -> PairDistances:
@@ -476,10 +554,10 @@ def _human_path_bound_m(before: CapsuleSet, after: CapsuleSet, speed_path_m: flo
     The larger of the speed bound's path and the straight-line motion of the part's
     ends and radius, so that a part faster than the bound still counts its chord.
     """
-    start_shift = np.linalg.norm(after.start_m - before.start_m, axis=1)
-    end_shift = np.linalg.norm(after.end_m - before.end_m, axis=1)
-    radius_shift = np.abs(np.asarray(after.radius_m) - np.asarray(before.radius_m))
-    chord = np.fmax(start_shift, end_shift) + radius_shift
+    start_shift = after.start_m - before.start_m
+    end_shift = after.end_m - before.end_m
+    shift_sq = np.fmax((start_shift * start_shift).sum(axis=1), (end_shift * end_shift).sum(axis=1))
+    chord = np.sqrt(shift_sq) + np.abs(after.radius_m - before.radius_m)
     return np.fmax(chord, speed_path_m)
 
 
