@@ -1,0 +1,380 @@
+"""Benchmark results: per-run records, timelines, aggregation over seeds, and the output files.
+
+Every file is written atomically (a temporary file in the same folder, then ``os.replace``),
+so a reader never sees half a ``results.json``. Non-finite numbers (an ``inf`` minimum
+separation that was never measured, an infinite contact speed ratio after a head contact)
+are written as JSON ``null`` so the files stay strict JSON.
+
+Example:
+    >>> records = [RunRecord("full", 0, {"task_time_s": 100.0}), RunRecord("reduced", 0,
+    ...     {"task_time_s": 150.0})]
+    >>> summarize(records)["reduced"].stats["task_time_ratio"].mean
+    1.5
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+
+REFERENCE_POLICY = "full"
+"""The policy whose task time the others are compared with (``task_time_ratio``)."""
+
+RECORD_KEYS: tuple[str, ...] = ("policy", "seed", "completed", "steps", "wall_time_s")
+"""Keys every per-run object has besides the judge's metrics."""
+
+REGIME_NAMES: tuple[str, ...] = ("stop", "reduced", "full")
+"""Regime names by action index (``Regime`` order)."""
+
+TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("task_time_s", "task time s", ".1f"),
+    ("task_time_ratio", "x full", ".2f"),
+    ("time_stopped_s", "stopped s", ".1f"),
+    ("time_reduced_s", "reduced s", ".1f"),
+    ("time_full_s", "full s", ".1f"),
+    ("min_separation_m", "min sep m", ".3f"),
+    ("violation_time_s", "viol time s", ".2f"),
+    ("violations", "viol events", ".1f"),
+    ("unsafe_contacts", "unsafe", ".1f"),
+    ("head_contacts", "head", ".1f"),
+)
+"""Summary table columns: (statistic key, header, number format)."""
+
+MetricValue = int | float | bool
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """The outcome of one episode of one policy on one seed.
+
+    Attributes:
+        policy: Policy name.
+        seed: The episode's seed (the same seed gives every policy the same operator).
+        metrics: The judge's episode metrics (``EpisodeMetrics.as_dict()``).
+        completed: Whether the episode ended with all requested cycles done (not truncated).
+        steps: Environment steps taken.
+        wall_time_s: Wall-clock seconds the episode took in its worker.
+    """
+
+    policy: str
+    seed: int
+    metrics: Mapping[str, MetricValue]
+    completed: bool = True
+    steps: int = 0
+    wall_time_s: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """The flat per-run object of ``results.json`` and one row of ``results.csv``."""
+        return {
+            "policy": self.policy,
+            "seed": self.seed,
+            **self.metrics,
+            "completed": self.completed,
+            "steps": self.steps,
+            "wall_time_s": self.wall_time_s,
+        }
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """A decimated per-step trace of one episode, for the timeline plots.
+
+    All arrays have one entry per kept step.
+
+    Attributes:
+        policy: Policy name.
+        seed: Episode seed.
+        time_s: Simulated time of the step.
+        regime: Regime applied during the step (0 stop, 1 reduced, 2 full).
+        distance_m: Observed distance of the closest watched keypoint pair (NaN when none
+            is visible); watched = the pairs the policy's rules look at, all pairs for a
+            policy without rules.
+        human_index: Human keypoint of that pair (index into ``HUMAN_KEYPOINTS``, -1 if none).
+        robot_index: Robot keypoint of that pair (index into ``ROBOT_KEYPOINTS``, -1 if none).
+        observed_min_m: Closest observed pair over all pairs (the env's
+            ``min_observed_pair_distance_m``; NaN when nothing is visible).
+        true_separation_m: Ground-truth minimum separation between robot and human bodies.
+        speed_fraction: Executor path speed as a fraction of the full-speed path speed.
+    """
+
+    policy: str
+    seed: int
+    time_s: NDArray[np.float64]
+    regime: NDArray[np.int8]
+    distance_m: NDArray[np.float64]
+    human_index: NDArray[np.int8]
+    robot_index: NDArray[np.int8]
+    observed_min_m: NDArray[np.float64]
+    true_separation_m: NDArray[np.float64]
+    speed_fraction: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The ``timelines.json`` entry (:func:`write_json` writes its NaNs as null)."""
+        return {
+            "policy": self.policy,
+            "seed": self.seed,
+            "time_s": self.time_s.tolist(),
+            "regime": [REGIME_NAMES[r] for r in self.regime],
+            "closest_watched_pair": [
+                [HUMAN_KEYPOINTS[h], ROBOT_KEYPOINTS[r]] if h >= 0 else None
+                for h, r in zip(self.human_index, self.robot_index, strict=True)
+            ],
+            "closest_watched_distance_m": self.distance_m.tolist(),
+            "min_observed_pair_distance_m": self.observed_min_m.tolist(),
+            "min_true_separation_m": self.true_separation_m.tolist(),
+            "speed_fraction": self.speed_fraction.tolist(),
+        }
+
+
+@dataclass(frozen=True)
+class Stat:
+    """Mean and spread of one quantity over the runs of a policy.
+
+    Attributes:
+        mean: Arithmetic mean.
+        std: Sample standard deviation (ddof = 1); NaN for a single run.
+        min: Smallest value.
+        max: Largest value.
+        n: Number of runs it is taken over.
+    """
+
+    mean: float
+    std: float
+    min: float
+    max: float
+    n: int
+
+    @classmethod
+    def of(cls, values: Sequence[float]) -> Stat:
+        """Statistics of ``values`` (non-empty).
+
+        Raises:
+            ValueError: For an empty sequence.
+        """
+        if not values:
+            raise ValueError("cannot summarize an empty sequence of values")
+        data = np.asarray(values, dtype=float)
+        with np.errstate(invalid="ignore"):
+            std = float(np.std(data, ddof=1)) if len(data) > 1 else math.nan
+        return cls(float(np.mean(data)), std, float(np.min(data)), float(np.max(data)), len(data))
+
+    def as_dict(self) -> dict[str, float | int]:
+        """The fields under their names."""
+        return {"mean": self.mean, "std": self.std, "min": self.min, "max": self.max, "n": self.n}
+
+    def format(self, spec: str) -> str:
+        """``mean ± std`` in format ``spec``; just the mean for one run; ``-`` if not finite."""
+        if not math.isfinite(self.mean):
+            return "inf" if self.mean == math.inf else "-"
+        if self.n < 2 or not math.isfinite(self.std):
+            return format(self.mean, spec)
+        return f"{self.mean:{spec}} ± {self.std:{spec}}"
+
+
+@dataclass(frozen=True)
+class PolicySummary:
+    """Aggregate of one policy's runs.
+
+    Attributes:
+        policy: Policy name.
+        runs: Number of runs.
+        completed: Runs that finished all requested cycles.
+        stats: Per numeric metric key (plus ``task_time_ratio`` when the reference policy
+            ran on the same seeds), its :class:`Stat` over seeds.
+    """
+
+    policy: str
+    runs: int
+    completed: int
+    stats: Mapping[str, Stat] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form (one entry of ``summary`` in ``results.json``)."""
+        return {
+            "runs": self.runs,
+            "completed": self.completed,
+            **{key: stat.as_dict() for key, stat in self.stats.items()},
+        }
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_
+    )
+
+
+def summarize(
+    records: Iterable[RunRecord], reference: str = REFERENCE_POLICY
+) -> dict[str, PolicySummary]:
+    """Aggregate runs per policy, in the order policies first appear.
+
+    Every numeric metric gets a :class:`Stat` over seeds. ``task_time_ratio`` is the task
+    time divided by the ``reference`` policy's task time *on the same seed*, averaged over
+    the seeds both ran; it is absent when the reference did not run.
+
+    Args:
+        records: Per-run records.
+        reference: Name of the reference policy.
+    """
+    by_policy: dict[str, list[RunRecord]] = {}
+    for record in records:
+        by_policy.setdefault(record.policy, []).append(record)
+    reference_time = {
+        r.seed: float(r.metrics["task_time_s"])
+        for r in by_policy.get(reference, [])
+        if "task_time_s" in r.metrics
+    }
+    summaries = {}
+    for policy, runs in by_policy.items():
+        keys = [k for k, v in runs[0].metrics.items() if _is_number(v)]
+        for run in runs[1:]:
+            keys += [k for k, v in run.metrics.items() if _is_number(v) and k not in keys]
+        stats = {}
+        for key in keys:
+            values = [float(r.metrics[key]) for r in runs if _is_number(r.metrics.get(key))]
+            stats[key] = Stat.of(values)
+        ratios = [
+            float(r.metrics["task_time_s"]) / reference_time[r.seed]
+            for r in runs
+            if r.seed in reference_time
+            and reference_time[r.seed] > 0
+            and "task_time_s" in r.metrics
+        ]
+        if ratios:
+            stats["task_time_ratio"] = Stat.of(ratios)
+        summaries[policy] = PolicySummary(policy, len(runs), sum(r.completed for r in runs), stats)
+    return summaries
+
+
+def summary_table(summaries: Mapping[str, PolicySummary], *, markdown: bool = False) -> str:
+    """The summary as an aligned text table (or a markdown table), one row per policy.
+
+    Cells are ``mean ± std`` over seeds (just the mean for one seed); ``complete`` counts
+    the runs that finished all cycles.
+    """
+    header = ["policy", "complete", *(title for _, title, _ in TABLE_COLUMNS)]
+    rows = []
+    for name, summary in summaries.items():
+        cells = [name, f"{summary.completed}/{summary.runs}"]
+        for key, _, spec in TABLE_COLUMNS:
+            stat = summary.stats.get(key)
+            cells.append(stat.format(spec) if stat is not None else "-")
+        rows.append(cells)
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
+    if markdown:
+        lines = [
+            "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) + " |"
+            for r in [header, *rows]
+        ]
+        lines.insert(1, "|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    else:
+        lines = [
+            "  ".join(
+                c.ljust(w) if i == 0 else c.rjust(w)
+                for i, (c, w) in enumerate(zip(r, widths, strict=True))
+            ).rstrip()
+            for r in [header, *rows]
+        ]
+        lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines) + "\n"
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars/arrays turned into Python and non-finite floats into None."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | np.ndarray):
+        return [jsonable(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def atomic_write(path: str | Path, data: str | bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and ``os.replace``.
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    payload = data.encode() if isinstance(data, str) else data
+    fd, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(payload)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def results_document(
+    records: Sequence[RunRecord],
+    summaries: Mapping[str, PolicySummary],
+    config: Mapping[str, Any],
+) -> dict[str, Any]:
+    """The ``results.json`` document: ``config``, ``summary`` per policy, ``results`` per run."""
+    return jsonable(
+        {
+            "config": dict(config),
+            "summary": {name: s.as_dict() for name, s in summaries.items()},
+            "results": [r.as_dict() for r in records],
+        }
+    )
+
+
+def write_json(path: str | Path, document: Any) -> Path:
+    """Write ``document`` as strict JSON (non-finite numbers as null), atomically."""
+    text = json.dumps(jsonable(document), indent=2, allow_nan=False) + "\n"
+    return atomic_write(path, text)
+
+
+def csv_text(records: Sequence[RunRecord]) -> str:
+    """One CSV row per run; columns are the union of every record's keys, in first-seen order.
+
+    Empty cells are values a run does not have or that are not finite.
+    """
+    rows = [jsonable(r.as_dict()) for r in records]
+    columns: list[str] = []
+    for row in rows:
+        columns += [k for k in row if k not in columns]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def markdown_report(summaries: Mapping[str, PolicySummary], config: Mapping[str, Any]) -> str:
+    """``results.md``: a line describing the run, then the summary as a markdown table."""
+    seeds = config.get("seeds", [])
+    intro = (
+        f"Benchmark: {config.get('cycles')} cycles, operator `{config.get('operator')}`, "
+        f"sensor `{config.get('sensor')}`, {len(seeds)} seed(s), cell `{config.get('cell')}`. "
+        "Cells are mean ± sample std over seeds; `x full` is the task time over the full-speed "
+        "baseline's on the same seed; `complete` counts runs that finished every cycle."
+    )
+    return f"# Benchmark results\n\n{intro}\n\n{summary_table(summaries, markdown=True)}"

@@ -1,0 +1,462 @@
+"""Run every policy on the same seeded episodes, in parallel over worker processes.
+
+Seed ``i`` gives every policy the same operator schedule, so policies are compared on
+identical situations. Each worker process builds one environment per env id and reuses it
+for all its runs; it returns a :class:`~hri_env.bench.results.RunRecord` and a decimated
+:class:`~hri_env.bench.results.Timeline` per run, or a :class:`RunFailure` naming the run
+and the traceback. A failed run never blocks the others, and a worker that dies outright
+(``BrokenProcessPool``) turns its unfinished runs into failures instead of hanging.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import sys
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from hri_env.bench.results import RunRecord, Timeline
+from hri_env.cell import CellSpec, load_cell
+from hri_env.human import OPERATOR_NAMES
+from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+from hri_env.policies import Policy, load, load_policy_spec, resolve
+from hri_env.robot.command import Regime
+
+DISCRETE_ENV_ID = "hri_env/IiwaCell-v0"
+"""Env for policies that command a regime (``Discrete(3)``)."""
+
+CONTINUOUS_ENV_ID = "hri_env/IiwaCellContinuous-v0"
+"""Env for policies that command a speed override in [0, 1]."""
+
+DEFAULT_POLICIES: tuple[str, ...] = (
+    "full",
+    "reduced",
+    "scenario1",
+    "scenario2",
+    "scenario3",
+    "scenario4",
+    "scenario5",
+)
+"""The two baselines and the method's five scenarios."""
+
+SENSORS: tuple[str, ...] = ("nominal", "perfect")
+"""Sensor presets of the env."""
+
+DEFAULT_TIMELINE_POINTS = 2000
+"""About how many steps a timeline keeps."""
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """What to run.
+
+    Attributes:
+        policies: Policy names or files (``policies.load`` accepts them).
+        seeds: Episode seeds; each policy runs once per seed.
+        cycles: Task cycles per episode.
+        operator: Operator name (``hri_env.human.OPERATOR_NAMES``) or a recording file.
+        sensor: Sensor preset, one of :data:`SENSORS`.
+        cell: Cell file; the default cell when None.
+        jobs: Worker processes (1 runs in this process).
+        timeline_points: About how many steps each timeline keeps.
+
+    Raises:
+        ValueError: For an empty policy or seed list, a duplicate seed, cycles, jobs or
+            timeline_points < 1, an unknown sensor or operator.
+    """
+
+    policies: tuple[str, ...] = DEFAULT_POLICIES
+    seeds: tuple[int, ...] = (0, 1, 2)
+    cycles: int = 20
+    operator: str = "replace_object"
+    sensor: str = "nominal"
+    cell: str | None = None
+    jobs: int = 1
+    timeline_points: int = DEFAULT_TIMELINE_POINTS
+
+    def __post_init__(self) -> None:
+        if not self.policies:
+            raise ValueError("policies must name at least one policy")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(
+                f"seeds must be a non-empty list of distinct integers, got {self.seeds}"
+            )
+        for name in ("cycles", "jobs", "timeline_points"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if self.sensor not in SENSORS:
+            raise ValueError(f"unknown sensor '{self.sensor}'; choose one of {', '.join(SENSORS)}")
+        if self.operator not in OPERATOR_NAMES and not Path(self.operator).is_file():
+            raise ValueError(
+                f"unknown operator '{self.operator}'; choose one of {', '.join(OPERATOR_NAMES)} "
+                "or give the path of a recording file"
+            )
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for ``gymnasium.make``."""
+        return {
+            "cell": self.cell,
+            "cycles": self.cycles,
+            "operator": self.operator,
+            "sensor": self.sensor,
+        }
+
+
+@dataclass(frozen=True)
+class RunFailure:
+    """A run that raised instead of finishing.
+
+    Attributes:
+        policy: The policy as given in the config.
+        seed: The seed.
+        error: The formatted traceback (or why the worker died).
+    """
+
+    policy: str
+    seed: int
+    error: str
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form (``failures`` in ``results.json``)."""
+        return {"policy": self.policy, "seed": self.seed, "error": self.error}
+
+
+@dataclass
+class BenchmarkOutcome:
+    """Everything a benchmark produced.
+
+    Attributes:
+        records: Per-run records, in config order (policy, then seed).
+        timelines: The matching timelines.
+        failures: Runs that failed.
+        wall_time_s: Wall-clock seconds of the whole benchmark.
+    """
+
+    records: list[RunRecord] = field(default_factory=list)
+    timelines: list[Timeline] = field(default_factory=list)
+    failures: list[RunFailure] = field(default_factory=list)
+    wall_time_s: float = 0.0
+
+
+def watched_pairs(name_or_path: str, cell: CellSpec) -> NDArray[np.bool_]:
+    """(12, 9) mask of the pairs a policy's rules look at; all pairs for a policy without rules.
+
+    Trained models (``.zip``) see every pair, so they get the full mask too.
+    """
+    everything = np.ones((len(HUMAN_KEYPOINTS), len(ROBOT_KEYPOINTS)), dtype=bool)
+    if Path(name_or_path).suffix == ".zip":
+        return everything
+    thresholds = resolve(load_policy_spec(name_or_path), cell).thresholds_m
+    if not thresholds:
+        return everything
+    return np.logical_or.reduce([m > 0.0 for m in thresholds.values()])
+
+
+def env_id_for(policy: Policy) -> str:
+    """The env a policy runs in: the continuous one for override policies, else the discrete."""
+    metadata = getattr(policy, "metadata", None)
+    continuous = getattr(metadata, "action_type", "discrete") == "continuous"
+    return CONTINUOUS_ENV_ID if continuous else DISCRETE_ENV_ID
+
+
+def _action(command: Any, env_id: str) -> int | NDArray[np.float32]:
+    if env_id == DISCRETE_ENV_ID:
+        if isinstance(command, Regime):
+            return int(command)
+        raise TypeError(f"policy returned {command!r} but the discrete env needs a Regime")
+    if isinstance(command, Regime) or not isinstance(command, float | np.floating):
+        raise TypeError(f"policy returned {command!r} but the continuous env needs a float")
+    return np.array([command], dtype=np.float32)
+
+
+def decimate(
+    regime: NDArray, distances: Sequence[NDArray[np.float64]], max_points: int
+) -> NDArray[np.intp]:
+    """Indices of the steps a timeline keeps: about ``max_points`` of ``len(regime)``.
+
+    Keeps evenly spaced steps, each block's minimum of every series in ``distances`` (so
+    closest approaches survive), and both sides of every regime change.
+    """
+    n = len(regime)
+    if n <= max_points:
+        return np.arange(n)
+    stride = math.ceil(n * (1 + len(distances)) / max_points)
+    blocks = math.ceil(n / stride)
+    keep = [np.arange(0, n, stride), np.array([n - 1])]
+    for series in distances:
+        padded = np.full(blocks * stride, np.inf)
+        padded[:n] = np.where(np.isnan(series), np.inf, series)
+        keep.append(np.argmin(padded.reshape(blocks, stride), axis=1) + np.arange(blocks) * stride)
+    change = np.flatnonzero(np.diff(regime) != 0)
+    keep += [change, change + 1]
+    return np.unique(np.concatenate(keep))
+
+
+def run_episode(
+    env: gym.Env,
+    env_id: str,
+    policy: Policy,
+    seed: int,
+    watched: NDArray[np.bool_],
+    cycles: int,
+    timeline_points: int = DEFAULT_TIMELINE_POINTS,
+) -> tuple[RunRecord, Timeline]:
+    """Run one episode to its end and return its record and timeline.
+
+    Args:
+        env: An env made from ``env_id`` (reset here with ``seed``).
+        env_id: Which env it is (decides how commands become actions).
+        policy: The policy (reset here with ``seed``).
+        seed: Episode seed.
+        watched: (12, 9) mask of the pairs whose closest distance the timeline traces.
+        cycles: The cycles the env was asked for (a run is complete when it did them all).
+        timeline_points: About how many steps the timeline keeps.
+
+    Raises:
+        KeyError: If the env's final info lacks ``episode`` metrics.
+        TypeError: If the policy's command does not fit the env.
+    """
+    start = time.perf_counter()
+    policy.reset(seed)
+    obs, info = env.reset(seed=seed)
+    distances, visible = [], []
+    time_s, regime, observed, true_sep, speed = [], [], [], [], []
+    done = terminated = truncated = False
+    while not done:
+        distances.append(np.array(obs["distances_m"], dtype=np.float32))
+        visible.append(np.array(obs["visible"], dtype=bool))
+        obs, _, terminated, truncated, info = env.step(_action(policy.act(obs), env_id))
+        done = terminated or truncated
+        time_s.append(info["time_s"])
+        regime.append(Regime.parse(info["regime"]))
+        observed.append(info["min_observed_pair_distance_m"])
+        true_sep.append(info["min_true_separation_m"])
+        speed.append(info["speed_fraction"])
+    wall_time_s = time.perf_counter() - start
+    metrics = dict(info["episode"])
+    completed = bool(terminated and not truncated and metrics.get("cycles", 0) >= cycles)
+    record = RunRecord(policy.name, seed, metrics, completed, len(time_s), wall_time_s)
+    return record, _timeline(
+        policy.name,
+        seed,
+        np.array(distances),
+        np.array(visible),
+        watched,
+        time_s,
+        regime,
+        observed,
+        true_sep,
+        speed,
+        timeline_points,
+    )
+
+
+def _timeline(
+    policy: str,
+    seed: int,
+    distances: NDArray,
+    visible: NDArray,
+    watched: NDArray,
+    time_s: list,
+    regime: list,
+    observed: list,
+    true_sep: list,
+    speed: list,
+    max_points: int,
+) -> Timeline:
+    n_robot = distances.shape[2]
+    masked = np.where(visible[:, :, None] & watched[None], distances, np.inf).reshape(
+        len(time_s), -1
+    )
+    flat = np.argmin(masked, axis=1)
+    closest = masked[np.arange(len(flat)), flat].astype(np.float64)
+    seen = np.isfinite(closest)
+    closest[~seen] = np.nan
+    regimes = np.array(regime, dtype=np.int8)
+    observed_m = np.array(observed, dtype=np.float64)
+    true_m = np.array(true_sep, dtype=np.float64)
+    keep = decimate(regimes, [closest, true_m], max_points)
+    return Timeline(
+        policy=policy,
+        seed=seed,
+        time_s=np.array(time_s, dtype=np.float64)[keep],
+        regime=regimes[keep],
+        distance_m=closest[keep],
+        human_index=np.where(seen, flat // n_robot, -1).astype(np.int8)[keep],
+        robot_index=np.where(seen, flat % n_robot, -1).astype(np.int8)[keep],
+        observed_min_m=observed_m[keep],
+        true_separation_m=true_m[keep],
+        speed_fraction=np.array(speed, dtype=np.float64)[keep],
+    )
+
+
+class _Worker:
+    """Per-process state: the cell, one env per env id, loaded policies and their masks."""
+
+    def __init__(self, config: BenchmarkConfig) -> None:
+        self.config = config
+        self.cell = load_cell(config.cell)
+        self.envs: dict[str, gym.Env] = {}
+        self.policies: dict[str, tuple[Policy, NDArray[np.bool_]]] = {}
+
+    def run(self, policy_arg: str, seed: int) -> tuple[RunRecord, Timeline]:
+        if policy_arg not in self.policies:
+            policy = load(policy_arg, self.cell)
+            self.policies[policy_arg] = (policy, watched_pairs(policy_arg, self.cell))
+        policy, watched = self.policies[policy_arg]
+        env_id = env_id_for(policy)
+        if env_id not in self.envs:
+            self.envs[env_id] = gym.make(
+                env_id, disable_env_checker=True, **self.config.env_kwargs()
+            )
+        return run_episode(
+            self.envs[env_id],
+            env_id,
+            policy,
+            seed,
+            watched,
+            self.config.cycles,
+            self.config.timeline_points,
+        )
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
+        self.envs.clear()
+
+
+_WORKER: _Worker | None = None
+_WORKER_ERROR: str | None = None
+
+
+def _init_worker(config: BenchmarkConfig) -> None:
+    """Pool initializer: build the worker state, or remember why it could not be built."""
+    global _WORKER, _WORKER_ERROR
+    try:
+        _WORKER = _Worker(config)
+    except Exception:
+        _WORKER_ERROR = traceback.format_exc()
+
+
+def _run_in_worker(policy_arg: str, seed: int) -> tuple[RunRecord, Timeline] | RunFailure:
+    """One run in a pool worker; exceptions come back as a :class:`RunFailure`."""
+    if _WORKER is None:
+        return RunFailure(policy_arg, seed, _WORKER_ERROR or "worker was not initialised")
+    try:
+        return _WORKER.run(policy_arg, seed)
+    except Exception:
+        return RunFailure(policy_arg, seed, traceback.format_exc())
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    return multiprocessing.get_context(method)
+
+
+def run_benchmark(
+    config: BenchmarkConfig,
+    *,
+    progress: bool = True,
+    on_result: Callable[[RunRecord | RunFailure], None] | None = None,
+) -> BenchmarkOutcome:
+    """Run every policy of ``config`` on every seed.
+
+    Args:
+        config: What to run.
+        progress: Show a tqdm progress bar over runs on stderr.
+        on_result: Called in this process with each record or failure as it arrives.
+
+    Returns:
+        Records and timelines sorted by (policy, seed) in config order, and the failures.
+    """
+    tasks = [(p, s) for s in config.seeds for p in config.policies]
+    start = time.perf_counter()
+    results: dict[tuple[str, int], tuple[RunRecord, Timeline] | RunFailure] = {}
+    bar = tqdm(
+        total=len(tasks), desc="benchmark", unit="run", file=sys.stderr, disable=not progress
+    )
+
+    def finish(task: tuple[str, int], result: tuple[RunRecord, Timeline] | RunFailure) -> None:
+        results[task] = result
+        failed = isinstance(result, RunFailure)
+        item = result if failed else result[0]
+        bar.set_postfix_str(f"{task[0]} seed {task[1]}{' FAILED' if failed else ''}")
+        bar.update()
+        if on_result is not None:
+            on_result(item)
+
+    try:
+        if config.jobs == 1 or len(tasks) == 1:
+            _run_inline(config, tasks, finish)
+        else:
+            _run_pool(config, tasks, finish)
+    finally:
+        bar.close()
+    outcome = BenchmarkOutcome(wall_time_s=time.perf_counter() - start)
+    for policy_arg in config.policies:
+        for seed in config.seeds:
+            result = results[(policy_arg, seed)]
+            if isinstance(result, RunFailure):
+                outcome.failures.append(result)
+            else:
+                outcome.records.append(result[0])
+                outcome.timelines.append(result[1])
+    return outcome
+
+
+def _run_inline(
+    config: BenchmarkConfig,
+    tasks: list[tuple[str, int]],
+    finish: Callable[[tuple[str, int], Any], None],
+) -> None:
+    try:
+        worker = _Worker(config)
+    except Exception:
+        error = traceback.format_exc()
+        for task in tasks:
+            finish(task, RunFailure(*task, error))
+        return
+    try:
+        for task in tasks:
+            try:
+                finish(task, worker.run(*task))
+            except Exception:
+                finish(task, RunFailure(*task, traceback.format_exc()))
+    finally:
+        worker.close()
+
+
+def _run_pool(
+    config: BenchmarkConfig,
+    tasks: list[tuple[str, int]],
+    finish: Callable[[tuple[str, int], Any], None],
+) -> None:
+    executor = ProcessPoolExecutor(
+        max_workers=min(config.jobs, len(tasks)),
+        mp_context=_context(),
+        initializer=_init_worker,
+        initargs=(config,),
+    )
+    futures: dict[Future, tuple[str, int]] = {}
+    try:
+        futures = {executor.submit(_run_in_worker, *task): task for task in tasks}
+        for future in as_completed(futures):
+            task = futures[future]
+            try:
+                finish(task, future.result())
+            except Exception as exc:
+                finish(task, RunFailure(*task, f"worker process failed: {exc!r}"))
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)

@@ -1,0 +1,95 @@
+"""Benchmark figures: threshold ranges by hand, non-empty PNGs of sensible size."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from hri_env.bench.plots import plot_task_time, plot_timeline, threshold_ranges
+from hri_env.bench.results import RunRecord, Timeline, summarize
+from hri_env.cell import load_cell
+from hri_env.policies import load_policy_spec, resolve
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_size(path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == PNG_SIGNATURE
+    assert data[12:16] == b"IHDR"
+    return struct.unpack(">II", data[16:24])
+
+
+def synthetic_timeline(policy: str = "scenario4", n: int = 600) -> Timeline:
+    t = np.arange(n) / 30.0
+    distance = 1.0 + 0.8 * np.cos(t / 3.0)
+    regime = np.where(distance < 0.9, 0, np.where(distance < 1.6, 1, 2)).astype(np.int8)
+    distance[100:110] = np.nan
+    speed = np.choose(regime, [0.0, 0.42, 1.0])
+    return Timeline(
+        policy,
+        0,
+        t,
+        regime,
+        distance,
+        np.full(n, 4, np.int8),
+        np.full(n, 8, np.int8),
+        distance - 0.05,
+        distance - 0.3,
+        speed,
+    )
+
+
+def test_threshold_ranges_by_hand():
+    cell = load_cell()
+    # scenario 4 reduced: S = 0.73 + 0.60; h in [0.10 (head), 0.25 (neck)], r in [0.01 (ee),
+    # 0.15]; stop: S = 0.60
+    ranges = threshold_ranges(resolve(load_policy_spec("scenario4"), cell))
+    assert list(ranges) == ["stop", "reduced"]
+    assert ranges["reduced"] == pytest.approx((0.10 + 1.33 + 0.01, 0.25 + 1.33 + 0.15))
+    assert ranges["stop"] == pytest.approx((0.10 + 0.60 + 0.01, 0.25 + 0.60 + 0.15))
+    # scenario 1: base only (r = 0.10), S = S_p 1.17 + reach 0.8
+    ranges = threshold_ranges(resolve(load_policy_spec("scenario1"), cell))
+    assert ranges == {"stop": pytest.approx((0.10 + 1.97 + 0.10, 0.25 + 1.97 + 0.10))}
+    assert threshold_ranges(resolve(load_policy_spec("full"), cell)) == {}
+
+
+def test_task_time_plot_is_a_png(tmp_path):
+    records = [
+        RunRecord(
+            p, s, {"task_time_s": t + s, "violations": v, "unsafe_contacts": u, "head_contacts": 0}
+        )
+        for p, t, v, u in [
+            ("full", 100.0, 5, 2),
+            ("reduced", 160.0, 1, 0),
+            ("scenario4", 130.0, 0, 0),
+        ]
+        for s in range(3)
+    ]
+    path = plot_task_time(summarize(records), tmp_path / "task_time.png")
+    width, height = png_size(path)
+    assert 600 <= width <= 2000 and 400 <= height <= 1200
+    assert path.stat().st_size > 10_000
+    assert [p.name for p in tmp_path.iterdir()] == ["task_time.png"]
+
+
+def test_timeline_plot_is_a_png(tmp_path):
+    thresholds = threshold_ranges(resolve(load_policy_spec("scenario4"), load_cell()))
+    path = plot_timeline(
+        synthetic_timeline(),
+        thresholds,
+        tmp_path / "timeline_scenario4.png",
+        description="pairwise, two thresholds",
+    )
+    width, height = png_size(path)
+    assert (width, height) == (1440, 672)
+    assert path.stat().st_size > 20_000
+
+
+def test_timeline_plot_without_thresholds_or_visible_keypoints(tmp_path):
+    timeline = synthetic_timeline("full", 50)
+    blind = Timeline(**{**timeline.__dict__, "distance_m": np.full(50, np.nan)})
+    path = plot_timeline(blind, {}, tmp_path / "timeline_full.png")
+    assert png_size(path) == (1440, 672)

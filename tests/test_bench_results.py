@@ -1,0 +1,261 @@
+"""Benchmark records: aggregation by hand, atomic results.json, CSV and markdown, timelines."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hri_env.bench.results import (
+    RunRecord,
+    Stat,
+    Timeline,
+    atomic_write,
+    csv_text,
+    jsonable,
+    markdown_report,
+    results_document,
+    summarize,
+    summary_table,
+    write_json,
+)
+from hri_env.bench.runner import BenchmarkConfig, decimate, watched_pairs
+from hri_env.cell import load_cell
+from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+
+
+def metrics(task_time_s: float, **extra: float) -> dict[str, float]:
+    base = {
+        "task_time_s": task_time_s,
+        "cycles": 20,
+        "violations": 0,
+        "violation_time_s": 0.0,
+        "unsafe_contacts": 0,
+        "head_contacts": 0,
+        "min_separation_m": 0.5,
+        "time_stopped_s": 0.0,
+        "time_reduced_s": 0.0,
+        "time_full_s": task_time_s,
+    }
+    return {**base, **extra}
+
+
+def records() -> list[RunRecord]:
+    return [
+        RunRecord("full", 0, metrics(100.0, violations=2, min_separation_m=0.2), True, 3000, 2.0),
+        RunRecord("full", 1, metrics(110.0, violations=4, min_separation_m=0.1), True, 3300, 2.2),
+        RunRecord("reduced", 0, metrics(150.0, time_reduced_s=150.0, time_full_s=0.0)),
+        RunRecord("reduced", 1, metrics(176.0, time_reduced_s=176.0, time_full_s=0.0)),
+        RunRecord("scenario4", 1, metrics(132.0, min_separation_m=math.inf), completed=False),
+    ]
+
+
+CONFIG = {
+    "cycles": 20,
+    "seeds": [0, 1],
+    "operator": "replace_object",
+    "sensor": "nominal",
+    "cell": "assets/cells/paper.toml",
+}
+
+
+# --- aggregation -------------------------------------------------------------------------
+
+
+def test_summary_by_hand():
+    summary = summarize(records())
+    assert list(summary) == ["full", "reduced", "scenario4"]
+    reduced = summary["reduced"].stats
+    assert reduced["task_time_s"].mean == pytest.approx(163.0)
+    # sample std of (150, 176): |176 - 150| / sqrt(2)
+    assert reduced["task_time_s"].std == pytest.approx(26.0 / math.sqrt(2.0))
+    assert (reduced["task_time_s"].min, reduced["task_time_s"].max) == (150.0, 176.0)
+    # ratios paired by seed: 150/100 and 176/110
+    assert reduced["task_time_ratio"].mean == pytest.approx((1.5 + 1.6) / 2)
+    assert reduced["task_time_ratio"].std == pytest.approx(0.1 / math.sqrt(2.0))
+    full = summary["full"].stats
+    assert full["task_time_ratio"].mean == 1.0
+    assert full["violations"].mean == 3.0
+    assert full["min_separation_m"].min == pytest.approx(0.1)
+    assert summary["full"].runs == 2 and summary["full"].completed == 2
+
+
+def test_ratio_uses_only_seeds_the_reference_ran_and_single_runs_have_no_std():
+    scenario4 = summarize(records())["scenario4"]
+    assert scenario4.stats["task_time_ratio"].mean == pytest.approx(132.0 / 110.0)
+    assert scenario4.stats["task_time_ratio"].n == 1
+    assert math.isnan(scenario4.stats["task_time_s"].std)
+    assert scenario4.stats["min_separation_m"].mean == math.inf
+    assert (scenario4.runs, scenario4.completed) == (1, 0)
+
+
+def test_no_ratio_without_the_reference_policy():
+    summary = summarize([r for r in records() if r.policy != "full"])
+    assert "task_time_ratio" not in summary["reduced"].stats
+
+
+def test_stat_of_nothing_is_an_error():
+    with pytest.raises(ValueError, match="empty"):
+        Stat.of([])
+
+
+def test_stat_format():
+    assert Stat.of([1.0, 3.0]).format(".1f") == "2.0 ± 1.4"
+    assert Stat.of([2.0]).format(".2f") == "2.00"
+    assert Stat.of([math.inf]).format(".2f") == "inf"
+
+
+# --- tables --------------------------------------------------------------------------------
+
+
+def test_text_table_rows_and_cells():
+    lines = summary_table(summarize(records())).splitlines()
+    assert lines[0].split()[:3] == ["policy", "complete", "task"]
+    assert set(lines[1]) <= {"-", " "}
+    reduced = next(line for line in lines if line.startswith("reduced"))
+    assert "2/2" in reduced and "163.0 ± 18.4" in reduced and "1.55 ± 0.07" in reduced
+    scenario4 = next(line for line in lines if line.startswith("scenario4"))
+    assert "0/1" in scenario4 and "132.0" in scenario4 and "inf" in scenario4
+
+
+def test_markdown_report():
+    text = markdown_report(summarize(records()), CONFIG)
+    assert text.startswith("# Benchmark results\n")
+    assert "20 cycles" in text and "`replace_object`" in text and "2 seed(s)" in text
+    table = [line for line in text.splitlines() if line.startswith("|")]
+    assert len(table) == 2 + 3
+    assert table[1].replace("|", "").replace("-", "") == ""
+    cells = [c.strip() for c in table[2].strip("|").split("|")]
+    assert cells[:4] == ["full", "2/2", "105.0 ± 7.1", "1.00 ± 0.00"]
+
+
+def test_csv_has_one_row_per_run_and_blank_non_finite_cells():
+    rows = list(csv.DictReader(io.StringIO(csv_text(records()))))
+    assert len(rows) == 5
+    assert list(rows[0])[:3] == ["policy", "seed", "task_time_s"]
+    assert rows[1]["policy"] == "full" and rows[1]["seed"] == "1"
+    assert float(rows[1]["task_time_s"]) == 110.0
+    assert rows[4]["min_separation_m"] == ""
+    assert rows[4]["completed"] == "False"
+
+
+# --- results.json --------------------------------------------------------------------------
+
+
+def test_results_json_is_strict_json_with_required_keys(tmp_path):
+    recs = records()
+    path = write_json(tmp_path / "results.json", results_document(recs, summarize(recs), CONFIG))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+    text = path.read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    data = json.loads(text)
+    assert set(data) >= {"config", "summary", "results"}
+    assert data["config"]["cycles"] == 20
+    required = {
+        "policy",
+        "seed",
+        "task_time_s",
+        "cycles",
+        "violations",
+        "unsafe_contacts",
+        "min_separation_m",
+    }
+    for run in data["results"]:
+        assert required <= set(run)
+    assert data["results"][4]["min_separation_m"] is None
+    assert data["summary"]["reduced"]["task_time_s"]["mean"] == pytest.approx(163.0)
+    assert data["summary"]["scenario4"]["task_time_s"]["std"] is None
+    assert data["summary"]["full"]["runs"] == 2
+
+
+def test_failed_write_keeps_the_old_file_and_leaves_no_temp(tmp_path):
+    path = tmp_path / "results.json"
+    write_json(path, {"a": 1})
+    with pytest.raises(TypeError):
+        write_json(path, {"a": object()})
+    assert json.loads(path.read_text()) == {"a": 1}
+    target = tmp_path / "folder"
+    target.mkdir()
+    with pytest.raises(OSError):
+        atomic_write(target, "text")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "results.json"]
+
+
+def test_atomic_write_replaces_content(tmp_path):
+    path = atomic_write(tmp_path / "x.csv", "one\n")
+    atomic_write(path, b"two\n")
+    assert path.read_text() == "two\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["x.csv"]
+
+
+# --- timelines -----------------------------------------------------------------------------
+
+
+def test_timeline_as_dict_names_pairs_and_regimes():
+    timeline = Timeline(
+        "scenario4",
+        0,
+        np.array([0.0, 0.1]),
+        np.array([2, 0], np.int8),
+        np.array([1.2, np.nan]),
+        np.array([4, -1], np.int8),
+        np.array([8, -1], np.int8),
+        np.array([1.1, np.nan]),
+        np.array([0.9, 0.8]),
+        np.array([1.0, 0.5]),
+    )
+    data = jsonable(timeline.as_dict())
+    assert data["regime"] == ["full", "stop"]
+    assert data["closest_watched_pair"] == [["r_wrist", "ee"], None]
+    assert data["closest_watched_distance_m"] == [1.2, None]
+    assert len(timeline) == 2
+
+
+def test_decimate_keeps_everything_when_short():
+    assert decimate(np.zeros(10), [np.arange(10.0)], 20).tolist() == list(range(10))
+
+
+def test_decimate_keeps_minima_and_regime_changes():
+    n = 10_000
+    rng = np.random.default_rng(0)
+    distance = rng.uniform(1.0, 2.0, n)
+    distance[1234] = 0.05
+    other = rng.uniform(1.0, 2.0, n)
+    other[4321] = 0.01
+    regime = np.full(n, 2)
+    regime[5000:5007] = 0
+    keep = decimate(regime, [distance, other], 600)
+    assert len(keep) <= 600 + 4
+    assert {1234, 4321, 4999, 5000, 5006, 5007, 0, n - 1} <= set(keep.tolist())
+    assert np.all(np.diff(keep) > 0)
+
+
+def test_watched_pairs_follow_the_policy_rules():
+    cell = load_cell()
+    base_only = watched_pairs("scenario1", cell)
+    assert base_only.shape == (len(HUMAN_KEYPOINTS), len(ROBOT_KEYPOINTS))
+    assert base_only[:, ROBOT_KEYPOINTS.index("base")].all() and base_only.sum() == 12
+    moving = watched_pairs("scenario4", cell)
+    assert moving.sum() == 12 * 6 and not moving[:, :3].any()
+    assert watched_pairs("full", cell).all()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"policies": ()}, "at least one policy"),
+        ({"seeds": ()}, "seeds"),
+        ({"seeds": (1, 1)}, "distinct"),
+        ({"jobs": 0}, "jobs must be an integer >= 1"),
+        ({"cycles": 0}, "cycles must be an integer >= 1"),
+        ({"sensor": "x"}, "unknown sensor 'x'"),
+        ({"operator": "dance"}, "unknown operator 'dance'"),
+    ],
+)
+def test_config_rejects_bad_values(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        BenchmarkConfig(**kwargs)

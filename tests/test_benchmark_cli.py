@@ -1,0 +1,155 @@
+"""``hri-env benchmark``: argument errors (exit 2), failed runs (exit 1), a tiny real run."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+
+import pytest
+
+import hri_env
+from hri_env.bench.runner import BenchmarkConfig, run_benchmark
+from hri_env.commands import benchmark
+
+needs_env = pytest.mark.skipif(
+    not hasattr(hri_env, "ENV_IDS"), reason="the Gymnasium environments are not registered yet"
+)
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="hri-env benchmark")
+    benchmark.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--seeds", "0"], "--seeds: must be an integer >= 1, got 0"),
+        (["--jobs", "0"], "--jobs: must be an integer >= 1, got 0"),
+        (["--jobs", "two"], "--jobs: must be an integer >= 1, got 'two'"),
+        (["--cycles", "-3"], "--cycles: must be an integer >= 1, got -3"),
+        (["--sensor", "lidar"], "invalid choice: 'lidar'"),
+    ],
+)
+def test_bad_numbers_and_choices_exit_2(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        parse(*argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_defaults():
+    args = parse()
+    assert args.policies == "full,reduced,scenario1,scenario2,scenario3,scenario4,scenario5"
+    assert (args.seeds, args.cycles, args.operator, args.sensor) == (
+        3,
+        20,
+        "replace_object",
+        "nominal",
+    )
+    assert args.jobs >= 1 and args.cell is None
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--policies", "full,nope"], "unknown policy 'nope'; available: full, reduced"),
+        (["--policies", "full,,reduced"], "comma-separated list"),
+        (["--policies", "full,full"], "policy 'full' is given twice"),
+        (["--operator", "dancer"], "unknown operator 'dancer'; choose one of replace_object"),
+        (["--cell", "missing.toml"], "missing.toml: key '<file>': file not found"),
+    ],
+)
+def test_bad_policies_operator_or_cell_exit_2_before_running(argv, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert benchmark.run(parse(*argv, "--out", str(out))) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hri-env benchmark: error: ") and message in err
+    assert not out.exists()
+
+
+def test_failing_runs_in_the_pool_are_reported_not_hung():
+    config = BenchmarkConfig(policies=("nope", "also_nope"), seeds=(0, 1), jobs=2)
+    seen = []
+    outcome = run_benchmark(config, progress=False, on_result=seen.append)
+    assert not outcome.records and len(seen) == 4
+    assert [(f.policy, f.seed) for f in outcome.failures] == [
+        ("nope", 0),
+        ("nope", 1),
+        ("also_nope", 0),
+        ("also_nope", 1),
+    ]
+    assert "unknown policy 'nope'" in outcome.failures[0].error
+
+
+def test_a_failing_env_gives_exit_1_naming_the_run(tmp_path, capsys):
+    recording = tmp_path / "broken.json"
+    recording.write_text("not a recording")
+    out = tmp_path / "out"
+    argv = [
+        "--policies",
+        "full",
+        "--seeds",
+        "1",
+        "--cycles",
+        "1",
+        "--jobs",
+        "1",
+        "--operator",
+        str(recording),
+        "--out",
+        str(out),
+    ]
+    assert benchmark.run(parse(*argv)) == 1
+    assert "run failed: policy 'full' seed 0" in capsys.readouterr().err
+    data = json.loads((out / "results.json").read_text())
+    assert data["results"] == [] and data["failures"][0]["policy"] == "full"
+
+
+@needs_env
+def test_tiny_real_benchmark(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = [
+        "--policies",
+        "full,scenario4",
+        "--seeds",
+        "1",
+        "--cycles",
+        "1",
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+    ]
+    assert benchmark.run(parse(*argv)) == 0
+    table = capsys.readouterr().out
+    assert table.splitlines()[0].startswith("policy") and "scenario4" in table
+    names = sorted(p.name for p in out.iterdir())
+    assert names == [
+        "results.csv",
+        "results.json",
+        "results.md",
+        "task_time.png",
+        "timeline_full.png",
+        "timeline_scenario4.png",
+        "timelines.json",
+    ]
+    data = json.loads((out / "results.json").read_text())
+    assert data["config"]["cycles"] == 1 and data["config"]["seeds"] == [0]
+    assert data["config"]["machine"]["cpu_count"] >= 1
+    runs = {r["policy"]: r for r in data["results"]}
+    assert set(runs) == {"full", "scenario4"}
+    for run in runs.values():
+        assert run["cycles"] == 1 and run["completed"] and run["task_time_s"] > 0
+        assert run["time_stopped_s"] + run["time_reduced_s"] + run["time_full_s"] == (
+            pytest.approx(run["task_time_s"])
+        )
+    # the full-speed baseline never slows down, so no rule policy is faster
+    assert runs["scenario4"]["task_time_s"] >= runs["full"]["task_time_s"] - 1e-9
+    assert data["summary"]["scenario4"]["task_time_ratio"]["mean"] >= 1.0 - 1e-9
+    assert len(list(csv.DictReader((out / "results.csv").open()))) == 2
+    timelines = json.loads((out / "timelines.json").read_text())
+    assert [t["policy"] for t in timelines] == ["full", "scenario4"]
+    assert set(timelines[0]["regime"]) == {"full"}
