@@ -48,4 +48,3 @@ def load(
     if not isinstance(cell, CellSpec):
         cell = load_cell(cell)
     return RulePolicy(resolve(spec, cell), on_missing=on_missing)
-

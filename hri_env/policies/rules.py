@@ -133,7 +133,10 @@ class RulePolicy:
         self.thresholds_m: NDArray[np.float32] = np.array(stack, dtype=np.float32).reshape(
             (len(self.regimes), *_SHAPE)
         )
-        """(regimes, 12, 9) pair thresholds, 0 where a pair does not trigger the regime."""
+        """(regimes, 12, 9) pair thresholds, 0 where a pair does not trigger the regime.
+
+        float32 like the observation's distances, so a distance that equals its threshold
+        (both rounded the same way) does not trigger."""
         self._watched = self.thresholds_m > 0.0
         self._limits = np.where(self._watched, self.thresholds_m, np.float32(-np.inf))
         self.reset()
