@@ -1,3 +1,23 @@
-"""hri_env: evaluate, train and deploy speed-modulation policies for a collaborative robot cell."""
+"""hri_env: evaluate, train and deploy speed-modulation policies for a collaborative robot cell.
+
+Importing the package registers the Gymnasium environments; their ids are in
+:data:`ENV_IDS`. The environment modules are imported only by ``gym.make``.
+"""
+
+import gymnasium as gym
 
 __version__ = "0.1.0"
+
+_ENVS: dict[str, str] = {
+    "IiwaCell-v0": "hri_env.envs.cell_env:IiwaCellEnv",
+    "IiwaCellContinuous-v0": "hri_env.envs.cell_env:IiwaCellContinuousEnv",
+}
+"""Env name -> entry point; bump vN on any change that can change results."""
+
+ENV_IDS: tuple[str, ...] = tuple(f"hri_env/{name}" for name in _ENVS)
+
+for _name, _entry_point in _ENVS.items():
+    if f"hri_env/{_name}" not in gym.registry:
+        gym.register(id=f"hri_env/{_name}", entry_point=_entry_point)
+
+__all__ = ["ENV_IDS", "__version__"]

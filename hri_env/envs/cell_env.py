@@ -1,0 +1,286 @@
+"""Gymnasium environments of the iiwa 7 cell: a policy modulates the robot's speed.
+
+One step is one perception frame (30 Hz by default); inside it the executor runs
+at the control rate and the ground truth is sampled without missing a contact.
+The observation is :func:`hri_env.observation.make_observation` of the tracked
+keypoints (see that module for the keys and the row/column order, also in
+``env.metadata["observation_rows"]`` and ``["observation_columns"]``).
+
+Reward is task progress: 1.0 per completed cycle, spread along the path.
+Cost follows the safe-RL convention: ``info["cost"]`` is the judge's cost of the
+step (violation time plus a penalty per unsafe contact), with its terms beside it.
+
+Example:
+    >>> import gymnasium as gym
+    >>> import hri_env
+    >>> env = gym.make("hri_env/IiwaCell-v0", cycles=1, sensor="perfect")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs["distances_m"].shape
+    (12, 9)
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hri_env.cell import CellSpec, load_cell
+from hri_env.envs.judging import judge_input
+from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+from hri_env.observation import COLUMNS, ROWS, Observation, make_observation, observation_space
+from hri_env.robot.command import Regime, SpeedCommand, validate_override
+from hri_env.safety.judge import SafetyJudge
+from hri_env.safety.metrics import EpisodeMetrics
+from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
+
+DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
+"""Default truncation: this many simulated seconds per task cycle."""
+
+
+class IiwaCellEnv(gym.Env[Observation, Any]):
+    """The cell with a discrete speed regime as action: 0 stop, 1 reduced, 2 full.
+
+    Args:
+        cell: A cell file path or a loaded :class:`CellSpec`; None is the paper cell.
+        cycles: Task cycles of an episode; the episode terminates when they are done.
+        operator: Operator name (``replace_object``, ``lean_in``, ``reach_across``,
+            ``walk_past``, ``none``) or a recording file.
+        sensor: ``"nominal"`` or ``"perfect"``.
+        frame_rate_hz: Perception frames (env steps) per second.
+        control_period_s: Executor period inside a step.
+        max_episode_time_s: Truncate after this simulated time (default: 60 s per cycle).
+        render_mode: None or ``"rgb_array"`` (TinyRenderer, from the overview pose).
+        render_camera: ``"overview"`` or ``"sensor"``.
+    """
+
+    metadata: dict[str, Any] = {  # noqa: RUF012 (Gymnasium convention)
+        "render_modes": ["rgb_array"],
+        "render_fps": 30,
+        "observation_rows": ROWS,
+        "observation_columns": COLUMNS,
+    }
+
+    def __init__(
+        self,
+        cell: str | Path | CellSpec | None = None,
+        cycles: int = 20,
+        operator: str = "replace_object",
+        sensor: str = "nominal",
+        frame_rate_hz: float = 30.0,
+        control_period_s: float = 0.005,
+        max_episode_time_s: float | None = None,
+        render_mode: str | None = None,
+        render_camera: str = "overview",
+    ) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if render_camera not in ("overview", "sensor"):
+            raise ValueError(f"render_camera must be 'overview' or 'sensor', got {render_camera!r}")
+        self._kwargs = {
+            "cell": cell if not isinstance(cell, CellSpec) else cell.path,
+            "cycles": cycles,
+            "operator": operator,
+            "sensor": sensor,
+            "frame_rate_hz": frame_rate_hz,
+            "control_period_s": control_period_s,
+            "max_episode_time_s": max_episode_time_s,
+            "render_mode": render_mode,
+            "render_camera": render_camera,
+        }
+        self.cell = cell if isinstance(cell, CellSpec) else load_cell(cell)
+        config = SimulationConfig(
+            cycles=cycles,
+            operator=operator,
+            sensor=sensor,
+            frame_rate_hz=frame_rate_hz,
+            control_period_s=control_period_s,
+        )
+        self.sim = CellSimulation(self.cell, config)
+        if max_episode_time_s is None:
+            max_episode_time_s = DEFAULT_TIME_LIMIT_PER_CYCLE_S * cycles
+        if not (math.isfinite(max_episode_time_s) and max_episode_time_s > 0.0):
+            raise ValueError(f"max_episode_time_s must be > 0, got {max_episode_time_s!r}")
+        self.max_episode_time_s = float(max_episode_time_s)
+        self.render_mode = render_mode
+        self.render_camera = render_camera
+        self.metadata = {**self.metadata, "render_fps": int(round(frame_rate_hz))}
+        self.observation_space = observation_space()
+        self.action_space = self._make_action_space()
+        names, regions = self.sim.body.names, self.sim.body.regions
+        self.judge = SafetyJudge(self.cell, names, regions)
+        self.metrics = EpisodeMetrics(names, regions)
+        self._world: Any = None
+        self._frame: FrameResult | None = None
+        self._progress = 0.0
+        self._cycles = 0
+        self._last_t_s = 0.0
+
+    # ------------------------------------------------------------------ spaces
+
+    def _make_action_space(self) -> gym.Space:
+        return gym.spaces.Discrete(3)
+
+    def command_of(self, action: Any) -> SpeedCommand:
+        """The executor command of an action (raises ValueError when invalid)."""
+        if not self.action_space.contains(np.int64(action) if np.isscalar(action) else action):
+            raise ValueError(f"invalid action {action!r}: expected 0 (stop), 1 (reduced), 2 (full)")
+        return Regime(int(action))
+
+    @staticmethod
+    def regime_name(command: SpeedCommand) -> str:
+        """The regime a command counts as in the metrics."""
+        if isinstance(command, Regime):
+            return command.name.lower()
+        if command <= 0.0:
+            return "stop"
+        return "full" if command >= 1.0 else "reduced"
+
+    # --------------------------------------------------------------- episodes
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Observation, dict[str, Any]]:
+        """Start an episode; the same seed gives the same episode, bit for bit."""
+        super().reset(seed=seed)
+        frame = self.sim.reset(self.np_random)
+        self.judge.reset()
+        self.metrics.reset()
+        self._frame = frame
+        self._progress = frame.progress
+        self._cycles = frame.cycles_completed
+        self._last_t_s = frame.t_s
+        obs = self._observation(frame)
+        return obs, self._info(frame, obs, "stop", 0.0, 0.0, False, 0)
+
+    def step(self, action: Any) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
+        """Run one perception frame with the action's speed command."""
+        if self._frame is None:
+            raise RuntimeError("reset() must be called before step()")
+        command = self.command_of(action)
+        regime = self.regime_name(command)
+        frame = self.sim.step(command)
+        cost_violation = cost_contact = 0.0
+        violation = False
+        unsafe = 0
+        states = {round(s.t_s, 9): s for s in frame.robot_states}
+        for sample in frame.ground_truth:
+            state = states.get(round(sample.t_s, 9), frame.robot)
+            verdict = self.judge.assess(
+                judge_input(
+                    sample,
+                    state,
+                    self.sim.model,
+                    dt_s=sample.t_s - self._last_t_s,
+                    stopping_time_s=self.sim.stopping_time_s(state),
+                )
+            )
+            self._last_t_s = sample.t_s
+            self.metrics.record(verdict, regime)
+            cost_violation += verdict.violation_cost
+            cost_contact += verdict.contact_cost
+            violation |= verdict.violation
+            unsafe += len(verdict.unsafe_contacts)
+        if frame.cycles_completed > self._cycles:
+            self.metrics.complete_cycle(frame.cycles_completed - self._cycles)
+            self._cycles = frame.cycles_completed
+        reward = frame.progress - self._progress
+        self._progress = frame.progress
+        self._frame = frame
+        terminated = frame.finished
+        truncated = not terminated and frame.t_s >= self.max_episode_time_s
+        obs = self._observation(frame)
+        info = self._info(frame, obs, regime, cost_violation, cost_contact, violation, unsafe)
+        if terminated or truncated:
+            info["episode_metrics"] = self.metrics.as_dict()
+        return obs, float(reward), terminated, truncated, info
+
+    def _observation(self, frame: FrameResult) -> Observation:
+        full = frame.robot.speed_fraction
+        return make_observation(
+            frame.human_keypoints_m,
+            frame.human_velocities_mps,
+            frame.robot_keypoints_m,
+            frame.robot_keypoint_velocities_mps,
+            full,
+            frame.t_s,
+        )
+
+    def _info(
+        self,
+        frame: FrameResult,
+        obs: Observation,
+        regime: str,
+        cost_violation: float,
+        cost_contact: float,
+        violation: bool,
+        unsafe: int,
+    ) -> dict[str, Any]:
+        distances = np.where(obs["visible"][:, None] > 0, obs["distances_m"], np.inf)
+        h, r = np.unravel_index(int(np.argmin(distances)), distances.shape)
+        seen = bool(np.isfinite(distances[h, r]))
+        return {
+            "time_s": frame.t_s,
+            "cost": cost_violation + cost_contact,
+            "cost_violation": cost_violation,
+            "cost_contact": cost_contact,
+            "violation": violation,
+            "unsafe_contacts": unsafe,
+            "regime": regime,
+            "speed_fraction": frame.robot.speed_fraction,
+            "ee_speed_mps": frame.robot.ee_speed_mps,
+            "min_observed_pair_distance_m": float(distances[h, r]) if seen else math.inf,
+            "closest_observed_pair": (HUMAN_KEYPOINTS[h], ROBOT_KEYPOINTS[r]) if seen else None,
+            "min_true_separation_m": frame.ground_truth[-1].min_distance_m,
+            "cycles_completed": frame.cycles_completed,
+        }
+
+    # --------------------------------------------------------------- rendering
+
+    def render(self) -> np.ndarray | None:
+        """An RGB image of the cell (``render_mode="rgb_array"``), else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        from hri_env.sim.render import render_rgb  # PyBullet world only when rendering
+        from hri_env.sim.world import BulletWorld
+
+        if self._world is None:
+            self._world = BulletWorld.from_cell(self.cell)
+        frame = self._frame
+        if frame is not None:
+            self._world.set_robot_joint_positions(frame.robot.q_rad)
+            self._world.set_human(self.sim.body.capsules(frame.true_keypoints_m))
+        return render_rgb(self._world, camera=self.render_camera)
+
+    def close(self) -> None:
+        """Release the PyBullet world used for rendering."""
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+
+    # ----------------------------------------------------------------- pickling
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle the configuration (an unpickled env needs ``reset`` like a new one)."""
+        return {"kwargs": self._kwargs}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Rebuild from the pickled configuration."""
+        self.__init__(**state["kwargs"])
+
+
+class IiwaCellContinuousEnv(IiwaCellEnv):
+    """The cell with a continuous speed override in [0, 1] as action (``Box(0, 1, (1,))``)."""
+
+    def _make_action_space(self) -> gym.Space:
+        return gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+
+    def command_of(self, action: Any) -> SpeedCommand:
+        """The override of an action; NaN or out-of-range raise ValueError."""
+        value = np.asarray(action, dtype=np.float64).reshape(-1)
+        if value.shape != (1,):
+            raise ValueError(f"action must hold one override in [0, 1], got {action!r}")
+        return validate_override(float(value[0]))

@@ -1,0 +1,312 @@
+"""The simulated cell, one perception frame at a time.
+
+:class:`CellSimulation` composes the parts of the data path that the
+environment and ``hri-env simulate`` share::
+
+    operator -> body model -> sensor (latency, noise, occlusion) -> tracker
+    task path -> executor (control rate) -> ground truth (swept check)
+
+One call of :meth:`CellSimulation.step` runs the executor at the control rate
+up to the next perception frame, samples the ground truth over that interval,
+captures a sensor frame and updates the tracker. Policies and the judge stay
+outside: the caller turns :class:`FrameResult` into an observation and a verdict.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hri_env.cell import CellSpec
+from hri_env.geometry import CapsuleSet
+from hri_env.human.body import BodyModel
+from hri_env.human.operator import Operator
+from hri_env.human.scripted import OPERATOR_NAMES, make_operator
+from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
+from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
+from hri_env.perception.sensor import KeypointSensor, SensorConfig
+from hri_env.perception.tracker import KeypointTracker, TrackerConfig
+from hri_env.robot.command import SpeedCommand
+from hri_env.robot.model import RobotModel
+from hri_env.robot.motion import JointState
+from hri_env.robot.task import PickPlaceTask
+from hri_env.sim.ground_truth import GroundTruth, GroundTruthSample
+
+FloatArray = NDArray[np.float64]
+
+SENSOR_PRESETS: tuple[str, ...] = ("perfect", "nominal")
+_OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Settings of a simulated run.
+
+    Attributes:
+        cycles: Task cycles of an episode (>= 1).
+        operator: An operator name (``OPERATOR_NAMES``) or a recording file path.
+        sensor: ``"perfect"``, ``"nominal"`` or a :class:`SensorConfig`.
+        frame_rate_hz: Perception frames per second (one env step per frame).
+        control_period_s: Executor period (5 ms in simulation; 1 ms works for FRI).
+    """
+
+    cycles: int = 20
+    operator: str = "replace_object"
+    sensor: str | SensorConfig = "nominal"
+    frame_rate_hz: float = 30.0
+    control_period_s: float = 0.005
+
+    def __post_init__(self) -> None:
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
+            raise ValueError(f"cycles must be an integer >= 1, got {self.cycles!r}")
+        if not (math.isfinite(self.frame_rate_hz) and 0.0 < self.frame_rate_hz <= 1000.0):
+            raise ValueError(f"frame_rate_hz must be in (0, 1000], got {self.frame_rate_hz!r}")
+        period = self.control_period_s
+        if not (math.isfinite(period) and 0.0 < period <= 1.0 / self.frame_rate_hz):
+            raise ValueError(
+                f"control_period_s must be in (0, 1/frame_rate_hz = {1 / self.frame_rate_hz:g}],"
+                f" got {period!r}"
+            )
+        if isinstance(self.sensor, str) and self.sensor not in SENSOR_PRESETS:
+            raise ValueError(
+                f"unknown sensor {self.sensor!r}: expected one of {', '.join(SENSOR_PRESETS)}"
+            )
+
+    @property
+    def frame_period_s(self) -> float:
+        """Time between perception frames."""
+        return 1.0 / self.frame_rate_hz
+
+    def sensor_config(self) -> SensorConfig:
+        """The sensor settings, at this configuration's frame rate."""
+        base = self.sensor
+        if isinstance(base, str):
+            base = SensorConfig.perfect() if base == "perfect" else SensorConfig.nominal()
+        return replace(base, frame_rate_hz=self.frame_rate_hz)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameResult:
+    """What one perception frame produced.
+
+    Attributes:
+        t_s: Time at the end of the frame.
+        robot: The executor's state at the end of the frame.
+        robot_states: Every control-rate state of the frame, in time order.
+        robot_keypoints_m: (9, 3) robot keypoints at the end of the frame.
+        robot_keypoint_velocities_mps: (9, 3) their velocities.
+        human_keypoints_m: (12, 3) tracked human keypoints (observation order), NaN when lost.
+        human_velocities_mps: (12, 3) their velocity estimates.
+        true_keypoints_m: (18, 3) the operator's true COCO-18 keypoints.
+        ground_truth: Ground-truth samples of the frame (the frame's end last).
+        cycles_completed: Task cycles completed so far.
+        progress: Cycles completed plus the fraction of the current one.
+        finished: Whether every cycle is done.
+    """
+
+    t_s: float
+    robot: JointState
+    robot_states: tuple[JointState, ...]
+    robot_keypoints_m: FloatArray
+    robot_keypoint_velocities_mps: FloatArray
+    human_keypoints_m: FloatArray
+    human_velocities_mps: FloatArray
+    true_keypoints_m: FloatArray
+    ground_truth: tuple[GroundTruthSample, ...]
+    cycles_completed: int
+    progress: float
+    finished: bool
+
+
+def operator_layout(cell: CellSpec) -> dict[str, object]:
+    """Keyword arguments that place a scripted operator in ``cell``'s layout."""
+    layout = cell.layout
+    return {
+        "object_positions_m": np.array(layout.objects.positions_m),
+        "standby_xy_m": np.array(layout.operator.standby_xy_m),
+        "standby_radius_m": layout.operator.standby_radius_m,
+        "table_edge_x_m": layout.approach_edge_m,
+        "table_y_range_m": layout.table.y_range_m,
+        "floor_z_m": layout.floor_z_m,
+        "height_range_m": (layout.operator.height_min_m, layout.operator.height_max_m),
+    }
+
+
+def sensor_camera(cell: CellSpec) -> PinholeCamera:
+    """The cell's RealSense D435 at its calibrated pose."""
+    camera = cell.layout.camera
+    return PinholeCamera(CameraIntrinsics.d435(), camera.position_m, camera.look_at_m)
+
+
+class CellSimulation:
+    """The cell's task, operator, sensor, tracker and ground truth, stepped per frame.
+
+    Args:
+        cell: The cell description.
+        config: Run settings.
+        model: A robot model to share (built from the cell's URDF when omitted).
+        task: A task to share (built from the cell when omitted).
+
+    Raises:
+        ValueError: On an unknown operator or invalid settings.
+    """
+
+    def __init__(
+        self,
+        cell: CellSpec,
+        config: SimulationConfig | None = None,
+        *,
+        model: RobotModel | None = None,
+        task: PickPlaceTask | None = None,
+    ) -> None:
+        self.cell = cell
+        self.config = config = SimulationConfig() if config is None else config
+        self.model = RobotModel(cell.robot.urdf_path) if model is None else model
+        self.task = (
+            PickPlaceTask.from_cell(cell, self.model, cycles=config.cycles)
+            if task is None
+            else task
+        )
+        if self.task.cycles != config.cycles:
+            raise ValueError(f"task has {self.task.cycles} cycles, config {config.cycles}")
+        self.executor = self.task.make_executor(
+            control_period_s=config.control_period_s,
+            planning_time_s=cell.timing.planning_time_s,
+        )
+        self.operator: Operator = make_operator(config.operator, **operator_layout(cell))
+        self.sensor = KeypointSensor(config.sensor_config(), sensor_camera(cell))
+        self.tracker = KeypointTracker(TrackerConfig())
+        self.body = BodyModel(1.75)
+        self.ground_truth = GroundTruth(self.model, BodyModel.names, BodyModel.regions)
+        self._accel = np.asarray(cell.robot.joint_acceleration_limit_radps2, dtype=float)
+        self._t_s = 0.0
+        self._frame_index = 0
+        self._tracked: tuple[FloatArray, FloatArray] | None = None
+        self._last: FrameResult | None = None
+
+    @property
+    def operator_names(self) -> tuple[str, ...]:
+        """Operator names accepted by :class:`SimulationConfig`."""
+        return OPERATOR_NAMES
+
+    @property
+    def last(self) -> FrameResult:
+        """The latest frame (after :meth:`reset`)."""
+        if self._last is None:
+            raise RuntimeError("CellSimulation.reset must be called first")
+        return self._last
+
+    def stopping_time_s(self, state: JointState) -> float:
+        """Duration of a category-2 stop from ``state``: max_j |qdot_j| / a_j,max."""
+        return float(np.max(np.abs(state.qdot_radps) / self._accel))
+
+    def reset(self, rng: np.random.Generator) -> FrameResult:
+        """Start an episode; ``rng`` drives the operator and the sensor.
+
+        Args:
+            rng: The episode's generator (the env passes ``self.np_random``).
+        """
+        self.operator.reset(rng)
+        self.body = BodyModel(self.operator.height_m)
+        self.sensor.reset(rng)
+        self.tracker.reset()
+        state = self.executor.reset()
+        self._t_s = 0.0
+        self._frame_index = 0
+        keypoints = self.operator.keypoints_at(0.0)
+        human = self.body.capsules(keypoints)
+        robot_caps = self.model.collision_capsules(state.q_rad)
+        sample = self.ground_truth.reset(
+            0.0, state.q_rad, state.qdot_radps, human, robot_capsules=robot_caps
+        )
+        self._perceive(0.0, keypoints, robot_caps, human)
+        self._last = self._result(state, (state,), keypoints, (sample,))
+        return self._last
+
+    def step(self, command: SpeedCommand) -> FrameResult:
+        """Run one perception frame under ``command``.
+
+        Args:
+            command: A :class:`~hri_env.robot.command.Regime` or an override in [0, 1].
+
+        Returns:
+            The frame's result.
+
+        Raises:
+            ValueError: On an invalid command (the robot keeps its previous command).
+        """
+        if self._last is None:
+            raise RuntimeError("CellSimulation.reset must be called first")
+        self.executor.set_command(command)
+        self._frame_index += 1
+        t_end = self._frame_index * self.config.frame_period_s
+        states: list[JointState] = []
+        period = self.config.control_period_s
+        while self.executor.state.t_s < t_end - 0.5 * period:
+            states.append(self.executor.step())
+        if not states:
+            states.append(self.executor.state)
+        end = states[-1]
+        t_frame = end.t_s
+        keypoints = self.operator.keypoints_at(t_frame)
+        human = self.body.capsules(keypoints)
+        robot_caps = self.model.collision_capsules(end.q_rad)
+        samples = self.ground_truth.advance(
+            [s.t_s for s in states],
+            [s.q_rad for s in states],
+            [s.qdot_radps for s in states],
+            human,
+            human_at=self._human_at,
+            robot_capsules=robot_caps,
+        )
+        self._t_s = t_frame
+        self._perceive(t_frame, keypoints, robot_caps, human)
+        self._last = self._result(end, tuple(states), keypoints, tuple(samples))
+        return self._last
+
+    def _human_at(self, t_s: float) -> CapsuleSet:
+        return self.body.capsules(self.operator.keypoints_at(t_s))
+
+    def _perceive(
+        self, t_s: float, keypoints: FloatArray, robot_caps: CapsuleSet, human: CapsuleSet
+    ) -> None:
+        if self.sensor.due(t_s):
+            self.sensor.capture(
+                t_s, keypoints, (robot_caps, human), (None, self.body.keypoint_parts)
+            )
+        for frame in self.sensor.pop_available(t_s):
+            self.tracker.update(frame)
+        tracked = self.tracker.predict(t_s)
+        self._tracked = (
+            tracked.positions_m[_OBSERVED],
+            tracked.velocities_mps[_OBSERVED],
+        )
+
+    def _result(
+        self,
+        state: JointState,
+        states: tuple[JointState, ...],
+        keypoints: FloatArray,
+        samples: tuple[GroundTruthSample, ...],
+    ) -> FrameResult:
+        assert self._tracked is not None
+        task = self.task
+        return FrameResult(
+            t_s=state.t_s,
+            robot=state,
+            robot_states=states,
+            robot_keypoints_m=self.model.keypoint_positions(state.q_rad),
+            robot_keypoint_velocities_mps=self.model.keypoint_velocities(
+                state.q_rad, state.qdot_radps
+            ),
+            human_keypoints_m=self._tracked[0],
+            human_velocities_mps=self._tracked[1],
+            true_keypoints_m=keypoints,
+            ground_truth=samples,
+            cycles_completed=task.cycles_completed(state),
+            progress=task.total_progress(state),
+            finished=self.executor.finished,
+        )
