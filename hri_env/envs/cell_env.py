@@ -107,7 +107,7 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         self.max_episode_time_s = float(max_episode_time_s)
         self.render_mode = render_mode
         self.render_camera = render_camera
-        self.metadata = {**self.metadata, "render_fps": int(round(frame_rate_hz))}
+        self.metadata = {**self.metadata, "render_fps": round(frame_rate_hz)}
         self.observation_space = observation_space()
         self.action_space = self._make_action_space()
         names, regions = self.sim.body.names, self.sim.body.regions
