@@ -426,8 +426,9 @@ class BulletWorld:
         """Surface distances between robot links and human parts, from PyBullet.
 
         The same quantities as :func:`hri_env.geometry.capsule_distances` with the robot
-        links as the first set, computed by Bullet on the loaded shapes (the robot's
-        cylinder + sphere compounds, the parts' capsules). One query per part.
+        links as the first set, computed by Bullet on the loaded capsules: one
+        ``getClosestPoints`` per (link, part) pair, which is faster than one per part
+        over the whole robot (its many shape-less keypoint links included).
 
         Args:
             links: Robot link names (rows), e.g. ``RobotModel.link_names``.
@@ -437,24 +438,27 @@ class BulletWorld:
             ``(distance_m (L, P), robot_point_m (L, P, 3), human_point_m (L, P, 3),
             normal (L, P, 3))``, normal from robot to human; NaN for absent parts.
         """
+        if not math.isfinite(max_distance_m):
+            raise ValueError(f"max_distance_m must be finite, got {max_distance_m}")
+        self._sync()
         n_links, n_parts = len(links), len(self._human_parts)
         distance = np.full((n_links, n_parts), np.nan)
         on_robot = np.full((n_links, n_parts, 3), np.nan)
         on_human = np.full((n_links, n_parts, 3), np.nan)
         normal = np.full((n_links, n_parts, 3), np.nan)
-        rows = {name: i for i, name in enumerate(links)}
-        for j, part in enumerate(self._human_parts):
-            for hit in self.closest_points(ROBOT, HUMAN_PREFIX + part, max_distance_m):
-                i = rows.get(hit.link_a)
-                if i is None or not hit.distance_m < np.nan_to_num(distance[i, j], nan=np.inf):
-                    continue
-                distance[i, j] = hit.distance_m
-                on_robot[i, j], on_human[i, j], normal[i, j] = (
-                    hit.point_a_m,
-                    hit.point_b_m,
-                    hit.normal,
-                )
-        return distance, on_robot, on_human, normal
+        robot = self._bodies[ROBOT]
+        link_indices = [self._link_index(robot, name) for name in links]
+        closest = pybullet.getClosestPoints
+        cid = self._client_id
+        for j in np.flatnonzero(self._human_visible).tolist():
+            part = self._bodies[HUMAN_PREFIX + self._human_parts[j]]
+            for i, link in enumerate(link_indices):
+                hits = closest(robot, part, max_distance_m, linkIndexA=link, physicsClientId=cid)
+                if hits:
+                    best = min(hits, key=lambda hit: hit[8])
+                    distance[i, j] = best[8]
+                    on_robot[i, j], on_human[i, j], normal[i, j] = best[5], best[6], best[7]
+        return distance, on_robot, on_human, -normal
 
     # ---------------------------------------------------------------- lifetime
 
