@@ -330,8 +330,10 @@ class ScriptedOperator:
 
     @property
     def height_m(self) -> float:
-        """Stature drawn at the last reset."""
-        return self._require_reset()[0].height_m
+        """Stature drawn at the last reset (the middle of the range before the first)."""
+        if self._body is None:
+            return 0.5 * (self._heights[0] + self._heights[1])
+        return self._body.height_m
 
     @property
     def visits(self) -> tuple[Visit, ...]:
