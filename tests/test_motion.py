@@ -274,7 +274,9 @@ def test_parse_command_accepts_names_regimes_and_overrides():
     assert parse_command(Regime.REDUCED) is Regime.REDUCED
     assert parse_command(0.25) == 0.25
     assert parse_command(np.float32(1.0)) == 1.0
-    assert parse_command(1) == 1.0 and not isinstance(parse_command(1), Regime)
+    for ambiguous in (1, np.int64(0)):  # a regime index or an override? refused
+        with pytest.raises(ValueError, match=r"Regime\(action\)"):
+            parse_command(ambiguous)
 
 
 @pytest.mark.parametrize(

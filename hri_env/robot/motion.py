@@ -66,13 +66,20 @@ class JointState(NamedTuple):
 def parse_command(command: SpeedCommand | str) -> SpeedCommand:
     """Validate a speed command: a :class:`Regime`, a regime name, or an override in [0, 1].
 
+    A plain integer is refused: ``1`` could mean ``Regime.REDUCED`` (a discrete
+    action) or a full-speed override; pass ``Regime(action)`` or ``float(u)``.
+
     Raises:
-        ValueError: for an unknown regime, a NaN or out-of-range override, or another type.
+        ValueError: for an unknown regime, a NaN or out-of-range override, an
+            integer, or another type.
     """
     if isinstance(command, Regime | str):
         return Regime.parse(command)
-    if isinstance(command, bool):
-        raise ValueError(f"speed command must be a Regime or an override in [0, 1], got {command}")
+    if isinstance(command, bool | int | np.integer):
+        raise ValueError(
+            f"speed command {command!r} is ambiguous or not a command: pass Regime(action) "
+            "for a regime or float(u) for an override in [0, 1]"
+        )
     try:
         return validate_override(command)
     except TypeError:
