@@ -7,11 +7,15 @@ them into positions, velocities and uncertainties (``TrackedKeypoints``).
 
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
 from hri_env.perception.sensor import KeypointFrame, KeypointSensor, SensorConfig
+from hri_env.perception.tracker import KeypointTracker, TrackedKeypoints, TrackerConfig
 
 __all__ = [
     "CameraIntrinsics",
     "KeypointFrame",
     "KeypointSensor",
+    "KeypointTracker",
     "PinholeCamera",
     "SensorConfig",
+    "TrackedKeypoints",
+    "TrackerConfig",
 ]
