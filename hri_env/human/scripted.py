@@ -194,9 +194,18 @@ class _Schedule:
         return i, segment.start + segment.delta * _min_jerk(tau)
 
 
+def _check_value(name: str, value: float, low: float, high: float) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and low <= v <= high):
+        raise ValueError(f"{name} must be within [{low:g}, {high:g}], got {value}")
+    return v
+
+
 def _check_range(
     name: str, value: tuple[float, float], low: float, high: float
 ) -> tuple[float, float]:
+    if len(value) != 2:
+        raise ValueError(f"{name} must be (min, max), got {value}")
     lo, hi = (float(v) for v in value)
     if not (math.isfinite(lo) and math.isfinite(hi) and low <= lo <= hi <= high):
         raise ValueError(
@@ -306,12 +315,12 @@ class ScriptedOperator:
         self._hand_speeds = _check_range(
             "hand_speed_range_mps", hand_speed_range_mps, 0.1, MAX_HAND_SPEED_MPS
         )
-        self._walk_accel = _check_range(
-            "walking_accel_max_mps2", (walking_accel_max_mps2,) * 2, 0.1, MAX_ARM_ACCEL_MPS2
-        )[0]
-        self._arm_accel = _check_range(
-            "arm_accel_max_mps2", (arm_accel_max_mps2,) * 2, 1.0, MAX_ARM_ACCEL_MPS2
-        )[0]
+        self._walk_accel = _check_value(
+            "walking_accel_max_mps2", walking_accel_max_mps2, 0.1, MAX_ARM_ACCEL_MPS2
+        )
+        self._arm_accel = _check_value(
+            "arm_accel_max_mps2", arm_accel_max_mps2, 1.0, MAX_ARM_ACCEL_MPS2
+        )
         self._first_visit = _check_range("first_visit_range_s", first_visit_range_s, 0.0, math.inf)
         self._intervals = _check_range("interval_range_s", interval_range_s, 0.0, math.inf)
         self._dwells = _check_range("dwell_range_s", dwell_range_s, 0.0, math.inf)
@@ -543,19 +552,21 @@ class ScriptedOperator:
         self._walk_to(schedule, rng, work, _FACING_CELL_RAD)
         schedule.hold(rng.uniform(0.2, 0.6))
         rest = schedule.pose.copy()
-        reach, _ = self._reach_pose(rest, body, side, [target], rng)
+        reach, reached = self._reach_pose(rest, body, side, [target], rng)
         schedule.move(reach, limits, _REACH_MIN_S)
         dwell = (schedule.end_s, schedule.end_s + rng.uniform(*self._dwells))
         schedule.hold(dwell[1] - dwell[0])
         schedule.move(rest, limits, _REACH_MIN_S)
         self._come_back(schedule, rng)
-        return Visit("replace_object", start_s, *dwell, schedule.end_s, side, target.copy(), index)
+        grasped = target.copy() if reached else None
+        return Visit("replace_object", start_s, *dwell, schedule.end_s, side, grasped, index)
 
     def _plan_lean_in(
         self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
     ) -> Visit:
         start_s = schedule.end_s
-        y = rng.uniform(*self._table_y) * 0.5
+        centre = 0.5 * (self._table_y[0] + self._table_y[1])
+        y = centre + 0.5 * (rng.uniform(*self._table_y) - centre)
         limits = self._reach_limits(rng.uniform(*self._hand_speeds))
         self._walk_to(schedule, rng, np.array([self._work_x(body), y]), _FACING_CELL_RAD)
         schedule.hold(rng.uniform(0.2, 0.6))
