@@ -13,6 +13,15 @@ from collections.abc import Sequence
 
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "thresholds": ("hri_env.commands.thresholds", "print the ISO/TS 15066 threshold derivation"),
+    "derive-radii": (
+        "hri_env.commands.derive_radii",
+        "derive the robot keypoint compensation radii from the collision geometry",
+    ),
+    "characterize-stop": (
+        "hri_env.commands.characterize_stop",
+        "measure the executor's stopping time and distance on the task",
+    ),
+    "benchmark": ("hri_env.commands.benchmark", "benchmark policies on seeded operator runs"),
 }
 """Subcommand name -> (module with add_arguments/run, one-line help)."""
 

@@ -2,13 +2,17 @@
 
 An observation is a dict of numpy arrays (the Gymnasium ``Dict`` space below):
 
-- ``distances_m`` (12, 9) float32: distance between each observed human keypoint
-  (rows, :data:`~hri_env.keypoints.HUMAN_KEYPOINTS`) and each robot keypoint
-  (columns, :data:`~hri_env.keypoints.ROBOT_KEYPOINTS`); rows of keypoints that
-  are not visible hold :data:`DISTANCE_SENTINEL_M`.
+- ``distances_m`` (108,) float32: the 12 x 9 matrix of distances between each
+  observed human keypoint (rows, :data:`~hri_env.keypoints.HUMAN_KEYPOINTS`) and
+  each robot keypoint (columns, :data:`~hri_env.keypoints.ROBOT_KEYPOINTS`),
+  flattened row-major (``pair_matrix`` gives the (12, 9) view); rows of
+  keypoints that are not visible hold :data:`DISTANCE_SENTINEL_M`.
 - ``visible`` (12,) int8: 1 where the human keypoint is currently tracked.
-- ``closing_speed_mps`` (12, 9) float32: rate at which each pair's distance
-  shrinks (positive = approaching); 0 where not visible.
+- ``closing_speed_mps`` (108,) float32: rate at which each pair's distance
+  shrinks (positive = approaching), same layout; 0 where not visible.
+
+The pair matrices are flat because stable-baselines3's policies (and its env
+checker) expect 1-D vectors; the layout is fixed and named in the env metadata.
 - ``robot_speed_fraction`` (1,) float32: the executor's path speed as a
   fraction of the full-speed path speed at the current path point.
 - ``time_s`` (1,) float32: seconds since reset (policies use it for hold times).
@@ -36,16 +40,23 @@ COLUMNS: tuple[str, ...] = ROBOT_KEYPOINTS
 
 Observation = dict[str, NDArray]
 
+PAIR_SHAPE: tuple[int, int] = (len(ROWS), len(COLUMNS))
+
+
+def pair_matrix(values: NDArray) -> NDArray:
+    """The (12, 9) view of a flat pair vector (``distances_m``, ``closing_speed_mps``)."""
+    return np.asarray(values).reshape(PAIR_SHAPE)
+
 
 def observation_space() -> gym.spaces.Dict:
     """The Gymnasium space of :func:`make_observation`'s result."""
     n_h, n_r = len(ROWS), len(COLUMNS)
     return gym.spaces.Dict(
         {
-            "distances_m": gym.spaces.Box(0.0, DISTANCE_SENTINEL_M, (n_h, n_r), np.float32),
+            "distances_m": gym.spaces.Box(0.0, DISTANCE_SENTINEL_M, (n_h * n_r,), np.float32),
             "visible": gym.spaces.MultiBinary(n_h),
             "closing_speed_mps": gym.spaces.Box(
-                -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS, (n_h, n_r), np.float32
+                -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS, (n_h * n_r,), np.float32
             ),
             "robot_speed_fraction": gym.spaces.Box(0.0, 1.0, (1,), np.float32),
             "time_s": gym.spaces.Box(0.0, MAX_TIME_S, (1,), np.float32),
@@ -107,11 +118,11 @@ def make_observation(
     )
     fraction = float(np.clip(robot_speed_fraction, 0.0, 1.0))
     return {
-        "distances_m": distance.astype(np.float32),
+        "distances_m": distance.astype(np.float32).reshape(-1),
         "visible": visible.astype(np.int8),
-        "closing_speed_mps": np.clip(closing, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS).astype(
-            np.float32
-        ),
+        "closing_speed_mps": np.clip(closing, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS)
+        .astype(np.float32)
+        .reshape(-1),
         "robot_speed_fraction": np.array([fraction], dtype=np.float32),
         "time_s": np.array([min(max(time_s, 0.0), MAX_TIME_S)], dtype=np.float32),
     }

@@ -244,7 +244,7 @@ def test_continuous_models_give_predicts_action_within_unit_range(sb3, tmp_path,
         assert isinstance(command, float) and 0.0 <= command <= 1.0
         assert command == pytest.approx(float(np.clip(expected[0], 0.0, 1.0)), abs=1e-6)
     bad = observation()
-    bad["distances_m"][3, 4] = np.nan
+    bad["distances_m"].reshape(12, 9)[3, 4] = np.nan
     assert policy.act(bad) == 0.0
 
 
@@ -254,7 +254,7 @@ def test_discrete_model_acts_as_predict_and_stops_on_non_finite_input(discrete_z
         o = observation(0.1 * i, seed=i)
         assert policy.act(o) is Regime(int(policy.model.predict(o, deterministic=True)[0]))
     bad = observation()
-    bad["closing_speed_mps"][0, 0] = np.inf
+    bad["closing_speed_mps"].reshape(12, 9)[0, 0] = np.inf
     assert policy.act(bad) is Regime.STOP
     bad["visible"] = np.ones(11, np.int8)
     with pytest.raises(ValueError, match=r"visible must have shape \(12,\), got \(11,\)"):

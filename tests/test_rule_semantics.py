@@ -107,7 +107,9 @@ def test_nothing_visible_gives_the_default_regime():
 
 def test_invisible_keypoints_are_ignored_even_with_small_distances():
     observation = obs({"neck": ("j4", 3.0)})
-    observation["distances_m"][ROWS.index("r_wrist")] = 0.05  # a bad row, but not visible
+    observation["distances_m"].reshape(12, 9)[ROWS.index("r_wrist")] = (
+        0.05  # a bad row, but not visible
+    )
     assert load("scenario4").act(observation) is FULL
     observation["visible"][ROWS.index("r_wrist")] = 1
     assert load("scenario4").act(observation) is STOP
@@ -205,7 +207,7 @@ def test_on_missing_hold_remembers_the_last_regime_of_each_keypoint():
 
 def test_nan_on_a_visible_row_is_rejected():
     observation = obs({"r_wrist": ("j4", 3.0)})
-    observation["distances_m"][ROWS.index("r_wrist"), 2] = np.nan
+    observation["distances_m"].reshape(12, 9)[ROWS.index("r_wrist"), 2] = np.nan
     with pytest.raises(ValueError, match="NaN on a visible keypoint's row"):
         load("scenario4").act(observation)
 
@@ -223,14 +225,16 @@ def test_nan_on_a_visible_row_is_rejected():
 def test_nan_on_a_hidden_row_counts_as_distance_zero(policy, keypoint, robot, expected):
     for on_missing in ("ignore", "hold"):
         observation = obs()
-        observation["distances_m"][ROWS.index(keypoint), COLUMNS.index(robot)] = np.nan
+        observation["distances_m"].reshape(12, 9)[ROWS.index(keypoint), COLUMNS.index(robot)] = (
+            np.nan
+        )
         assert load(policy, on_missing=on_missing).act(observation) is expected
 
 
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
-        ("distances_m", np.zeros((9, 12), np.float32), r"distances_m must have shape \(12, 9\)"),
+        ("distances_m", np.zeros((9, 12), np.float32), r"distances_m must have shape \(108,\)"),
         ("visible", np.ones(11, np.int8), r"visible must have shape \(12,\)"),
         ("visible", np.full(12, 2, np.int8), "visible must hold 0 or 1 per keypoint"),
         ("visible", np.ones(12), "visible must hold integers 0/1, got dtype float64"),
@@ -267,7 +271,7 @@ def test_missing_key_and_time_going_back_raise():
 
 distance_matrices = st.lists(
     st.floats(0.0, DISTANCE_SENTINEL_M, width=32), min_size=108, max_size=108
-).map(lambda v: np.array(v, np.float32).reshape(12, 9))
+).map(lambda v: np.array(v, np.float32).reshape(108))
 masks = st.lists(st.booleans(), min_size=12, max_size=12).map(lambda v: np.array(v, np.int8))
 
 
@@ -275,7 +279,7 @@ def raw_obs(distances: np.ndarray, visible: np.ndarray) -> dict:
     return {
         "distances_m": distances,
         "visible": visible,
-        "closing_speed_mps": np.zeros((12, 9), np.float32),
+        "closing_speed_mps": np.zeros(108, np.float32),
         "robot_speed_fraction": np.ones(1, np.float32),
         "time_s": np.zeros(1, np.float32),
     }
@@ -299,7 +303,7 @@ def test_closer_is_never_less_restrictive(distances, visible, scale):
 def test_nan_is_never_less_restrictive_than_any_distance(distances, visible, row, col):
     visible[row] = 0
     with_nan = distances.copy()
-    with_nan[row, col] = np.nan
+    with_nan.reshape(12, 9)[row, col] = np.nan
     for policy in POLICIES.values():
         policy.reset()
         clean = policy.act(raw_obs(distances, visible))

@@ -15,8 +15,8 @@ Example:
     >>> import hri_env
     >>> env = gym.make("hri_env/IiwaCell-v0", cycles=1, sensor="perfect")
     >>> obs, info = env.reset(seed=0)
-    >>> obs["distances_m"].shape
-    (12, 9)
+    >>> obs["distances_m"].shape  # 12 human x 9 robot keypoints, row-major
+    (108,)
 """
 
 from __future__ import annotations
@@ -31,7 +31,14 @@ import numpy as np
 from hri_env.cell import CellSpec, load_cell
 from hri_env.envs.judging import judge_input
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
-from hri_env.observation import COLUMNS, ROWS, Observation, make_observation, observation_space
+from hri_env.observation import (
+    COLUMNS,
+    ROWS,
+    Observation,
+    make_observation,
+    observation_space,
+    pair_matrix,
+)
 from hri_env.robot.command import Regime, SpeedCommand, validate_override
 from hri_env.safety.judge import SafetyJudge
 from hri_env.safety.metrics import EpisodeMetrics
@@ -219,7 +226,7 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         violation: bool,
         unsafe: int,
     ) -> dict[str, Any]:
-        distances = np.where(obs["visible"][:, None] > 0, obs["distances_m"], np.inf)
+        distances = np.where(obs["visible"][:, None] > 0, pair_matrix(obs["distances_m"]), np.inf)
         h, r = np.unravel_index(int(np.argmin(distances)), distances.shape)
         seen = bool(np.isfinite(distances[h, r]))
         return {

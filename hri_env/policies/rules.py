@@ -226,8 +226,12 @@ def _unpack(observation: Observation) -> tuple[NDArray, NDArray[np.integer], flo
         time = np.asarray(observation["time_s"])
     except KeyError as exc:
         raise ValueError(f"observation lacks key {exc.args[0]!r}") from None
-    if distances.shape != _SHAPE:
-        raise ValueError(f"observation distances_m must have shape {_SHAPE}, got {distances.shape}")
+    if distances.shape != (_SHAPE[0] * _SHAPE[1],):
+        raise ValueError(
+            f"observation distances_m must have shape ({_SHAPE[0] * _SHAPE[1]},), "
+            f"got {distances.shape}"
+        )
+    distances = distances.reshape(_SHAPE)
     if visible.shape != _SHAPE[:1]:
         raise ValueError(f"observation visible must have shape {_SHAPE[:1]}, got {visible.shape}")
     if visible.dtype.kind not in "biu":

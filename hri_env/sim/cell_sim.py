@@ -273,7 +273,9 @@ class CellSimulation:
     def _perceive(
         self, t_s: float, keypoints: FloatArray, robot_caps: CapsuleSet, human: CapsuleSet
     ) -> None:
-        if self.sensor.due(t_s):
+        # Frame ends sit on the control grid, up to half a control period off the
+        # sensor's frame clock: a capture is due when its clock tick falls in that band.
+        if self.sensor.due(t_s + 0.5 * self.config.control_period_s):
             self.sensor.capture(
                 t_s, keypoints, (robot_caps, human), (None, self.body.keypoint_parts)
             )

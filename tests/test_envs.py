@@ -1,0 +1,167 @@
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import hri_env
+from hri_env.envs import IiwaCellEnv
+from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+
+FAST = {"cycles": 1, "sensor": "nominal"}
+
+
+def _action(env_id: str, k: int):
+    if "Continuous" in env_id:
+        return np.array([[1.0, 0.4, 0.0][k % 3]], dtype=np.float32)
+    return [2, 1, 2, 0][k % 4]
+
+
+def test_env_ids_are_registered():
+    assert hri_env.ENV_IDS == ("hri_env/IiwaCell-v0", "hri_env/IiwaCellContinuous-v0")
+    for env_id in hri_env.ENV_IDS:
+        assert env_id in gym.registry
+
+
+@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
+def test_gymnasium_check_env_passes_without_warnings(env_id):
+    env = gym.make(env_id, **FAST).unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
+def test_sb3_check_env_passes_without_warnings(env_id):
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id, **FAST).unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        if "Continuous" in env_id:
+            # The override is a Box [0, 1] by design (the interface); SB3 only
+            # *recommends* [-1, 1]. Every other check must pass without a warning.
+            warnings.filterwarnings("ignore", message="We recommend you to use a symmetric")
+        sb3_checker.check_env(env, warn=True)
+    env.close()
+
+
+def _rollout(env_id: str, seed: int, steps: int):
+    env = gym.make(env_id, **FAST)
+    obs, _ = env.reset(seed=seed)
+    trace = [obs]
+    infos = []
+    for k in range(steps):
+        obs, reward, terminated, truncated, info = env.step(_action(env_id, k // 10))
+        trace.append(obs)
+        infos.append((reward, info["cost"], info["min_true_separation_m"], info["time_s"]))
+        if terminated or truncated:
+            break
+    env.close()
+    return trace, infos
+
+
+@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
+def test_same_seed_same_rollout_bit_for_bit(env_id):
+    trace_a, infos_a = _rollout(env_id, seed=3, steps=120)
+    trace_b, infos_b = _rollout(env_id, seed=3, steps=120)
+    assert infos_a == infos_b
+    for obs_a, obs_b in zip(trace_a, trace_b, strict=True):
+        for key in obs_a:
+            assert obs_a[key].tobytes() == obs_b[key].tobytes(), key
+
+
+def test_different_seeds_give_different_operators():
+    _, infos_a = _rollout("hri_env/IiwaCell-v0", seed=1, steps=60)
+    _, infos_b = _rollout("hri_env/IiwaCell-v0", seed=2, steps=60)
+    separations_a = [info[2] for info in infos_a]
+    separations_b = [info[2] for info in infos_b]
+    assert separations_a != separations_b
+
+
+@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
+def test_env_pickles_and_reproduces_after_reset(env_id):
+    env = gym.make(env_id, **FAST).unwrapped
+    clone = pickle.loads(pickle.dumps(env))
+    obs_a, _ = env.reset(seed=5)
+    obs_b, _ = clone.reset(seed=5)
+    for _ in range(20):
+        obs_a, *_ = env.step(_action(env_id, 0))
+        obs_b, *_ = clone.step(_action(env_id, 0))
+    assert all(obs_a[k].tobytes() == obs_b[k].tobytes() for k in obs_a)
+
+
+def test_metadata_names_rows_and_columns():
+    env = gym.make("hri_env/IiwaCell-v0", **FAST)
+    assert env.unwrapped.metadata["observation_rows"] == HUMAN_KEYPOINTS
+    assert env.unwrapped.metadata["observation_columns"] == ROBOT_KEYPOINTS
+
+
+def test_full_episode_rewards_sum_to_cycles_and_reports_metrics():
+    env = gym.make("hri_env/IiwaCell-v0", cycles=1, operator="none", sensor="perfect")
+    env.reset(seed=0)
+    total = 0.0
+    while True:
+        _, reward, terminated, truncated, info = env.step(2)
+        total += reward
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert total == pytest.approx(1.0, abs=1e-9)
+    metrics = info["episode_metrics"]
+    assert metrics["cycles"] == 1
+    assert metrics["violations"] == 0 and metrics["unsafe_contacts"] == 0
+    assert metrics["task_time_s"] == pytest.approx(info["time_s"], abs=1e-9)
+    assert metrics["time_full_s"] == pytest.approx(metrics["task_time_s"], abs=1e-9)
+
+
+def test_stop_forever_truncates_at_the_time_limit():
+    env = gym.make("hri_env/IiwaCell-v0", cycles=1, operator="none", max_episode_time_s=1.0)
+    env.reset(seed=0)
+    for _ in range(100):
+        _, reward, terminated, truncated, info = env.step(0)
+        assert reward == 0.0
+        if truncated:
+            break
+    assert truncated and not terminated
+    assert info["time_s"] >= 1.0
+
+
+@pytest.mark.parametrize(
+    ("env_id", "action"),
+    [
+        ("hri_env/IiwaCell-v0", 3),
+        ("hri_env/IiwaCell-v0", -1),
+        ("hri_env/IiwaCellContinuous-v0", np.array([np.nan], dtype=np.float32)),
+        ("hri_env/IiwaCellContinuous-v0", np.array([1.5], dtype=np.float32)),
+    ],
+)
+def test_invalid_actions_raise_and_do_not_move_the_robot(env_id, action):
+    env = gym.make(env_id, **FAST).unwrapped
+    env.reset(seed=0)
+    before = env.sim.executor.state
+    with pytest.raises(ValueError, match=r"action|override"):
+        env.step(action)
+    assert env.sim.executor.state.t_s == before.t_s
+
+
+def test_invalid_keyword_arguments_are_rejected():
+    with pytest.raises(ValueError, match="render_mode"):
+        IiwaCellEnv(render_mode="human")
+    with pytest.raises(ValueError, match="max_episode_time_s"):
+        gym.make("hri_env/IiwaCell-v0", max_episode_time_s=-1.0)
+    with pytest.raises(ValueError, match="cycles"):
+        gym.make("hri_env/IiwaCell-v0", cycles=0)
+    with pytest.raises(ValueError, match="sensor"):
+        gym.make("hri_env/IiwaCell-v0", sensor="blurry")
+
+
+def test_rgb_array_render():
+    env = gym.make("hri_env/IiwaCell-v0", render_mode="rgb_array", **FAST)
+    env.reset(seed=0)
+    image = env.render()
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    assert image.std() > 5.0
+    env.close()
