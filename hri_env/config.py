@@ -3,7 +3,8 @@
 Cell files and policy files are read through :class:`Table`, so every bad value
 fails at load time with the same kind of message::
 
-    assets/cells/paper.toml: key 'robot.reduced_speed_mps': must be <= robot.full_speed_mps (1.0), got 1.5
+    assets/cells/paper.toml: key 'robot.reduced_speed_mps':
+        must be <= robot.full_speed_mps (1.0), got 1.5
 """
 
 from __future__ import annotations
@@ -154,7 +155,9 @@ class Table:
             raise self.error(name, f"must be a list of strings, got {value!r}")
         return list(value)
 
-    def vector(self, name: str, length: int, default: list[float] | None = None) -> tuple[float, ...]:
+    def vector(
+        self, name: str, length: int, default: list[float] | None = None
+    ) -> tuple[float, ...]:
         """A list of ``length`` finite numbers."""
         value = self._get(name, _REQUIRED if default is None else default)
         ok = isinstance(value, list) and len(value) == length
@@ -171,7 +174,9 @@ class Table:
         """Fail on keys that were never read: they are typos or unsupported options."""
         unknown = sorted(set(self._data) - self._read)
         if unknown:
-            raise self.error(unknown[0], "unknown key (check the spelling; see docs for the schema)")
+            raise self.error(
+                unknown[0], "unknown key (check the spelling; see docs for the schema)"
+            )
 
 
 _REQUIRED = object()
