@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from hri_env.cell import load_cell
 from hri_env.commands import derive_radii
 from hri_env.geometry import CapsuleSet, point_capsule_distances
 from hri_env.keypoints import ROBOT_KEYPOINTS
@@ -115,6 +116,18 @@ def test_derived_balls_cover_the_body_in_folded_configurations(
         points = capsule_surface_points(model.collision_capsules(q), 400)
         distance = np.linalg.norm(points[:, None] - model.keypoint_positions(q)[None], axis=2)
         assert (distance - radius).min(axis=1).max() <= 1e-3
+
+
+def test_method_radii_cover_the_arm(model: RobotModel) -> None:
+    # docs/compensation-radii.md: the method's balls cover our capsules except a ring of
+    # the base's rim, at most 7.4 mm outside the base and j1 balls.
+    method = load_cell().robot.radii_m
+    for q in [np.zeros(7), *sample_configurations(model, 4)]:
+        points = capsule_surface_points(model.collision_capsules(q), 1000)
+        distance = np.linalg.norm(points[:, None] - model.keypoint_positions(q)[None], axis=2)
+        outside = (distance - method).min(axis=1)
+        assert outside.max() == pytest.approx(0.0074, abs=3e-4)
+        assert outside[points[:, 2] > 0.1].max() <= 0.0  # everything above the base
 
 
 def test_sample_configurations_are_seeded_and_collision_free(model: RobotModel) -> None:
