@@ -135,9 +135,12 @@ def test_latency_queue_and_frame_clock():
     assert sensor.pop_available(0.067) == [first]
     assert sensor.pop_available(1.0) == [second]
     assert sensor.pending == 0
-    # A late capture keeps the clock on multiples of the period.
+    # Late or early captures take the nearest tick; the clock stays on multiples of the period.
     sensor.capture(2.4 * period, grid_keypoints())
     assert sensor.next_capture_s == pytest.approx(3 * period)
+    sensor.capture(3 * period - 1e-6, grid_keypoints())
+    assert sensor.next_capture_s == pytest.approx(4 * period)
+    assert not sensor.due(3 * period + 0.01)
     sensor.reset(np.random.default_rng(0))
     assert sensor.pending == 0 and sensor.next_capture_s == 0.0
 

@@ -293,7 +293,7 @@ class KeypointSensor:
         self._next_capture_s = 0.0
 
     def due(self, t_s: float) -> bool:
-        """Whether a capture is due at ``t_s`` on the frame clock."""
+        """Whether a capture is due at ``t_s`` (clock ticks at multiples of the period)."""
         return t_s >= self._next_capture_s - 1e-9
 
     def capture(
@@ -384,8 +384,10 @@ class KeypointSensor:
             measurement_std_m=np.where(detected, std, np.nan),
         )
         self._queue.append(frame)
+        # This capture takes the clock tick nearest to it (callers may capture a little
+        # early or late); the next one is due a period later.
         period = cfg.period_s
-        self._next_capture_s = (math.floor(t_s / period + 1e-9) + 1) * period
+        self._next_capture_s = (round(t_s / period) + 1) * period
         return frame
 
     def _confidence(self, uv: FloatArray, z: FloatArray, noise: FloatArray) -> FloatArray:
