@@ -91,7 +91,6 @@ class RobotModel:
         missing = [name for name in (*ROBOT_KEYPOINTS, FLANGE_FRAME) if not model.existFrame(name)]
         if missing:
             raise ValueError(f"{path}: missing frames {', '.join(missing)}")
-        self._flange_id = model.getFrameId(FLANGE_FRAME)
         self._keypoint_ids = [model.getFrameId(name) for name in ROBOT_KEYPOINTS]
         kp_frames = [model.frames[i] for i in self._keypoint_ids]
         self._kp_joint = np.array([f.parentJoint for f in kp_frames])
