@@ -3,22 +3,26 @@
 Distances come from the analytic capsule distances of :mod:`hri_env.geometry` on
 the robot's collision capsules (:meth:`RobotModel.collision_capsules`) and the
 operator's body parts (:meth:`BodyModel.capsules`); PyBullet computes the same
-numbers on the same primitives (:meth:`BulletWorld.robot_human_distances`) 35x
-slower and serves as the cross-check. How contacts between perception frames are
-caught (a conservative swept bound, refined at the control rate only when it
-can reach contact) is explained in ``docs/ground-truth.md``.
+numbers on the same primitives (:meth:`BulletWorld.robot_human_distances`) about
+ten times slower and serves as the cross-check. How contacts between perception
+frames are caught (a conservative swept bound, refined at the control rate only
+when it can reach contact) is explained in ``docs/ground-truth.md``.
 
 Example:
+    >>> from hri_env.human.body import BodyModel
+    >>> body = BodyModel(1.75)
     >>> truth = GroundTruth(RobotModel(), body.names, body.regions)
-    >>> first = truth.reset(0.0, q0, qdot0, body.capsules(keypoints_at(0.0)))
-    >>> samples = truth.advance(times_s, q, qdot, body.capsules(keypoints_at(times_s[-1])))
+    >>> nobody = body.capsules(np.full((18, 3), np.nan))
+    >>> truth.reset(0.0, np.zeros(7), np.zeros(7), nobody).min_distance_m
+    inf
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -116,8 +120,9 @@ class GroundTruthSample:
         part_link_index: (P,) row in ``pairs`` of the link closest to each part.
         part_robot_normal_speed_mps: (P,) speed of the robot's closest point towards
             each part, along that pair's normal (0 for absent parts).
-        part_human_speed_mps: (P,) speed of each part's closest point towards the robot
-            (NaN when unknown: first sample, absent now or before).
+        human: The body parts at ``t_s``.
+        previous_human: ``(t_s, capsules)`` of the sample before (None on the first), for
+            the finite differences of :attr:`part_human_speed_mps`.
     """
 
     t_s: float
@@ -130,12 +135,34 @@ class GroundTruthSample:
     part_distance_m: FloatArray
     part_link_index: NDArray[np.intp]
     part_robot_normal_speed_mps: FloatArray
-    part_human_speed_mps: FloatArray
+    human: CapsuleSet
+    previous_human: tuple[float, CapsuleSet] | None = field(default=None, repr=False)
 
     @property
     def part_links(self) -> tuple[str, ...]:
         """Name of the robot link closest to each part."""
         return tuple(self.pairs.links[i] for i in self.part_link_index.tolist())
+
+    @cached_property
+    def part_human_speed_mps(self) -> FloatArray:
+        """(P,) speed of each part's closest point towards the robot (computed on access).
+
+        NaN when unknown: on the first sample, or where the part is absent now or was
+        absent before.
+        """
+        parts = np.arange(len(self.pairs.parts))
+        if self.previous_human is None:
+            return np.full(len(parts), np.nan)
+        rows = self.part_link_index
+        before_t_s, before = self.previous_human
+        return _human_normal_speeds(
+            self.t_s - before_t_s,
+            self.human,
+            before,
+            parts,
+            self.pairs.human_point_m[rows, parts],
+            self.pairs.normal[rows, parts],
+        )
 
 
 HumanAt = Callable[[float], CapsuleSet]
@@ -307,11 +334,11 @@ class GroundTruth:
             min_distance = float(part_distance[column])
             closest_link, closest_part = pairs.links[rows[column]], pairs.parts[column]
         robot_speed = self._robot_normal_speeds(q, qdot, robot_capsules, pairs, rows, normal)
-        axis_point = pairs.human_point_m[rows, parts] + human.radius_m[:, None] * normal
-        human_speed = self._human_normal_speeds(t_s, human, parts, axis_point, normal)
+        last = self._last
+        previous = None if last is None else (last.t_s, last.human)
         contacts: list[Contact] = []
         if min_distance <= self.contact_margin_m:
-            contacts = self._contacts(q, qdot, human, pairs, t_s)
+            contacts = self._contacts(q, qdot, human, pairs, t_s, previous)
         self._last = _State(t_s, q, human, pairs, min_distance)
         return GroundTruthSample(
             t_s=t_s,
@@ -327,7 +354,8 @@ class GroundTruth:
             part_distance_m=part_distance,
             part_link_index=rows,
             part_robot_normal_speed_mps=np.where(present, robot_speed, 0.0),
-            part_human_speed_mps=human_speed,
+            human=human,
+            previous_human=previous,
         )
 
     def _robot_normal_speeds(
@@ -371,12 +399,17 @@ class GroundTruth:
         human: CapsuleSet,
         pairs: PairDistances,
         t_s: float,
+        previous: tuple[float, CapsuleSet] | None,
     ) -> list[Contact]:
         rows, columns = np.nonzero(pairs.distance_m <= self.contact_margin_m)
         normal = pairs.normal[rows, columns]
-        point = 0.5 * (pairs.robot_point_m[rows, columns] + pairs.human_point_m[rows, columns])
-        axis_point = pairs.human_point_m[rows, columns] + human.radius_m[columns, None] * normal
-        human_speed = self._human_normal_speeds(t_s, human, columns, axis_point, normal)
+        on_human = pairs.human_point_m[rows, columns]
+        point = 0.5 * (pairs.robot_point_m[rows, columns] + on_human)
+        if previous is None:
+            human_speed = np.full(len(rows), np.nan)
+        else:
+            dt_s = t_s - previous[0]
+            human_speed = _human_normal_speeds(dt_s, human, previous[1], columns, on_human, normal)
         contacts = []
         for n, (i, j) in enumerate(zip(rows.tolist(), columns.tolist(), strict=True)):
             link = pairs.links[i]
@@ -397,29 +430,6 @@ class GroundTruth:
                 )
             )
         return contacts
-
-    def _human_normal_speeds(
-        self,
-        t_s: float,
-        human: CapsuleSet,
-        parts: NDArray[np.intp],
-        axis_point: FloatArray,
-        normal: FloatArray,
-    ) -> FloatArray:
-        """Speed towards the robot of each part's axis point, by finite difference."""
-        last = self._last
-        if last is None or t_s <= last.t_s:
-            return np.full(len(parts), np.nan)
-        start = np.asarray(human.start_m, dtype=np.float64)[parts]
-        axis = np.asarray(human.end_m, dtype=np.float64)[parts] - start
-        length_sq = (axis * axis).sum(axis=1)
-        along = ((axis_point - start) * axis).sum(axis=1)
-        fraction = np.clip(along / np.maximum(length_sq, _TINY_M2), 0.0, 1.0)
-        before_start = np.asarray(last.human.start_m, dtype=np.float64)[parts]
-        before_end = np.asarray(last.human.end_m, dtype=np.float64)[parts]
-        before = before_start + fraction[:, None] * (before_end - before_start)
-        velocity = (axis_point - before) / (t_s - last.t_s)
-        return -(velocity * normal).sum(axis=1)
 
     # ------------------------------------------------------------ swept bound
 
@@ -546,6 +556,30 @@ def link_sweep_radii(robot: RobotModel) -> FloatArray:
         for j in range(last + 1):
             radii[i, j] = hops[j:last].sum() + reach
     return radii
+
+
+def _human_normal_speeds(
+    dt_s: float,
+    human: CapsuleSet,
+    before: CapsuleSet,
+    parts: NDArray[np.intp],
+    surface_point_m: FloatArray,
+    normal: FloatArray,
+) -> FloatArray:
+    """Speed along ``-normal`` of the parts' points under ``surface_point_m``.
+
+    The point followed is the axis point under the surface point (``radius`` along the
+    normal), at the same fraction of the axis in both samples.
+    """
+    start = human.start_m[parts]
+    axis = human.end_m[parts] - start
+    axis_point = surface_point_m + human.radius_m[parts, None] * normal
+    along = ((axis_point - start) * axis).sum(axis=1)
+    fraction = np.clip(along / np.maximum((axis * axis).sum(axis=1), _TINY_M2), 0.0, 1.0)
+    start_shift = start - before.start_m[parts]
+    end_shift = human.end_m[parts] - before.end_m[parts]
+    shift = start_shift + fraction[:, None] * (end_shift - start_shift)
+    return -(shift * normal).sum(axis=1) / dt_s
 
 
 def _human_path_bound_m(before: CapsuleSet, after: CapsuleSet, speed_path_m: float) -> FloatArray:
