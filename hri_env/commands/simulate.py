@@ -1,0 +1,200 @@
+"""Run the cell at a fixed speed (full or reduced every frame) and report its safety.
+
+Prints the task time, the minimum true separation (the smallest surface distance
+between the robot's and the operator's body capsules over every ground-truth
+sample), the maximum end-effector speed (over the control-rate states) and the
+time the operator spent inside S_p (total duration of the frames whose true
+minimum separation was below the cell's stop_from_full distance). The sensor and
+tracker run as in the env, but no policy reads them: the regime is fixed.
+Exit status: 0 on success, 2 with a message on stderr for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from hri_env.cell import CellSpec, load_cell, stage_distances
+from hri_env.config import ConfigError
+from hri_env.human import OPERATOR_NAMES
+from hri_env.human.replay import KeypointRecorder
+from hri_env.robot.command import Regime
+from hri_env.sim.cell_sim import SENSOR_PRESETS, CellSimulation, SimulationConfig
+from hri_env.sim.report import RunSummary, RunTrace, plot_run
+
+SPEEDS: dict[str, Regime] = {"full": Regime.FULL, "reduced": Regime.REDUCED}
+"""``--speed`` value -> the regime commanded every frame."""
+
+MAX_TIME_PER_CYCLE_S = 60.0
+"""Safety net: stop a run that has not finished after this much simulated time per cycle."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the command's options."""
+    parser.add_argument("--speed", choices=tuple(SPEEDS), default="full", help="fixed regime")
+    parser.add_argument(
+        "--cycles", type=_positive_int, default=20, help="task cycles (default: 20)"
+    )
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed (default: 0)")
+    parser.add_argument(
+        "--operator",
+        default="replace_object",
+        metavar="NAME|FILE",
+        help=f"{', '.join(OPERATOR_NAMES)} or a recording file (default: %(default)s)",
+    )
+    parser.add_argument("--sensor", choices=SENSOR_PRESETS, default="nominal", help="sensor preset")
+    parser.add_argument(
+        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
+    )
+    parser.add_argument("--plot", metavar="FILE.png", help="write the run's figure")
+    parser.add_argument(
+        "--record", metavar="FILE.npz", help="write the operator's true keypoints per frame"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def simulate(
+    cell: CellSpec,
+    config: SimulationConfig,
+    regime: Regime,
+    seed: int,
+    *,
+    recorder: KeypointRecorder | None = None,
+    progress: bool = False,
+) -> RunTrace:
+    """Run ``config`` with ``regime`` commanded every frame until every cycle is done.
+
+    Args:
+        cell: The cell.
+        config: Run settings.
+        regime: The fixed regime (``Regime.STOP`` would never finish and is refused).
+        seed: Seed of ``numpy.random.default_rng`` that drives operator and sensor.
+        recorder: Receives the operator's true keypoints of every frame.
+        progress: Show a tqdm bar over cycles on stderr.
+
+    Returns:
+        The run's trace.
+
+    Raises:
+        ValueError: For ``Regime.STOP`` or invalid settings.
+    """
+    if regime == Regime.STOP:
+        raise ValueError("a run at Regime.STOP never finishes: use full or reduced")
+    sim = CellSimulation(cell, config)
+    trace = RunTrace()
+    frame = sim.reset(np.random.default_rng(seed))
+    limit_s = MAX_TIME_PER_CYCLE_S * config.cycles
+    with tqdm(
+        total=config.cycles, unit="cycle", disable=not progress, file=sys.stderr, leave=False
+    ) as bar:
+        while True:
+            trace.add(frame)
+            if recorder is not None:
+                recorder.record(frame.t_s, frame.true_keypoints_m)
+            bar.update(frame.cycles_completed - bar.n)
+            if frame.finished or frame.t_s >= limit_s:
+                return trace
+            frame = sim.step(regime)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate and print; 2 with a message on stderr for bad arguments."""
+    try:
+        cell = load_cell(args.cell)
+        config = SimulationConfig(cycles=args.cycles, operator=args.operator, sensor=args.sensor)
+        regime = SPEEDS[args.speed]
+        recorder = (
+            None
+            if args.record is None
+            else KeypointRecorder(
+                source=f"hri-env simulate --speed {args.speed} --seed {args.seed} "
+                f"--operator {args.operator}"
+            )
+        )
+        trace = simulate(
+            cell, config, regime, args.seed, recorder=recorder, progress=sys.stderr.isatty()
+        )
+        if recorder is not None:
+            recorder.save(args.record)
+        summary = trace.summary(stage_distances(cell).stop_from_full.total_m)
+        if args.plot:
+            plot_run(
+                trace,
+                args.plot,
+                protective_separation_m=summary.protective_separation_m,
+                full_speed_mps=cell.robot.full_speed_mps,
+                reduced_speed_mps=cell.robot.reduced_speed_mps,
+                title=f"{args.speed} speed, operator {_label(args.operator)}, "
+                f"{args.sensor} sensor, seed {args.seed}",
+            )
+    except (ConfigError, ValueError, OSError) as exc:
+        print(f"hri-env simulate: error: {exc}", file=sys.stderr)
+        return 2
+    data = document(summary, args)
+    print(json.dumps(data, indent=2) if args.json else render(data), end="\n" if args.json else "")
+    return 0
+
+
+def _label(operator: str) -> str:
+    return operator if operator in OPERATOR_NAMES else Path(operator).name
+
+
+def document(summary: RunSummary, args: argparse.Namespace) -> dict[str, Any]:
+    """The JSON output: the run's settings, then its summary (inf -> null)."""
+    return {
+        "speed": args.speed,
+        "seed": args.seed,
+        "operator": args.operator,
+        "sensor": args.sensor,
+        "cell": args.cell,
+        **summary.as_dict(),
+        "separation": "min_distance_m: surface distance between robot and body capsules",
+        "plot": args.plot,
+        "record": args.record,
+    }
+
+
+def render(data: dict[str, Any]) -> str:
+    """The plain-text output."""
+
+    def metres(value: float | None) -> str:
+        return "inf (nobody came near)" if value is None else f"{value:.3f} m"
+
+    lines = [
+        f"{data['speed']} speed, operator {data['operator']}, {data['sensor']} sensor, "
+        f"seed {data['seed']}",
+        f"task time                 {data['task_time_s']:.2f} s for {data['cycles']} cycles"
+        + ("" if data["finished"] else " (NOT finished: time limit)"),
+        f"min true separation       {metres(data['min_separation_m'])} (surface distance)",
+        f"max EE speed              {data['max_ee_speed_mps']:.3f} m/s",
+        f"time inside S_p = {data['protective_separation_m']:.2f} m  "
+        f"{data['time_inside_protective_separation_s']:.2f} s",
+    ]
+    lines += [f"wrote {data[k]}" for k in ("plot", "record") if data[k]]
+    return "\n".join(lines) + "\n"

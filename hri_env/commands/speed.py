@@ -1,0 +1,263 @@
+"""Measure how fast the simulation runs: real-time factor, frame rate and env step rate.
+
+Three measurements, each the median over --repeats runs in this process, on one core
+(the process and its threads are pinned to one CPU where the OS allows it):
+
+- simulation: :class:`~hri_env.sim.cell_sim.CellSimulation` at full speed for --cycles
+  task cycles with --operator and --sensor (operator, body model, sensor, tracker,
+  executor and ground truth all on): simulated seconds per wall second and frames per
+  wall second, from reset to the last frame (construction is reported apart);
+- baseline: the same with operator "none" and the perfect sensor, the cheapest
+  configuration; the simulation's real-time factor is also given relative to it;
+- env: ``gymnasium.make("hri_env/IiwaCell-v0")`` with the same settings driven by the
+  scenario4 rule policy (observation, policy and judge included): steps per wall second.
+
+With --profile FILE, one simulation run is profiled with cProfile (FILE gets the raw
+stats, readable with ``pstats``) and the top 15 functions by cumulative and by own time
+are printed (to stderr with --json). Exit status: 0, or 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import os
+import platform
+import pstats
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hri_env.cell import CellSpec, load_cell
+from hri_env.config import ConfigError
+from hri_env.human import OPERATOR_NAMES
+from hri_env.policies import load
+from hri_env.robot.command import Regime
+from hri_env.sim.cell_sim import SENSOR_PRESETS, CellSimulation, SimulationConfig
+
+ENV_ID = "hri_env/IiwaCell-v0"
+ENV_POLICY = "scenario4"
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+PROFILE_TOP = 15
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the command's options."""
+    parser.add_argument(
+        "--cycles", type=_positive_int, default=20, help="task cycles per run (default: 20)"
+    )
+    parser.add_argument(
+        "--repeats", type=_positive_int, default=3, help="runs per measurement (default: 3)"
+    )
+    parser.add_argument(
+        "--operator",
+        default="replace_object",
+        metavar="NAME|FILE",
+        help=f"{', '.join(OPERATOR_NAMES)} or a recording file (default: %(default)s)",
+    )
+    parser.add_argument("--sensor", choices=SENSOR_PRESETS, default="nominal", help="sensor preset")
+    parser.add_argument(
+        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
+    )
+    parser.add_argument(
+        "--profile", metavar="FILE", help="cProfile one simulation run into FILE; print the top"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+@dataclass(frozen=True)
+class Timing:
+    """One timed run.
+
+    Attributes:
+        simulated_s: Simulated time covered.
+        wall_s: Wall time taken.
+        steps: Frames (env steps) taken.
+    """
+
+    simulated_s: float
+    wall_s: float
+    steps: int
+
+
+def pin_to_one_cpu() -> int | None:
+    """Pin this process and all its threads to one of its allowed CPUs.
+
+    Returns:
+        The CPU, or None where the OS has no affinity control (then nothing changes).
+    """
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    cpu = min(os.sched_getaffinity(0))
+    try:
+        thread_ids = [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        thread_ids = [0]
+    for tid in thread_ids:
+        try:
+            os.sched_setaffinity(tid, {cpu})
+        except OSError:
+            continue  # a thread that ended meanwhile
+    return cpu
+
+
+def time_simulation(cell: CellSpec, config: SimulationConfig, seed: int = 0) -> Timing:
+    """Run ``config`` at full speed until every cycle is done; time reset to last frame."""
+    sim = CellSimulation(cell, config)
+    start = time.perf_counter()
+    frame = sim.reset(np.random.default_rng(seed))
+    steps = 0
+    while not frame.finished:
+        frame = sim.step(Regime.FULL)
+        steps += 1
+    return Timing(frame.t_s, time.perf_counter() - start, steps)
+
+
+def time_env(cell: CellSpec, cycles: int, operator: str, sensor: str, seed: int = 0) -> Timing:
+    """Run one env episode under the scenario4 rule policy; time reset to the last step."""
+    env = gym.make(ENV_ID, cell=cell, cycles=cycles, operator=operator, sensor=sensor)
+    policy = load(ENV_POLICY, cell)
+    try:
+        start = time.perf_counter()
+        policy.reset(seed)
+        obs, info = env.reset(seed=seed)
+        steps = 0
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(int(policy.act(obs)))
+            steps += 1
+            done = terminated or truncated
+        return Timing(float(info["time_s"]), time.perf_counter() - start, steps)
+    finally:
+        env.close()
+
+
+def _median(timings: list[Timing]) -> dict[str, Any]:
+    rtf = statistics.median(t.simulated_s / t.wall_s for t in timings)
+    rate = statistics.median(t.steps / t.wall_s for t in timings)
+    return {
+        "real_time_factor": rtf,
+        "steps_per_s": rate,
+        "simulated_s": timings[0].simulated_s,
+        "steps": timings[0].steps,
+        "wall_s": [t.wall_s for t in timings],
+    }
+
+
+def _repeat(fn: Callable[[], Timing], repeats: int) -> list[Timing]:
+    return [fn() for _ in range(repeats)]
+
+
+def measure(
+    cell: CellSpec, cycles: int, repeats: int, operator: str, sensor: str
+) -> dict[str, Any]:
+    """The three measurements (see the module docstring) as a JSON-ready dict."""
+    config = SimulationConfig(cycles=cycles, operator=operator, sensor=sensor)
+    baseline_config = SimulationConfig(cycles=cycles, operator="none", sensor="perfect")
+    start = time.perf_counter()
+    CellSimulation(cell, config)
+    build_s = time.perf_counter() - start
+    simulation = _median(_repeat(lambda: time_simulation(cell, config), repeats))
+    baseline = _median(_repeat(lambda: time_simulation(cell, baseline_config), repeats))
+    env = _median(_repeat(lambda: time_env(cell, cycles, operator, sensor), repeats))
+    simulation["relative_to_baseline"] = (
+        simulation["real_time_factor"] / baseline["real_time_factor"]
+    )
+    simulation["frame_rate_hz"] = config.frame_rate_hz
+    simulation["wall_ms_per_frame"] = 1e3 / simulation["steps_per_s"]
+    simulation["construction_s"] = build_s
+    return {
+        "simulation": {"operator": operator, "sensor": sensor, **simulation},
+        "baseline": {"operator": "none", "sensor": "perfect", **baseline},
+        "env": {"env_id": ENV_ID, "policy": ENV_POLICY, **env},
+    }
+
+
+def profile(cell: CellSpec, config: SimulationConfig, path: str) -> str:
+    """Profile one simulation run with cProfile into ``path``; the top functions as text."""
+    profiler = cProfile.Profile()
+    profiler.runcall(time_simulation, cell, config)
+    profiler.dump_stats(path)
+    out = io.StringIO()
+    stats = pstats.Stats(profiler, stream=out).strip_dirs()
+    for key in ("cumulative", "tottime"):
+        out.write(f"--- top {PROFILE_TOP} by {key} time ---\n")
+        stats.sort_stats(key).print_stats(PROFILE_TOP)
+    return out.getvalue()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Measure and print; 2 with a message on stderr for bad arguments."""
+    try:
+        cell = load_cell(args.cell)
+        config = SimulationConfig(cycles=args.cycles, operator=args.operator, sensor=args.sensor)
+        CellSimulation(cell, config)  # checks the operator before anything is timed
+    except (ConfigError, ValueError, OSError) as exc:
+        print(f"hri-env speed: error: {exc}", file=sys.stderr)
+        return 2
+    cpu = pin_to_one_cpu()
+    data: dict[str, Any] = {
+        "cycles": args.cycles,
+        "repeats": args.repeats,
+        "pinned_cpu": cpu,
+        "threads": {name: os.environ.get(name) for name in THREAD_VARIABLES},
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+        },
+        **measure(cell, args.cycles, args.repeats, args.operator, args.sensor),
+    }
+    if args.profile:
+        try:
+            text = profile(cell, config, args.profile)
+        except OSError as exc:
+            print(f"hri-env speed: error: {exc}", file=sys.stderr)
+            return 2
+        data["profile"] = args.profile
+        print(text, file=sys.stderr if args.json else sys.stdout)
+    print(json.dumps(data, indent=2) if args.json else render(data), end="\n" if args.json else "")
+    return 0
+
+
+def render(data: dict[str, Any]) -> str:
+    """The plain-text output."""
+    sim, base, env = data["simulation"], data["baseline"], data["env"]
+    cpu = "not pinned" if data["pinned_cpu"] is None else f"pinned to CPU {data['pinned_cpu']}"
+    lines = [
+        f"{data['cycles']} cycles, median of {data['repeats']} runs, {cpu}, "
+        f"{data['machine']['cpu_count']} CPUs, Python {data['machine']['python']}",
+        f"simulation ({sim['operator']}, {sim['sensor']} sensor): "
+        f"{sim['real_time_factor']:.1f}x real time, {sim['steps_per_s']:.0f} frames/s "
+        f"({sim['wall_ms_per_frame']:.2f} ms per {sim['frame_rate_hz']:g} Hz frame), "
+        f"{sim['simulated_s']:.1f} s simulated; construction {sim['construction_s']:.2f} s",
+        f"baseline (operator none, perfect sensor): {base['real_time_factor']:.1f}x real time, "
+        f"{base['steps_per_s']:.0f} frames/s; simulation / baseline = "
+        f"{sim['relative_to_baseline']:.2f}",
+        f"env {env['env_id']} + {env['policy']}: {env['steps_per_s']:.0f} steps/s, "
+        f"{env['real_time_factor']:.1f}x real time ({env['steps']} steps, "
+        f"{env['simulated_s']:.1f} s simulated)",
+    ]
+    if "profile" in data:
+        lines.append(f"wrote profile {data['profile']}")
+    return "\n".join(lines) + "\n"
