@@ -3,13 +3,13 @@
 Each keypoint has a position and a velocity per axis; the axes are independent with the
 same constant-velocity (white-acceleration) structure and an isotropic measurement
 noise, so one 2 x 2 covariance per keypoint serves all three axes. The process noise
-comes from filterpy's ``Q_discrete_white_noise``; the update uses the Joseph form like
-``filterpy.kalman.KalmanFilter``, which the tests run side by side (agreement to 1e-9).
+comes from filterpy's ``Q_discrete_white_noise``; the tests run
+``filterpy.kalman.KalmanFilter`` per keypoint side by side (agreement to 1e-9).
 
 Why batched: one ``filterpy.kalman.KalmanFilter`` per keypoint costs about 23 µs per
 predict + update, so 18 keypoints cost about 410 µs per frame (12 keypoints: 270 µs),
 above the 150 µs per-frame budget. The batched filter updates all 18 keypoints in about
-40 µs (docs/perception.md gives the measurements).
+50 µs and predicts them in about 15 µs (docs/perception.md gives the measurements).
 
 Beyond the filter: measurements are gated by their Mahalanobis distance against a
 chi-square threshold (3 degrees of freedom), a keypoint without measurements is
@@ -197,8 +197,8 @@ class KeypointTracker:
         has = np.asarray(frame.detected, dtype=bool) & np.isfinite(z).all(axis=1)
         r_var = self._measurement_variance(frame.measurement_std_m, n)
         cfg = self.config
-        # Gate, then the Kalman update of every axis (Joseph form, as filterpy). Rows that
-        # are not updated get a zero gain, which leaves their state exactly as it was.
+        # Gate, then the Kalman update of every axis. Rows that are not updated get a zero
+        # gain, which leaves their state exactly as it was.
         y = np.where(has[:, None], z - self._pos, 0.0)
         s = self._p00 + r_var
         d2 = (y * y).sum(axis=1) / s
@@ -218,11 +218,11 @@ class KeypointTracker:
             k1 = self._p01 * gain
             self._pos = self._pos + k0[:, None] * y
             self._vel = self._vel + k1[:, None] * y
+            # P = (I - K H) P, symmetric for this 2 x 2 structure.
             one_minus_k0 = 1.0 - k0
-            p00, p01 = self._p00, self._p01
-            self._p00 = one_minus_k0 * one_minus_k0 * p00 + k0 * k0 * r_var
-            self._p01 = one_minus_k0 * (p01 - k1 * p00) + k0 * k1 * r_var
-            self._p11 = k1 * k1 * (p00 + r_var) - 2.0 * k1 * p01 + self._p11
+            self._p11 = self._p11 - k1 * self._p01
+            self._p00 = one_minus_k0 * self._p00
+            self._p01 = one_minus_k0 * self._p01
         if restart.any():
             self._pos[restart] = z[restart]
             self._vel[restart] = 0.0
