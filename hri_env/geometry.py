@@ -62,7 +62,7 @@ def concatenate_capsules(sets: Sequence[CapsuleSet]) -> CapsuleSet:
     if len(sets) == 1:
         return sets[0]
     return CapsuleSet(
-        names=tuple(n for s in sets for n in s.names),
+        names=sum((s.names for s in sets), ()),
         start_m=np.concatenate([np.asarray(s.start_m, dtype=float).reshape(-1, 3) for s in sets]),
         end_m=np.concatenate([np.asarray(s.end_m, dtype=float).reshape(-1, 3) for s in sets]),
         radius_m=np.concatenate([np.asarray(s.radius_m, dtype=float).reshape(-1) for s in sets]),
@@ -79,10 +79,10 @@ def _closest_params(
     """Closest-point parameters from the dot products of Ericson's segment-segment test.
 
     With d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0: a = d1.d1, e = d2.d2, b = d1.d2,
-    c = d1.r, f = d2.r. The closest points of the infinite lines (s = 0 for parallel
-    lines: any s) are clamped to the segments, t is recomputed for s, then s for the
-    clamped t: Ericson's case analysis without branches. A segment shorter than 1 nm acts
-    as a point (its dot products vanish and the safe divisors keep the parameters finite).
+    c = d1.r, f = d2.r. The closest points of the infinite lines (for parallel lines: any
+    s) are clamped to the segments, t is recomputed for s, then s for the clamped t:
+    Ericson's case analysis without branches. A segment shorter than 1 nm acts as a point
+    (its dot products vanish and the safe divisors keep the parameters finite).
     """
     ae = a * e
     # For crossing lines the bound is below denom; for parallel lines (and points) any s
@@ -266,10 +266,6 @@ def point_capsule_distances(points: FloatArray, capsules: CapsuleSet) -> FloatAr
     return np.sqrt(axis_sq) - radius[None, :]
 
 
-def _rowdot(x: FloatArray, y: FloatArray) -> FloatArray:
-    return np.einsum("ij,ij->i", x, y)
-
-
 def ray_capsule_clearance(
     origins: FloatArray,
     targets: FloatArray,
@@ -300,33 +296,39 @@ def ray_capsule_clearance(
     if not np.isfinite(target_margin_m) or target_margin_m < 0.0:
         raise ValueError(f"target_margin_m must be finite and >= 0, got {target_margin_m}")
     origins = np.asarray(origins, dtype=float)
-    shared = origins.ndim == 1
     q0, q1, radius = _as_capsule_arrays(capsules)
-    if shared:  # Work relative to the shared origin: every origin term vanishes.
-        q0 = q0 - origins
-        q1 = q1 - origins
     rays = np.asarray(targets, dtype=float).reshape(-1, 3) - origins
-    length_m = np.sqrt(_rowdot(rays, rays))
-    kept_m = np.maximum(length_m - target_margin_m, 0.0)
-    rays = rays * (kept_m / np.maximum(length_m, _DEGENERATE_LENGTH_SQ_M2))[:, None]
+    length_m = np.sqrt((rays * rays).sum(axis=1))
+    kept_m = np.maximum(length_m - target_margin_m, 0.0)[:, None]
+    # Unit directions and s in metres along the line (Ericson's test with a = 1).
+    w = rays / np.maximum(length_m, _DEGENERATE_LENGTH_SQ_M2)[:, None]
     d2 = q1 - q0
-    a = _rowdot(rays, rays)[:, None]
-    e = _rowdot(d2, d2)[None, :]
-    b = rays @ d2.T
-    # With r = origin - q0: c = d1.r, f = d2.r, rr = r.r (Ericson's notation).
-    if shared:
-        c = -(rays @ q0.T)
-        f = -_rowdot(d2, q0)[None, :]
-        rr = _rowdot(q0, q0)[None, :]
+    e = (d2 * d2).sum(axis=1)
+    b = w @ d2.T
+    # With r = origin - q0: c = w.r, f = d2.r, rr = r.r.
+    if origins.ndim == 1:  # One shared origin: the r terms are per capsule only.
+        to_q0 = q0 - origins
+        c = -(w @ to_q0.T)
+        f = -(d2 * to_q0).sum(axis=1)
+        rr = (to_q0 * to_q0).sum(axis=1)
     else:
-        c = _rowdot(rays, origins)[:, None] - rays @ q0.T
-        f = origins @ d2.T - _rowdot(d2, q0)[None, :]
-        rr = _rowdot(origins, origins)[:, None] - 2.0 * (origins @ q0.T) + _rowdot(q0, q0)
-    s, t = _closest_params(a, e, b, c, f)
-    # |r + s d1 - t d2|^2 expanded into the dot products above.
-    axis_sq = rr + s * (s * a + 2.0 * c) + t * (t * e - 2.0 * f) - 2.0 * s * t * b
-    clearance_m = np.sqrt(np.maximum(axis_sq, 0.0)) - radius
-    return clearance_m, s * kept_m[:, None]
+        origins = origins.reshape(-1, 3)
+        c = (w * origins).sum(axis=1)[:, None] - w @ q0.T
+        f = origins @ d2.T - (d2 * q0).sum(axis=1)
+        rr = (
+            (origins * origins).sum(axis=1)[:, None]
+            - 2.0 * (origins @ q0.T)
+            + (q0 * q0).sum(axis=1)
+        )
+    # The clamped alternation of _closest_params with a = 1 and s in [0, kept length];
+    # h = c - t b gives s and the squared distance |r + s w - t d2|^2.
+    denom = np.maximum(e - b * b, _PARALLEL_SIN_SQ * e + _TINY)
+    s = np.minimum(np.maximum((b * f - c * e) / denom, 0.0), kept_m)
+    t = np.minimum(np.maximum((b * s + f) / np.maximum(e, _DEGENERATE_LENGTH_SQ_M2), 0.0), 1.0)
+    h = c - t * b
+    s = np.minimum(np.maximum(-h, 0.0), kept_m)
+    axis_sq = rr + t * (t * e - (f + f)) + s * (h + h + s)
+    return np.sqrt(np.maximum(axis_sq, 0.0)) - radius, s
 
 
 def ray_capsule_hit(
