@@ -327,13 +327,13 @@ def test_part_robot_speeds_equal_the_jacobian_at_the_closest_points(robot, body)
         for j, part in enumerate(body.names):
             i = sample.part_link_index[j]
             if np.isnan(sample.part_distance_m[j]):
-                assert sample.part_robot_normal_speed_mps[j] == 0.0
+                assert np.isnan(sample.part_robot_normal_speed_mps[j])
                 continue
             assert sample.part_distance_m[j] == np.nanmin(pairs.distance_m[:, j])
             assert sample.part_links[j] == pairs.links[i]
             velocity = robot.point_velocity(q, qdot, pairs.links[i], pairs.robot_point_m[i, j])
             expected = velocity @ pairs.normal[i, j]
-            assert sample.part_robot_normal_speed_mps[j] == pytest.approx(expected, abs=1e-6), part
+            assert sample.part_robot_normal_speed_mps[j] == pytest.approx(expected, abs=1e-12), part
         assert np.isnan(sample.part_human_speed_mps).all()
 
 

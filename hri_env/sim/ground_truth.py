@@ -43,8 +43,6 @@ _PROBE_RAD = 1e-3
 _MOVED_M = 1e-9
 _TINY_M2 = 1e-300
 """Guards divisions by squared segment lengths (a sphere's axis has length 0)."""
-_VELOCITY_STEP_S = 1e-6
-"""Time step of the forward difference for the robot's point velocities."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,7 +117,7 @@ class GroundTruthSample:
         part_distance_m: (P,) distance from the robot to each part (NaN when absent).
         part_link_index: (P,) row in ``pairs`` of the link closest to each part.
         part_robot_normal_speed_mps: (P,) speed of the robot's closest point towards
-            each part, along that pair's normal (0 for absent parts).
+            each part, along that pair's normal (NaN for absent parts).
         human: The body parts at ``t_s``.
         previous_human: ``(t_s, capsules)`` of the sample before (None on the first), for
             the finite differences of :attr:`part_human_speed_mps`.
@@ -315,9 +313,9 @@ class GroundTruth:
         robot_capsules: CapsuleSet | None,
         pairs: PairDistances | None = None,
     ) -> GroundTruthSample:
-        if robot_capsules is None:
-            robot_capsules = self.robot.collision_capsules(q)
         if pairs is None:
+            if robot_capsules is None:
+                robot_capsules = self.robot.collision_capsules(q)
             pairs = _pair_distances(robot_capsules, human)
         distance = pairs.distance_m
         parts = self._part_index
@@ -333,7 +331,7 @@ class GroundTruth:
             column = int(finite[rows, parts].argmin())
             min_distance = float(part_distance[column])
             closest_link, closest_part = pairs.links[rows[column]], pairs.parts[column]
-        robot_speed = self._robot_normal_speeds(q, qdot, robot_capsules, pairs, rows, normal)
+        robot_speed = self._robot_normal_speeds(q, qdot, pairs, rows, normal, present)
         last = self._last
         previous = None if last is None else (last.t_s, last.human)
         contacts: list[Contact] = []
@@ -353,7 +351,7 @@ class GroundTruth:
             pairs=pairs,
             part_distance_m=part_distance,
             part_link_index=rows,
-            part_robot_normal_speed_mps=np.where(present, robot_speed, 0.0),
+            part_robot_normal_speed_mps=robot_speed,
             human=human,
             previous_human=previous,
         )
@@ -362,35 +360,17 @@ class GroundTruth:
         self,
         q: FloatArray,
         qdot: FloatArray,
-        capsules: CapsuleSet,
         pairs: PairDistances,
         rows: NDArray[np.intp],
         normal: FloatArray,
+        present: NDArray[np.bool_],
     ) -> FloatArray:
-        """Speed along ``normal`` of the robot's closest point to each part.
-
-        A rigid link's velocity field is affine, so the velocity of a point of the
-        capsule axis interpolates the axis ends' velocities; the surface point r n away
-        from it moves by an extra omega x (r n), which has no component along n. The end
-        velocities come from a forward difference of the capsules along qdot (errors
-        below 1e-6 m/s).
-        """
+        """Speed along ``normal`` of the robot's closest point to each part (NaN if absent)."""
         if not qdot.any():
-            return np.zeros(len(rows))
-        step_s = _VELOCITY_STEP_S
-        ahead = self.robot.collision_capsules(q + step_s * qdot)
-        start, end = capsules.start_m[rows], capsules.end_m[rows]
-        axis = end - start
-        length_sq = (axis * axis).sum(axis=1)
-        axis_point = (
-            pairs.robot_point_m[rows, self._part_index] - capsules.radius_m[rows, None] * normal
-        )
-        along = ((axis_point - start) * axis).sum(axis=1)
-        fraction = np.clip(along / np.maximum(length_sq, _TINY_M2), 0.0, 1.0)
-        start_velocity = ahead.start_m[rows] - start
-        end_velocity = ahead.end_m[rows] - end
-        velocity = start_velocity + fraction[:, None] * (end_velocity - start_velocity)
-        return (velocity * normal).sum(axis=1) / step_s
+            return np.where(present, 0.0, np.nan)
+        points = pairs.robot_point_m[rows, self._part_index]
+        velocity = self.robot.capsule_point_velocities(q, qdot, rows, points)
+        return (velocity * normal).sum(axis=1)
 
     def _contacts(
         self,
