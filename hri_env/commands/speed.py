@@ -29,7 +29,8 @@ import pstats
 import statistics
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -98,25 +99,36 @@ class Timing:
     steps: int
 
 
-def pin_to_one_cpu() -> int | None:
-    """Pin this process and all its threads to one of its allowed CPUs.
+@contextmanager
+def one_cpu() -> Iterator[int | None]:
+    """Pin this process's threads to one of its allowed CPUs; restore the affinity after.
 
-    Returns:
+    Yields:
         The CPU, or None where the OS has no affinity control (then nothing changes).
     """
     if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpu = min(os.sched_getaffinity(0))
+        yield None
+        return
     try:
         thread_ids = [int(tid) for tid in os.listdir("/proc/self/task")]
     except OSError:
         thread_ids = [0]
+    cpu = min(os.sched_getaffinity(0))
+    saved: dict[int, set[int]] = {}
     for tid in thread_ids:
         try:
+            saved[tid] = os.sched_getaffinity(tid)
             os.sched_setaffinity(tid, {cpu})
         except OSError:
             continue  # a thread that ended meanwhile
-    return cpu
+    try:
+        yield cpu
+    finally:
+        for tid, cpus in saved.items():
+            try:
+                os.sched_setaffinity(tid, cpus)
+            except OSError:
+                continue  # a thread that ended meanwhile
 
 
 def time_simulation(cell: CellSpec, config: SimulationConfig, seed: int = 0) -> Timing:
@@ -213,21 +225,21 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError, OSError) as exc:
         print(f"hri-env speed: error: {exc}", file=sys.stderr)
         return 2
-    cpu = pin_to_one_cpu()
-    data: dict[str, Any] = {
-        "cycles": args.cycles,
-        "repeats": args.repeats,
-        "pinned_cpu": cpu,
-        "threads": {name: os.environ.get(name) for name in THREAD_VARIABLES},
-        "machine": {
-            "platform": platform.platform(),
-            "processor": platform.processor() or platform.machine(),
-            "cpu_count": os.cpu_count(),
-            "python": platform.python_version(),
-            "numpy": np.__version__,
-        },
-        **measure(cell, args.cycles, args.repeats, args.operator, args.sensor),
-    }
+    with one_cpu() as cpu:
+        data: dict[str, Any] = {
+            "cycles": args.cycles,
+            "repeats": args.repeats,
+            "pinned_cpu": cpu,
+            "threads": {name: os.environ.get(name) for name in THREAD_VARIABLES},
+            "machine": {
+                "platform": platform.platform(),
+                "processor": platform.processor() or platform.machine(),
+                "cpu_count": os.cpu_count(),
+                "python": platform.python_version(),
+                "numpy": np.__version__,
+            },
+            **measure(cell, args.cycles, args.repeats, args.operator, args.sensor),
+        }
     if args.profile:
         try:
             text = profile(cell, config, args.profile)

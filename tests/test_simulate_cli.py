@@ -1,0 +1,153 @@
+"""``hri-env simulate``: limits at fixed speed, determinism, plot, record/replay, errors."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hri_env.cell import load_cell
+from hri_env.commands import simulate
+from hri_env.human.replay import load_recording
+from hri_env.robot.command import Regime
+from hri_env.sim.cell_sim import SimulationConfig
+from hri_env.sim.report import RunSummary, closest_pair_distance_m
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="hri-env simulate")
+    simulate.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+def run_json(capsys, *argv: str) -> dict:
+    assert simulate.run(parse("--cycles", "1", "--json", *argv)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    """One full-speed cycle with plot and recording (run once for the module)."""
+    out = tmp_path_factory.mktemp("simulate")
+    args = parse(
+        "--cycles", "1", "--sensor", "perfect", "--seed", "3", "--json",
+        "--plot", str(out / "run.png"), "--record", str(out / "run.npz"),
+    )  # fmt: skip
+    buffer = io.StringIO()  # capsys is function-scoped: capture by hand
+    with contextlib.redirect_stdout(buffer):
+        assert simulate.run(args) == 0
+    return json.loads(buffer.getvalue()), out
+
+
+def test_full_speed_summary(full_run):
+    data, _ = full_run
+    assert data["cycles"] == 1 and data["finished"] is True
+    assert (data["speed"], data["seed"], data["sensor"]) == ("full", 3, "perfect")
+    assert data["operator"] == "replace_object"
+    assert 0.0 < data["max_ee_speed_mps"] <= 1.0 + 1e-6
+    assert data["protective_separation_m"] == pytest.approx(1.17)
+    assert 0.0 <= data["time_inside_protective_separation_s"] <= data["task_time_s"]
+    assert data["min_separation_m"] is None or data["min_separation_m"] >= 0.0
+    # frames end on the 5 ms control grid, about 1/30 s apart
+    assert data["frames"] == pytest.approx(data["task_time_s"] * 30.0, abs=1.0)
+
+
+def test_same_seed_gives_identical_json(full_run, capsys):
+    first, out = full_run
+    again = run_json(capsys, "--sensor", "perfect", "--seed", "3", "--plot", str(out / "again.png"))
+    assert {**again, "plot": None, "record": None} == {**first, "plot": None, "record": None}
+
+
+def test_plot_is_png(full_run):
+    _, out = full_run
+    assert (out / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_record_and_replay_round_trip(full_run, capsys):
+    first, out = full_run
+    recorded = load_recording(out / "run.npz")
+    assert len(recorded.t_s) == first["frames"] + 1
+    assert recorded.t_s[-1] == pytest.approx(first["task_time_s"])
+    assert np.isfinite(recorded.keypoints_m).all()
+    replay = run_json(
+        capsys,
+        "--speed", "reduced", "--sensor", "perfect",
+        "--operator", str(out / "run.npz"), "--record", str(out / "replay.npz"),
+    )  # fmt: skip
+    assert replay["max_ee_speed_mps"] <= 0.42 + 1e-6
+    assert replay["task_time_s"] > first["task_time_s"]  # reduced speed takes longer
+    replayed = load_recording(out / "replay.npz")
+    n = len(recorded.t_s)
+    np.testing.assert_array_equal(replayed.t_s[:n], recorded.t_s)
+    np.testing.assert_array_equal(replayed.keypoints_m[:n], recorded.keypoints_m)
+    assert np.isnan(replayed.keypoints_m[n:]).all()  # nobody after the recording ends
+
+
+def test_nobody_there(capsys):
+    data = run_json(capsys, "--operator", "none", "--sensor", "perfect", "--speed", "reduced")
+    assert data["min_separation_m"] is None  # inf -> null
+    assert data["time_inside_protective_separation_s"] == 0.0
+    assert data["max_ee_speed_mps"] <= 0.42 + 1e-6
+
+
+def test_text_output(capsys):
+    assert simulate.run(parse("--cycles", "1", "--operator", "none", "--sensor", "perfect")) == 0
+    out = capsys.readouterr().out
+    assert "for 1 cycles" in out and "inf (nobody came near)" in out
+    assert "time inside S_p = 1.17 m" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--speed", "stop"], "invalid choice: 'stop'"),
+        (["--cycles", "0"], "--cycles: must be an integer >= 1, got 0"),
+        (["--seed", "-1"], "--seed: must be an integer >= 0, got -1"),
+        (["--sensor", "lidar"], "invalid choice: 'lidar'"),
+    ],
+)
+def test_bad_arguments_exit_2(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        parse(*argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--cell", "no/such/cell.toml"], "no/such/cell.toml: key '<file>': file not found"),
+        (["--operator", "bob"], "unknown operator 'bob': expected one of replace_object"),
+    ],
+)
+def test_bad_inputs_exit_2_without_traceback(argv, message, capsys):
+    assert simulate.run(parse("--cycles", "1", *argv)) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("hri-env simulate: error: ")
+    assert message in captured.err and "Traceback" not in captured.err
+
+
+def test_stop_regime_is_refused():
+    with pytest.raises(ValueError, match="never finishes"):
+        simulate.simulate(load_cell(), SimulationConfig(cycles=1), Regime.STOP, 0)
+
+
+def test_closest_pair_distance_by_hand():
+    human = np.array([[0.0, 0.0, 1.0], [np.nan, np.nan, np.nan], [3.0, 4.0, 0.0]])
+    robot = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 3.0]])
+    assert closest_pair_distance_m(human, robot) == pytest.approx(1.0)
+    assert closest_pair_distance_m(human[[2]], robot) == pytest.approx(5.0)
+    assert math.isinf(closest_pair_distance_m(human[[1]], robot))
+
+
+def test_summary_maps_inf_to_none():
+    summary = RunSummary(1.0, 1, True, 30, math.inf, 0.5, 0.0, 1.17)
+    data = summary.as_dict()
+    assert data["min_separation_m"] is None and data["max_ee_speed_mps"] == 0.5
+    json.dumps(data, allow_nan=False)
