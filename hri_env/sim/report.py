@@ -210,7 +210,7 @@ def plot_run(
     )
     top.set_ylabel("distance (m)")
     top.set_ylim(bottom=0.0)
-    top.legend(loc="upper left", fontsize=8, frameon=False)
+    top.legend(loc="lower left", fontsize=8, frameon=False)
     bottom.plot(trace.control_t_s, trace.ee_speed_mps, color="black", lw=0.8)
     for speed, label in ((full_speed_mps, "full"), (reduced_speed_mps, "reduced")):
         bottom.axhline(speed, color="#7f7f7f", ls=":", lw=1.0)
