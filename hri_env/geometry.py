@@ -148,16 +148,16 @@ def _pair_dots(
 ) -> tuple[FloatArray, ...]:
     """Dot products of all segment pairs (N, 3) x (M, 3) for :func:`_closest_params`.
 
-    Returns ``(a (N, 1), e (1, M), b, c, f (N, M), d1 (N, 3), d2 (M, 3))``. Five small
+    Returns ``(a (N, 1), e (M,), b, c, f (N, M), d1 (N, 3), d2 (M, 3))``. Five small
     matrix products replace (N, M, 3) temporaries, several times faster for tens of segments.
     """
     d1 = p1 - p0
     d2 = q1 - q0
-    a = np.einsum("ij,ij->i", d1, d1)[:, None]
-    e = np.einsum("ij,ij->i", d2, d2)[None, :]
+    a = (d1 * d1).sum(axis=1)[:, None]
+    e = (d2 * d2).sum(axis=1)
     b = d1 @ d2.T
-    c = np.einsum("ij,ij->i", d1, p0)[:, None] - d1 @ q0.T
-    f = p0 @ d2.T - np.einsum("ij,ij->i", d2, q0)[None, :]
+    c = (d1 * p0).sum(axis=1)[:, None] - d1 @ q0.T
+    f = p0 @ d2.T - (d2 * q0).sum(axis=1)
     return a, e, b, c, f, d1, d2
 
 
