@@ -75,6 +75,13 @@ def test_task_time_plot_is_a_png(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["task_time.png"]
 
 
+def test_task_time_plot_of_equal_seeds(tmp_path):
+    # the mean of three 0.1 s rounds above 0.1: error bars must not go negative
+    records = [RunRecord("full", s, {"task_time_s": 0.1}) for s in range(3)]
+    path = plot_task_time(summarize(records), tmp_path / "task_time.png")
+    assert png_size(path)[0] >= 600
+
+
 def test_timeline_plot_is_a_png(tmp_path):
     thresholds = threshold_ranges(resolve(load_policy_spec("scenario4"), load_cell()))
     path = plot_timeline(

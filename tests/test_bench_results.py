@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -185,11 +186,19 @@ def test_failed_write_keeps_the_old_file_and_leaves_no_temp(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "results.json"]
 
 
-def test_atomic_write_replaces_content(tmp_path):
+def test_atomic_write_replaces_content_with_usual_permissions(tmp_path):
     path = atomic_write(tmp_path / "x.csv", "one\n")
     atomic_write(path, b"two\n")
     assert path.read_text() == "two\n"
     assert [p.name for p in tmp_path.iterdir()] == ["x.csv"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_compact_json(tmp_path):
+    path = write_json(tmp_path / "t.json", {"a": [1.5, math.nan]}, indent=None)
+    assert path.read_text() == '{"a":[1.5,null]}\n'
 
 
 # --- timelines -----------------------------------------------------------------------------
@@ -201,7 +210,7 @@ def test_timeline_as_dict_names_pairs_and_regimes():
         0,
         np.array([0.0, 0.1]),
         np.array([2, 0], np.int8),
-        np.array([1.2, np.nan]),
+        np.array([1.234567, np.nan]),
         np.array([4, -1], np.int8),
         np.array([8, -1], np.int8),
         np.array([1.1, np.nan]),
@@ -209,9 +218,10 @@ def test_timeline_as_dict_names_pairs_and_regimes():
         np.array([1.0, 0.5]),
     )
     data = jsonable(timeline.as_dict())
+    assert data["time_s"] == [0.0, 0.1]
     assert data["regime"] == ["full", "stop"]
     assert data["closest_watched_pair"] == [["r_wrist", "ee"], None]
-    assert data["closest_watched_distance_m"] == [1.2, None]
+    assert data["closest_watched_distance_m"] == [1.2346, None]
     assert len(timeline) == 2
 
 

@@ -72,6 +72,7 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     stats = [summaries[n].stats["task_time_s"] for n in names]
     means = np.array([s.mean for s in stats])
     errors = np.array([[s.mean - s.min for s in stats], [s.max - s.mean for s in stats]])
+    errors = np.clip(errors, 0.0, None)  # the mean of equal values can round past them
     outcomes = [_outcome(summaries[n]) for n in names]
     figure = Figure(figsize=(max(6.0, 1.2 * len(names) + 2.0), 4.8), layout="constrained")
     ax = figure.add_subplot()

@@ -19,7 +19,7 @@ import io
 import json
 import math
 import os
-import tempfile
+import secrets
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,6 +52,9 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("head_contacts", "head", ".1f"),
 )
 """Summary table columns: (statistic key, header, number format)."""
+
+TIMELINE_DECIMALS = 4
+"""Decimals kept in ``timelines.json`` (0.1 ms, 0.1 mm)."""
 
 MetricValue = int | float | bool
 
@@ -125,20 +128,27 @@ class Timeline:
         return len(self.time_s)
 
     def as_dict(self) -> dict[str, Any]:
-        """The ``timelines.json`` entry (:func:`write_json` writes its NaNs as null)."""
+        """The ``timelines.json`` entry, values rounded to 4 decimals (0.1 ms, 0.1 mm).
+
+        :func:`write_json` writes its NaNs as null.
+        """
+
+        def rounded(values: NDArray[np.float64]) -> list[float]:
+            return np.round(values, TIMELINE_DECIMALS).tolist()
+
         return {
             "policy": self.policy,
             "seed": self.seed,
-            "time_s": self.time_s.tolist(),
+            "time_s": rounded(self.time_s),
             "regime": [REGIME_NAMES[r] for r in self.regime],
             "closest_watched_pair": [
                 [HUMAN_KEYPOINTS[h], ROBOT_KEYPOINTS[r]] if h >= 0 else None
                 for h, r in zip(self.human_index, self.robot_index, strict=True)
             ],
-            "closest_watched_distance_m": self.distance_m.tolist(),
-            "min_observed_pair_distance_m": self.observed_min_m.tolist(),
-            "min_true_separation_m": self.true_separation_m.tolist(),
-            "speed_fraction": self.speed_fraction.tolist(),
+            "closest_watched_distance_m": rounded(self.distance_m),
+            "min_observed_pair_distance_m": rounded(self.observed_min_m),
+            "min_true_separation_m": rounded(self.true_separation_m),
+            "speed_fraction": rounded(self.speed_fraction),
         }
 
 
@@ -313,12 +323,15 @@ def jsonable(value: Any) -> Any:
 def atomic_write(path: str | Path, data: str | bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file in the same folder and ``os.replace``.
 
+    The file gets the usual permissions (0666 minus the umask).
+
     Returns:
         The path written.
     """
     path = Path(path)
     payload = data.encode() if isinstance(data, str) else data
-    fd, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    temp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    fd = os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(payload)
@@ -326,7 +339,7 @@ def atomic_write(path: str | Path, data: str | bytes) -> Path:
             os.fsync(f.fileno())
         os.replace(temp, path)
     except BaseException:
-        Path(temp).unlink(missing_ok=True)
+        temp.unlink(missing_ok=True)
         raise
     return path
 
@@ -346,9 +359,17 @@ def results_document(
     )
 
 
-def write_json(path: str | Path, document: Any) -> Path:
-    """Write ``document`` as strict JSON (non-finite numbers as null), atomically."""
-    text = json.dumps(jsonable(document), indent=2, allow_nan=False) + "\n"
+def write_json(path: str | Path, document: Any, *, indent: int | None = 2) -> Path:
+    """Write ``document`` as strict JSON (non-finite numbers as null), atomically.
+
+    Args:
+        path: The file.
+        document: Anything :func:`jsonable` accepts.
+        indent: Indentation; None writes compact JSON (no spaces, no newlines).
+    """
+    separators = (",", ":") if indent is None else None
+    text = json.dumps(jsonable(document), indent=indent, separators=separators, allow_nan=False)
+    text += "\n"
     return atomic_write(path, text)
 
 

@@ -30,6 +30,7 @@ from hri_env.bench.results import RunRecord, Timeline
 from hri_env.cell import CellSpec, load_cell
 from hri_env.human import OPERATOR_NAMES
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+from hri_env.observation import pair_matrix
 from hri_env.policies import Policy, load, load_policy_spec, resolve
 from hri_env.robot.command import Regime
 
@@ -53,7 +54,7 @@ DEFAULT_POLICIES: tuple[str, ...] = (
 SENSORS: tuple[str, ...] = ("nominal", "perfect")
 """Sensor presets of the env."""
 
-DEFAULT_TIMELINE_POINTS = 2000
+DEFAULT_TIMELINE_POINTS = 1000
 """About how many steps a timeline keeps."""
 
 
@@ -181,6 +182,19 @@ def _action(command: Any, env_id: str) -> int | NDArray[np.float32]:
     return np.array([command], dtype=np.float32)
 
 
+EPISODE_INFO_KEYS: tuple[str, ...] = ("episode_metrics", "episode")
+"""Keys under which the env's final ``info`` may hold the judge's episode metrics."""
+
+
+def _episode_metrics(info: dict[str, Any]) -> dict[str, Any]:
+    for key in EPISODE_INFO_KEYS:
+        if key in info:
+            return dict(info[key])
+    raise KeyError(
+        f"the env's final info has no episode metrics (looked for {', '.join(EPISODE_INFO_KEYS)})"
+    )
+
+
 def decimate(
     regime: NDArray, distances: Sequence[NDArray[np.float64]], max_points: int
 ) -> NDArray[np.intp]:
@@ -225,7 +239,7 @@ def run_episode(
         timeline_points: About how many steps the timeline keeps.
 
     Raises:
-        KeyError: If the env's final info lacks ``episode`` metrics.
+        KeyError: If the env's final info lacks the episode metrics.
         TypeError: If the policy's command does not fit the env.
     """
     start = time.perf_counter()
@@ -235,7 +249,7 @@ def run_episode(
     time_s, regime, observed, true_sep, speed = [], [], [], [], []
     done = terminated = truncated = False
     while not done:
-        distances.append(np.array(obs["distances_m"], dtype=np.float32))
+        distances.append(pair_matrix(obs["distances_m"]).astype(np.float32))
         visible.append(np.array(obs["visible"], dtype=bool))
         obs, _, terminated, truncated, info = env.step(_action(policy.act(obs), env_id))
         done = terminated or truncated
@@ -245,7 +259,7 @@ def run_episode(
         true_sep.append(info["min_true_separation_m"])
         speed.append(info["speed_fraction"])
     wall_time_s = time.perf_counter() - start
-    metrics = dict(info["episode"])
+    metrics = _episode_metrics(info)
     completed = bool(terminated and not truncated and metrics.get("cycles", 0) >= cycles)
     record = RunRecord(policy.name, seed, metrics, completed, len(time_s), wall_time_s)
     return record, _timeline(
@@ -286,6 +300,7 @@ def _timeline(
     closest[~seen] = np.nan
     regimes = np.array(regime, dtype=np.int8)
     observed_m = np.array(observed, dtype=np.float64)
+    observed_m[~np.isfinite(observed_m)] = np.nan
     true_m = np.array(true_sep, dtype=np.float64)
     keep = decimate(regimes, [closest, true_m], max_points)
     return Timeline(

@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     write_json(args.out / "results.json", _with_failures(outcome, summaries, meta))
     atomic_write(args.out / "results.csv", csv_text(outcome.records))
     atomic_write(args.out / "results.md", markdown_report(summaries, meta))
-    write_json(args.out / "timelines.json", [t.as_dict() for t in outcome.timelines])
+    write_json(args.out / "timelines.json", [t.as_dict() for t in outcome.timelines], indent=None)
     _plots(args.out, outcome, summaries, labels, cell)
     print(f"wrote {args.out}/results.json, results.csv, results.md and plots", file=sys.stderr)
     for failure in outcome.failures:
