@@ -26,6 +26,7 @@ def test_tiny_run_gives_sane_json(tmp_path, capsys):
     captured = capsys.readouterr()
     data = json.loads(captured.out)
     assert (data["cycles"], data["repeats"], data["profile"]) == (1, 1, str(profile))
+    assert data["pinned_cpu"] is None
     for part in ("simulation", "baseline", "env"):
         measured = data[part]
         assert measured["real_time_factor"] > 0.0 and measured["steps_per_s"] > 0.0
@@ -45,7 +46,7 @@ def test_tiny_run_gives_sane_json(tmp_path, capsys):
     assert "top 15 by cumulative time" in captured.err and "top 15 by tottime" in captured.err
     assert pstats.Stats(str(profile)).total_calls > 0
     if before is not None:
-        assert os.sched_getaffinity(0) == before  # the pinning is undone
+        assert os.sched_getaffinity(0) == before  # nothing pinned without --pin
 
 
 def test_one_cpu_pins_and_restores():

@@ -1,7 +1,9 @@
 """Measure how fast the simulation runs: real-time factor, frame rate and env step rate.
 
-Three measurements, each the median over --repeats runs in this process, on one core
-(the process and its threads are pinned to one CPU where the OS allows it):
+Three measurements, each the median over --repeats interleaved runs in this process.
+The simulation is single-threaded Python and numpy on small arrays (no BLAS threading
+matters at these sizes), so it uses one core; --pin also pins the process to one CPU,
+which on a loaded machine can make it share the busy one.
 
 - simulation: :class:`~hri_env.sim.cell_sim.CellSimulation` at full speed for --cycles
   task cycles with --operator and --sensor (operator, body model, sensor, tracker,
@@ -20,6 +22,7 @@ are printed (to stderr with --json). Exit status: 0, or 2 for bad arguments.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import cProfile
 import io
 import json
@@ -29,8 +32,7 @@ import pstats
 import statistics
 import sys
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,6 +83,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--profile", metavar="FILE", help="cProfile one simulation run into FILE; print the top"
     )
+    parser.add_argument(
+        "--pin",
+        action="store_true",
+        help="pin the process to one CPU (on a loaded machine that CPU may be the busy one)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -99,7 +106,7 @@ class Timing:
     steps: int
 
 
-@contextmanager
+@contextlib.contextmanager
 def one_cpu() -> Iterator[int | None]:
     """Pin this process's threads to one of its allowed CPUs; restore the affinity after.
 
@@ -174,32 +181,37 @@ def _median(timings: list[Timing]) -> dict[str, Any]:
     }
 
 
-def _repeat(fn: Callable[[], Timing], repeats: int) -> list[Timing]:
-    return [fn() for _ in range(repeats)]
-
-
 def measure(
     cell: CellSpec, cycles: int, repeats: int, operator: str, sensor: str
 ) -> dict[str, Any]:
-    """The three measurements (see the module docstring) as a JSON-ready dict."""
+    """The three measurements (see the module docstring) as a JSON-ready dict.
+
+    The repeats are interleaved (simulation, baseline, env, then again), so a change
+    in the machine's load touches all three alike; the simulation/baseline ratio is
+    the median of the per-repeat ratios.
+    """
     config = SimulationConfig(cycles=cycles, operator=operator, sensor=sensor)
     baseline_config = SimulationConfig(cycles=cycles, operator="none", sensor="perfect")
     start = time.perf_counter()
     CellSimulation(cell, config)
     build_s = time.perf_counter() - start
-    simulation = _median(_repeat(lambda: time_simulation(cell, config), repeats))
-    baseline = _median(_repeat(lambda: time_simulation(cell, baseline_config), repeats))
-    env = _median(_repeat(lambda: time_env(cell, cycles, operator, sensor), repeats))
-    simulation["relative_to_baseline"] = (
-        simulation["real_time_factor"] / baseline["real_time_factor"]
+    runs: dict[str, list[Timing]] = {"simulation": [], "baseline": [], "env": []}
+    for _ in range(repeats):
+        runs["simulation"].append(time_simulation(cell, config))
+        runs["baseline"].append(time_simulation(cell, baseline_config))
+        runs["env"].append(time_env(cell, cycles, operator, sensor))
+    simulation = _median(runs["simulation"])
+    simulation["relative_to_baseline"] = statistics.median(
+        (s.simulated_s / s.wall_s) / (b.simulated_s / b.wall_s)
+        for s, b in zip(runs["simulation"], runs["baseline"], strict=True)
     )
     simulation["frame_rate_hz"] = config.frame_rate_hz
     simulation["wall_ms_per_frame"] = 1e3 / simulation["steps_per_s"]
     simulation["construction_s"] = build_s
     return {
         "simulation": {"operator": operator, "sensor": sensor, **simulation},
-        "baseline": {"operator": "none", "sensor": "perfect", **baseline},
-        "env": {"env_id": ENV_ID, "policy": ENV_POLICY, **env},
+        "baseline": {"operator": "none", "sensor": "perfect", **_median(runs["baseline"])},
+        "env": {"env_id": ENV_ID, "policy": ENV_POLICY, **_median(runs["env"])},
     }
 
 
@@ -225,7 +237,7 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError, OSError) as exc:
         print(f"hri-env speed: error: {exc}", file=sys.stderr)
         return 2
-    with one_cpu() as cpu:
+    with one_cpu() if args.pin else contextlib.nullcontext() as cpu:
         data: dict[str, Any] = {
             "cycles": args.cycles,
             "repeats": args.repeats,
