@@ -22,6 +22,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "measure the executor's stopping time and distance on the task",
     ),
     "benchmark": ("hri_env.commands.benchmark", "benchmark policies on seeded operator runs"),
+    "simulate": ("hri_env.commands.simulate", "run the cell at a fixed speed and report safety"),
+    "speed": ("hri_env.commands.speed", "measure the simulation's real-time factor and step rate"),
 }
 """Subcommand name -> (module with add_arguments/run, one-line help)."""
 
