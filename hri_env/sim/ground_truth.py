@@ -428,7 +428,7 @@ class GroundTruth:
         both surfaces can cover together; its minimum is (d0 + d1 - X) / 2. The test
         runs on the closest pair first: (min d0 + min d1 - max X) / 2 bounds every pair.
         """
-        travel_rad = np.abs(q[0] - last.q) + np.abs(np.diff(q, axis=0)).sum(axis=0)
+        travel_rad = np.abs(q[0] - last.q) + np.abs(q[1:] - q[:-1]).sum(axis=0)
         robot_path_m = self._sweep_radius_m @ travel_rad
         human_path_m = _human_path_bound_m(
             last.human, human, self.human_speed_bound_mps * (t_end_s - last.t_s)
@@ -466,7 +466,7 @@ class GroundTruth:
         for name, arr in (("q", q_arr), ("qdot", qdot_arr)):
             if arr.shape != shape or not np.isfinite(arr).all():
                 raise ValueError(f"{name} must be {shape} finite numbers, one row per time")
-        if times[0] <= last_t_s or (len(times) > 1 and not (np.diff(times) > 0.0).all()):
+        if times[0] <= last_t_s or not (times[1:] > times[:-1]).all():
             raise ValueError(
                 f"t_s must increase strictly from the last sample at {last_t_s} s, got {times}"
             )
