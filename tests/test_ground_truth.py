@@ -268,6 +268,8 @@ def test_bad_input_raises_clear_errors(robot, truth):
     human = balls([FAR, FAR])
     with pytest.raises(RuntimeError, match="before reset"):
         truth.advance([0.1], [np.zeros(7)], [np.zeros(7)], human)
+    with pytest.raises(ValueError, match="t_s must be finite"):
+        truth.reset(math.nan, np.zeros(7), np.zeros(7), human)
     with pytest.raises(ValueError, match="q must be 7 finite"):
         truth.reset(0.0, np.zeros(6), np.zeros(7), human)
     with pytest.raises(ValueError, match="human parts must be"):

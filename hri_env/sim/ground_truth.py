@@ -238,6 +238,8 @@ class GroundTruth:
             The sample at ``t_s``; human speeds are NaN (no earlier sample).
         """
         self._last = None
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s must be finite, got {t_s}")
         q_arr = self._check_q(q, "q")
         qdot_arr = self._check_q(qdot, "qdot")
         self._check_human(human)
