@@ -39,9 +39,10 @@ def test_tiny_run_gives_sane_json(tmp_path, capsys):
         sim["real_time_factor"] / base["real_time_factor"]
     )
     assert sim["wall_ms_per_frame"] == pytest.approx(1e3 / sim["steps_per_s"])
-    # one cycle at full speed: about 6 s simulated, the same for every configuration
+    # one cycle at full speed takes the same time whoever is there; scenario4 can only slow it
     assert sim["simulated_s"] == pytest.approx(base["simulated_s"])
-    assert data["env"]["policy"] == "scenario4" and data["env"]["simulated_s"] >= 6.0
+    assert data["env"]["policy"] == "scenario4"
+    assert data["env"]["simulated_s"] >= sim["simulated_s"] - 1e-9
     # the profile went to stderr (stdout stays one JSON object) and into the file
     assert "top 15 by cumulative time" in captured.err and "top 15 by tottime" in captured.err
     assert pstats.Stats(str(profile)).total_calls > 0
