@@ -23,7 +23,7 @@ REGIME_COLORS: Mapping[str, str] = {"stop": "#d62728", "reduced": "#ff7f0e", "fu
 
 OUTCOME_COLORS: Mapping[str, str] = {
     "safe": "#4c9f70",
-    "ssm violations": "#f0a030",
+    "violations": "#f0a030",
     "unsafe contacts": "#c0392b",
 }
 """Bar colour by the worst safety outcome of any seed."""
@@ -54,7 +54,7 @@ def _outcome(summary: PolicySummary) -> str:
     if worst.get("unsafe_contacts", 0) > 0 or worst.get("head_contacts", 0) > 0:
         return "unsafe contacts"
     if worst.get("violations", 0) > 0:
-        return "ssm violations"
+        return "violations"
     return "safe"
 
 
@@ -62,8 +62,8 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     """Bar chart of mean task time per policy, error bars min to max over seeds.
 
     Bars are coloured by the worst outcome over seeds (any unsafe or head contact, else
-    any SSM violation, else safe) and annotated with mean violation events, unsafe
-    contacts and the ratio to the full-speed baseline.
+    any violation, i.e. SSM and PFL both failing, else safe) and annotated with mean
+    violation events, unsafe contacts and the ratio to the full-speed baseline.
 
     Returns:
         The PNG written.
