@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 bench: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/hri-env thresholds
+	MPLBACKEND=Agg $(BIN)/hri-env benchmark --out results/benchmark
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
