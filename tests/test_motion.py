@@ -14,21 +14,28 @@ from hri_env.robot.path import JointPath, PathTiming
 WAYPOINTS = np.array([[0.0, 0.0, 0.0], [2.5, 0.5, 0.0], [3.0, 2.0, 0.5], [0.0, 0.0, 0.0]])
 JACOBIAN = np.array([[0.5, 0.1, 0.0], [0.0, 0.3, 0.2], [0.1, 0.0, 0.2]])
 ACCEL = np.array([1.5, 1.2, 2.0])
+"""Stop limits: commanded speed changes."""
+MOTION = 2.0 * ACCEL
+"""Motion limits: the profiles and their tracking."""
 VEL = np.array([1.7, 1.2, 1.7])
 DT = 0.005
 
 
-@pytest.fixture(scope="module")
-def timing():
-    path = JointPath(WAYPOINTS, blend_radius_rad=0.3)
+def make_timing(motion):
     return PathTiming(
-        path,
+        JointPath(WAYPOINTS, blend_radius_rad=0.3),
         lambda q: JACOBIAN,
         velocity_limits_radps=VEL,
-        acceleration_limits_radps2=ACCEL,
+        acceleration_limits_radps2=motion,
+        stop_acceleration_limits_radps2=ACCEL,
         full_speed_mps=1.0,
         reduced_speed_mps=0.42,
     )
+
+
+@pytest.fixture(scope="module")
+def timing():
+    return make_timing(MOTION)
 
 
 def run(executor, max_steps=20000, commands=None):
@@ -49,9 +56,9 @@ def arrays(states):
     return q, qdot
 
 
-def tightest_rate(timing, s):
+def tightest_rate(timing, s, limits=ACCEL):
     """Path acceleration at which the tightest joint reaches its limit on a straight piece."""
-    return float(np.max(np.abs(timing.path.tangents(s)) / ACCEL)) ** -1
+    return float(np.max(np.abs(timing.path.tangents(s)) / limits)) ** -1
 
 
 def fd_acceleration(q, dt):
@@ -72,9 +79,27 @@ def test_whole_run_within_ee_joint_velocity_and_acceleration_limits(timing, comm
     assert fd_ee.max() <= limit
     np.testing.assert_allclose([s.ee_speed_mps for s in states], ee, atol=1e-6)
     assert np.all(np.abs(qdot) <= VEL)
-    assert np.all(np.abs(fd_acceleration(q, DT)) <= ACCEL * 1.002)
+    # planned motion runs at the motion limits (not the stop limits)
+    fd = np.abs(fd_acceleration(q, DT))
+    assert np.all(fd <= MOTION * 1.002)
+    assert np.max(fd / MOTION) > 0.99
     profile = timing.full if command is Regime.FULL else timing.reduced
     assert states[-1].t_s == pytest.approx(profile.duration_s(), abs=2 * DT)
+
+
+def test_motion_limits_shorten_the_run_stop_limits_keep_the_stop(timing):
+    one_limit = make_timing(ACCEL)
+    assert timing.full.duration_s() < 0.9 * one_limit.full.duration_s()
+    assert np.all(timing.full.sdot_sq >= one_limit.full.sdot_sq - 1e-12)
+    for t in (timing, one_limit):
+        np.testing.assert_array_equal(t.stop_acceleration_limits_radps2, ACCEL)
+    _, _, fast = straight_stop(timing)
+    _, _, slow = straight_stop(one_limit)
+    # same path speed at the trigger (the cruise), same stop: it runs at the stop limits
+    assert fast[0].sdot_radps == pytest.approx(slow[0].sdot_radps)
+    np.testing.assert_allclose(
+        [s.sdot_radps for s in fast], [s.sdot_radps for s in slow], atol=1e-12
+    )
 
 
 def straight_stop(timing, control_period_s=DT, trigger_s=1.2):
@@ -109,7 +134,7 @@ def test_stop_from_full_speed_is_a_category_2_stop_on_the_path(timing, control_p
     rates = np.diff([s.qdot_radps for s in braking], axis=0) / control_period_s
     expected = -ref.qdot_radps / t_stop
     np.testing.assert_allclose(rates, np.broadcast_to(expected, rates.shape), atol=1e-9)
-    assert np.max(np.abs(expected) / ACCEL) == pytest.approx(1.0)
+    assert np.max(np.abs(expected) / ACCEL) == pytest.approx(1.0)  # stop limit, not motion
     # it ends at rest, ON the path, on the straight line of the first segment
     final = states[-1]
     assert final.sdot_radps == 0.0
@@ -143,7 +168,7 @@ def test_stop_then_resume_completes_the_path(timing):
     states = run(executor, commands={200: Regime.STOP, 700: Regime.FULL})
     assert executor.finished
     sdot = np.array([s.sdot_radps for s in states])
-    # a stop from about 1.6 rad/s takes about 1.1 s (220 steps); rests until 700 + 4
+    # a stop from about 1.7 rad/s takes about 1.1 s (230 steps); rests until 700 + 4
     assert np.all(sdot[450:705] == 0.0)
     assert sdot[706] > 0.0  # moving again after the resume
     assert states[450].s_rad < timing.path.rest_s[1]  # it stopped before the rest point
@@ -170,12 +195,75 @@ def test_slow_down_at_the_tightest_joint_limit_then_follow_reduced(timing):
     np.testing.assert_allclose(sdot[above[-1] + 2 :], reduced[above[-1] + 2 :], rtol=1e-6)
 
 
+def stop_before_rest_point(timing, initial, distance_rad):
+    """Cruise on ``initial``'s profile ``distance_rad`` before the rest point, then stop."""
+    rest = float(timing.path.rest_s[1])
+    s0 = rest - distance_rad
+    profile = timing.full if initial is Regime.FULL else timing.reduced
+    executor = SpeedExecutor(timing)
+    executor.reset(command=initial, s_rad=s0, sdot_radps=float(profile.sdot_max(s0)))
+    executor.set_command(Regime.STOP)
+    states = [executor.state]
+    while executor.stopped_since_s is None:
+        states.append(executor.step())
+    return executor, rest, states
+
+
+def test_stop_near_a_rest_point_follows_the_planned_braking_into_it(timing):
+    # the stop rate would need 0.66 rad from the cruise; the profile brakes into the rest
+    # point in 0.33 rad at the motion rate: the robot follows whichever is slower
+    executor, rest, states = stop_before_rest_point(timing, Regime.FULL, 0.5)
+    s = np.array([st.s_rad for st in states])
+    sdot = np.array([st.sdot_radps for st in states])
+    assert np.all(sdot <= timing.full.sdot_max(s) * (1 + 1e-9))
+    assert s[-1] == rest and sdot[-1] == 0.0  # at rest on the rest point, not past it
+    a_stop, a_motion = tightest_rate(timing, rest - 0.5), tightest_rate(timing, rest - 0.5, MOTION)
+    assert a_motion == pytest.approx(2.0 * a_stop)
+    # hand calculation: sdot^2 falls at 2 a_stop per rad until it meets the profile's
+    # sdot^2 = 2 a_motion (rest - s), then follows it to zero
+    ref = states[4]  # t_calc = 0.02 s = 4 periods
+    x0 = ref.sdot_radps**2
+    meet = (2 * a_motion * rest - x0 - 2 * a_stop * ref.s_rad) / (2 * a_motion - 2 * a_stop)
+    v_meet = math.sqrt(2 * a_motion * (rest - meet))
+    expected = ref.t_s + (ref.sdot_radps - v_meet) / a_stop + v_meet / a_motion
+    assert executor.stopped_since_s == pytest.approx(expected, abs=DT)
+    rates = np.diff(sdot[4:]) / DT
+    braking = rates[(s[5:] < meet - 0.01)]
+    following = rates[(s[4:-1] > meet + 0.01) & (sdot[5:] > 0.0)]
+    assert len(braking) > 20 and len(following) > 20
+    np.testing.assert_allclose(braking, -a_stop, rtol=1e-9)
+    np.testing.assert_allclose(following, -a_motion, rtol=1e-6)
+    q, _ = arrays(states)
+    assert np.all(np.abs(fd_acceleration(q, DT)) <= MOTION * 1.002)
+
+
+def test_stop_from_reduced_near_a_rest_point_stays_under_the_reduced_profile(timing):
+    _, rest, states = stop_before_rest_point(timing, Regime.REDUCED, 0.3)
+    s = np.array([st.s_rad for st in states])
+    sdot = np.array([st.sdot_radps for st in states])
+    assert np.all(sdot <= timing.reduced.sdot_max(s) * (1 + 1e-9))
+    assert s[-1] == rest
+    _, qdot = arrays(states)
+    assert np.linalg.norm(qdot @ JACOBIAN.T, axis=1).max() <= 0.42
+
+
+def test_leaving_a_rest_point_tracks_the_profile_at_the_motion_limits(timing):
+    # resting ON a rest point the robot is on its profile: it leaves at the motion rate
+    rest = float(timing.path.rest_s[1])
+    executor = SpeedExecutor(timing, planning_time_s=0.0)
+    executor.reset(command=Regime.STOP, s_rad=rest)
+    executor.set_command(Regime.FULL)
+    states = [executor.step() for _ in range(20)]
+    rates = np.diff([st.sdot_radps for st in states]) / DT
+    np.testing.assert_allclose(rates, tightest_rate(timing, rest + 0.01, MOTION), rtol=1e-6)
+
+
 def test_override_half_halves_the_path_speed_at_steady_state(timing):
     executor = SpeedExecutor(timing, planning_time_s=0.0)
     executor.reset(command=Regime.FULL, s_rad=0.9, sdot_radps=float(timing.full.sdot_max(0.9)))
     executor.set_command(0.5)
     states = [executor.step() for _ in range(200)]
-    steady = states[130:]  # slowing from about 1.6 to 0.8 rad/s takes about 0.55 s
+    steady = states[130:]  # slowing from about 1.7 to 0.87 rad/s takes about 0.57 s
     full = timing.full.sdot_max([s.s_rad for s in steady])
     ratio = np.array([s.sdot_radps for s in steady]) / full
     np.testing.assert_allclose(ratio, 0.5, rtol=1e-6)
@@ -188,11 +276,13 @@ def test_speeding_up_from_reduced_to_full(timing):
         command=Regime.REDUCED, s_rad=0.9, sdot_radps=float(timing.reduced.sdot_max(0.9))
     )
     executor.set_command(Regime.FULL)
-    states = [executor.step() for _ in range(120)]
+    states = [executor.step() for _ in range(200)]
     sdot = np.array([s.sdot_radps for s in states])
     rates = np.diff(sdot) / DT
+    # a speed-up after a release is a commanded change: at the stop limits
     tightest = tightest_rate(timing, 1.0)
     assert rates.max() == pytest.approx(tightest)
+    assert tightest < tightest_rate(timing, 1.0, MOTION)
     full = timing.full.sdot_max([s.s_rad for s in states])
     np.testing.assert_allclose(sdot[-10:], full[-10:], rtol=1e-6)
 
@@ -224,8 +314,11 @@ def test_random_commands_never_break_a_limit_or_produce_nan(timing):
     q, qdot = arrays(states)
     assert np.isfinite(q).all()
     assert np.all(np.abs(qdot) <= VEL)
-    assert np.all(np.abs(fd_acceleration(q, DT)) <= ACCEL * 1.002)
+    assert np.all(np.abs(fd_acceleration(q, DT)) <= MOTION * 1.002)
     assert np.linalg.norm(qdot @ JACOBIAN.T, axis=1).max() <= 1.0
+    sdot = np.array([s.sdot_radps for s in states])
+    full = timing.full.sdot_max([s.s_rad for s in states])
+    assert np.all(sdot <= full * (1 + 1e-9) + 1e-12)
 
 
 def test_passes_wrap_on_a_closed_path(timing):

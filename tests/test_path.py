@@ -196,6 +196,26 @@ def test_profile_ramps_at_the_tightest_joint_limit():
     assert timing.full.duration_s() == pytest.approx(2.0 * math.sqrt(2 * 0.5 / a_s))
 
 
+def test_profiles_use_the_motion_limits_and_carry_the_stop_limits(path, timing):
+    stop = [0.5, 1.2, 1.0]
+    split = PathTiming(
+        path,
+        constant_jacobian,
+        velocity_limits_radps=VEL,
+        acceleration_limits_radps2=ACCEL,
+        stop_acceleration_limits_radps2=stop,
+        full_speed_mps=1.0,
+        reduced_speed_mps=0.42,
+    )
+    # the stop limits do not change the planned motion
+    np.testing.assert_array_equal(split.full.sdot_sq, timing.full.sdot_sq)
+    np.testing.assert_array_equal(split.reduced.sdot_sq, timing.reduced.sdot_sq)
+    np.testing.assert_array_equal(split.stop_acceleration_limits_radps2, stop)
+    np.testing.assert_array_equal(split.acceleration_limits_radps2, ACCEL)
+    # without stop limits the motion limits bound stops too (one limit for both)
+    np.testing.assert_array_equal(timing.stop_acceleration_limits_radps2, ACCEL)
+
+
 def test_profile_ceiling_from_ee_and_joint_velocity():
     # EE gain |J t| = 0.5 m/rad -> sdot <= 2 rad/s at 1 m/s; joint 1 limits sdot <= 0.9 / 0.6
     path = JointPath([[0.0, 0.0], [6.0, 8.0]])
@@ -231,6 +251,13 @@ def test_speed_profile_duration_needs_motion():
         ({"full_speed_mps": -1.0}, "full_speed_mps must be > 0"),
         ({"grid_step_rad": math.nan}, "grid_step_rad"),
         ({"centripetal_share": 1.0}, "centripetal_share"),
+        ({"stop_acceleration_limits_radps2": [1.0, 1.0]}, "stop_acceleration_limits_radps2 must"),
+        ({"stop_acceleration_limits_radps2": [1.0, -1.0, 1.0]}, "must be 3 finite values > 0"),
+        (
+            {"stop_acceleration_limits_radps2": [1.5, 1.3, 2.0]},
+            r"stop_acceleration_limits_radps2 must be <= acceleration_limits_radps2 at every "
+            r"joint, got 1.3 > 1.2 at index 1",
+        ),
     ],
 )
 def test_bad_timing_raises(path, kwargs, message):

@@ -3,18 +3,28 @@
 The executor's state is the path parameter ``s`` and the path speed ``sdot``;
 joint positions are always ``q(s)``, so every stop and speed change stays on the
 planned path. Each control period it picks one constant path acceleration
-``sddot`` inside the bounds that keep every joint within its acceleration limit,
-aiming to land on the target profile at the end of the period:
+``sddot``. The target path speed of a command:
 
-- ``Regime.FULL``: target ``sdot_full(s)``; ``Regime.REDUCED``: ``sdot_reduced(s)``;
-  an override ``u`` in [0, 1]: ``u * sdot_full(s)``.
-- ``Regime.STOP``: a category-2 stop. The path decelerates at the largest rate
-  the tightest joint allows (on a straight segment the fastest joint, relative
-  to its limit, decelerates at its limit and the others scale with it), so the
-  joint velocities ramp linearly to zero together and
-  ``t_stop = max_j |qdot_j| / a_j``.
-- Slowing down and speeding up use the same bounded rate until the target
-  profile is reached, then follow it.
+- ``Regime.FULL``: ``sdot_full(s)``; ``Regime.REDUCED``: ``sdot_reduced(s)``;
+  an override ``u`` in [0, 1]: ``u * sdot_full(s)``; ``Regime.STOP``: 0.
+
+Two sets of joint limits (see :class:`~hri_env.robot.path.PathTiming`):
+
+- Tracking: on its target profile the executor follows it, into rest points too,
+  within the motion acceleration limits the profiles were planned with, landing
+  on the profile at the end of every period.
+- A commanded change of speed (a new target below or above the current speed)
+  runs at the stop limits: the path speed changes at the rate that puts the
+  tightest joint's tangential acceleration at its stop limit,
+  ``min_j a_stop_j / |dq_j/ds|``. On a straight segment the joint velocities
+  ramp linearly together and a ``Regime.STOP`` is the category-2 stop:
+  ``t_stop = max_j |qdot_j| / a_stop_j``. Slowing down and speeding up after a
+  release use the same bounded rate until the target profile is met; then the
+  executor tracks it.
+- While slowing down the speed never exceeds the profile the robot was on (its
+  envelope): where that profile brakes into a rest point faster than the stop
+  rate, the robot follows it, within the motion limits, so it always comes to
+  rest there.
 
 Commands take effect ``planning_time_s`` after they are given: the trajectory
 in force continues unchanged for ``t_calc`` and the new plan starts from the
@@ -37,6 +47,9 @@ from hri_env.robot.path import FloatArray, PathTiming, SpeedProfile, acceleratio
 
 _SNAP_RAD = 1e-12
 _TIME_TOL_S = 1e-9
+_ON_PROFILE_REL = 1e-6
+"""Relative tolerance on sdot^2 within which the executor counts as on a profile."""
+_ON_PROFILE_ABS = 1e-18
 
 
 class JointState(NamedTuple):
@@ -108,7 +121,7 @@ class SpeedExecutor:
 
     Args:
         timing: The path with its full and reduced profiles and the joint limits
-            (the acceleration limits bound every speed change, stops included).
+            (motion limits for tracking a profile, stop limits for commanded changes).
         control_period_s: Control period (0.005 in simulation, 0.001 for FRI).
         planning_time_s: t_calc, delay between a command and its effect.
         passes: Number of passes over the path; the path must be closed (end at
@@ -142,6 +155,7 @@ class SpeedExecutor:
         self.planning_time_s = float(planning_time_s)
         self.passes = passes
         self._accel: list[float] = timing.acceleration_limits_radps2.tolist()
+        self._stop: list[float] = timing.stop_acceleration_limits_radps2.tolist()
         self._full = _Curve(timing.full)
         self._reduced = _Curve(timing.reduced)
         gain = timing.ee_gain
@@ -156,9 +170,12 @@ class SpeedExecutor:
             math.inf,
         ]
         """End of each piece where the path runs on into the next one (inf at rest points)."""
+        starts = path.tangents(path.piece_starts_s).tolist()
         self._straight_bound: list[float] = [
-            acceleration_bounds(u, None, 0.0, self._accel)[1]
-            for u in path.tangents(path.piece_starts_s).tolist()
+            acceleration_bounds(u, None, 0.0, self._accel)[1] for u in starts
+        ]
+        self._straight_stop_rate: list[float] = [
+            acceleration_bounds(u, None, 0.0, self._stop)[1] for u in starts
         ]
         self.reset()
 
@@ -198,6 +215,7 @@ class SpeedExecutor:
         self._sdot = float(sdot_radps)
         self._pass = 0
         self._pending: deque[tuple[float, SpeedCommand]] = deque()
+        self._envelope = (self._full, 1.0)
         self._apply(parsed)
         self._stopped_since_s: float | None = 0.0 if sdot_radps == 0.0 else None
         self._evaluate()
@@ -236,6 +254,7 @@ class SpeedExecutor:
         self._pending.append((self._state.t_s + self.planning_time_s, parsed))
 
     def _apply(self, command: SpeedCommand) -> None:
+        """Make ``command`` the one in force; a change of speed starts unless already on it."""
         self._command = command
         if isinstance(command, Regime):
             self._curve = self._reduced if command is Regime.REDUCED else self._full
@@ -243,6 +262,11 @@ class SpeedExecutor:
         else:
             self._curve = self._full
             self._scale_sq = command * command
+        target = self._target(self._s)
+        v_sq = self._sdot * self._sdot
+        self._tracking = abs(v_sq - target) <= _ON_PROFILE_REL * target + _ON_PROFILE_ABS
+        if v_sq <= target + _ON_PROFILE_REL * target + _ON_PROFILE_ABS:
+            self._envelope = (self._curve, self._scale_sq)
 
     def _target(self, s: float) -> float:
         return self._scale_sq * self._curve.at(s)
@@ -271,7 +295,12 @@ class SpeedExecutor:
         if s + v * dt + 0.5 * high * dt * dt > boundary:
             low_next, high_next = self._bounds_at_start(self._piece + 1, v)
             low, high = max(low, low_next), min(high, high_next)
-        accel = self._choose_acceleration(s, v, s_rest - s, low, high, dt)
+        if self._tracking:
+            accel = self._choose_acceleration(
+                self._curve, self._scale_sq, s, v, s_rest - s, low, high, dt
+            )
+        else:
+            accel = self._change_speed(s, v, s_rest - s, low, high, dt)
         if arc is not None:
             v_end = max(v + accel * dt, 0.0)
             low_end, high_end = acceleration_bounds(arc[0], arc[1], v_end * v_end, self._accel)
@@ -293,10 +322,49 @@ class SpeedExecutor:
                 self._stopped_since_s = t_now + dt
             v_next = 0.0
         self._s, self._sdot = s, v_next
+        if not self._tracking:
+            target = self._target(s)
+            landed = abs(v_next * v_next - target) <= _ON_PROFILE_REL * target + _ON_PROFILE_ABS
+            self._tracking = landed
         if s >= self.path.length:
             self._at_end()
         self._evaluate()
         return self._state
+
+    def _change_speed(
+        self, s: float, v: float, gap: float, low: float, high: float, dt: float
+    ) -> float:
+        """Path acceleration of a commanded speed change, at the stop limits.
+
+        Below the target the speed rises at the stop rate until it lands on the
+        target. Above it the speed falls at the stop rate, but lands on the target
+        rather than pass below it, and follows the envelope (within the motion
+        bounds ``low``, ``high``) rather than rise above it.
+        """
+        arc = self._arc
+        if arc is None:
+            rate = self._straight_stop_rate[self._piece]
+        else:
+            rate = acceleration_bounds(arc[0], None, 0.0, self._stop)[1]
+        curve, scale_sq = self._curve, self._scale_sq
+        target = scale_sq * curve.at(s)
+        if v * v <= target + _ON_PROFILE_REL * target + _ON_PROFILE_ABS:
+            self._envelope = (curve, scale_sq)
+            return self._choose_acceleration(curve, scale_sq, s, v, gap, low, min(high, rate), dt)
+        accel = max(-rate, low)
+        v_end = v + accel * dt
+        if v_end > 0.0:
+            s_end = s + 0.5 * (v + v_end) * dt
+        else:
+            v_end = 0.0
+            s_end = s + 0.5 * v * v / -accel
+        s_end = min(s_end, s + gap)
+        if v_end * v_end < scale_sq * curve.at(s_end):
+            return self._choose_acceleration(curve, scale_sq, s, v, gap, accel, high, dt)
+        envelope, envelope_sq = self._envelope
+        if v_end * v_end > envelope_sq * envelope.at(s_end):
+            return self._choose_acceleration(envelope, envelope_sq, s, v, gap, low, accel, dt)
+        return accel
 
     def _bounds_at_start(self, piece: int, v: float) -> tuple[float, float]:
         """Acceleration bounds at the start of ``piece`` (a step that crosses into it)."""
@@ -304,22 +372,31 @@ class SpeedExecutor:
         bend = None if curvature is None else curvature.tolist()
         return acceleration_bounds(tangent.tolist(), bend, v * v, self._accel)
 
+    @staticmethod
     def _choose_acceleration(
-        self, s: float, v: float, gap: float, low: float, high: float, dt: float
+        curve: _Curve,
+        scale_sq: float,
+        s: float,
+        v: float,
+        gap: float,
+        low: float,
+        high: float,
+        dt: float,
     ) -> float:
-        """Constant path acceleration over the period that lands on the target profile.
+        """Constant path acceleration in [low, high] over the period that lands on a profile.
 
-        The target is taken as linear between ``s`` and a look-ahead point; the
-        look-ahead is moved to the predicted landing point twice so that a kink
-        of the profile inside the period is landed on exactly.
+        The profile is ``scale_sq * curve`` (sdot^2), taken as linear between ``s``
+        and a look-ahead point; the look-ahead is moved to the predicted landing
+        point twice so that a kink of the profile inside the period is landed on
+        exactly.
         """
-        x0 = self._target(s)
+        x0 = scale_sq * curve.at(s)
         reach = min(v * dt + 0.5 * high * dt * dt, gap)
         w = v + high * dt
         for _ in range(3):
             if reach <= _SNAP_RAD:
                 break
-            slope = (self._target(s + reach) - x0) / reach
+            slope = (scale_sq * curve.at(s + reach) - x0) / reach
             half = 0.25 * slope * dt
             disc = half * half + x0 + 0.5 * slope * v * dt
             w = half + math.sqrt(disc) if disc > 0.0 else -1.0

@@ -13,10 +13,12 @@ speed to zero there.
 :class:`PathTiming` samples the path on an ``s`` grid and computes, per
 end-effector speed limit, the largest path speed ``sdot_max(s)`` that respects
 the EE speed limit ``|J_v(q) dq/ds| sdot <= v_ee``, the joint velocity limits and
-the joint acceleration limits ``|d2q/ds2 sdot^2 + dq/ds sddot| <= a`` (a
+the joint (motion) acceleration limits ``|d2q/ds2 sdot^2 + dq/ds sddot| <= a`` (a
 forward-backward pass over the grid, TOPP-lite). Profiles store ``sdot^2``,
 which is exactly linear in ``s`` under constant path acceleration, so linear
-interpolation is exact on the straight segments.
+interpolation is exact on the straight segments. It also carries the stop
+limits, lower than or equal to the motion limits, that bound every commanded
+speed change of the executor (category-2 stops, slow-downs, speed-ups).
 """
 
 from __future__ import annotations
@@ -310,10 +312,14 @@ class PathTiming:
         ee_jacobian: q -> (3, nq) end-effector linear Jacobian (e.g.
             ``RobotModel.ee_linear_jacobian``).
         velocity_limits_radps: (nq,) joint velocity limits.
-        acceleration_limits_radps2: (nq,) joint acceleration (and stopping
-            deceleration) limits; the executor uses the same ones.
+        acceleration_limits_radps2: (nq,) joint motion acceleration limits: the
+            profiles are planned with them, and the executor tracks a profile
+            (into rest points too) with the same ones.
         full_speed_mps: End-effector speed limit of the full profile.
         reduced_speed_mps: End-effector speed limit of the reduced profile.
+        stop_acceleration_limits_radps2: (nq,) joint limits of a commanded speed
+            change (category-2 stop, slow-down, speed-up after a release), each at
+            most the motion limit; None: the motion limits.
         grid_step_rad: Largest grid spacing in s.
         centripetal_share: Fraction of each joint's acceleration limit that the
             curvature term ``d2q/ds2 sdot^2`` may use on a blend; the rest stays
@@ -321,7 +327,8 @@ class PathTiming:
 
     Raises:
         ValueError: on limits of the wrong length, non-positive limits or speeds,
-            reduced above full, or parameters out of range.
+            a stop limit above the motion limit, reduced above full, or
+            parameters out of range.
     """
 
     def __init__(
@@ -333,6 +340,7 @@ class PathTiming:
         acceleration_limits_radps2: ArrayLike,
         full_speed_mps: float,
         reduced_speed_mps: float,
+        stop_acceleration_limits_radps2: ArrayLike | None = None,
         grid_step_rad: float = 0.002,
         centripetal_share: float = 0.5,
     ) -> None:
@@ -343,6 +351,25 @@ class PathTiming:
         self.acceleration_limits_radps2 = _positive_vector(
             acceleration_limits_radps2, path.nq, "acceleration_limits_radps2"
         )
+        """(nq,) motion limits: the profiles and the executor's tracking of them."""
+        self.stop_acceleration_limits_radps2 = (
+            self.acceleration_limits_radps2.copy()
+            if stop_acceleration_limits_radps2 is None
+            else _positive_vector(
+                stop_acceleration_limits_radps2, path.nq, "stop_acceleration_limits_radps2"
+            )
+        )
+        """(nq,) limits of commanded speed changes (stops, slow-downs, speed-ups)."""
+        above = np.flatnonzero(
+            self.stop_acceleration_limits_radps2 > self.acceleration_limits_radps2
+        )
+        if above.size:
+            j = int(above[0])
+            raise ValueError(
+                "stop_acceleration_limits_radps2 must be <= acceleration_limits_radps2 at every "
+                f"joint, got {self.stop_acceleration_limits_radps2[j]:g} > "
+                f"{self.acceleration_limits_radps2[j]:g} at index {j}"
+            )
         for name, value in (("full_speed_mps", full_speed_mps), ("grid_step_rad", grid_step_rad)):
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be > 0, got {value}")

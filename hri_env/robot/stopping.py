@@ -9,6 +9,9 @@ the real executor, planning delay included, until the transition is complete:
   reduced profile (0 when it already is);
 - ``reduced_to_stop``: REDUCED -> STOP.
 
+Stops and slow-downs run at the timing's stop limits; where the initial profile
+brakes harder (at the motion limits, into a rest point or a blend) the robot
+follows it, so a stop there ends sooner than ``max_j |qdot_j| / a_stop_j``.
 Time runs from the command to the end of the transition; distances are the
 end-effector path length (the integral of |J_v dq/ds| over s) and the
 joint-space arc length travelled. The worst case (maximum), where it occurs,
