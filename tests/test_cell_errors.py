@@ -212,6 +212,35 @@ CASES = [
         "every value must be > 0, got 0 at index 3",
     ),
     (
+        "motion acceleration vector length",
+        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0]",
+        "robot.motion_acceleration_limit_radps2",
+        "must be a list of 7 finite numbers",
+    ),
+    (
+        "negative motion acceleration",
+        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [5.0, -5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "robot.motion_acceleration_limit_radps2",
+        "every value must be > 0, got -5 at index 1",
+    ),
+    (
+        "motion acceleration not finite",
+        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, inf]",
+        "robot.motion_acceleration_limit_radps2",
+        "must be a list of 7 finite numbers",
+    ),
+    (
+        "motion acceleration below the stop limit",
+        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 1.0, 5.0]",
+        "robot.motion_acceleration_limit_radps2",
+        "every value must be >= robot.joint_acceleration_limit_radps2 at the same joint "
+        "(the stop limit), got 1 < 1.5 at index 5",
+    ),
+    (
         "camera looks at itself",
         "look_at_m = [0.8, 0.0, 0.2]",
         "look_at_m = [1.6, -1.4, 1.2]",

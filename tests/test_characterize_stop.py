@@ -70,6 +70,38 @@ def test_transitions_from_the_plateau_match_hand_calculation(plateau, name, v_st
     assert summary["median_time_s"] <= summary["max_time_s"]
 
 
+def test_a_stop_near_the_end_follows_the_planned_braking(plateau):
+    # planned at a motion limit of 3 rad/s^2 (final ramp 1/6 rad), stopped at 1.5: from
+    # the plateau a stop needs 1/3 rad; triggered 0.3 rad before the end it meets the
+    # planned ramp sdot^2 = 6 (4 - s) and follows it to the end of the path
+    path = JointPath([[0.0, 0.0], [4.0, 0.0]])
+    a_motion = 3.0
+    timing = PathTiming(
+        path,
+        lambda q: np.array([[GAIN, 0.0], [0.0, 0.0], [0.0, 0.0]]),
+        velocity_limits_radps=[V_FULL, 1.0],
+        acceleration_limits_radps2=[a_motion, 3.0],
+        stop_acceleration_limits_radps2=[A_S, 1.5],
+        full_speed_mps=1.0,
+        reduced_speed_mps=0.42,
+    )
+    samples = characterize_stops(timing, planning_time_s=T_CALC, points=20).transitions[
+        "stop_from_full"
+    ]
+    s_ref = 3.7 + V_FULL * T_CALC
+    meet = (2 * a_motion * 4.0 - V_FULL**2 - 2 * A_S * s_ref) / (2 * a_motion - 2 * A_S)
+    v_meet = np.sqrt(2 * a_motion * (4.0 - meet))
+    expected = T_CALC + (V_FULL - v_meet) / A_S + v_meet / a_motion  # 0.498 s
+    late = int(np.argmin(np.abs(samples.trigger_s_rad - 3.7)))
+    assert samples.time_s[late] == pytest.approx(expected, abs=plateau.control_period_s)
+    assert samples.time_s[late] < T_CALC + V_FULL / A_S - 0.15
+    assert samples.joint_distance_rad[late] == pytest.approx(0.3)  # ends at the end, not past
+    # triggers from the plateau that end before the final ramp: the stop limit alone
+    on = on_plateau(samples) & (samples.trigger_s_rad < 3.6)
+    assert on.sum() == 16
+    np.testing.assert_allclose(samples.time_s[on], T_CALC + V_FULL / A_S, atol=1e-9)
+
+
 def test_triggers_off_the_plateau_are_shorter(plateau):
     samples = plateau.transitions["stop_from_full"]
     ramp = ~on_plateau(samples)
@@ -124,7 +156,12 @@ def test_command_prints_json_and_writes_the_cell(tmp_path, capsys):
         assert " -> " in summary["max_time_s_at"]
     # a stop from full speed takes at least t_calc + the fastest joint's ramp to zero
     assert data["transitions"]["stop_from_full"]["max_time_s"] > 0.02
-    assert data["cycle_time_reduced_s"] > data["cycle_time_full_s"]
+    # the paper cell: full speed reaches 1.0 m/s and is much faster than reduced speed
+    assert data["cycle_time_full_s"] < 0.8 * data["cycle_time_reduced_s"]
+    assert data["peak_ee_speed_full_mps"] == pytest.approx(1.0, rel=1e-3)
+    assert data["peak_ee_speed_reduced_mps"] == pytest.approx(0.42, rel=1e-3)
+    assert data["stop_acceleration_limit_radps2"] == [1.5] * 7
+    assert data["motion_acceleration_limit_radps2"] == [5.0] * 7
 
 
 def test_command_prints_a_table(capsys):
@@ -133,6 +170,8 @@ def test_command_prints_a_table(capsys):
     for name in TRANSITIONS:
         assert name in text
     assert "EE distance (m)" in text and "t_calc 0.02 s" in text
+    assert "(peak EE 1.000 / 0.420 m/s)" in text
+    assert "stops and speed changes 1.5, planned motion 5" in text
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ import pytest
 from hri_env.cell import load_cell
 from hri_env.robot.command import Regime
 from hri_env.robot.model import FLANGE_DOWN_ROTATION, FLANGE_FRAME, RobotModel
+from hri_env.robot.motion import SpeedExecutor
 from hri_env.robot.task import REST_WAYPOINTS, WAYPOINT_NAMES, PickPlaceTask
 
 DT = 0.005
@@ -79,11 +80,14 @@ def test_cycles_within_ee_speed_and_joint_limits(task, model, cell, command, lim
     ee = np.array([np.linalg.norm(model.ee_velocity(a, b)) for a, b in zip(q, qdot, strict=True)])
     ee_fd = np.linalg.norm(np.diff([model.ee_position(x) for x in q], axis=0), axis=1) / DT
     assert ee.max() <= limit
+    assert ee.max() >= 0.99 * limit  # full speed reaches its 1.0 m/s on the transfer
     assert ee_fd.max() <= limit
     assert np.all(np.abs(qdot) <= model.velocity_limits_radps)
-    accel = np.array(cell.robot.joint_acceleration_limit_radps2)
-    fd_accel = (q[2:] - 2 * q[1:-1] + q[:-2]) / DT**2
-    assert np.all(np.abs(fd_accel) <= accel * 1.002)
+    # the planned motion runs at the motion limits, which bind
+    accel = np.array(cell.robot.motion_acceleration_limit_radps2)
+    fd_accel = np.abs((q[2:] - 2 * q[1:-1] + q[:-2]) / DT**2)
+    assert np.all(fd_accel <= accel * 1.002)
+    assert np.max(fd_accel / accel) > 0.99
     profile = task.timing.full if command is Regime.FULL else task.timing.reduced
     assert states[-1].t_s == pytest.approx(2 * profile.duration_s(), abs=4 * DT)
 
@@ -91,6 +95,51 @@ def test_cycles_within_ee_speed_and_joint_limits(task, model, cell, command, lim
 def test_reduced_speed_binds_on_the_task(task):
     ee = np.sqrt(task.timing.reduced.sdot_sq) * task.timing.ee_gain
     assert ee.max() == pytest.approx(0.42, rel=1e-3)
+
+
+def test_full_speed_cycle_is_markedly_shorter_than_reduced(cell, model, task):
+    full, reduced = task.timing.full.duration_s(), task.timing.reduced.duration_s()
+    assert full < 0.8 * reduced  # 3.42 s vs 4.52 s
+    # with the stop limit as the motion limit (one limit for both) they hardly differ
+    one = PickPlaceTask(
+        model,
+        cell.layout.objects.positions_m,
+        full_speed_mps=1.0,
+        reduced_speed_mps=0.42,
+        joint_acceleration_limit_radps2=cell.robot.joint_acceleration_limit_radps2,
+        cycles=1,
+    )
+    assert one.timing.full.duration_s() > 0.9 * one.timing.reduced.duration_s()
+    assert full < 0.6 * one.timing.full.duration_s()
+
+
+def test_stop_from_full_on_the_transfer_is_a_category_2_stop_at_the_stop_limit(cell, task):
+    stop = np.array(cell.robot.joint_acceleration_limit_radps2)
+    np.testing.assert_array_equal(task.timing.stop_acceleration_limits_radps2, stop)
+    executor = SpeedExecutor(task.timing, planning_time_s=0.0)
+    s0 = 0.45  # just after the blend above A, on the straight transfer to above B
+    executor.reset(command=Regime.FULL, s_rad=s0, sdot_radps=float(task.timing.full.sdot_max(s0)))
+    executor.set_command(Regime.STOP)
+    states = [executor.state]
+    while executor.stopped_since_s is None:
+        states.append(executor.step())
+    start, final = states[0], states[-1]
+    assert task.segment_at(final.s_rad) == "above_a -> above_b"
+    qdot = np.array([s.qdot_radps for s in states])
+    t_stop = float(np.max(np.abs(start.qdot_radps) / stop))
+    assert executor.stopped_since_s == pytest.approx(t_stop, abs=1e-9)
+    # every joint's velocity ramps linearly to zero; the tightest one at its stop limit
+    ramp = np.maximum(1.0 - np.array([s.t_s for s in states]) / t_stop, 0.0)
+    np.testing.assert_allclose(qdot, ramp[:, None] * start.qdot_radps, atol=1e-9)
+    rates = np.diff(qdot[:-1], axis=0) / DT
+    assert np.max(np.abs(rates) / stop) == pytest.approx(1.0)
+    # it ends at rest on the planned straight line
+    assert final.sdot_radps == 0.0
+    np.testing.assert_allclose(final.q_rad, task.path.positions(final.s_rad), atol=1e-12)
+    direction = task.path.tangents(s0)
+    np.testing.assert_allclose(
+        final.q_rad - start.q_rad, (final.s_rad - s0) * direction, atol=1e-12
+    )
 
 
 def test_cycle_counting_and_progress(task):
@@ -129,6 +178,7 @@ def test_cell_with_one_object_is_rejected(cell, model):
         ({"grasp_clearance_m": -0.1}, "grasp_clearance_m"),
         ({"approach_height_m": float("nan")}, "approach_height_m"),
         ({"reduced_speed_mps": 2.0}, "reduced_speed_mps"),
+        ({"motion_acceleration_limit_radps2": [1.0] * 7}, "must be <= acceleration_limits"),
     ],
 )
 def test_bad_task_arguments_raise(model, kwargs, message):
@@ -137,6 +187,7 @@ def test_bad_task_arguments_raise(model, kwargs, message):
         "full_speed_mps": 1.0,
         "reduced_speed_mps": 0.42,
         "joint_acceleration_limit_radps2": [1.5] * 7,
+        "motion_acceleration_limit_radps2": [5.0] * 7,
         **kwargs,
     }
     with pytest.raises(ValueError, match=message):

@@ -47,6 +47,7 @@ _ROBOT_KEYS = (
     "moving_mass_kg",
     "payload_kg",
     "joint_acceleration_limit_radps2",
+    "motion_acceleration_limit_radps2",
     "urdf",
     "keypoints",
     "moving",
@@ -125,13 +126,17 @@ def _robot(table: Table, path: Path) -> RobotSpec:
         raise table.error(
             "reduced_speed_mps", f"must be <= robot.full_speed_mps ({full:g}), got {reduced:g}"
         )
-    accel = table.vector("joint_acceleration_limit_radps2", _N_JOINTS)
-    for i, value in enumerate(accel):
-        if value <= 0.0:
-            raise table.error(
-                "joint_acceleration_limit_radps2",
-                f"every value must be > 0, got {value:g} at index {i}",
-            )
+    accel = _joint_limits(table, "joint_acceleration_limit_radps2")
+    motion = accel
+    if table.has("motion_acceleration_limit_radps2"):
+        motion = _joint_limits(table, "motion_acceleration_limit_radps2")
+        for i, (value, stop) in enumerate(zip(motion, accel, strict=True)):
+            if value < stop:
+                raise table.error(
+                    "motion_acceleration_limit_radps2",
+                    "every value must be >= robot.joint_acceleration_limit_radps2 at the same "
+                    f"joint (the stop limit), got {value:g} < {stop:g} at index {i}",
+                )
     urdf = table.string("urdf")
     if not urdf.strip():
         raise table.error("urdf", "must be a non-empty path (relative to the cell file)")
@@ -143,11 +148,21 @@ def _robot(table: Table, path: Path) -> RobotSpec:
         moving_mass_kg=table.number("moving_mass_kg", min_value=0.0, min_exclusive=True),
         payload_kg=table.number("payload_kg", min_value=0.0),
         joint_acceleration_limit_radps2=accel,
+        motion_acceleration_limit_radps2=motion,
         urdf_path=(path.parent / urdf).resolve(),
         keypoint_radius_m=_radii(sub_table(table, "keypoints", ROBOT_KEYPOINTS), ROBOT_KEYPOINTS),
         moving=_keypoint_list(table, "moving", ROBOT_KEYPOINTS),
         base=base,
     )
+
+
+def _joint_limits(table: Table, key: str) -> tuple[float, ...]:
+    """Seven positive per-joint values."""
+    values = table.vector(key, _N_JOINTS)
+    for i, value in enumerate(values):
+        if value <= 0.0:
+            raise table.error(key, f"every value must be > 0, got {value:g} at index {i}")
+    return values
 
 
 def _human(table: Table) -> HumanSpec:

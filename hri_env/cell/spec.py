@@ -54,7 +54,12 @@ class RobotSpec:
         reach_m: Robot reach, added by base-only policies.
         moving_mass_kg: Total moving mass M (ISO/TS 15066 Annex A).
         payload_kg: Payload m_L.
-        joint_acceleration_limit_radps2: Per-joint deceleration limit for stops (7 values).
+        joint_acceleration_limit_radps2: Per-joint limit of a commanded speed change
+            (7 values): the category-2 stop decelerates the tightest joint at it, and
+            slow-downs and speed-ups after a release run at it too.
+        motion_acceleration_limit_radps2: Per-joint acceleration limit of the planned
+            motion (7 values, each >= the stop limit): the task's speed profiles,
+            rest points included, are planned and tracked with it.
         urdf_path: Absolute path of the robot URDF (not checked at load time).
         keypoint_radius_m: Bounding-sphere radius per keypoint, in ROBOT_KEYPOINTS order.
         moving: The moving keypoints (joint 3 and above, up to the EE).
@@ -67,6 +72,7 @@ class RobotSpec:
     moving_mass_kg: float
     payload_kg: float
     joint_acceleration_limit_radps2: tuple[float, ...]
+    motion_acceleration_limit_radps2: tuple[float, ...]
     urdf_path: Path
     keypoint_radius_m: tuple[float, ...]
     moving: tuple[str, ...]

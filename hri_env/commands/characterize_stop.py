@@ -4,8 +4,10 @@ Each transition (stop from full speed, full -> reduced, stop from reduced speed)
 is triggered at many points along one task cycle while the robot runs on its
 initial regime's profile, as ISO 10218-1 Annex B gathers stopping data; the
 maximum (with where it occurs) and the median are printed. Times run from the
-command, so they include the planning time t_calc. With --write, the maxima go
-into a copy of the cell file as its [stopping_measured] table.
+command, so they include the planning time t_calc. Stops and slow-downs run at
+the cell's stop limit (robot.joint_acceleration_limit_radps2); the cycle is
+planned with its motion limit (robot.motion_acceleration_limit_radps2). With
+--write, the maxima go into a copy of the cell file as its [stopping_measured] table.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ import json
 import sys
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from hri_env.cell import CellSpec, load_cell, write_measured_stopping
 from hri_env.config import ConfigError
@@ -80,11 +84,18 @@ def run(args: argparse.Namespace) -> int:
 
 def report(cell: CellSpec, task: PickPlaceTask, result: StoppingCharacterization) -> dict[str, Any]:
     """The command's output as a JSON-ready dict: settings, then per transition its summary."""
+    timing = task.timing
     data: dict[str, Any] = {
         "cell": _display(cell.path),
         **result.as_dict(),
-        "cycle_time_full_s": task.timing.full.duration_s(),
-        "cycle_time_reduced_s": task.timing.reduced.duration_s(),
+        "stop_acceleration_limit_radps2": timing.stop_acceleration_limits_radps2.tolist(),
+        "motion_acceleration_limit_radps2": timing.acceleration_limits_radps2.tolist(),
+        "cycle_time_full_s": timing.full.duration_s(),
+        "cycle_time_reduced_s": timing.reduced.duration_s(),
+        "peak_ee_speed_full_mps": float(np.max(np.sqrt(timing.full.sdot_sq) * timing.ee_gain)),
+        "peak_ee_speed_reduced_mps": float(
+            np.max(np.sqrt(timing.reduced.sdot_sq) * timing.ee_gain)
+        ),
         "stated_stopping_time_full_s": cell.ssm.stopping_time_full_s,
     }
     for summary in data["transitions"].values():
@@ -102,6 +113,13 @@ def _display(path: Path) -> str:
         return str(absolute)
 
 
+def _limits(values: list[float]) -> str:
+    """One number when all joints share it, else the list."""
+    if len(set(values)) == 1:
+        return f"{values[0]:g}"
+    return "[" + ", ".join(f"{v:g}" for v in values) + "]"
+
+
 def render(data: dict[str, Any]) -> str:
     """The table format."""
     lines = [
@@ -109,7 +127,12 @@ def render(data: dict[str, Any]) -> str:
         f"{data['points']} trigger points per transition, control period "
         f"{data['control_period_s']:g} s, t_calc {data['planning_time_s']:g} s (included); "
         f"cycle {data['path_length_rad']:.3f} rad, {data['cycle_time_full_s']:.2f} s at full, "
-        f"{data['cycle_time_reduced_s']:.2f} s at reduced speed",
+        f"{data['cycle_time_reduced_s']:.2f} s at reduced speed "
+        f"(peak EE {data['peak_ee_speed_full_mps']:.3f} / "
+        f"{data['peak_ee_speed_reduced_mps']:.3f} m/s)",
+        f"joint limits (rad/s^2): stops and speed changes "
+        f"{_limits(data['stop_acceleration_limit_radps2'])}, planned motion "
+        f"{_limits(data['motion_acceleration_limit_radps2'])}",
         "",
         f"{'transition':<16} {'quantity':<20} {'max':>8} {'median':>8}  worst at",
     ]

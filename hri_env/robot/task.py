@@ -51,7 +51,10 @@ class PickPlaceTask:
         object_positions_m: (2, 3) centres of object A and object B.
         full_speed_mps: EE speed limit at full speed.
         reduced_speed_mps: EE speed limit at reduced speed.
-        joint_acceleration_limit_radps2: (nq,) joint acceleration/deceleration limits.
+        joint_acceleration_limit_radps2: (nq,) stop limits: commanded speed changes
+            (category-2 stops, slow-downs, speed-ups after a release) run at them.
+        motion_acceleration_limit_radps2: (nq,) joint acceleration limits of the
+            planned motion (each >= the stop limit); None: the stop limits.
         cycles: Number of A -> B -> A cycles of an episode.
         grasp_clearance_m: Flange height above an object centre at the grasp.
         approach_height_m: Height of the approach point above the grasp.
@@ -71,6 +74,7 @@ class PickPlaceTask:
         full_speed_mps: float,
         reduced_speed_mps: float,
         joint_acceleration_limit_radps2: ArrayLike,
+        motion_acceleration_limit_radps2: ArrayLike | None = None,
         cycles: int = 20,
         grasp_clearance_m: float = 0.10,
         approach_height_m: float = 0.15,
@@ -112,9 +116,14 @@ class PickPlaceTask:
             self.path,
             model.ee_linear_jacobian,
             velocity_limits_radps=model.velocity_limits_radps,
-            acceleration_limits_radps2=joint_acceleration_limit_radps2,
+            acceleration_limits_radps2=(
+                joint_acceleration_limit_radps2
+                if motion_acceleration_limit_radps2 is None
+                else motion_acceleration_limit_radps2
+            ),
             full_speed_mps=full_speed_mps,
             reduced_speed_mps=reduced_speed_mps,
+            stop_acceleration_limits_radps2=joint_acceleration_limit_radps2,
             grid_step_rad=grid_step_rad,
         )
 
@@ -122,7 +131,7 @@ class PickPlaceTask:
     def from_cell(
         cls, cell: CellSpec, model: RobotModel | None = None, *, cycles: int = 20
     ) -> PickPlaceTask:
-        """The task of a cell: its two objects, speeds and acceleration limits.
+        """The task of a cell: its two objects, speeds, stop and motion acceleration limits.
 
         Args:
             cell: A loaded cell (:func:`hri_env.cell.load_cell`).
@@ -141,6 +150,7 @@ class PickPlaceTask:
             full_speed_mps=robot.full_speed_mps,
             reduced_speed_mps=robot.reduced_speed_mps,
             joint_acceleration_limit_radps2=robot.joint_acceleration_limit_radps2,
+            motion_acceleration_limit_radps2=robot.motion_acceleration_limit_radps2,
             cycles=cycles,
         )
 
