@@ -174,4 +174,4 @@ def test_command_table_and_errors(capsys, tmp_path) -> None:
     assert "hri-env derive-radii: error:" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         _run("--samples", "4")
-    assert "must be >= 16" in capsys.readouterr().err
+    assert "must be an integer >= 16, got 4" in capsys.readouterr().err

@@ -39,21 +39,12 @@ from hri_env.bench.runner import (
     run_benchmark,
 )
 from hri_env.cell import CellSpec, load_cell
+from hri_env.commands.arguments import positive_int
 from hri_env.config import ConfigError
 from hri_env.human import OPERATOR_NAMES
 from hri_env.policies import load, load_policy_spec, resolve
 
 DEFAULT_OUT = Path("results/benchmark")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,10 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="comma-separated policy names or files (default: %(default)s)",
     )
     parser.add_argument(
-        "--seeds", type=_positive_int, default=3, metavar="N", help="seeds 0..N-1 (default: 3)"
+        "--seeds", type=positive_int, default=3, metavar="N", help="seeds 0..N-1 (default: 3)"
     )
     parser.add_argument(
-        "--cycles", type=_positive_int, default=20, help="task cycles per episode (default: 20)"
+        "--cycles", type=positive_int, default=20, help="task cycles per episode (default: 20)"
     )
     parser.add_argument(
         "--operator",
@@ -81,7 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--jobs",
-        type=_positive_int,
+        type=positive_int,
         default=os.cpu_count() or 1,
         metavar="N",
         help="worker processes (default: the number of CPUs)",

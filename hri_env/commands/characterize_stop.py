@@ -15,12 +15,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hri_env.cell import CellSpec, load_cell, write_measured_stopping
+from hri_env.commands.arguments import display_path
 from hri_env.config import ConfigError
 from hri_env.robot.stopping import StoppingCharacterization, characterize_stops
 from hri_env.robot.task import PickPlaceTask
@@ -86,7 +86,7 @@ def report(cell: CellSpec, task: PickPlaceTask, result: StoppingCharacterization
     """The command's output as a JSON-ready dict: settings, then per transition its summary."""
     timing = task.timing
     data: dict[str, Any] = {
-        "cell": _display(cell.path),
+        "cell": display_path(cell.path),
         **result.as_dict(),
         "stop_acceleration_limit_radps2": timing.stop_acceleration_limits_radps2.tolist(),
         "motion_acceleration_limit_radps2": timing.acceleration_limits_radps2.tolist(),
@@ -102,15 +102,6 @@ def report(cell: CellSpec, task: PickPlaceTask, result: StoppingCharacterization
         for key in [k for k in summary if k.endswith("_at_s_rad")]:
             summary[key.replace("_at_s_rad", "_at")] = task.segment_at(summary[key])
     return data
-
-
-def _display(path: Path) -> str:
-    """``path`` relative to the working directory when inside it, else absolute."""
-    absolute = path.resolve()
-    try:
-        return str(absolute.relative_to(Path.cwd()))
-    except ValueError:
-        return str(absolute)
 
 
 def _limits(values: list[float]) -> str:

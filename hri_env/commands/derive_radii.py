@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from hri_env.cell import load_cell
+from hri_env.commands.arguments import int_at_least
 from hri_env.config import ConfigError
 from hri_env.keypoints import ROBOT_KEYPOINTS
 from hri_env.robot.compensation import (
@@ -31,19 +32,6 @@ from hri_env.robot.model import RobotModel
 FORMATS = ("table", "json")
 
 
-def _count(minimum: int) -> Any:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-        return value
-
-    return parse
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
     parser.add_argument(
@@ -52,14 +40,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", choices=FORMATS, default="table", help="output format")
     parser.add_argument(
         "--samples",
-        type=_count(16),
+        type=int_at_least(16),
         default=DEFAULT_SAMPLES_PER_PRIMITIVE,
         metavar="N",
         help=f"surface points per collision primitive (default {DEFAULT_SAMPLES_PER_PRIMITIVE})",
     )
     parser.add_argument(
         "--configurations",
-        type=_count(0),
+        type=int_at_least(0),
         default=DEFAULT_CONFIGURATION_COUNT,
         metavar="N",
         help="random collision-free configurations for the plain assignment, besides q = 0 "

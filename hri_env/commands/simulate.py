@@ -21,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from hri_env.cell import CellSpec, load_cell, stage_distances
+from hri_env.commands.arguments import non_negative_int, positive_int
 from hri_env.config import ConfigError
 from hri_env.human import OPERATOR_NAMES
 from hri_env.human.replay import KeypointRecorder
@@ -35,33 +36,11 @@ MAX_TIME_PER_CYCLE_S = 60.0
 """Safety net: stop a run that has not finished after this much simulated time per cycle."""
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
     parser.add_argument("--speed", choices=tuple(SPEEDS), default="full", help="fixed regime")
-    parser.add_argument(
-        "--cycles", type=_positive_int, default=20, help="task cycles (default: 20)"
-    )
-    parser.add_argument("--seed", type=_seed, default=0, help="random seed (default: 0)")
+    parser.add_argument("--cycles", type=positive_int, default=20, help="task cycles (default: 20)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
     parser.add_argument(
         "--operator",
         default="replace_object",

@@ -40,6 +40,7 @@ import gymnasium as gym
 import numpy as np
 
 from hri_env.cell import CellSpec, load_cell
+from hri_env.commands.arguments import positive_int
 from hri_env.config import ConfigError
 from hri_env.human import OPERATOR_NAMES
 from hri_env.policies import load
@@ -52,23 +53,13 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"
 PROFILE_TOP = 15
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
     parser.add_argument(
-        "--cycles", type=_positive_int, default=20, help="task cycles per run (default: 20)"
+        "--cycles", type=positive_int, default=20, help="task cycles per run (default: 20)"
     )
     parser.add_argument(
-        "--repeats", type=_positive_int, default=3, help="runs per measurement (default: 3)"
+        "--repeats", type=positive_int, default=3, help="runs per measurement (default: 3)"
     )
     parser.add_argument(
         "--operator",

@@ -13,11 +13,11 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from hri_env.cell import STAGES, TRANSITIONS, CellSpec, load_cell, stage_distances
 from hri_env.cell.pfl import effective_mass_kg, pfl_limits
+from hri_env.commands.arguments import display_path
 from hri_env.config import ConfigError
 from hri_env.policies.spec import available_policies, load_policy_spec, resolve
 
@@ -51,15 +51,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(render(data, markdown=args.format == "markdown"), end="")
     return 0
-
-
-def _display(path: Path) -> str:
-    """``path`` relative to the working directory when inside it, else absolute."""
-    absolute = path.resolve()
-    try:
-        return str(absolute.relative_to(Path.cwd()))
-    except ValueError:
-        return str(absolute)
 
 
 def _clean(value: Any) -> Any:
@@ -109,7 +100,7 @@ def derivation(cell: CellSpec, policies: Sequence[str]) -> dict[str, Any]:
             "description": policy.description,
             "default_regime": policy.default_regime.name.lower(),
             "hold_time_s": policy.hold_time_s,
-            "file": _display(spec.path),
+            "file": display_path(spec.path),
         }
         matrices[policy.name] = {
             rule.regime.name.lower(): {
@@ -124,7 +115,7 @@ def derivation(cell: CellSpec, policies: Sequence[str]) -> dict[str, Any]:
         }
     return _clean(
         {
-            "cell": _display(cell.path),
+            "cell": display_path(cell.path),
             "stopping_model": cell.ssm.stopping_model.value,
             "round_to_cm": cell.ssm.round_to_cm,
             "separation_m": {n: s.total_m for n, s in by_name.items()},
