@@ -100,10 +100,23 @@ class RobotModel:
         self.link_names: tuple[str, ...] = names
         # Start and end points in one batch: rows [0, n) are starts, [n, 2n) ends.
         self._cap_joint = np.concatenate([joints, joints])
-        self._cap_local = _homogeneous(np.concatenate([start, end]))
         self._cap_radius = _frozen(radius)
+        # Every point the model tracks, in one batch: capsule starts, capsule ends, keypoints.
+        self._point_joint = np.concatenate([self._cap_joint, self._kp_joint])
+        self._point_local = np.concatenate(
+            [_homogeneous(np.concatenate([start, end])), self._kp_local]
+        )
+        self._n_cap = len(names)
+        # Caches of the latest configuration (the simulation asks for capsules, keypoints
+        # and velocities at one (q, qdot) several times per frame): keyed on the bytes of q
+        # (and qdot), so a caller that mutates its array in place never gets stale values.
         self._cached_q: bytes | None = None
         self._cached_placements = np.empty((model.njoints, 4, 4))
+        self._cached_placements[0] = np.eye(4)  # the universe joint never moves
+        self._cached_points_q: bytes | None = None
+        self._cached_points = np.empty((len(self._point_joint), 3))
+        self._cached_twist_key: bytes | None = None
+        self._cached_twists = np.zeros((model.njoints, 6))
 
     # ----------------------------------------------------------------- inputs
 
@@ -111,7 +124,7 @@ class RobotModel:
         arr = np.asarray(q, dtype=np.float64)
         if arr.shape != (self.nq,):
             raise ValueError(f"{name} must have shape ({self.nq},), got {arr.shape}")
-        if not math.isfinite(arr.sum()):
+        if not math.isfinite(sum(arr.tolist())):  # NaN or inf; ~4x cheaper than arr.sum()
             raise ValueError(f"{name} must be finite, got {arr}")
         return arr
 
@@ -137,30 +150,49 @@ class RobotModel:
         if key != self._cached_q:
             pin.forwardKinematics(self._model, self._data, q)
             placements = self._data.oMi  # indexing is ~30x faster than iterating
-            for i in range(self._model.njoints):
+            for i in range(1, self._model.njoints):
                 self._cached_placements[i] = placements[i].homogeneous
             self._cached_q = key
         return self._cached_placements
 
-    def _transform_points(
-        self, q: FloatArray, joints: NDArray[np.int_], local_h: FloatArray
-    ) -> FloatArray:
-        """Base-frame positions of points given homogeneous (N, 4, 1) in their joint frames."""
-        return (self._joint_placements(q)[joints, :3] @ local_h)[..., 0]
+    def _points(self, q: FloatArray) -> FloatArray:
+        """(2C + 9, 3) capsule starts, capsule ends and keypoints in the base frame (cached).
+
+        One batched transform serves :meth:`collision_capsules` and
+        :meth:`keypoint_positions`, which the simulation asks for at the same q.
+        """
+        key = q.tobytes()
+        if key != self._cached_points_q:
+            placements = self._joint_placements(q)[self._point_joint, :3]
+            points = (placements @ self._point_local)[..., 0]
+            points.flags.writeable = False  # shared by every caller at this q
+            self._cached_points = points
+            self._cached_points_q = key
+        return self._cached_points
+
+    def _twists(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
+        """(njoints, 6) spatial velocity of each joint frame at the base origin: v, omega.
+
+        WORLD-frame joint Jacobian columns are spatial velocities at the base origin; in a
+        serial chain, link i moves with the sum of columns 1..i times qdot. Cached per
+        (q, qdot): the ground truth and the keypoint velocities share one evaluation.
+        """
+        key = q.tobytes() + qdot.tobytes()
+        if key != self._cached_twist_key:
+            jacobian = pin.computeJointJacobians(self._model, self._data, q)
+            np.cumsum((jacobian * qdot).T, axis=0, out=self._cached_twists[1:])
+            self._cached_twist_key = key
+        return self._cached_twists
 
     def keypoint_positions(self, q: ArrayLike) -> FloatArray:
         """(9, 3) positions of the robot keypoints in ``ROBOT_KEYPOINTS`` order."""
-        return self._transform_points(self._check_q(q), self._kp_joint, self._kp_local)
+        return self._points(self._check_q(q))[2 * self._n_cap :].copy()
 
     def keypoint_velocities(self, q: ArrayLike, qdot: ArrayLike) -> FloatArray:
         """(9, 3) linear velocities of the robot keypoints (m/s, base frame)."""
         q, qdot = self._check_q(q), self._check_q(qdot, "qdot")
-        model, data = self._model, self._data
-        pin.forwardKinematics(model, data, q, qdot)
-        frame = pin.LOCAL_WORLD_ALIGNED
-        return np.array(
-            [pin.getFrameVelocity(model, data, i, frame).linear for i in self._keypoint_ids]
-        )
+        points = self._points(q)[2 * self._n_cap :]
+        return _point_velocities(self._twists(q, qdot)[self._kp_joint], points)
 
     def capsule_point_velocities(
         self, q: ArrayLike, qdot: ArrayLike, capsule_index: ArrayLike, points_m: ArrayLike
@@ -179,15 +211,7 @@ class RobotModel:
         q, qdot = self._check_q(q), self._check_q(qdot, "qdot")
         index = np.asarray(capsule_index, dtype=np.intp)
         points = np.asarray(points_m, dtype=np.float64).reshape(len(index), 3)
-        # WORLD-frame joint Jacobian columns are spatial velocities at the base origin;
-        # in a serial chain, link i moves with the sum of columns 1..i times qdot.
-        jacobian = pin.computeJointJacobians(self._model, self._data, q)
-        self._cached_q = None
-        spatial = np.zeros((self._model.njoints, 6))
-        spatial[1:] = np.cumsum((jacobian * qdot).T, axis=0)
-        link = spatial[self._cap_joint[index]]
-        w = link[:, 3:]  # omega x p, written out: np.cross costs ~25 us per call
-        return link[:, :3] + w[:, _NEXT] * points[:, _PREV] - w[:, _PREV] * points[:, _NEXT]
+        return _point_velocities(self._twists(q, qdot)[self._cap_joint[index]], points)
 
     def frame_jacobian(self, q: ArrayLike, frame_name: str) -> FloatArray:
         """(6, nq) Jacobian of a frame, LOCAL_WORLD_ALIGNED: rows v (m/s) then omega (rad/s)."""
@@ -361,12 +385,12 @@ class RobotModel:
 
     def collision_capsules(self, q: ArrayLike) -> CapsuleSet:
         """The robot's collision capsules (one or more per link) in the base frame."""
-        points = self._transform_points(self._check_q(q), self._cap_joint, self._cap_local)
-        count = len(self.link_names)
+        points = self._points(self._check_q(q))
+        count = self._n_cap
         return CapsuleSet(
             names=self.link_names,
             start_m=points[:count],
-            end_m=points[count:],
+            end_m=points[count : 2 * count],
             radius_m=self._cap_radius,
         )
 
@@ -381,6 +405,12 @@ def _homogeneous(points_m: ArrayLike) -> FloatArray:
     """(N, 3) points -> (N, 4, 1) homogeneous column vectors."""
     points = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     return np.concatenate([points, np.ones((len(points), 1))], axis=1)[:, :, None]
+
+
+def _point_velocities(twists: FloatArray, points_m: FloatArray) -> FloatArray:
+    """(N, 3) velocities v + omega x p of points p moving with (N, 6) twists (v, omega)."""
+    w = twists[:, 3:]  # omega x p, written out: np.cross costs ~25 us per call
+    return twists[:, :3] + w[:, _NEXT] * points_m[:, _PREV] - w[:, _PREV] * points_m[:, _NEXT]
 
 
 def _skew(v: FloatArray) -> FloatArray:
