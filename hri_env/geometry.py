@@ -10,8 +10,10 @@ every point array holds x, y, z.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,10 +64,10 @@ def concatenate_capsules(sets: Sequence[CapsuleSet]) -> CapsuleSet:
     if len(sets) == 1:
         return sets[0]
     return CapsuleSet(
-        names=sum((s.names for s in sets), ()),
-        start_m=np.concatenate([np.asarray(s.start_m, dtype=float).reshape(-1, 3) for s in sets]),
-        end_m=np.concatenate([np.asarray(s.end_m, dtype=float).reshape(-1, 3) for s in sets]),
-        radius_m=np.concatenate([np.asarray(s.radius_m, dtype=float).reshape(-1) for s in sets]),
+        names=tuple(chain.from_iterable(s.names for s in sets)),
+        start_m=np.concatenate([np.reshape(s.start_m, (-1, 3)) for s in sets], dtype=float),
+        end_m=np.concatenate([np.reshape(s.end_m, (-1, 3)) for s in sets], dtype=float),
+        radius_m=np.concatenate([np.reshape(s.radius_m, -1) for s in sets], dtype=float),
     )
 
 
@@ -84,14 +86,34 @@ def _closest_params(
     Ericson's case analysis without branches. A segment shorter than 1 nm acts as a point
     (its dot products vanish and the safe divisors keep the parameters finite).
     """
+    # In-place arithmetic (the same operations in the same order): on these small arrays
+    # numpy's per-call cost dominates and every temporary saved counts.
     ae = a * e
     # For crossing lines the bound is below denom; for parallel lines (and points) any s
     # is a valid start, and the clamped alternation below returns a closest pair.
-    denom = np.maximum(ae - b * b, _PARALLEL_SIN_SQ * ae + _TINY)
-    s = np.minimum(np.maximum((b * f - c * e) / denom, 0.0), 1.0)
-    t = np.minimum(np.maximum((b * s + f) / np.maximum(e, _DEGENERATE_LENGTH_SQ_M2), 0.0), 1.0)
-    s = np.minimum(np.maximum((b * t - c) / np.maximum(a, _DEGENERATE_LENGTH_SQ_M2), 0.0), 1.0)
-    return s, t
+    denom = b * b
+    np.subtract(ae, denom, out=denom)
+    ae *= _PARALLEL_SIN_SQ
+    ae += _TINY
+    np.maximum(denom, ae, out=denom)
+    s = b * f
+    s -= c * e
+    s /= denom
+    _clamp_unit(s)
+    t = b * s
+    t += f
+    t /= np.maximum(e, _DEGENERATE_LENGTH_SQ_M2)
+    _clamp_unit(t)
+    s = b * t
+    s -= c
+    s /= np.maximum(a, _DEGENERATE_LENGTH_SQ_M2)
+    return _clamp_unit(s), t
+
+
+def _clamp_unit(x: FloatArray) -> FloatArray:
+    """Clamp ``x`` to [0, 1] in place (NaN stays NaN)."""
+    np.maximum(x, 0.0, out=x)
+    return np.minimum(x, 1.0, out=x)
 
 
 def segment_segment_params(
@@ -116,7 +138,10 @@ def segment_segment_params(
     d1 = p1 - p0
     d2 = q1 - q0
     r = p0 - q0
-    return _closest_params(_dot(d1, d1), _dot(d2, d2), _dot(d1, d2), _dot(d1, r), _dot(d2, r))
+    dots = (_dot(d1, d1), _dot(d2, d2), _dot(d1, d2), _dot(d1, r), _dot(d2, r))
+    shape = np.broadcast_shapes(*(x.shape for x in dots))
+    s, t = _closest_params(*(np.atleast_1d(x) for x in dots))  # in place: arrays, not scalars
+    return s.reshape(shape), t.reshape(shape)
 
 
 def segment_segment_distance(
@@ -229,15 +254,12 @@ def capsule_distances(
         fallback = np.where(apart, centres / np.where(apart, centre_m, 1.0), _UP[:, None, None])
         diff = np.where(touching, fallback, diff)
         scale = np.where(touching, 1.0, axis_m)
-    normal = diff / scale
-    closest_a = on_a + ra[None, :, None] * normal
-    closest_b = on_b - rb[None, None, :] * normal
-    return (
-        axis_m - ra[:, None] - rb[None, :],
-        closest_a.transpose(1, 2, 0),
-        closest_b.transpose(1, 2, 0),
-        normal.transpose(1, 2, 0),
-    )
+    normal = np.divide(diff, scale, out=diff)
+    on_a += ra[None, :, None] * normal  # now the closest points on the surfaces
+    on_b -= rb[None, None, :] * normal
+    distance = axis_m - ra[:, None]
+    distance -= rb
+    return distance, on_a.transpose(1, 2, 0), on_b.transpose(1, 2, 0), normal.transpose(1, 2, 0)
 
 
 def point_capsule_distances(points: FloatArray, capsules: CapsuleSet) -> FloatArray:
@@ -293,7 +315,7 @@ def ray_capsule_clearance(
     Raises:
         ValueError: If ``target_margin_m`` is negative or not finite.
     """
-    if not np.isfinite(target_margin_m) or target_margin_m < 0.0:
+    if not (math.isfinite(target_margin_m) and target_margin_m >= 0.0):
         raise ValueError(f"target_margin_m must be finite and >= 0, got {target_margin_m}")
     origins = np.asarray(origins, dtype=float)
     q0, q1, radius = _as_capsule_arrays(capsules)
@@ -308,7 +330,7 @@ def ray_capsule_clearance(
     # With r = origin - q0: c = w.r, f = d2.r, rr = r.r.
     if origins.ndim == 1:  # One shared origin: the r terms are per capsule only.
         to_q0 = q0 - origins
-        c = -(w @ to_q0.T)
+        c = np.negative(w @ to_q0.T)
         f = -(d2 * to_q0).sum(axis=1)
         rr = (to_q0 * to_q0).sum(axis=1)
     else:
@@ -321,14 +343,37 @@ def ray_capsule_clearance(
             + (q0 * q0).sum(axis=1)
         )
     # The clamped alternation of _closest_params with a = 1 and s in [0, kept length];
-    # h = c - t b gives s and the squared distance |r + s w - t d2|^2.
-    denom = np.maximum(e - b * b, _PARALLEL_SIN_SQ * e + _TINY)
-    s = np.minimum(np.maximum((b * f - c * e) / denom, 0.0), kept_m)
-    t = np.minimum(np.maximum((b * s + f) / np.maximum(e, _DEGENERATE_LENGTH_SQ_M2), 0.0), 1.0)
-    h = c - t * b
-    s = np.minimum(np.maximum(-h, 0.0), kept_m)
-    axis_sq = rr + t * (t * e - (f + f)) + s * (h + h + s)
-    return np.sqrt(np.maximum(axis_sq, 0.0)) - radius, s
+    # h = c - t b gives s and the squared distance |r + s w - t d2|^2. In-place arithmetic
+    # (same operations, same order) saves temporaries on these small arrays.
+    denom = b * b
+    np.subtract(e, denom, out=denom)
+    np.maximum(denom, _PARALLEL_SIN_SQ * e + _TINY, out=denom)
+    s = b * f
+    s -= c * e
+    s /= denom
+    np.maximum(s, 0.0, out=s)
+    np.minimum(s, kept_m, out=s)
+    t = b * s
+    t += f
+    t /= np.maximum(e, _DEGENERATE_LENGTH_SQ_M2)
+    _clamp_unit(t)
+    h = t * b
+    np.subtract(c, h, out=h)
+    np.negative(h, out=s)
+    np.maximum(s, 0.0, out=s)
+    np.minimum(s, kept_m, out=s)
+    axis_sq = t * e
+    axis_sq -= f + f
+    axis_sq *= t
+    np.add(rr, axis_sq, out=axis_sq)
+    h += h
+    h += s
+    h *= s
+    axis_sq += h
+    np.maximum(axis_sq, 0.0, out=axis_sq)
+    clearance = np.sqrt(axis_sq, out=axis_sq)
+    clearance -= radius
+    return clearance, s
 
 
 def ray_capsule_hit(
