@@ -214,6 +214,7 @@ class KeypointFrame:
 
 IgnoreSets = Sequence[Sequence[int]]
 """For each COCO-18 keypoint, indices of capsules that may not hide it (its own body parts)."""
+_IndexSets = tuple[tuple[int, ...], ...]
 
 
 class KeypointSensor:
@@ -260,6 +261,9 @@ class KeypointSensor:
             (1.0 - config.far_confidence_factor) / far_span_m if far_span_m > 0 else 0.0
         )
         self._far_offset = 1.0 + self._far_slope * config.far_start_m
+        self._min_depth_m = k.min_depth_m
+        self._max_depth_m = k.max_depth_m
+        self._period_s = config.period_s
         self._rng: np.random.Generator | None = None
         self._queue: deque[KeypointFrame] = deque()
         self._next_capture_s = 0.0
@@ -330,7 +334,6 @@ class KeypointSensor:
             raise ValueError(f"true_keypoints_m must have shape (18, 3), got {kp.shape}")
         cfg = self.config
         cam = self.camera
-        k = cam.intrinsics
         # The same draws every frame, whatever is switched off: switching one effect off
         # leaves the random numbers of the others unchanged.
         normals = rng.standard_normal((4, NUM_KEYPOINTS))
@@ -338,12 +341,14 @@ class KeypointSensor:
 
         pc = (kp - cam.position_m) @ cam.rotation
         z = pc[:, 2]
-        seen = np.isfinite(z)  # a NaN coordinate makes every camera coordinate NaN
-        z_safe = np.where(z != 0.0, z, 1.0)
+        z_safe = z if z.all() else np.where(z != 0.0, z, 1.0)
         uv = pc[:, :2] / z_safe[:, None] * self._focal_px + self._centre_px
         if cfg.field_of_view:
-            seen &= (z >= k.min_depth_m) & (z <= k.max_depth_m)
+            # Comparisons with NaN are False: a NaN keypoint is never seen.
+            seen = (z >= self._min_depth_m) & (z <= self._max_depth_m)
             seen &= ((uv >= 0.0) & (uv < self._size_px)).all(axis=1)
+        else:
+            seen = np.isfinite(z)  # a NaN coordinate makes every camera coordinate NaN
 
         depth_read = z
         if cfg.occlusion and occluders:
@@ -353,13 +358,14 @@ class KeypointSensor:
                 depth_read = z.copy()
                 depth_read[edge_rows] = edge_depth
 
+        seen &= uniforms >= cfg.dropout_probability
         if cfg.confidence_model:
             confidence = self._confidence(uv, z, normals[3])
+            confidence[~seen] = 0.0
+            detected = seen & (confidence >= cfg.confidence_threshold)
         else:
-            confidence = np.ones(NUM_KEYPOINTS)
-        seen &= uniforms >= cfg.dropout_probability
-        confidence = np.where(seen, confidence, 0.0)
-        detected = seen & (confidence >= cfg.confidence_threshold)
+            confidence = seen.astype(float)
+            detected = seen if cfg.confidence_threshold <= 1.0 else np.zeros_like(seen)
 
         # Noisy pixel and depth, deprojected; written as an offset from the true point
         # (the same algebra as deprojecting the noisy pixel at the noisy depth) so that a
@@ -371,23 +377,28 @@ class KeypointSensor:
         z_read = z + dz
         offset = pc * (dz / z_safe)[:, None]
         offset[:, :2] += noise[:2].T * z_read[:, None]
-        positions = np.where(detected[:, None], kp + offset @ cam.rotation.T, np.nan)
+        positions = kp + offset @ cam.rotation.T
         # Per-axis standard deviation: the mean of the depth variance and twice the lateral
         # variance, an isotropic stand-in for the ray-aligned covariance.
         std = z_read * np.sqrt(z_read * z_read * self._axial_sq_third + self._lateral_sq_third)
+        if not detected.all():
+            missed = ~detected
+            positions[missed] = np.nan
+            std[missed] = np.nan
+        t_capture_s = float(t_s)
         frame = KeypointFrame(
-            t_capture_s=float(t_s),
-            t_available_s=float(t_s) + cfg.latency_s,
+            t_capture_s=t_capture_s,
+            t_available_s=t_capture_s + cfg.latency_s,
             positions_m=positions,
             confidence=confidence,
             detected=detected,
-            measurement_std_m=np.where(detected, std, np.nan),
+            measurement_std_m=std,
         )
         self._queue.append(frame)
         # This capture takes the clock tick nearest to it (callers may capture a little
         # early or late); the next one is due a period later.
-        period = cfg.period_s
-        self._next_capture_s = (round(t_s / period) + 1) * period
+        period = self._period_s
+        self._next_capture_s = (round(t_capture_s / period) + 1) * period
         return frame
 
     def _confidence(self, uv: FloatArray, z: FloatArray, noise: FloatArray) -> FloatArray:
@@ -399,7 +410,7 @@ class KeypointSensor:
             ramp = np.minimum(np.maximum(edge_px, 0.0), cfg.border_margin_px)
             confidence = confidence * (ramp * self._border_slope + cfg.border_confidence_factor)
         if self._far_slope:
-            far = np.minimum(np.maximum(z, cfg.far_start_m), self.camera.intrinsics.max_depth_m)
+            far = np.minimum(np.maximum(z, cfg.far_start_m), self._max_depth_m)
             confidence = confidence * (self._far_offset - self._far_slope * far)
         confidence = confidence + cfg.confidence_noise_sd * noise
         return np.minimum(np.maximum(confidence, 0.0), 1.0)
@@ -437,16 +448,16 @@ class KeypointSensor:
             self.camera.position_m, kp, caps, cfg.occlusion_margin_m
         )
         if ignore is not None:
-            clearance = clearance + self._ignore_offsets(occluders, ignore)
+            clearance += self._ignore_offsets(occluders, ignore)
         # fmin skips NaN: an absent capsule (NaN end points) or keypoint never blocks.
         worst_m = np.fmin.reduce(clearance, axis=1)
         hidden = worst_m < 0.0
         if not cfg.occluder_depth_at_edges:
             return hidden, None, None
         at_edge = hidden & (worst_m > -cfg.edge_band_m)
-        if not at_edge.any():
-            return hidden, None, None
         rows = np.flatnonzero(at_edge)
+        if not len(rows):
+            return hidden, None, None
         clearance = clearance[rows]
         # Entry of the sight line into the capsule, as for a sphere of the capsule's radius
         # around the closest axis point (exact for spheres, slightly deep for slanted
@@ -469,12 +480,21 @@ class KeypointSensor:
                 f"ignore must have one entry per occluder set ({len(occluders)}), got {len(ignore)}"
             )
         sizes = tuple(len(o) for o in occluders)
-        key = (sizes, tuple(None if sets is None else tuple(map(tuple, sets)) for sets in ignore))
-        mask = self._ignore_cache.get(key)
+        try:  # index sets given as tuples (the body model's) hash as they are
+            key: tuple = (sizes, tuple(ignore))
+            mask = self._ignore_cache.get(key)
+        except TypeError:  # lists: a hashable copy
+            key = (sizes, _hashable(ignore))
+            mask = self._ignore_cache.get(key)
         if mask is None:
-            mask = np.where(_build_ignore_mask(sizes, key[1]), np.inf, 0.0)
+            mask = np.where(_build_ignore_mask(sizes, _hashable(ignore)), np.inf, 0.0)
             self._ignore_cache[key] = mask
         return mask
+
+
+def _hashable(ignore: Sequence[IgnoreSets | None]) -> tuple[_IndexSets | None, ...]:
+    """``ignore`` as nested tuples."""
+    return tuple(None if sets is None else tuple(map(tuple, sets)) for sets in ignore)
 
 
 def _build_ignore_mask(
