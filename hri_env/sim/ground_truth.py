@@ -19,7 +19,9 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import math
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -109,32 +111,45 @@ class GroundTruthSample:
     Attributes:
         t_s: Simulated time.
         min_distance_m: Smallest surface distance robot-human (inf with no part present).
-        region_distance_m: Smallest distance per body region (inf where none present).
         closest_link: Robot link of the closest pair (None with no part present).
         closest_part: Body part of the closest pair (None with no part present).
         contacts: Every pair within the contact margin.
         pairs: The full link x part distance matrix with closest points and normals.
         part_distance_m: (P,) distance from the robot to each part (NaN when absent).
         part_link_index: (P,) row in ``pairs`` of the link closest to each part.
+        part_robot_velocity_mps: (P, 3) velocity of the robot's point closest to each
+            part (NaN rows for absent parts).
         part_robot_normal_speed_mps: (P,) speed of the robot's closest point towards
             each part, along that pair's normal (NaN for absent parts).
         human: The body parts at ``t_s``.
+        regions: The body regions, in the order of ``region_minima_m``.
+        region_minima_m: (R,) smallest distance per region (NaN where none present).
         previous_human: ``(t_s, capsules)`` of the sample before (None on the first), for
             the finite differences of :attr:`part_human_speed_mps`.
     """
 
     t_s: float
     min_distance_m: float
-    region_distance_m: dict[str, float]
     closest_link: str | None
     closest_part: str | None
     contacts: list[Contact]
     pairs: PairDistances
     part_distance_m: FloatArray
     part_link_index: NDArray[np.intp]
+    part_robot_velocity_mps: FloatArray
     part_robot_normal_speed_mps: FloatArray
     human: CapsuleSet
+    regions: tuple[str, ...] = field(repr=False)
+    region_minima_m: FloatArray = field(repr=False)
     previous_human: tuple[float, CapsuleSet] | None = field(default=None, repr=False)
+
+    @cached_property
+    def region_distance_m(self) -> dict[str, float]:
+        """Smallest distance per body region (inf where none present)."""
+        return {
+            region: value if value == value else math.inf  # NaN: no part present
+            for region, value in zip(self.regions, self.region_minima_m.tolist(), strict=True)
+        }
 
     @property
     def part_links(self) -> tuple[str, ...]:
@@ -290,17 +305,16 @@ class GroundTruth:
         end_pairs = _pair_distances(end_robot, human)
         samples: list[GroundTruthSample] = []
         if len(times) > 1 and self._may_touch(last, times[-1], q_arr, human, end_pairs):
-            for k in range(len(times) - 1):
+            span_s = times[-1] - last.t_s
+            for k, t_k in enumerate(times[:-1]):
                 if human_at is None:
-                    inner = _interpolate(
-                        last.human, human, (times[k] - last.t_s) / (times[-1] - last.t_s)
-                    )
+                    inner = _interpolate(last.human, human, (t_k - last.t_s) / span_s)
                 else:
-                    inner = human_at(float(times[k]))
+                    inner = human_at(t_k)
                     self._check_human(inner)
-                samples.append(self._sample(float(times[k]), q_arr[k], qdot_arr[k], inner, None))
+                samples.append(self._sample(t_k, q_arr[k], qdot_arr[k], inner, None))
         samples.append(
-            self._sample(float(times[-1]), q_arr[-1], qdot_arr[-1], human, end_robot, end_pairs)
+            self._sample(times[-1], q_arr[-1], qdot_arr[-1], human, end_robot, end_pairs)
         )
         return samples
 
@@ -321,58 +335,75 @@ class GroundTruth:
             pairs = _pair_distances(robot_capsules, human)
         distance = pairs.distance_m
         parts = self._part_index
-        finite = np.where(np.isnan(distance), np.inf, distance)
-        rows = finite.argmin(axis=0)
-        part_distance = distance[rows, parts]
+        # An absent part has a NaN column; with every part present (the usual case) the
+        # NaN handling is skipped.
+        all_present = not math.isnan(distance.sum())
+        if all_present:
+            rows = distance.argmin(axis=0)
+            part_distance = distance[rows, parts]
+            present = None
+        else:
+            rows = np.where(np.isnan(distance), np.inf, distance).argmin(axis=0)
+            part_distance = distance[rows, parts]
+            present = ~np.isnan(part_distance)
         normal = pairs.normal[rows, parts]
         region_min = np.fmin.reduceat(part_distance[self._region_order], self._region_starts)
         closest_link = closest_part = None
         min_distance = math.inf
-        present = ~np.isnan(part_distance)
-        if present.any():
-            column = int(finite[rows, parts].argmin())
+        if present is None or present.any():
+            if present is None:
+                column = int(part_distance.argmin())
+            else:
+                column = int(np.where(present, part_distance, np.inf).argmin())
             min_distance = float(part_distance[column])
             closest_link, closest_part = pairs.links[rows[column]], pairs.parts[column]
-        robot_speed = self._robot_normal_speeds(q, qdot, pairs, rows, normal, present)
+        velocity, robot_speed = self._robot_point_velocities(q, qdot, pairs, rows, normal, present)
         last = self._last
         previous = None if last is None else (last.t_s, last.human)
         contacts: list[Contact] = []
         if min_distance <= self.contact_margin_m:
             contacts = self._contacts(q, qdot, human, pairs, t_s, previous)
-        self._last = _State(t_s, q, human, pairs, min_distance)
+        self._last = _State(t_s, q, human, pairs, min_distance, all_present)
         return GroundTruthSample(
             t_s=t_s,
             min_distance_m=min_distance,
-            region_distance_m={
-                region: value if value == value else math.inf  # NaN: no part present
-                for region, value in zip(self.regions, region_min.tolist(), strict=True)
-            },
             closest_link=closest_link,
             closest_part=closest_part,
             contacts=contacts,
             pairs=pairs,
             part_distance_m=part_distance,
             part_link_index=rows,
+            part_robot_velocity_mps=velocity,
             part_robot_normal_speed_mps=robot_speed,
             human=human,
+            regions=self.regions,
+            region_minima_m=region_min,
             previous_human=previous,
         )
 
-    def _robot_normal_speeds(
+    def _robot_point_velocities(
         self,
         q: FloatArray,
         qdot: FloatArray,
         pairs: PairDistances,
         rows: NDArray[np.intp],
         normal: FloatArray,
-        present: NDArray[np.bool_],
-    ) -> FloatArray:
-        """Speed along ``normal`` of the robot's closest point to each part (NaN if absent)."""
+        present: NDArray[np.bool_] | None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Velocity of the robot's point closest to each part and its speed along ``normal``.
+
+        NaN for absent parts (``present`` False; None: every part present).
+        """
         if not qdot.any():
-            return np.where(present, 0.0, np.nan)
+            velocity = np.zeros((len(rows), 3))
+            speed = np.zeros(len(rows))
+            if present is not None:
+                velocity[~present] = np.nan
+                speed[~present] = np.nan
+            return velocity, speed
         points = pairs.robot_point_m[rows, self._part_index]
         velocity = self.robot.capsule_point_velocities(q, qdot, rows, points)
-        return (velocity * normal).sum(axis=1)
+        return velocity, (velocity * normal).sum(axis=1)
 
     def _contacts(
         self,
@@ -430,15 +461,23 @@ class GroundTruth:
         both surfaces can cover together; its minimum is (d0 + d1 - X) / 2. The test
         runs on the closest pair first: (min d0 + min d1 - max X) / 2 bounds every pair.
         """
-        travel_rad = np.abs(q[0] - last.q) + np.abs(q[1:] - q[:-1]).sum(axis=0)
+        d0, d1 = last.pairs.distance_m, end_pairs.distance_m
+        end_min_m = np.fmin.reduce(d1, axis=None)  # NaN when nobody is present at the end
+        if last.min_distance_m == math.inf and math.isnan(end_min_m):
+            return False  # nobody at either end
+        path = np.concatenate((last.q[None], q))
+        steps = path[1:] - path[:-1]
+        travel_rad = np.abs(steps, out=steps).sum(axis=0)
         robot_path_m = self._sweep_radius_m @ travel_rad
         human_path_m = _human_path_bound_m(
             last.human, human, self.human_speed_bound_mps * (t_end_s - last.t_s)
         )
-        d0, d1 = last.pairs.distance_m, end_pairs.distance_m
-        same_parts = bool((np.isnan(d1[0]) == np.isnan(d0[0])).all())
+        all_present = not math.isnan(d1.sum())
+        same_parts = (all_present and last.all_present) or bool(
+            (np.isnan(d1[0]) == np.isnan(d0[0])).all()
+        )
         if same_parts:
-            closest = last.min_distance_m + np.fmin.reduce(d1, axis=None)
+            closest = last.min_distance_m + end_min_m
             quick = 0.5 * (closest - robot_path_m.max() - np.fmax.reduce(human_path_m))
             if not quick <= self.contact_margin_m:  # also when nobody is present (NaN)
                 return False
@@ -458,19 +497,21 @@ class GroundTruth:
 
     def _check_frame(
         self, t_s: ArrayLike, q: ArrayLike, qdot: ArrayLike, last_t_s: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        times = np.asarray(t_s, dtype=np.float64)
+    ) -> tuple[list[float], FloatArray, FloatArray]:
+        times_arr = np.asarray(t_s, dtype=np.float64)
         q_arr = np.asarray(q, dtype=np.float64)
         qdot_arr = np.asarray(qdot, dtype=np.float64)
-        if times.ndim != 1 or not len(times) or not np.isfinite(times).all():
+        times = times_arr.tolist() if times_arr.ndim == 1 else []
+        # Python sums: NaN or inf anywhere makes them non-finite (cheaper than np.isfinite).
+        if not times or not math.isfinite(sum(times)):
             raise ValueError(f"t_s must be a non-empty 1-D array of finite times, got {t_s!r}")
         shape = (len(times), self.robot.nq)
         for name, arr in (("q", q_arr), ("qdot", qdot_arr)):
-            if arr.shape != shape or not np.isfinite(arr).all():
+            if arr.shape != shape or not math.isfinite(arr.sum()):
                 raise ValueError(f"{name} must be {shape} finite numbers, one row per time")
-        if times[0] <= last_t_s or not (times[1:] > times[:-1]).all():
+        if times[0] <= last_t_s or not all(map(operator.lt, times, times[1:])):
             raise ValueError(
-                f"t_s must increase strictly from the last sample at {last_t_s} s, got {times}"
+                f"t_s must increase strictly from the last sample at {last_t_s} s, got {times_arr}"
             )
         return times, q_arr, qdot_arr
 
@@ -488,11 +529,25 @@ class _State:
     human: CapsuleSet
     pairs: PairDistances
     min_distance_m: float
+    all_present: bool
 
 
 def _pair_distances(robot: CapsuleSet, human: CapsuleSet) -> PairDistances:
+    start = np.asarray(human.start_m, dtype=np.float64)
+    if math.isnan(start.sum()) and np.isnan(start).any(axis=1).all():
+        return _absent_pairs(robot.names, human.names)  # nobody: every distance is NaN
     distance, on_robot, on_human, normal = capsule_distances(robot, human)
     return PairDistances(robot.names, human.names, distance, on_robot, on_human, normal)
+
+
+@functools.lru_cache(maxsize=8)
+def _absent_pairs(links: tuple[str, ...], parts: tuple[str, ...]) -> PairDistances:
+    """All-NaN pair distances (no part present), shared and read-only."""
+    distance = np.full((len(links), len(parts)), np.nan)
+    points = np.full((len(links), len(parts), 3), np.nan)
+    for array in (distance, points):
+        array.flags.writeable = False
+    return PairDistances(links, parts, distance, points, points, points)
 
 
 def link_sweep_radii(robot: RobotModel) -> FloatArray:
@@ -573,8 +628,10 @@ def _human_path_bound_m(before: CapsuleSet, after: CapsuleSet, speed_path_m: flo
     start_shift = after.start_m - before.start_m
     end_shift = after.end_m - before.end_m
     shift_sq = np.fmax((start_shift * start_shift).sum(axis=1), (end_shift * end_shift).sum(axis=1))
-    chord = np.sqrt(shift_sq) + np.abs(after.radius_m - before.radius_m)
-    return np.fmax(chord, speed_path_m)
+    chord = np.sqrt(shift_sq, out=shift_sq)
+    if after.radius_m is not before.radius_m:  # the body model keeps one radius array
+        chord += np.abs(after.radius_m - before.radius_m)
+    return np.fmax(chord, speed_path_m, out=chord)
 
 
 def _interpolate(before: CapsuleSet, after: CapsuleSet, fraction: float) -> CapsuleSet:
