@@ -22,38 +22,28 @@ def judge_input(
 ) -> JudgeInput:
     """The judge's view of one ground-truth sample.
 
-    For each body part the closest robot link is found; the robot's velocity at its
-    closest point, projected on the normal from robot to part, is the speed toward
-    the part (the speed PFL constrains).
+    For each body part the sample holds its closest robot link, the distance and the
+    robot's velocity at its closest point; that velocity projected on the normal from
+    robot to part is the speed toward the part (the speed PFL constrains).
 
     Args:
         sample: The ground truth at ``state.t_s``.
         state: The executor's state at the same instant.
-        model: The robot model (batched point velocities).
+        model: The robot model (kept for callers; the sample carries the velocities).
         dt_s: Time span the sample stands for.
         stopping_time_s: Duration of a category-2 stop from ``state``.
     """
-    pairs = sample.pairs
-    distances = pairs.distance_m
-    n_parts = distances.shape[1]
-    present = np.isfinite(distances).all(axis=0)
-    closest_link = np.argmin(np.where(np.isfinite(distances), distances, np.inf), axis=0)
-    columns = np.arange(n_parts)
-    distance = np.where(present, distances[closest_link, columns], np.nan)
-    points = pairs.robot_point_m[closest_link, columns]
-    normal = pairs.normal[closest_link, columns]
+    distance = sample.part_distance_m
+    n_parts = len(distance)
     moving = state.sdot_radps > 0.0
-    if moving and present.any():
-        safe_points = np.where(present[:, None], points, 0.0)
-        velocity = model.capsule_point_velocities(
-            state.q_rad, state.qdot_radps, closest_link, safe_points
-        )
-        toward = np.einsum("pk,pk->p", velocity, np.nan_to_num(normal))
-        max_point_speed = max(float(np.sqrt((velocity**2).sum(axis=1)).max()), state.ee_speed_mps)
+    if moving and sample.min_distance_m != math.inf:  # moving, some part present
+        toward = sample.part_robot_normal_speed_mps  # NaN for absent parts
+        velocity = sample.part_robot_velocity_mps
+        fastest_sq = float(np.fmax.reduce((velocity * velocity).sum(axis=1)))  # skips NaN
+        max_point_speed = max(math.sqrt(fastest_sq), state.ee_speed_mps)
     else:
-        toward = np.zeros(n_parts)
+        toward = np.where(np.isnan(distance), np.nan, 0.0)
         max_point_speed = state.ee_speed_mps if moving else 0.0
-    toward = np.where(present, toward, np.nan)
     contacts = tuple(
         ContactInput(
             part=c.part,
