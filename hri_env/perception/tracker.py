@@ -25,6 +25,7 @@ from typing import Final
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
+from numpy.typing import NDArray
 
 from hri_env.geometry import BoolArray, FloatArray
 from hri_env.keypoints import COCO18
@@ -141,8 +142,10 @@ class KeypointTracker:
         """Forget every track (a new episode)."""
         n = self.num_keypoints
         self._t: float | None = None
-        self._pos = np.zeros((n, 3))
-        self._vel = np.zeros((n, 3))
+        # Positions and velocities in one array, so the Kalman correction of both is one
+        # numpy call; _pos and _vel are views of it.
+        self._state = np.zeros((2, n, 3))
+        self._pos, self._vel = self._state
         self._p00 = np.zeros(n)  # position variance (per axis)
         self._p01 = np.zeros(n)  # position-velocity covariance
         self._p11 = np.zeros(n)  # velocity variance
@@ -180,44 +183,59 @@ class KeypointTracker:
         Raises:
             ValueError: Wrong array shapes, or a frame older than the filter state.
         """
+        self.ingest(frame)
+        return self.predict(frame.t_capture_s)
+
+    def ingest(self, frame: KeypointFrame) -> None:
+        """Fold in one frame (at its capture time) without building an estimate.
+
+        :meth:`update` without its result: for callers that estimate at another time
+        (:meth:`positions_at` after the latency), one estimate fewer per frame.
+
+        Raises:
+            ValueError: Wrong array shapes, or a frame older than the filter state.
+        """
         n = self.num_keypoints
         z = np.asarray(frame.positions_m, dtype=float)
         if z.shape != (n, 3):
             raise ValueError(f"frame.positions_m must have shape ({n}, 3), got {z.shape}")
         t = float(frame.t_capture_s)
-        if self._t is not None:
-            if not t >= self._t - 1e-12:
-                raise ValueError(
-                    f"frames must arrive in capture order: got t={t} after t={self._t}"
-                )
-            if t > self._t:
-                self._predict_state(t - self._t)
+        if self._t is not None and not t >= self._t - 1e-12:
+            raise ValueError(f"frames must arrive in capture order: got t={t} after t={self._t}")
+        has = np.asarray(frame.detected, dtype=bool) & np.isfinite(z).all(axis=1)
+        if not (has.any() or self._active.any()):
+            # Nothing tracked and nothing to start: only the time moves. The state of
+            # inactive tracks is never read; a restart overwrites all of it.
+            self._t = t
+            return
+        if self._t is not None and t > self._t:
+            self._predict_state(t - self._t)
         self._t = t
 
-        has = np.asarray(frame.detected, dtype=bool) & np.isfinite(z).all(axis=1)
         r_var = self._measurement_variance(frame.measurement_std_m, n)
         cfg = self.config
         # Gate, then the Kalman update of every axis. Rows that are not updated get a zero
         # gain, which leaves their state exactly as it was.
-        y = np.where(has[:, None], z - self._pos, 0.0)
+        y = z - self._pos
+        y[~has] = 0.0
         s = self._p00 + r_var
         d2 = (y * y).sum(axis=1) / s
         tracked = has & self._active
-        accept = tracked & (d2 <= cfg.gate_chi2)
-        reject = tracked & ~accept
+        within = d2 <= cfg.gate_chi2  # rows without a measurement have d2 = 0
+        accept = tracked & within
+        restart = has & ~self._active
         # Count consecutive rejections (frames without a measurement keep the count).
-        self._rejections = np.where(
-            reject, self._rejections + 1, np.where(accept, 0, self._rejections)
-        )
-        restart = (has & ~self._active) | (
-            reject & (self._rejections >= cfg.reinit_after_rejections)
-        )
+        self._rejections[accept] = 0
+        if not within.all():
+            reject = tracked & ~within
+            self._rejections[reject] += 1
+            restart |= reject & (self._rejections >= cfg.reinit_after_rejections)
         if accept.any():
             gain = np.where(accept, 1.0 / s, 0.0)
             k0 = self._p00 * gain
             k1 = self._p01 * gain
-            self._pos = self._pos + k0[:, None] * y
-            self._vel = self._vel + k1[:, None] * y
+            # x += K y for positions (k0) and velocities (k1) in one call.
+            self._state += np.stack((k0, k1))[:, :, None] * y
             # P = (I - K H) P, symmetric for this 2 x 2 structure.
             one_minus_k0 = 1.0 - k0
             self._p11 = self._p11 - k1 * self._p01
@@ -233,7 +251,6 @@ class KeypointTracker:
             self._rejections[restart] = 0
         self._last_measured_s[accept | restart] = t
         self._active &= t - self._last_measured_s <= cfg.lost_timeout_s
-        return self.predict(t)
 
     def predict(self, t_s: float) -> TrackedKeypoints:
         """The estimate extrapolated to ``t_s`` (no measurement; the state is not changed).
@@ -275,10 +292,47 @@ class KeypointTracker:
             age_s=age,
         )
 
+    def positions_at(
+        self, t_s: float, rows: NDArray[np.intp] | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Positions and velocities extrapolated to ``t_s`` (NaN where not tracked).
+
+        The part of :meth:`predict` a controller needs, without the uncertainties.
+
+        Args:
+            t_s: Time of the estimate (not before the filter state).
+            rows: Keypoints to return (e.g. the observed subset); all when None.
+
+        Returns:
+            ``(positions_m, velocities_mps)``, each (len(rows), 3), new arrays.
+
+        Raises:
+            ValueError: ``t_s`` is earlier than the filter state.
+        """
+        n = self.num_keypoints if rows is None else len(rows)
+        if self._t is None:
+            return np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        t_s = float(t_s)
+        dt = t_s - self._t
+        if dt < -1e-12:
+            raise ValueError(f"cannot predict back in time: t_s={t_s} before t={self._t}")
+        valid = self._active & (t_s - self._last_measured_s <= self.config.lost_timeout_s)
+        positions = self._pos + self._vel * dt if dt > 0.0 else self._pos.copy()
+        velocities = self._vel
+        if rows is not None:
+            positions, velocities, valid = positions[rows], velocities[rows], valid[rows]
+        else:
+            velocities = velocities.copy()
+        if not valid.all():
+            lost = ~valid
+            positions[lost] = np.nan
+            velocities[lost] = np.nan
+        return positions, velocities
+
     def _predict_state(self, dt: float) -> None:
         """Advance every track by ``dt`` (x = F x, P = F P F^T + Q)."""
         q00, q01, q11 = self.process_noise(dt)
-        self._pos = self._pos + self._vel * dt
+        self._pos += self._vel * dt
         self._p00 = self._p00 + dt * (2.0 * self._p01 + dt * self._p11) + q00
         self._p01 = self._p01 + dt * self._p11 + q01
         self._p11 = self._p11 + q11
