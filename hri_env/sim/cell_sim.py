@@ -280,12 +280,8 @@ class CellSimulation:
                 t_s, keypoints, (robot_caps, human), (None, self.body.keypoint_parts)
             )
         for frame in self.sensor.pop_available(t_s):
-            self.tracker.update(frame)
-        tracked = self.tracker.predict(t_s)
-        self._tracked = (
-            tracked.positions_m[_OBSERVED],
-            tracked.velocities_mps[_OBSERVED],
-        )
+            self.tracker.ingest(frame)
+        self._tracked = self.tracker.positions_at(t_s, _OBSERVED)
 
     def _result(
         self,
