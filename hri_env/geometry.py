@@ -65,9 +65,9 @@ def concatenate_capsules(sets: Sequence[CapsuleSet]) -> CapsuleSet:
         return sets[0]
     return CapsuleSet(
         names=tuple(chain.from_iterable(s.names for s in sets)),
-        start_m=np.concatenate([np.reshape(s.start_m, (-1, 3)) for s in sets], dtype=float),
-        end_m=np.concatenate([np.reshape(s.end_m, (-1, 3)) for s in sets], dtype=float),
-        radius_m=np.concatenate([np.reshape(s.radius_m, -1) for s in sets], dtype=float),
+        start_m=np.concatenate([np.asarray(s.start_m, dtype=float).reshape(-1, 3) for s in sets]),
+        end_m=np.concatenate([np.asarray(s.end_m, dtype=float).reshape(-1, 3) for s in sets]),
+        radius_m=np.concatenate([np.asarray(s.radius_m, dtype=float).reshape(-1) for s in sets]),
     )
 
 
@@ -315,10 +315,43 @@ def ray_capsule_clearance(
     Raises:
         ValueError: If ``target_margin_m`` is negative or not finite.
     """
+    q0, q1, radius = _as_capsule_arrays(capsules)
+    return ray_segment_clearance(origins, targets, q0, q1, radius, target_margin_m)
+
+
+def ray_segment_clearance(
+    origins: FloatArray,
+    targets: FloatArray,
+    start_m: FloatArray,
+    end_m: FloatArray,
+    radius_m: FloatArray,
+    target_margin_m: float = 0.0,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`ray_capsule_clearance` for capsules given as arrays (no ``CapsuleSet``).
+
+    For callers that keep their capsules in arrays of their own (the sensor stacks its
+    occluders into reused buffers).
+
+    Args:
+        origins: (K, 3) start of each sight line, or (3,) one start shared by all.
+        targets: (K, 3) end of the sight lines.
+        start_m: (N, 3) first end point of each capsule axis.
+        end_m: (N, 3) second end point.
+        radius_m: (N,) radii.
+        target_margin_m: Length of sight line left out next to the target (>= 0).
+
+    Returns:
+        ``(clearance_m, along_m)``, each (K, N), as :func:`ray_capsule_clearance`.
+
+    Raises:
+        ValueError: If ``target_margin_m`` is negative or not finite.
+    """
     if not (math.isfinite(target_margin_m) and target_margin_m >= 0.0):
         raise ValueError(f"target_margin_m must be finite and >= 0, got {target_margin_m}")
     origins = np.asarray(origins, dtype=float)
-    q0, q1, radius = _as_capsule_arrays(capsules)
+    q0 = np.asarray(start_m, dtype=float)
+    q1 = np.asarray(end_m, dtype=float)
+    radius = np.asarray(radius_m, dtype=float)
     rays = np.asarray(targets, dtype=float).reshape(-1, 3) - origins
     length_m = np.sqrt((rays * rays).sum(axis=1))
     kept_m = np.maximum(length_m - target_margin_m, 0.0)[:, None]

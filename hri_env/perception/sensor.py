@@ -24,8 +24,7 @@ from hri_env.geometry import (
     BoolArray,
     CapsuleSet,
     FloatArray,
-    concatenate_capsules,
-    ray_capsule_clearance,
+    ray_segment_clearance,
 )
 from hri_env.keypoints import COCO18
 from hri_env.perception.camera import PinholeCamera
@@ -268,6 +267,8 @@ class KeypointSensor:
         self._queue: deque[KeypointFrame] = deque()
         self._next_capture_s = 0.0
         self._ignore_cache: dict[tuple, FloatArray] = {}
+        self._last_ignore: tuple[tuple[int, ...], tuple, FloatArray] | None = None
+        self._stack_buffers: dict[tuple[int, ...], tuple[FloatArray, FloatArray, FloatArray]] = {}
 
     @property
     def period_s(self) -> float:
@@ -350,6 +351,8 @@ class KeypointSensor:
         else:
             seen = np.isfinite(z)  # a NaN coordinate makes every camera coordinate NaN
 
+        if not seen.any():  # nothing in view (or nobody there): nothing to detect
+            return self._queue_frame(t_s, np.full((NUM_KEYPOINTS, 3), np.nan), seen)
         depth_read = z
         if cfg.occlusion and occluders:
             hidden, edge_rows, edge_depth = self._occlusion(kp, pc, occluders, ignore)
@@ -385,14 +388,25 @@ class KeypointSensor:
             missed = ~detected
             positions[missed] = np.nan
             std[missed] = np.nan
+        return self._queue_frame(t_s, positions, detected, confidence, std)
+
+    def _queue_frame(
+        self,
+        t_s: float,
+        positions: FloatArray,
+        detected: BoolArray,
+        confidence: FloatArray | None = None,
+        std: FloatArray | None = None,
+    ) -> KeypointFrame:
+        """Queue a captured frame and move the frame clock on (None: nothing detected)."""
         t_capture_s = float(t_s)
         frame = KeypointFrame(
             t_capture_s=t_capture_s,
-            t_available_s=t_capture_s + cfg.latency_s,
+            t_available_s=t_capture_s + self.config.latency_s,
             positions_m=positions,
-            confidence=confidence,
+            confidence=np.zeros(NUM_KEYPOINTS) if confidence is None else confidence,
             detected=detected,
-            measurement_std_m=std,
+            measurement_std_m=np.full(NUM_KEYPOINTS, np.nan) if std is None else std,
         )
         self._queue.append(frame)
         # This capture takes the clock tick nearest to it (callers may capture a little
@@ -443,9 +457,9 @@ class KeypointSensor:
             the camera depth of the occluder along their sight lines.
         """
         cfg = self.config
-        caps = concatenate_capsules(occluders)
-        clearance, along = ray_capsule_clearance(
-            self.camera.position_m, kp, caps, cfg.occlusion_margin_m
+        starts, ends, radius = self._stack(occluders)
+        clearance, along = ray_segment_clearance(
+            self.camera.position_m, kp, starts, ends, radius, cfg.occlusion_margin_m
         )
         if ignore is not None:
             clearance += self._ignore_offsets(occluders, ignore)
@@ -455,14 +469,13 @@ class KeypointSensor:
         if not cfg.occluder_depth_at_edges:
             return hidden, None, None
         at_edge = hidden & (worst_m > -cfg.edge_band_m)
-        rows = np.flatnonzero(at_edge)
+        rows = at_edge.nonzero()[0]
         if not len(rows):
             return hidden, None, None
         clearance = clearance[rows]
         # Entry of the sight line into the capsule, as for a sphere of the capsule's radius
         # around the closest axis point (exact for spheres, slightly deep for slanted
         # cylinders): along - sqrt(r^2 - axis^2), with axis = clearance + r.
-        radius = np.asarray(caps.radius_m, dtype=float)
         chord_sq = -clearance * (clearance + radius + radius)
         entry_m = along[rows] - np.sqrt(np.maximum(chord_sq, 0.0))
         entry_m = np.where(clearance < 0.0, entry_m, np.inf).min(axis=1)
@@ -470,6 +483,28 @@ class KeypointSensor:
         depth_m = p[:, 2] * entry_m / np.maximum(np.sqrt((p * p).sum(axis=1)), 1e-12)
         hidden[rows] = False
         return hidden, rows, depth_m
+
+    def _stack(self, occluders: Sequence[CapsuleSet]) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The occluders' starts, ends and radii stacked, in buffers reused per set sizes.
+
+        Copying into kept buffers costs a few slice assignments, where building a joined
+        ``CapsuleSet`` costs about ten times more.
+        """
+        sizes = tuple(len(o) for o in occluders)
+        buffers = self._stack_buffers.get(sizes)
+        if buffers is None:
+            total = sum(sizes)
+            buffers = (np.empty((total, 3)), np.empty((total, 3)), np.empty(total))
+            self._stack_buffers[sizes] = buffers
+        starts, ends, radius = buffers
+        low = 0
+        for occluder, size in zip(occluders, sizes, strict=True):
+            high = low + size
+            starts[low:high] = occluder.start_m
+            ends[low:high] = occluder.end_m
+            radius[low:high] = occluder.radius_m
+            low = high
+        return buffers
 
     def _ignore_offsets(
         self, occluders: Sequence[CapsuleSet], ignore: Sequence[IgnoreSets | None]
@@ -480,16 +515,29 @@ class KeypointSensor:
                 f"ignore must have one entry per occluder set ({len(occluders)}), got {len(ignore)}"
             )
         sizes = tuple(len(o) for o in occluders)
-        try:  # index sets given as tuples (the body model's) hash as they are
-            key: tuple = (sizes, tuple(ignore))
-            mask = self._ignore_cache.get(key)
-        except TypeError:  # lists: a hashable copy
-            key = (sizes, _hashable(ignore))
-            mask = self._ignore_cache.get(key)
+        # Fast path: the same index-set objects as last time (the simulation passes the body
+        # model's constant tuples every frame); only kept for tuples, which cannot change.
+        last = self._last_ignore
+        if (
+            last is not None
+            and last[0] == sizes
+            and len(last[1]) == len(ignore)
+            and all(a is b for a, b in zip(last[1], ignore, strict=True))
+        ):
+            return last[2]
+        key = (sizes, _hashable(ignore))
+        mask = self._ignore_cache.get(key)
         if mask is None:
-            mask = np.where(_build_ignore_mask(sizes, _hashable(ignore)), np.inf, 0.0)
+            mask = np.where(_build_ignore_mask(sizes, key[1]), np.inf, 0.0)
             self._ignore_cache[key] = mask
+        immutable = all(sets is None or _all_tuples(sets) for sets in ignore)
+        self._last_ignore = (sizes, tuple(ignore), mask) if immutable else None
         return mask
+
+
+def _all_tuples(sets: IgnoreSets) -> bool:
+    """Whether ``sets`` and every index set in it are tuples (so they cannot change)."""
+    return type(sets) is tuple and all(type(indices) is tuple for indices in sets)
 
 
 def _hashable(ignore: Sequence[IgnoreSets | None]) -> tuple[_IndexSets | None, ...]:
