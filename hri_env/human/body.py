@@ -194,6 +194,10 @@ class BodyModel:
         self._weights = _part_weights(body)
         self._support = (self._weights != 0).astype(float)
         self._hand_extent_m = body.hand_m - body.radius_m("hand")
+        nan = np.full((_N_PARTS, 3), np.nan)
+        nan.flags.writeable = False
+        self._absent = CapsuleSet(PART_NAMES, nan, nan, self.radius_m)
+        """The parts when every keypoint is missing (shared, read-only)."""
 
     @property
     def height_m(self) -> float:
@@ -216,6 +220,8 @@ class BodyModel:
         if kp.shape != (len(COCO18), 3):
             raise ValueError(f"keypoints_m must have shape (18, 3), got {kp.shape}")
         complete = math.isfinite(kp.sum())
+        if not complete and np.isnan(kp).all():
+            return self._absent  # nobody: every part absent
         ends = self._weights @ kp if complete else self._ends_with_missing(kp)
         start, end, forearm = ends[:_N_PARTS], ends[_N_PARTS:-2], ends[-2:]
         lengths_sq = (forearm * forearm).sum(axis=1).tolist()
