@@ -6,6 +6,9 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
+from hri_env.human.scripted import OPERATOR_NAMES
+from hri_env.sim.cell_sim import SENSOR_PRESETS
+
 
 def int_at_least(minimum: int) -> Callable[[str], int]:
     """An argparse ``type`` accepting integers >= ``minimum`` with a clear message."""
@@ -29,6 +32,25 @@ positive_int = int_at_least(1)
 
 non_negative_int = int_at_least(0)
 """Integers >= 0 (a random seed)."""
+
+
+def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register ``--operator``, ``--sensor`` and ``--cell``, shared by every run command."""
+    parser.add_argument(
+        "--operator",
+        default="replace_object",
+        metavar="NAME|FILE",
+        help=f"{', '.join(OPERATOR_NAMES)} or a recording file (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--sensor",
+        choices=SENSOR_PRESETS,
+        default="nominal",
+        help="sensor preset (default: nominal)",
+    )
+    parser.add_argument(
+        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
+    )
 
 
 def display_path(path: Path) -> str:

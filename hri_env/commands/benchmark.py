@@ -33,15 +33,13 @@ from hri_env.bench.runner import (
     CONTINUOUS_ENV_ID,
     DEFAULT_POLICIES,
     DISCRETE_ENV_ID,
-    SENSORS,
     BenchmarkConfig,
     BenchmarkOutcome,
     run_benchmark,
 )
 from hri_env.cell import CellSpec, load_cell
-from hri_env.commands.arguments import positive_int
+from hri_env.commands.arguments import add_scene_arguments, positive_int
 from hri_env.config import ConfigError
-from hri_env.human import OPERATOR_NAMES
 from hri_env.policies import load, load_policy_spec, resolve
 
 DEFAULT_OUT = Path("results/benchmark")
@@ -61,15 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--cycles", type=positive_int, default=20, help="task cycles per episode (default: 20)"
     )
-    parser.add_argument(
-        "--operator",
-        default="replace_object",
-        metavar="NAME",
-        help=f"{', '.join(OPERATOR_NAMES)} or a recording file (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--sensor", choices=SENSORS, default="nominal", help="sensor preset (default: nominal)"
-    )
+    add_scene_arguments(parser)
     parser.add_argument(
         "--jobs",
         type=positive_int,
@@ -83,9 +73,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_OUT,
         metavar="DIR",
         help=f"output folder (default: {DEFAULT_OUT})",
-    )
-    parser.add_argument(
-        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
     )
 
 

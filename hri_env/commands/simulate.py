@@ -21,12 +21,12 @@ import numpy as np
 from tqdm import tqdm
 
 from hri_env.cell import CellSpec, load_cell, stage_distances
-from hri_env.commands.arguments import non_negative_int, positive_int
+from hri_env.commands.arguments import add_scene_arguments, non_negative_int, positive_int
 from hri_env.config import ConfigError
 from hri_env.human import OPERATOR_NAMES
 from hri_env.human.replay import KeypointRecorder
 from hri_env.robot.command import Regime
-from hri_env.sim.cell_sim import SENSOR_PRESETS, CellSimulation, SimulationConfig
+from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
 from hri_env.sim.report import RunSummary, RunTrace, plot_run
 
 SPEEDS: dict[str, Regime] = {"full": Regime.FULL, "reduced": Regime.REDUCED}
@@ -41,16 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", choices=tuple(SPEEDS), default="full", help="fixed regime")
     parser.add_argument("--cycles", type=positive_int, default=20, help="task cycles (default: 20)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
-    parser.add_argument(
-        "--operator",
-        default="replace_object",
-        metavar="NAME|FILE",
-        help=f"{', '.join(OPERATOR_NAMES)} or a recording file (default: %(default)s)",
-    )
-    parser.add_argument("--sensor", choices=SENSOR_PRESETS, default="nominal", help="sensor preset")
-    parser.add_argument(
-        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
-    )
+    add_scene_arguments(parser)
     parser.add_argument("--plot", metavar="FILE.png", help="write the run's figure")
     parser.add_argument(
         "--record", metavar="FILE.npz", help="write the operator's true keypoints per frame"

@@ -40,12 +40,11 @@ import gymnasium as gym
 import numpy as np
 
 from hri_env.cell import CellSpec, load_cell
-from hri_env.commands.arguments import positive_int
+from hri_env.commands.arguments import add_scene_arguments, positive_int
 from hri_env.config import ConfigError
-from hri_env.human import OPERATOR_NAMES
 from hri_env.policies import load
 from hri_env.robot.command import Regime
-from hri_env.sim.cell_sim import SENSOR_PRESETS, CellSimulation, SimulationConfig
+from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
 
 ENV_ID = "hri_env/IiwaCell-v0"
 ENV_POLICY = "scenario4"
@@ -61,16 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--repeats", type=positive_int, default=3, help="runs per measurement (default: 3)"
     )
-    parser.add_argument(
-        "--operator",
-        default="replace_object",
-        metavar="NAME|FILE",
-        help=f"{', '.join(OPERATOR_NAMES)} or a recording file (default: %(default)s)",
-    )
-    parser.add_argument("--sensor", choices=SENSOR_PRESETS, default="nominal", help="sensor preset")
-    parser.add_argument(
-        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
-    )
+    add_scene_arguments(parser)
     parser.add_argument(
         "--profile", metavar="FILE", help="cProfile one simulation run into FILE; print the top"
     )
