@@ -44,8 +44,10 @@ READY_CONFIGURATION_RAD: FloatArray = np.array([0.0, 0.4, 0.0, -1.6, 0.0, np.pi 
 """An elbow-up pose with the flange pointing down in front of the robot (default IK seed)."""
 
 _GEOMETRY_TOLERANCE_M = 1e-9
-_NEXT = np.array([1, 2, 0])
-_PREV = np.array([2, 0, 1])
+_FIELD_INDEX = np.array([6, 5, 4, 0, 5, 6, 3, 1, 4, 3, 6, 2])
+_FIELD_SIGN = np.array([1.0, -1.0, 1.0, 1.0, 1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0, 1.0])
+"""Gather and signs that turn a twist row (v0 v1 v2 w0 w1 w2 0) into the 3 x 4 matrix
+[skew(omega) | v] of its velocity field x -> v + omega x x."""
 _EE_INDEX = ROBOT_KEYPOINTS.index("ee")
 
 
@@ -114,9 +116,11 @@ class RobotModel:
         self._cached_placements = np.empty((model.njoints, 4, 4))
         self._cached_placements[0] = np.eye(4)  # the universe joint never moves
         self._cached_points_q: bytes | None = None
-        self._cached_points = np.empty((len(self._point_joint), 3))
-        self._cached_twist_key: bytes | None = None
-        self._cached_twists = np.zeros((model.njoints, 6))
+        self._cached_points_h = np.empty((len(self._point_joint), 4, 1))
+        self._cached_points = self._cached_points_h[:, :3, 0]
+        self._cached_fields_key: bytes | None = None
+        self._twists = np.zeros((model.njoints, 7))  # v, omega and a 0 for _FIELD_INDEX
+        self._cached_fields = np.zeros((model.njoints, 3, 4))
 
     # ----------------------------------------------------------------- inputs
 
@@ -161,28 +165,38 @@ class RobotModel:
         One batched transform serves :meth:`collision_capsules` and
         :meth:`keypoint_positions`, which the simulation asks for at the same q.
         """
-        key = q.tobytes()
-        if key != self._cached_points_q:
-            placements = self._joint_placements(q)[self._point_joint, :3]
-            points = (placements @ self._point_local)[..., 0]
-            points.flags.writeable = False  # shared by every caller at this q
-            self._cached_points = points
-            self._cached_points_q = key
+        self._points_h(q)
         return self._cached_points
 
-    def _twists(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
-        """(njoints, 6) spatial velocity of each joint frame at the base origin: v, omega.
+    def _points_h(self, q: FloatArray) -> FloatArray:
+        """:meth:`_points` as (2C + 9, 4, 1) homogeneous columns (cached per q)."""
+        key = q.tobytes()
+        if key != self._cached_points_q:
+            points_h = self._joint_placements(q)[self._point_joint] @ self._point_local
+            points_h.flags.writeable = False  # shared by every caller at this q
+            self._cached_points_h = points_h
+            self._cached_points = points_h[:, :3, 0]
+            self._cached_points_q = key
+        return self._cached_points_h
 
-        WORLD-frame joint Jacobian columns are spatial velocities at the base origin; in a
-        serial chain, link i moves with the sum of columns 1..i times qdot. Cached per
-        (q, qdot): the ground truth and the keypoint velocities share one evaluation.
+    def _velocity_fields(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
+        """(njoints, 3, 4) velocity field [skew(omega) | v] of each joint frame.
+
+        A point x moving with joint frame j has the velocity ``fields[j] @ (x, 1)``. From
+        the twists at the base origin: WORLD-frame joint Jacobian columns are spatial
+        velocities there, and in a serial chain link i moves with the sum of columns 1..i
+        times qdot. Cached per (q, qdot): the keypoint velocities and the ground truth's
+        point velocities share one evaluation.
         """
         key = q.tobytes() + qdot.tobytes()
-        if key != self._cached_twist_key:
+        if key != self._cached_fields_key:
             jacobian = pin.computeJointJacobians(self._model, self._data, q)
-            np.cumsum((jacobian * qdot).T, axis=0, out=self._cached_twists[1:])
-            self._cached_twist_key = key
-        return self._cached_twists
+            np.cumsum((jacobian * qdot).T, axis=0, out=self._twists[1:, :6])
+            fields = self._twists[:, _FIELD_INDEX]
+            fields *= _FIELD_SIGN
+            self._cached_fields = fields.reshape(-1, 3, 4)
+            self._cached_fields_key = key
+        return self._cached_fields
 
     def keypoint_positions(self, q: ArrayLike) -> FloatArray:
         """(9, 3) positions of the robot keypoints in ``ROBOT_KEYPOINTS`` order."""
@@ -191,8 +205,8 @@ class RobotModel:
     def keypoint_velocities(self, q: ArrayLike, qdot: ArrayLike) -> FloatArray:
         """(9, 3) linear velocities of the robot keypoints (m/s, base frame)."""
         q, qdot = self._check_q(q), self._check_q(qdot, "qdot")
-        points = self._points(q)[2 * self._n_cap :]
-        return _point_velocities(self._twists(q, qdot)[self._kp_joint], points)
+        points_h = self._points_h(q)[2 * self._n_cap :]
+        return (self._velocity_fields(q, qdot)[self._kp_joint] @ points_h)[:, :, 0]
 
     def capsule_point_velocities(
         self, q: ArrayLike, qdot: ArrayLike, capsule_index: ArrayLike, points_m: ArrayLike
@@ -210,8 +224,9 @@ class RobotModel:
         """
         q, qdot = self._check_q(q), self._check_q(qdot, "qdot")
         index = np.asarray(capsule_index, dtype=np.intp)
-        points = np.asarray(points_m, dtype=np.float64).reshape(len(index), 3)
-        return _point_velocities(self._twists(q, qdot)[self._cap_joint[index]], points)
+        points = np.asarray(points_m, dtype=np.float64).reshape(len(index), 3, 1)
+        fields = self._velocity_fields(q, qdot)[self._cap_joint[index]]
+        return (fields[:, :, :3] @ points)[:, :, 0] + fields[:, :, 3]
 
     def frame_jacobian(self, q: ArrayLike, frame_name: str) -> FloatArray:
         """(6, nq) Jacobian of a frame, LOCAL_WORLD_ALIGNED: rows v (m/s) then omega (rad/s)."""
@@ -405,12 +420,6 @@ def _homogeneous(points_m: ArrayLike) -> FloatArray:
     """(N, 3) points -> (N, 4, 1) homogeneous column vectors."""
     points = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     return np.concatenate([points, np.ones((len(points), 1))], axis=1)[:, :, None]
-
-
-def _point_velocities(twists: FloatArray, points_m: FloatArray) -> FloatArray:
-    """(N, 3) velocities v + omega x p of points p moving with (N, 6) twists (v, omega)."""
-    w = twists[:, 3:]  # omega x p, written out: np.cross costs ~25 us per call
-    return twists[:, :3] + w[:, _NEXT] * points_m[:, _PREV] - w[:, _PREV] * points_m[:, _NEXT]
 
 
 def _skew(v: FloatArray) -> FloatArray:
