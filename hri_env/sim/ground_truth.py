@@ -302,9 +302,9 @@ class GroundTruth:
         end_robot = robot_capsules
         if end_robot is None:
             end_robot = self.robot.collision_capsules(q_arr[-1])
-        end_pairs = _pair_distances(end_robot, human)
+        end = self._closest(_pair_distances(end_robot, human))
         samples: list[GroundTruthSample] = []
-        if len(times) > 1 and self._may_touch(last, times[-1], q_arr, human, end_pairs):
+        if len(times) > 1 and self._may_touch(last, times[-1], q_arr, human, end):
             span_s = times[-1] - last.t_s
             for k, t_k in enumerate(times[:-1]):
                 if human_at is None:
@@ -313,9 +313,7 @@ class GroundTruth:
                     inner = human_at(t_k)
                     self._check_human(inner)
                 samples.append(self._sample(t_k, q_arr[k], qdot_arr[k], inner, None))
-        samples.append(
-            self._sample(times[-1], q_arr[-1], qdot_arr[-1], human, end_robot, end_pairs)
-        )
+        samples.append(self._sample(times[-1], q_arr[-1], qdot_arr[-1], human, end_robot, end))
         return samples
 
     # ---------------------------------------------------------------- sampling
@@ -327,43 +325,28 @@ class GroundTruth:
         qdot: FloatArray,
         human: CapsuleSet,
         robot_capsules: CapsuleSet | None,
-        pairs: PairDistances | None = None,
+        closest: _Closest | None = None,
     ) -> GroundTruthSample:
-        if pairs is None:
+        if closest is None:
             if robot_capsules is None:
                 robot_capsules = self.robot.collision_capsules(q)
-            pairs = _pair_distances(robot_capsules, human)
-        distance = pairs.distance_m
-        parts = self._part_index
-        # An absent part has a NaN column; with every part present (the usual case) the
-        # NaN handling is skipped.
-        all_present = not math.isnan(distance.sum())
-        if all_present:
-            rows = distance.argmin(axis=0)
-            part_distance = distance[rows, parts]
-            present = None
-        else:
-            rows = np.where(np.isnan(distance), np.inf, distance).argmin(axis=0)
-            part_distance = distance[rows, parts]
-            present = ~np.isnan(part_distance)
-        normal = pairs.normal[rows, parts]
-        region_min = np.fmin.reduceat(part_distance[self._region_order], self._region_starts)
+            closest = self._closest(_pair_distances(robot_capsules, human))
+        pairs, rows, present = closest.pairs, closest.rows, closest.present
+        region_min = np.fmin.reduceat(
+            closest.part_distance_m[self._region_order], self._region_starts
+        )
         closest_link = closest_part = None
-        min_distance = math.inf
-        if present is None or present.any():
-            if present is None:
-                column = int(part_distance.argmin())
-            else:
-                column = int(np.where(present, part_distance, np.inf).argmin())
-            min_distance = float(part_distance[column])
-            closest_link, closest_part = pairs.links[rows[column]], pairs.parts[column]
-        velocity, robot_speed = self._robot_point_velocities(q, qdot, pairs, rows, normal, present)
+        min_distance = closest.min_distance_m
+        if closest.column is not None:
+            closest_link = pairs.links[rows[closest.column]]
+            closest_part = pairs.parts[closest.column]
+        velocity, robot_speed = self._robot_point_velocities(q, qdot, closest)
         last = self._last
         previous = None if last is None else (last.t_s, last.human)
         contacts: list[Contact] = []
         if min_distance <= self.contact_margin_m:
             contacts = self._contacts(q, qdot, human, pairs, t_s, previous)
-        self._last = _State(t_s, q, human, pairs, min_distance, all_present)
+        self._last = _State(t_s, q, human, pairs, min_distance, present is None)
         return GroundTruthSample(
             t_s=t_s,
             min_distance_m=min_distance,
@@ -371,7 +354,7 @@ class GroundTruth:
             closest_part=closest_part,
             contacts=contacts,
             pairs=pairs,
-            part_distance_m=part_distance,
+            part_distance_m=closest.part_distance_m,
             part_link_index=rows,
             part_robot_velocity_mps=velocity,
             part_robot_normal_speed_mps=robot_speed,
@@ -381,29 +364,46 @@ class GroundTruth:
             previous_human=previous,
         )
 
-    def _robot_point_velocities(
-        self,
-        q: FloatArray,
-        qdot: FloatArray,
-        pairs: PairDistances,
-        rows: NDArray[np.intp],
-        normal: FloatArray,
-        present: NDArray[np.bool_] | None,
-    ) -> tuple[FloatArray, FloatArray]:
-        """Velocity of the robot's point closest to each part and its speed along ``normal``.
+    def _closest(self, pairs: PairDistances) -> _Closest:
+        """Each part's closest link and the closest pair overall."""
+        distance = pairs.distance_m
+        parts = self._part_index
+        # An absent part has a NaN column; with every part present (the usual case) the
+        # NaN handling is skipped.
+        if not math.isnan(distance.sum()):
+            rows = distance.argmin(axis=0)
+            part_distance = distance[rows, parts]
+            column: int | None = int(part_distance.argmin())
+            present = None
+        else:
+            rows = np.where(np.isnan(distance), np.inf, distance).argmin(axis=0)
+            part_distance = distance[rows, parts]
+            present = ~np.isnan(part_distance)
+            column = int(np.where(present, part_distance, np.inf).argmin())
+            if not present[column]:
+                column = None  # nobody present
+        min_distance = math.inf if column is None else float(part_distance[column])
+        return _Closest(pairs, rows, part_distance, present, column, min_distance)
 
-        NaN for absent parts (``present`` False; None: every part present).
+    def _robot_point_velocities(
+        self, q: FloatArray, qdot: FloatArray, closest: _Closest
+    ) -> tuple[FloatArray, FloatArray]:
+        """Velocity of the robot's point closest to each part and its speed along the normal.
+
+        NaN for absent parts.
         """
+        rows, parts = closest.rows, self._part_index
         if not qdot.any():
             velocity = np.zeros((len(rows), 3))
             speed = np.zeros(len(rows))
-            if present is not None:
-                velocity[~present] = np.nan
-                speed[~present] = np.nan
+            if closest.present is not None:
+                velocity[~closest.present] = np.nan
+                speed[~closest.present] = np.nan
             return velocity, speed
-        points = pairs.robot_point_m[rows, self._part_index]
+        pairs = closest.pairs
+        points = pairs.robot_point_m[rows, parts]
         velocity = self.robot.capsule_point_velocities(q, qdot, rows, points)
-        return velocity, (velocity * normal).sum(axis=1)
+        return velocity, (velocity * pairs.normal[rows, parts]).sum(axis=1)
 
     def _contacts(
         self,
@@ -452,7 +452,7 @@ class GroundTruth:
         t_end_s: float,
         q: FloatArray,
         human: CapsuleSet,
-        end_pairs: PairDistances,
+        end: _Closest,
     ) -> bool:
         """Whether any pair could come within the contact margin during the frame.
 
@@ -461,9 +461,8 @@ class GroundTruth:
         both surfaces can cover together; its minimum is (d0 + d1 - X) / 2. The test
         runs on the closest pair first: (min d0 + min d1 - max X) / 2 bounds every pair.
         """
-        d0, d1 = last.pairs.distance_m, end_pairs.distance_m
-        end_min_m = np.fmin.reduce(d1, axis=None)  # NaN when nobody is present at the end
-        if last.min_distance_m == math.inf and math.isnan(end_min_m):
+        d0, d1 = last.pairs.distance_m, end.pairs.distance_m
+        if last.min_distance_m == math.inf and end.min_distance_m == math.inf:
             return False  # nobody at either end
         path = np.concatenate((last.q[None], q))
         steps = path[1:] - path[:-1]
@@ -472,12 +471,11 @@ class GroundTruth:
         human_path_m = _human_path_bound_m(
             last.human, human, self.human_speed_bound_mps * (t_end_s - last.t_s)
         )
-        all_present = not math.isnan(d1.sum())
-        same_parts = (all_present and last.all_present) or bool(
+        same_parts = (end.present is None and last.all_present) or bool(
             (np.isnan(d1[0]) == np.isnan(d0[0])).all()
         )
         if same_parts:
-            closest = last.min_distance_m + end_min_m
+            closest = last.min_distance_m + end.min_distance_m
             quick = 0.5 * (closest - robot_path_m.max() - np.fmax.reduce(human_path_m))
             if not quick <= self.contact_margin_m:  # also when nobody is present (NaN)
                 return False
@@ -518,6 +516,27 @@ class GroundTruth:
     def _check_human(self, human: CapsuleSet) -> None:
         if human.names != self.part_names:
             raise ValueError(f"human parts must be {self.part_names}, got {human.names}")
+
+
+@dataclass(frozen=True, eq=False)
+class _Closest:
+    """Per part the closest robot link, from a pair distance matrix.
+
+    Attributes:
+        pairs: The matrix.
+        rows: (P,) row of each part's closest link.
+        part_distance_m: (P,) its distance (NaN for absent parts).
+        present: (P,) which parts are present; None when all are.
+        column: The closest part overall; None when no part is present.
+        min_distance_m: Its distance; inf when no part is present.
+    """
+
+    pairs: PairDistances
+    rows: NDArray[np.intp]
+    part_distance_m: FloatArray
+    present: NDArray[np.bool_] | None
+    column: int | None
+    min_distance_m: float
 
 
 @dataclass(frozen=True, eq=False)
