@@ -44,10 +44,19 @@ READY_CONFIGURATION_RAD: FloatArray = np.array([0.0, 0.4, 0.0, -1.6, 0.0, np.pi 
 """An elbow-up pose with the flange pointing down in front of the robot (default IK seed)."""
 
 _GEOMETRY_TOLERANCE_M = 1e-9
-_FIELD_INDEX = np.array([6, 5, 4, 0, 5, 6, 3, 1, 4, 3, 6, 2])
-_FIELD_SIGN = np.array([1.0, -1.0, 1.0, 1.0, 1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0, 1.0])
-"""Gather and signs that turn a twist row (v0 v1 v2 w0 w1 w2 0) into the 3 x 4 matrix
-[skew(omega) | v] of its velocity field x -> v + omega x x."""
+
+
+def _twist_to_field() -> FloatArray:
+    """(6, 12): a twist row (v, omega) times it gives [skew(omega) | v], flattened row by row.
+
+    That 3 x 4 matrix maps a point (x, 1) to its velocity v + omega x x.
+    """
+    v0, v1, v2, w0, w1, w2 = np.eye(6)
+    zero = np.zeros(6)
+    return np.column_stack([zero, -w2, w1, v0, w2, zero, -w0, v1, -w1, w0, zero, v2])
+
+
+_TWIST_TO_FIELD = _twist_to_field()
 _EE_INDEX = ROBOT_KEYPOINTS.index("ee")
 
 
@@ -119,8 +128,9 @@ class RobotModel:
         self._cached_points_h = np.empty((len(self._point_joint), 4, 1))
         self._cached_points = self._cached_points_h[:, :3, 0]
         self._cached_fields_key: bytes | None = None
-        self._twists = np.zeros((model.njoints, 7))  # v, omega and a 0 for _FIELD_INDEX
         self._cached_fields = np.zeros((model.njoints, 3, 4))
+        # Summing columns 1..i of (J * qdot) for every i at once: (J * qdot) @ _chain_sum.
+        self._chain_sum = np.triu(np.ones((self.nq, self.nq)))
 
     # ----------------------------------------------------------------- inputs
 
@@ -191,9 +201,9 @@ class RobotModel:
         key = q.tobytes() + qdot.tobytes()
         if key != self._cached_fields_key:
             jacobian = pin.computeJointJacobians(self._model, self._data, q)
-            np.cumsum((jacobian * qdot).T, axis=0, out=self._twists[1:, :6])
-            fields = self._twists[:, _FIELD_INDEX]
-            fields *= _FIELD_SIGN
+            twists = (jacobian @ (qdot[:, None] * self._chain_sum)).T  # (nq, 6)
+            fields = np.zeros((self._model.njoints, 12))  # row 0: the fixed base
+            fields[1:] = twists @ _TWIST_TO_FIELD
             self._cached_fields = fields.reshape(-1, 3, 4)
             self._cached_fields_key = key
         return self._cached_fields
