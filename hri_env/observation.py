@@ -20,6 +20,8 @@ checker) expect 1-D vectors; the layout is fixed and named in the env metadata.
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
@@ -34,6 +36,8 @@ MAX_CLOSING_SPEED_MPS = 20.0
 
 MAX_TIME_S = 1.0e6
 """Bound of the time box (about 11.5 days)."""
+
+_TINY_M = 1e-300
 
 ROWS: tuple[str, ...] = HUMAN_KEYPOINTS
 COLUMNS: tuple[str, ...] = ROBOT_KEYPOINTS
@@ -103,26 +107,30 @@ def make_observation(
     ):
         if arr.shape != (rows, 3):
             raise ValueError(f"{name} must have shape ({rows}, 3), got {arr.shape}")
-    if not (np.isfinite(robot_p).all() and np.isfinite(robot_v).all()):
+    if not math.isfinite(robot_p.sum() + robot_v.sum()):  # NaN or inf anywhere
         raise ValueError("robot keypoint positions and velocities must be finite")
 
     visible = np.isfinite(human_p).all(axis=1)
     offset = human_p[:, None, :] - robot_p[None, :, :]
     distance = np.sqrt(np.einsum("hrk,hrk->hr", offset, offset))
-    rel_velocity = np.nan_to_num(human_v, nan=0.0)[:, None, :] - robot_v[None, :, :]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        closing = -np.einsum("hrk,hrk->hr", offset, rel_velocity) / distance
+    if math.isnan(human_v.sum()):  # a visible keypoint without a velocity moves at 0
+        human_v = np.where(np.isnan(human_v), 0.0, human_v)
+    rel_velocity = human_v[:, None, :] - robot_v[None, :, :]
+    # The floor only replaces distances of 0 (no warning), which the mask below zeroes.
+    closing = np.einsum("hrk,hrk->hr", offset, rel_velocity)
+    closing /= np.maximum(distance, _TINY_M)
+    np.negative(closing, out=closing)
     closing = np.where(visible[:, None] & (distance > 0.0), closing, 0.0)
     distance = np.where(
         visible[:, None], np.minimum(distance, DISTANCE_SENTINEL_M), DISTANCE_SENTINEL_M
     )
-    fraction = float(np.clip(robot_speed_fraction, 0.0, 1.0))
+    np.maximum(closing, -MAX_CLOSING_SPEED_MPS, out=closing)
+    np.minimum(closing, MAX_CLOSING_SPEED_MPS, out=closing)
+    fraction = min(max(float(robot_speed_fraction), 0.0), 1.0)
     return {
         "distances_m": distance.astype(np.float32).reshape(-1),
         "visible": visible.astype(np.int8),
-        "closing_speed_mps": np.clip(closing, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS)
-        .astype(np.float32)
-        .reshape(-1),
+        "closing_speed_mps": closing.astype(np.float32).reshape(-1),
         "robot_speed_fraction": np.array([fraction], dtype=np.float32),
         "time_s": np.array([min(max(time_s, 0.0), MAX_TIME_S)], dtype=np.float32),
     }
