@@ -91,8 +91,9 @@ class EpisodeMetrics:
             if not self._was_violating:
                 self.violations += 1
         self._was_violating = verdict.violation
-        distance = np.where(np.isnan(verdict.distance_m), math.inf, verdict.distance_m)
-        self._region_min = np.minimum(self._region_min, (self._outside_inf + distance).min(axis=1))
+        # fmin skips NaN (absent parts); a region with no part present stays as it was.
+        nearest = np.fmin.reduce(self._outside_inf + verdict.distance_m, axis=1)
+        self._region_min = np.fmin(self._region_min, nearest)
         for contact in verdict.contacts:
             if contact.onset:
                 self.contacts += 1
