@@ -242,7 +242,7 @@ def capsule_distances(
     on_a = a0.T[:, :, None] + s[None] * d1.T[:, :, None]
     on_b = b0.T[:, None, :] + t[None] * d2.T[:, None, :]
     diff = on_b - on_a
-    axis_m = np.sqrt(np.einsum("kij,kij->ij", diff, diff))
+    axis_m = np.sqrt((diff * diff).sum(axis=0))
     touching = axis_m <= 1e-12
     scale = axis_m
     if touching.any():

@@ -227,6 +227,7 @@ class GroundTruth:
         self._region_starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
         self._part_index = np.arange(len(self.part_names))
         self._sweep_radius_m = link_sweep_radii(robot)
+        self._sweep_radius_max_m = self._sweep_radius_m.max(axis=0)
         self._last: _State | None = None
 
     # ------------------------------------------------------------------ public
@@ -467,18 +468,21 @@ class GroundTruth:
         path = np.concatenate((last.q[None], q))
         steps = path[1:] - path[:-1]
         travel_rad = np.abs(steps, out=steps).sum(axis=0)
-        robot_path_m = self._sweep_radius_m @ travel_rad
-        human_path_m = _human_path_bound_m(
-            last.human, human, self.human_speed_bound_mps * (t_end_s - last.t_s)
-        )
+        speed_path_m = self.human_speed_bound_mps * (t_end_s - last.t_s)
         same_parts = (end.present is None and last.all_present) or bool(
             (np.isnan(d1[0]) == np.isnan(d0[0])).all()
         )
         if same_parts:
+            # Bounds of the largest robot and human paths (the per-link radii's column
+            # maxima; the parts' largest end point shift): no per-pair work.
+            robot_max_m = float(self._sweep_radius_max_m @ travel_rad)
+            human_max_m = _human_path_max_m(last.human, human, speed_path_m)
             closest = last.min_distance_m + end.min_distance_m
-            quick = 0.5 * (closest - robot_path_m.max() - np.fmax.reduce(human_path_m))
+            quick = 0.5 * (closest - robot_max_m - human_max_m)
             if not quick <= self.contact_margin_m:  # also when nobody is present (NaN)
                 return False
+        robot_path_m = self._sweep_radius_m @ travel_rad
+        human_path_m = _human_path_bound_m(last.human, human, speed_path_m)
         travel = robot_path_m[:, None] + human_path_m[None, :]
         bound = 0.5 * (d0 + d1 - travel)
         if not same_parts:  # a part present at one end only: bound from that end
@@ -651,6 +655,23 @@ def _human_path_bound_m(before: CapsuleSet, after: CapsuleSet, speed_path_m: flo
     if after.radius_m is not before.radius_m:  # the body model keeps one radius array
         chord += np.abs(after.radius_m - before.radius_m)
     return np.fmax(chord, speed_path_m, out=chord)
+
+
+def _human_path_max_m(before: CapsuleSet, after: CapsuleSet, speed_path_m: float) -> float:
+    """A bound on the largest of :func:`_human_path_bound_m`, without per-part arrays.
+
+    The largest end point shift of any part plus the largest radius change: the maximum
+    itself when no radius changes.
+    """
+    start_shift = after.start_m - before.start_m
+    end_shift = after.end_m - before.end_m
+    start_sq = np.fmax.reduce((start_shift * start_shift).sum(axis=1))  # NaN: all absent
+    end_sq = np.fmax.reduce((end_shift * end_shift).sum(axis=1))
+    shift_sq = max(start_sq, end_sq) if start_sq == start_sq else end_sq
+    chord_m = math.sqrt(shift_sq) if shift_sq == shift_sq else 0.0
+    if after.radius_m is not before.radius_m:  # the body model keeps one radius array
+        chord_m += float(np.fmax.reduce(np.abs(after.radius_m - before.radius_m)))
+    return max(chord_m, speed_path_m)
 
 
 def _interpolate(before: CapsuleSet, after: CapsuleSet, fraction: float) -> CapsuleSet:
