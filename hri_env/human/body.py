@@ -224,9 +224,14 @@ class BodyModel:
             return self._absent  # nobody: every part absent
         ends = self._weights @ kp if complete else self._ends_with_missing(kp)
         start, end, forearm = ends[:_N_PARTS], ends[_N_PARTS:-2], ends[-2:]
-        lengths_sq = (forearm * forearm).sum(axis=1).tolist()
-        scale = [[self._hand_extent_m / math.sqrt(q)] if q > 1e-18 else [0.0] for q in lengths_sq]
-        end[_HANDS] += forearm * np.array(scale)
+        # Two hands: Python floats beat five numpy calls on (2, 3) arrays.
+        extent_m = self._hand_extent_m
+        hands = []
+        for (x, y, z), (wx, wy, wz) in zip(forearm.tolist(), end[_HANDS].tolist(), strict=True):
+            length_sq = x * x + y * y + z * z
+            scale = extent_m / math.sqrt(length_sq) if length_sq > 1e-18 else 0.0
+            hands.append((wx + x * scale, wy + y * scale, wz + z * scale))
+        end[_HANDS] = hands
         return CapsuleSet(PART_NAMES, start, end, self.radius_m)
 
     def _ends_with_missing(self, kp: FloatArray) -> FloatArray:
