@@ -374,16 +374,23 @@ class KeypointSensor:
         # (the same algebra as deprojecting the noisy pixel at the noisy depth) so that a
         # sensor without noise returns the true keypoints bit for bit.
         noise = normals[:3] * self._noise_scale
-        dz = depth_read * depth_read * noise[2]
+        dz = depth_read * depth_read
+        dz *= noise[2]
         if depth_read is not z:
             dz += depth_read - z
         z_read = z + dz
-        offset = pc * (dz / z_safe)[:, None]
+        dz /= z_safe
+        offset = pc * dz[:, None]
         offset[:, :2] += noise[:2].T * z_read[:, None]
-        positions = kp + offset @ cam.rotation.T
+        positions = offset @ cam.rotation.T
+        positions += kp
         # Per-axis standard deviation: the mean of the depth variance and twice the lateral
         # variance, an isotropic stand-in for the ray-aligned covariance.
-        std = z_read * np.sqrt(z_read * z_read * self._axial_sq_third + self._lateral_sq_third)
+        std = z_read * z_read
+        std *= self._axial_sq_third
+        std += self._lateral_sq_third
+        np.sqrt(std, out=std)
+        std *= z_read
         if not detected.all():
             missed = ~detected
             positions[missed] = np.nan
@@ -417,17 +424,26 @@ class KeypointSensor:
 
     def _confidence(self, uv: FloatArray, z: FloatArray, noise: FloatArray) -> FloatArray:
         """Estimator confidence: base value, falling off at the image border and far away."""
+        # In place where possible (same operations, commuted operands only): these run
+        # on 18 values, where each numpy temporary costs about as much as the arithmetic.
         cfg = self.config
         confidence = self._base_confidence
         if cfg.border_margin_px > 0:
-            edge_px = np.minimum(uv, self._size_px - uv).min(axis=1)
-            ramp = np.minimum(np.maximum(edge_px, 0.0), cfg.border_margin_px)
-            confidence = confidence * (ramp * self._border_slope + cfg.border_confidence_factor)
+            ramp = np.minimum(uv, self._size_px - uv).min(axis=1)
+            np.maximum(ramp, 0.0, out=ramp)
+            np.minimum(ramp, cfg.border_margin_px, out=ramp)
+            ramp *= self._border_slope
+            ramp += cfg.border_confidence_factor
+            confidence = ramp * confidence
         if self._far_slope:
-            far = np.minimum(np.maximum(z, cfg.far_start_m), self._max_depth_m)
-            confidence = confidence * (self._far_offset - self._far_slope * far)
-        confidence = confidence + cfg.confidence_noise_sd * noise
-        return np.minimum(np.maximum(confidence, 0.0), 1.0)
+            far = np.maximum(z, cfg.far_start_m)
+            np.minimum(far, self._max_depth_m, out=far)
+            far *= self._far_slope
+            np.subtract(self._far_offset, far, out=far)
+            confidence = far * confidence
+        confidence = noise * cfg.confidence_noise_sd + confidence
+        np.maximum(confidence, 0.0, out=confidence)
+        return np.minimum(confidence, 1.0, out=confidence)
 
     def pop_available(self, t_s: float) -> list[KeypointFrame]:
         """Frames that have become available by ``t_s``, oldest first, removed from the queue."""
