@@ -522,7 +522,7 @@ class GroundTruth:
             raise ValueError(f"human parts must be {self.part_names}, got {human.names}")
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(slots=True, eq=False)
 class _Closest:
     """Per part the closest robot link, from a pair distance matrix.
 
@@ -543,7 +543,7 @@ class _Closest:
     min_distance_m: float
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(slots=True, eq=False)
 class _State:
     """What the next sample needs from the last one."""
 
