@@ -267,6 +267,10 @@ def test_missing_keypoints_remove_their_parts():
 
     nobody = model.capsules(np.full((18, 3), np.nan))
     assert not present_parts(nobody).any()
+    assert model.capsules(np.full((18, 3), np.nan)) is nobody  # one shared, read-only set
+    with pytest.raises(ValueError, match="read-only"):
+        nobody.start_m[0] = 0.0
+    assert np.isnan(nobody.start_m).all() and np.isnan(nobody.end_m).all()
 
 
 def test_capsules_reject_bad_shapes():

@@ -9,6 +9,7 @@ from hri_env.geometry import (
     point_segment_distance,
     ray_capsule_clearance,
     ray_capsule_hit,
+    ray_segment_clearance,
     segment_segment_distance,
     segment_segment_params,
 )
@@ -306,3 +307,16 @@ def test_ray_rejects_bad_margin():
         ray_capsule_hit(np.zeros(3), np.ones((1, 3)), caps, target_margin_m=-0.1)
     with pytest.raises(ValueError, match="target_margin_m"):
         ray_capsule_hit(np.zeros(3), np.ones((1, 3)), caps, target_margin_m=float("nan"))
+
+
+def test_ray_segment_clearance_equals_the_capsule_set_version_bit_for_bit():
+    rng = np.random.default_rng(8)
+    caps = random_capsules(rng, 25)
+    targets = rng.uniform(-1.2, 1.2, (18, 3))
+    for origin in (np.array([2.5, -1.0, 1.5]), rng.uniform(1.5, 2.5, (18, 3))):
+        expected = ray_capsule_clearance(origin, targets, caps, 0.03)
+        got = ray_segment_clearance(origin, targets, caps.start_m, caps.end_m, caps.radius_m, 0.03)
+        for a, b in zip(expected, got, strict=True):
+            np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="target_margin_m"):
+        ray_segment_clearance(np.zeros(3), targets, caps.start_m, caps.end_m, caps.radius_m, -1)

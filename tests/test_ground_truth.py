@@ -336,6 +336,8 @@ def test_part_robot_speeds_equal_the_jacobian_at_the_closest_points(robot, body)
             velocity = robot.point_velocity(q, qdot, pairs.links[i], pairs.robot_point_m[i, j])
             expected = velocity @ pairs.normal[i, j]
             assert sample.part_robot_normal_speed_mps[j] == pytest.approx(expected, abs=1e-12), part
+            np.testing.assert_allclose(sample.part_robot_velocity_mps[j], velocity, atol=1e-12)
+        assert np.isnan(sample.part_robot_velocity_mps[body.names.index("r_hand")]).all()
         assert np.isnan(sample.part_human_speed_mps).all()
 
 
@@ -346,3 +348,18 @@ def test_part_human_speeds_by_finite_difference(truth):
     # The hand moves 0.05 m towards link 4 (normal +y) in 0.1 s; the head stays put.
     np.testing.assert_allclose(sample.part_human_speed_mps, [0.5, 0.0], atol=1e-9)
     np.testing.assert_array_equal(sample.part_robot_normal_speed_mps, [0.0, 0.0])
+
+
+def test_nobody_present_skips_the_geometry_and_never_refines(robot, body):
+    truth = GroundTruth(robot, body.names, body.regions)
+    nobody = body.capsules(np.full((18, 3), np.nan))
+    truth.reset(0.0, np.zeros(7), np.zeros(7), nobody)
+    times = np.arange(1, 8) * 0.005
+    q = np.tile(Q_HORIZONTAL, (7, 1))
+    q[:, 0] = np.linspace(0.0, 0.8, 7)  # fast motion: would refine with a person near
+    (sample,) = truth.advance(times, q, np.full((7, 7), 1.0), nobody)
+    assert sample.min_distance_m == math.inf and sample.contacts == []
+    assert np.isnan(sample.pairs.distance_m).all() and np.isnan(sample.pairs.normal).all()
+    assert not sample.pairs.distance_m.flags.writeable  # shared between samples
+    assert np.isnan(sample.part_robot_velocity_mps).all()
+    assert set(sample.region_distance_m.values()) == {math.inf}

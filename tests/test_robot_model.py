@@ -82,6 +82,21 @@ def test_results_follow_q_and_are_not_aliased(model: RobotModel) -> None:
     np.testing.assert_allclose(second[8, 0], 0.926 * math.sin(0.5), atol=1e-12)
 
 
+def test_cached_kinematics_follow_q_and_qdot_and_stay_read_only(model: RobotModel) -> None:
+    q, qdot = np.full(7, 0.3), np.full(7, 0.5)
+    capsules = model.collision_capsules(q)
+    with pytest.raises(ValueError, match="read-only"):
+        capsules.start_m[0, 0] = 1.0  # shared with every caller at this q
+    index, points = np.arange(len(capsules)), capsules.end_m.copy()
+    first = model.capsule_point_velocities(q, qdot, index, points)
+    qdot[0] = -0.5  # mutated in place: no stale velocities
+    second = model.capsule_point_velocities(q, qdot, index, points)
+    assert not np.allclose(first, second)
+    for i, link in enumerate(model.link_names):
+        expected = model.point_velocity(q, qdot, link, points[i])
+        np.testing.assert_allclose(second[i], expected, atol=1e-12)
+
+
 def test_jacobians_match_finite_differences(model: RobotModel, configurations) -> None:
     step = 1e-6
     for q in configurations[:5]:

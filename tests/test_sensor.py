@@ -306,3 +306,16 @@ def test_keypoint_behind_an_edge_takes_the_occluder_depth():
     assert not off.capture(0.0, kp, [edge]).detected[0]
     deep = spheres([[1.0, 0.05, 0.0]], [0.1])
     assert not sensor.capture(0.0, kp, [deep]).detected[0]
+
+
+def test_nothing_in_view_draws_the_same_random_numbers():
+    sensor = make_sensor(SensorConfig.nominal(), seed=4)
+    behind = np.tile([[-2.0, 0.0, 0.0]], (18, 1))  # behind the camera
+    frame = sensor.capture(0.0, behind, [spheres([[1.0, 0, 0]], [0.1])])
+    assert not frame.detected.any() and np.isnan(frame.positions_m).all()
+    np.testing.assert_array_equal(frame.confidence, 0.0)
+    assert np.isnan(frame.measurement_std_m).all() and sensor.pending == 1
+    reference = np.random.default_rng(4)
+    reference.standard_normal((4, 18))
+    reference.random(18)
+    assert sensor._rng.bit_generator.state == reference.bit_generator.state

@@ -387,3 +387,49 @@ def test_invalid_config_names_the_field(changes, field):
 
 def test_docstring_example_runs():
     assert doctest.testmod(tracker_module).failed == 0
+
+
+def test_ingest_and_positions_at_match_update_and_predict_bit_for_bit():
+    rng = np.random.default_rng(11)
+    rows = np.array([0, 1, 2, 3, 5, 14, 17])
+    full, lean = KeypointTracker(), KeypointTracker()
+    for i in range(90):
+        detected = rng.random(18) > (0.9 if 30 <= i < 50 else 0.2)  # a long dropout too
+        jump = 0.5 if i == 60 else 0.0  # gated out, then restarted
+        fr = frame(i * DT, rng.normal(0, 0.02, (18, 3)) + jump, detected)
+        full.update(fr)
+        lean.ingest(fr)
+        t_now = i * DT + 0.067
+        est = full.predict(t_now)
+        positions, velocities = lean.positions_at(t_now)
+        np.testing.assert_array_equal(positions, est.positions_m)
+        np.testing.assert_array_equal(velocities, est.velocities_mps)
+        sub_positions, sub_velocities = lean.positions_at(t_now, rows)
+        np.testing.assert_array_equal(sub_positions, est.positions_m[rows])
+        np.testing.assert_array_equal(sub_velocities, est.velocities_mps[rows])
+
+
+def test_positions_at_before_any_frame_and_back_in_time():
+    tracker = KeypointTracker(num_keypoints=2)
+    positions, velocities = tracker.positions_at(0.5, np.array([1]))
+    assert positions.shape == velocities.shape == (1, 3) and np.isnan(positions).all()
+    tracker.ingest(frame(1.0, [[0, 0, 1], [1, 0, 1]]))
+    positions, _ = tracker.positions_at(1.0)
+    positions[:] = 99.0  # the caller owns the arrays
+    np.testing.assert_array_equal(tracker.positions_at(1.0)[0], [[0, 0, 1], [1, 0, 1]])
+    with pytest.raises(ValueError, match="back in time"):
+        tracker.positions_at(0.9)
+
+
+def test_frames_without_detections_or_tracks_only_move_the_time():
+    tracker, reference = KeypointTracker(num_keypoints=2), KeypointTracker(num_keypoints=2)
+    empty = [frame(i * DT, [[0, 0, 1], [1, 0, 1]], detected=[False, False]) for i in range(5)]
+    for fr in empty:
+        tracker.ingest(fr)
+    assert tracker.time_s == empty[-1].t_capture_s
+    with pytest.raises(ValueError, match="capture order"):
+        tracker.ingest(empty[0])
+    first = frame(5 * DT, [[0, 0, 1], [1, 0, 1]])
+    est, ref = tracker.update(first), reference.update(first)
+    for name in ("positions_m", "velocities_mps", "position_std_m", "valid"):
+        np.testing.assert_array_equal(getattr(est, name), getattr(ref, name))
