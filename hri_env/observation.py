@@ -111,6 +111,9 @@ def make_observation(
         raise ValueError("robot keypoint positions and velocities must be finite")
 
     visible = np.isfinite(human_p).all(axis=1)
+    fraction = min(max(float(robot_speed_fraction), 0.0), 1.0)
+    if not visible.any():  # nobody tracked: every pair at the sentinel, no closing speed
+        return _observation(_FAR, visible, _STILL, fraction, time_s)
     offset = human_p[:, None, :] - robot_p[None, :, :]
     distance = np.sqrt(np.einsum("hrk,hrk->hr", offset, offset))
     if math.isnan(human_v.sum()):  # a visible keypoint without a velocity moves at 0
@@ -121,16 +124,25 @@ def make_observation(
     closing /= np.maximum(distance, _TINY_M)
     np.negative(closing, out=closing)
     closing = np.where(visible[:, None] & (distance > 0.0), closing, 0.0)
-    distance = np.where(
-        visible[:, None], np.minimum(distance, DISTANCE_SENTINEL_M), DISTANCE_SENTINEL_M
-    )
+    # fmin skips NaN: rows that are not visible (NaN offsets) take the sentinel.
+    distance = np.fmin(distance, DISTANCE_SENTINEL_M, out=distance)
     np.maximum(closing, -MAX_CLOSING_SPEED_MPS, out=closing)
     np.minimum(closing, MAX_CLOSING_SPEED_MPS, out=closing)
-    fraction = min(max(float(robot_speed_fraction), 0.0), 1.0)
+    return _observation(distance, visible, closing, fraction, time_s)
+
+
+_FAR = np.full(PAIR_SHAPE, DISTANCE_SENTINEL_M)
+_STILL = np.zeros(PAIR_SHAPE)
+
+
+def _observation(
+    distance_m: NDArray, visible: NDArray, closing_mps: NDArray, fraction: float, time_s: float
+) -> Observation:
+    """The observation dict from the (12, 9) pair matrices (new arrays, float32 / int8)."""
     return {
-        "distances_m": distance.astype(np.float32).reshape(-1),
+        "distances_m": distance_m.astype(np.float32).reshape(-1),
         "visible": visible.astype(np.int8),
-        "closing_speed_mps": closing.astype(np.float32).reshape(-1),
+        "closing_speed_mps": closing_mps.astype(np.float32).reshape(-1),
         "robot_speed_fraction": np.array([fraction], dtype=np.float32),
         "time_s": np.array([min(max(time_s, 0.0), MAX_TIME_S)], dtype=np.float32),
     }

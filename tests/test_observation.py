@@ -1,0 +1,74 @@
+"""observation.make_observation: pair distances, closing speeds, masks and bounds."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from hri_env.observation import (
+    DISTANCE_SENTINEL_M,
+    MAX_CLOSING_SPEED_MPS,
+    make_observation,
+    observation_space,
+    pair_matrix,
+)
+
+ROBOT = np.column_stack((np.zeros(9), np.zeros(9), np.linspace(0.0, 1.2, 9)))
+
+
+def test_distances_and_closing_speeds_by_hand():
+    human = np.full((12, 3), np.nan)
+    human[0] = [1.0, 0.0, 0.0]  # 1 m from the base keypoint (column 0), along +x
+    velocity = np.zeros((12, 3))
+    velocity[0] = [-0.5, 0.0, 0.0]  # walking towards the robot at 0.5 m/s
+    obs = make_observation(human, velocity, ROBOT, np.zeros((9, 3)), 0.4, 2.0)
+    distance, closing = pair_matrix(obs["distances_m"]), pair_matrix(obs["closing_speed_mps"])
+    assert distance[0, 0] == pytest.approx(1.0)
+    np.testing.assert_allclose(distance[0], np.hypot(1.0, ROBOT[:, 2]), rtol=1e-6)
+    assert closing[0, 0] == pytest.approx(0.5)
+    np.testing.assert_array_equal(distance[1:], DISTANCE_SENTINEL_M)
+    np.testing.assert_array_equal(closing[1:], 0.0)
+    assert obs["visible"].tolist() == [1] + [0] * 11
+    assert observation_space().contains(obs)
+
+
+def test_nobody_visible_gives_the_sentinel_everywhere():
+    obs = make_observation(
+        np.full((12, 3), np.nan), np.full((12, 3), np.nan), ROBOT, np.ones((9, 3)), 2.0, -1.0
+    )
+    np.testing.assert_array_equal(obs["distances_m"], np.float32(DISTANCE_SENTINEL_M))
+    np.testing.assert_array_equal(obs["closing_speed_mps"], 0.0)
+    assert not obs["visible"].any()
+    assert obs["robot_speed_fraction"][0] == 1.0 and obs["time_s"][0] == 0.0
+    assert observation_space().contains(obs)
+    obs["distances_m"][0] = 0.0  # the caller owns the arrays
+    again = make_observation(np.full((12, 3), np.nan), np.zeros((12, 3)), ROBOT, ROBOT, 0.5, 1.0)
+    assert again["distances_m"][0] == np.float32(DISTANCE_SENTINEL_M)
+
+
+def test_coincident_points_nan_velocities_and_clipping_never_warn():
+    human = np.zeros((12, 3))
+    human[1] = [0.0, 0.0, 0.15]  # exactly on robot keypoint 1
+    human[2] = [100.0, 0.0, 0.0]  # beyond the sentinel
+    velocity = np.zeros((12, 3))
+    velocity[0] = np.nan  # visible, no velocity estimate: at rest
+    velocity[3] = [-50.0, 0.0, 0.0]  # faster than the closing-speed box
+    human[3] = [1.0, 0.0, 0.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        obs = make_observation(human, velocity, ROBOT, np.zeros((9, 3)), 1.0, 0.0)
+    distance, closing = pair_matrix(obs["distances_m"]), pair_matrix(obs["closing_speed_mps"])
+    assert distance[1, 1] == 0.0 and closing[1, 1] == 0.0
+    np.testing.assert_array_equal(closing[0], 0.0)
+    np.testing.assert_array_equal(distance[2], np.float32(DISTANCE_SENTINEL_M))
+    assert closing[3, 0] == np.float32(MAX_CLOSING_SPEED_MPS)
+
+
+def test_bad_inputs_raise():
+    good = np.zeros((12, 3))
+    with pytest.raises(ValueError, match=r"human_positions_m must have shape \(12, 3\)"):
+        make_observation(np.zeros((11, 3)), good, ROBOT, ROBOT, 1.0, 0.0)
+    bad_robot = ROBOT.copy()
+    bad_robot[4, 2] = np.inf
+    with pytest.raises(ValueError, match="must be finite"):
+        make_observation(good, good, bad_robot, ROBOT, 1.0, 0.0)
