@@ -232,10 +232,11 @@ class KeypointTracker:
             restart |= reject & (self._rejections >= cfg.reinit_after_rejections)
         if accept.any():
             gain = np.where(accept, 1.0 / s, 0.0)
-            k0 = self._p00 * gain
-            k1 = self._p01 * gain
+            gains = np.empty((2, n))  # written in place: np.stack costs ~10 us
+            k0 = np.multiply(self._p00, gain, out=gains[0])
+            k1 = np.multiply(self._p01, gain, out=gains[1])
             # x += K y for positions (k0) and velocities (k1) in one call.
-            self._state += np.stack((k0, k1))[:, :, None] * y
+            self._state += gains[:, :, None] * y
             # P = (I - K H) P, symmetric for this 2 x 2 structure.
             one_minus_k0 = 1.0 - k0
             self._p11 = self._p11 - k1 * self._p01
