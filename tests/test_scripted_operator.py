@@ -195,6 +195,32 @@ def test_keypoints_do_not_depend_on_the_query_times_or_other_rng_users():
     assert np.array_equal(a.keypoints_at(coarse[10]), ka[10])
 
 
+@pytest.mark.parametrize("variant", SCRIPTED_VARIANTS)
+def test_batched_keypoints_and_capsules_equal_single_ones_bit_for_bit(variant):
+    single, batched = ScriptedOperator(variant, **LAYOUT), ScriptedOperator(variant, **LAYOUT)
+    single.reset(np.random.default_rng(5))
+    batched.reset(np.random.default_rng(5))
+    times = np.arange(0.0, 40.0, 0.035)
+    expected = np.array([single.keypoints_at(t) for t in times])
+    chunks = [times[i : i + 32] for i in range(0, len(times), 32)]
+    got = np.concatenate([batched.keypoints_at_times(chunk) for chunk in chunks])
+    assert np.array_equal(got, expected)
+    assert batched.keypoints_at_times([]).shape == (0, 18, 3)
+    body = BodyModel(single.height_m)
+    for keypoints, capsules in zip(expected[:200], body.capsules_many(got[:200]), strict=True):
+        one = body.capsules(keypoints)
+        assert np.array_equal(capsules.start_m, one.start_m)
+        assert np.array_equal(capsules.end_m, one.end_m)
+    missing = got[:3].copy()
+    missing[1, K["l_elbow"]] = np.nan  # one set misses a keypoint: each on its own
+    for keypoints, capsules in zip(missing, body.capsules_many(missing), strict=True):
+        np.testing.assert_array_equal(capsules.end_m, body.capsules(keypoints).end_m)
+    with pytest.raises(ValueError, match=r"shape \(N, 18, 3\)"):
+        body.capsules_many(got[0])
+    with pytest.raises(ValueError, match="t_s"):
+        batched.keypoints_at_times([1.0, -1.0])
+
+
 def test_reset_restarts_the_episode():
     op = ScriptedOperator("lean_in", **LAYOUT)
     op.reset(np.random.default_rng(1))

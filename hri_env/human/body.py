@@ -224,15 +224,33 @@ class BodyModel:
             return self._absent  # nobody: every part absent
         ends = self._weights @ kp if complete else self._ends_with_missing(kp)
         start, end, forearm = ends[:_N_PARTS], ends[_N_PARTS:-2], ends[-2:]
-        # Two hands: Python floats beat five numpy calls on (2, 3) arrays.
-        extent_m = self._hand_extent_m
-        hands = []
-        for (x, y, z), (wx, wy, wz) in zip(forearm.tolist(), end[_HANDS].tolist(), strict=True):
-            length_sq = x * x + y * y + z * z
-            scale = extent_m / math.sqrt(length_sq) if length_sq > 1e-18 else 0.0
-            hands.append((wx + x * scale, wy + y * scale, wz + z * scale))
-        end[_HANDS] = hands
+        end[_HANDS] = _hand_ends(forearm.tolist(), end[_HANDS].tolist(), self._hand_extent_m)
         return CapsuleSet(PART_NAMES, start, end, self.radius_m)
+
+    def capsules_many(self, keypoints_m: FloatArray) -> list[CapsuleSet]:
+        """:meth:`capsules` of several keypoint sets at once, bit for bit.
+
+        One product for all sets when none misses a keypoint (else one set at a time).
+
+        Args:
+            keypoints_m: (N, 18, 3) COCO-18 keypoints.
+
+        Raises:
+            ValueError: The array does not have shape (N, 18, 3).
+        """
+        kp = np.asarray(keypoints_m, dtype=float)
+        if kp.ndim != 3 or kp.shape[1:] != (len(COCO18), 3):
+            raise ValueError(f"keypoints_m must have shape (N, 18, 3), got {kp.shape}")
+        if not math.isfinite(kp.sum()):
+            return [self.capsules(k) for k in kp]
+        ends = self._weights @ kp
+        starts, end = ends[:, :_N_PARTS], ends[:, _N_PARTS:-2]
+        forearms, wrists = ends[:, -2:].tolist(), end[:, _HANDS].tolist()
+        for i, (forearm, wrist) in enumerate(zip(forearms, wrists, strict=True)):
+            end[i, _HANDS] = _hand_ends(forearm, wrist, self._hand_extent_m)
+        return [
+            CapsuleSet(PART_NAMES, s, e, self.radius_m) for s, e in zip(starts, end, strict=True)
+        ]
 
     def _ends_with_missing(self, kp: FloatArray) -> FloatArray:
         """End points when keypoints are missing.
@@ -269,6 +287,22 @@ class BodyModel:
         ends[neck_i] = neck
         ends[_N_PARTS + neck_i] = neck + _NECK_REACH * (skull - neck) if count else neck
         return ends
+
+
+def _hand_ends(
+    forearms: list[list[float]], wrists: list[list[float]], extent_m: float
+) -> list[tuple[float, float, float]]:
+    """End points of the two hands: ``extent_m`` beyond the wrist along the forearm.
+
+    On Python floats: for two hands they beat five numpy calls on (2, 3) arrays. A
+    forearm of zero length (elbow missing) leaves the hand a sphere at the wrist.
+    """
+    hands = []
+    for (x, y, z), (wx, wy, wz) in zip(forearms, wrists, strict=True):
+        length_sq = x * x + y * y + z * z
+        scale = extent_m / math.sqrt(length_sq) if length_sq > 1e-18 else 0.0
+        hands.append((wx + x * scale, wy + y * scale, wz + z * scale))
+    return hands
 
 
 def grasp_points(keypoints_m: FloatArray, body: Anthropometry) -> FloatArray:

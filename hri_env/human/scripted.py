@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -376,10 +376,42 @@ class ScriptedOperator:
             self._plan_visit()
         index, pose = schedule.pose_at(t)
         if schedule.segments[index].delta is None:
-            if self._cache is None or self._cache[0] != index:
-                self._cache = (index, synthesize_skeleton(pose, schedule.body, self._floor_z))
-            return self._cache[1].copy()
+            return self._held(index, pose, schedule).copy()
         return synthesize_skeleton(pose, schedule.body, self._floor_z)
+
+    def keypoints_at_times(self, times_s: Sequence[float]) -> FloatArray:
+        """(N, 18, 3) keypoints at several times: :meth:`keypoints_at` of each, bit for bit.
+
+        The poses of moving segments go through one batched skeleton evaluation (the same
+        arithmetic as a single pose), which costs about as much as two single ones: for
+        callers that know the times ahead (the cell simulation's frame ends).
+        """
+        times = [check_time(t) for t in times_s]
+        _, schedule = self._require_reset()
+        last = max(times, default=0.0)
+        while last >= schedule.end_s:
+            self._plan_visit()
+        out = np.empty((len(times), len(COCO18_INDEX), 3))
+        moving_rows: list[int] = []
+        moving_poses: list[FloatArray] = []
+        for row, t in enumerate(times):
+            index, pose = schedule.pose_at(t)
+            if schedule.segments[index].delta is None:
+                out[row] = self._held(index, pose, schedule)
+            else:
+                moving_rows.append(row)
+                moving_poses.append(pose)
+        if moving_rows:
+            out[moving_rows] = synthesize_skeleton(
+                np.array(moving_poses), schedule.body, self._floor_z
+            )
+        return out
+
+    def _held(self, index: int, pose: FloatArray, schedule: _Schedule) -> FloatArray:
+        """Keypoints of the held pose of segment ``index`` (cached while it lasts)."""
+        if self._cache is None or self._cache[0] != index:
+            self._cache = (index, synthesize_skeleton(pose, schedule.body, self._floor_z))
+        return self._cache[1]
 
     def _require_reset(self) -> tuple[Anthropometry, _Schedule]:
         if self._body is None or self._schedule is None:

@@ -317,6 +317,8 @@ class KeypointTracker:
         dt = t_s - self._t
         if dt < -1e-12:
             raise ValueError(f"cannot predict back in time: t_s={t_s} before t={self._t}")
+        if not self._active.any():  # nothing tracked (nobody in view for a while)
+            return np.full((n, 3), np.nan), np.full((n, 3), np.nan)
         valid = self._active & (t_s - self._last_measured_s <= self.config.lost_timeout_s)
         positions = self._pos + self._vel * dt if dt > 0.0 else self._pos.copy()
         velocities = self._vel

@@ -39,6 +39,8 @@ FloatArray = NDArray[np.float64]
 
 SENSOR_PRESETS: tuple[str, ...] = ("perfect", "nominal")
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
+_FRAMES_AHEAD = 32
+"""Frame ends whose operator keypoints and body parts are evaluated in one batch."""
 
 
 @dataclass(frozen=True)
@@ -186,6 +188,7 @@ class CellSimulation:
         self._frame_index = 0
         self._tracked: tuple[FloatArray, FloatArray] | None = None
         self._last: FrameResult | None = None
+        self._ahead: dict[float, tuple[FloatArray, CapsuleSet]] = {}
 
     @property
     def operator_names(self) -> tuple[str, ...]:
@@ -213,6 +216,7 @@ class CellSimulation:
         self.body = BodyModel(self.operator.height_m)
         self.sensor.reset(rng)
         self.tracker.reset()
+        self._ahead = {}
         state = self.executor.reset()
         self._t_s = 0.0
         self._frame_index = 0
@@ -251,8 +255,7 @@ class CellSimulation:
             states.append(self.executor.state)
         end = states[-1]
         t_frame = end.t_s
-        keypoints = self.operator.keypoints_at(t_frame)
-        human = self.body.capsules(keypoints)
+        keypoints, human = self._human_at_frame_end(t_frame)
         robot_caps = self.model.collision_capsules(end.q_rad)
         samples = self.ground_truth.advance(
             [s.t_s for s in states],
@@ -269,6 +272,44 @@ class CellSimulation:
 
     def _human_at(self, t_s: float) -> CapsuleSet:
         return self.body.capsules(self.operator.keypoints_at(t_s))
+
+    def _human_at_frame_end(self, t_s: float) -> tuple[FloatArray, CapsuleSet]:
+        """The operator's keypoints and body parts at a frame end.
+
+        An operator is a function of time (it does not react to the robot), so a scripted
+        one is evaluated for the next frame ends in one batch (``keypoints_at_times``,
+        ``BodyModel.capsules_many``: bit for bit the single results, at a fraction of
+        the cost). A frame end that was not predicted is evaluated on its own.
+        """
+        ahead = self._ahead.pop(t_s, None)
+        if ahead is not None:
+            return ahead
+        batch = getattr(self.operator, "keypoints_at_times", None)
+        if batch is None:
+            keypoints = self.operator.keypoints_at(t_s)
+            return keypoints, self.body.capsules(keypoints)
+        times = self._frame_ends_from(t_s)
+        keypoints = batch(times)
+        humans = self.body.capsules_many(keypoints)
+        self._ahead = dict(zip(times[1:], zip(keypoints[1:], humans[1:], strict=True), strict=True))
+        return keypoints[0], humans[0]
+
+    def _frame_ends_from(self, t_s: float) -> list[float]:
+        """``t_s`` and the next frame ends, as :meth:`step` will reach them.
+
+        The executor's time is its step count times the control period; a frame steps it
+        until it is within half a period of the frame clock (the condition in :meth:`step`).
+        """
+        period = self.config.control_period_s
+        frame_period = self.config.frame_period_s
+        steps = round(t_s / period)
+        times = [t_s]
+        for frame in range(self._frame_index + 1, self._frame_index + _FRAMES_AHEAD):
+            t_end = frame * frame_period
+            while steps * period < t_end - 0.5 * period:
+                steps += 1
+            times.append(steps * period)
+        return times
 
     def _perceive(
         self, t_s: float, keypoints: FloatArray, robot_caps: CapsuleSet, human: CapsuleSet
