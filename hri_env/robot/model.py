@@ -129,7 +129,7 @@ class RobotModel:
         self._cached_points = self._cached_points_h[:, :3, 0]
         self._cached_fields_key: bytes | None = None
         self._cached_fields = np.zeros((model.njoints, 3, 4))
-        # Summing columns 1..i of (J * qdot) for every i at once: (J * qdot) @ _chain_sum.
+        # Summing columns 1..i of J * qdot for every i at once: J @ (qdot[:, None] * this).
         self._chain_sum = np.triu(np.ones((self.nq, self.nq)))
 
     # ----------------------------------------------------------------- inputs
