@@ -36,7 +36,7 @@ def test_moving_robot_speeds_toward_each_part(setting):
     q = np.array([0.2, 0.6, -0.3, -1.2, 0.4, 0.9, -0.2])
     qdot = np.array([0.5, -0.3, 0.2, 0.4, -0.6, 0.3, 0.8])
     sample = GroundTruth(robot, body.names, body.regions).reset(0.0, q, qdot, human)
-    result = judge_input(sample, state(q, qdot, 0.9, 0.05), robot, dt_s=0.033, stopping_time_s=0.4)
+    result = judge_input(sample, state(q, qdot, 0.9, 0.05), dt_s=0.033, stopping_time_s=0.4)
     pairs = sample.pairs
     fastest = 0.0
     for j in range(len(body.names)):
@@ -59,9 +59,7 @@ def test_standing_robot_has_no_speed_toward_present_parts(setting):
     robot, body, human = setting
     q = np.zeros(7)
     sample = GroundTruth(robot, body.names, body.regions).reset(0.0, q, np.zeros(7), human)
-    result = judge_input(
-        sample, state(q, np.zeros(7), 0.0, 0.0), robot, dt_s=0.0, stopping_time_s=0.0
-    )
+    result = judge_input(sample, state(q, np.zeros(7), 0.0, 0.0), dt_s=0.0, stopping_time_s=0.0)
     absent = np.isnan(sample.part_distance_m)
     assert [body.names[j] for j in np.flatnonzero(absent)] == ["l_forearm", "l_hand"]
     np.testing.assert_array_equal(result.robot_speed_toward_mps[~absent], 0.0)

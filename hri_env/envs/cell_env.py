@@ -133,6 +133,8 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
 
     def command_of(self, action: Any) -> SpeedCommand:
         """The executor command of an action (raises ValueError when invalid)."""
+        if type(action) is int and 0 <= action <= 2:  # the common case, without gym's checks
+            return Regime(action)
         if not self.action_space.contains(np.int64(action) if np.isscalar(action) else action):
             raise ValueError(f"invalid action {action!r}: expected 0 (stop), 1 (reduced), 2 (full)")
         return Regime(int(action))
@@ -173,14 +175,14 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         cost_violation = cost_contact = 0.0
         violation = False
         unsafe = 0
-        states = {round(s.t_s, 9): s for s in frame.robot_states}
-        for sample in frame.ground_truth:
+        samples = frame.ground_truth
+        states = {} if len(samples) == 1 else {round(s.t_s, 9): s for s in frame.robot_states}
+        for sample in samples:
             state = states.get(round(sample.t_s, 9), frame.robot)
             verdict = self.judge.assess(
                 judge_input(
                     sample,
                     state,
-                    self.sim.model,
                     dt_s=sample.t_s - self._last_t_s,
                     stopping_time_s=self.sim.stopping_time_s(state),
                 )
@@ -226,9 +228,11 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         violation: bool,
         unsafe: int,
     ) -> dict[str, Any]:
-        distances = np.where(obs["visible"][:, None] > 0, pair_matrix(obs["distances_m"]), np.inf)
-        h, r = np.unravel_index(int(np.argmin(distances)), distances.shape)
-        seen = bool(np.isfinite(distances[h, r]))
+        seen = bool(obs["visible"].any())
+        if seen:
+            visible = obs["visible"][:, None] > 0
+            distances = np.where(visible, pair_matrix(obs["distances_m"]), np.inf)
+            h, r = divmod(int(np.argmin(distances)), distances.shape[1])
         return {
             "time_s": frame.t_s,
             "cost": cost_violation + cost_contact,

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 
-from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.safety.judge import ContactInput, JudgeInput
 from hri_env.sim.ground_truth import GroundTruthSample
@@ -15,7 +14,6 @@ from hri_env.sim.ground_truth import GroundTruthSample
 def judge_input(
     sample: GroundTruthSample,
     state: JointState,
-    model: RobotModel,
     *,
     dt_s: float,
     stopping_time_s: float,
@@ -29,7 +27,6 @@ def judge_input(
     Args:
         sample: The ground truth at ``state.t_s``.
         state: The executor's state at the same instant.
-        model: The robot model (kept for callers; the sample carries the velocities).
         dt_s: Time span the sample stands for.
         stopping_time_s: Duration of a category-2 stop from ``state``.
     """
