@@ -1,7 +1,8 @@
 """Gymnasium environments of the iiwa 7 cell: a policy modulates the robot's speed.
 
 One step is one perception frame (30 Hz by default); inside it the executor runs
-at the control rate and the ground truth is sampled without missing a contact.
+at the control rate and the ground truth misses no contact that sampling at the
+control rate would see (docs/ground-truth.md).
 The observation is :func:`hri_env.observation.make_observation` of the tracked
 keypoints (see that module for the keys and the row/column order, also in
 ``env.metadata["observation_rows"]`` and ``["observation_columns"]``).

@@ -183,7 +183,7 @@ HumanAt = Callable[[float], CapsuleSet]
 
 
 class GroundTruth:
-    """Robot-human distances and contacts, sampled without missing a contact.
+    """Robot-human distances and contacts; misses no contact that control-rate sampling sees.
 
     Call :meth:`reset` at the start of an episode and :meth:`advance` once per
     perception frame with the control-rate robot states of that frame.
