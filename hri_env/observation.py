@@ -116,8 +116,8 @@ def make_observation(
         return _observation(_FAR, visible, _STILL, fraction, time_s)
     offset = human_p[:, None, :] - robot_p[None, :, :]
     distance = np.sqrt(np.einsum("hrk,hrk->hr", offset, offset))
-    if math.isnan(human_v.sum()):  # a visible keypoint without a velocity moves at 0
-        human_v = np.where(np.isnan(human_v), 0.0, human_v)
+    if not math.isfinite(human_v.sum()):  # a keypoint without a finite velocity moves at 0
+        human_v = np.where(np.isfinite(human_v), human_v, 0.0)
     rel_velocity = human_v[:, None, :] - robot_v[None, :, :]
     # The floor only replaces distances of 0 (no warning), which the mask below zeroes.
     closing = np.einsum("hrk,hrk->hr", offset, rel_velocity)

@@ -134,6 +134,12 @@ def test_stop_forever_truncates_at_the_time_limit():
     [
         ("hri_env/IiwaCell-v0", 3),
         ("hri_env/IiwaCell-v0", -1),
+        ("hri_env/IiwaCell-v0", 1.5),
+        ("hri_env/IiwaCell-v0", 2.9),
+        ("hri_env/IiwaCell-v0", True),
+        ("hri_env/IiwaCell-v0", "2"),
+        ("hri_env/IiwaCell-v0", float("nan")),
+        ("hri_env/IiwaCell-v0", np.float32(0.7)),
         ("hri_env/IiwaCellContinuous-v0", np.array([np.nan], dtype=np.float32)),
         ("hri_env/IiwaCellContinuous-v0", np.array([1.5], dtype=np.float32)),
     ],

@@ -72,3 +72,13 @@ def test_bad_inputs_raise():
     bad_robot[4, 2] = np.inf
     with pytest.raises(ValueError, match="must be finite"):
         make_observation(good, good, bad_robot, ROBOT, 1.0, 0.0)
+
+
+def test_infinite_velocity_of_a_visible_keypoint_stays_inside_the_space():
+    human = np.full((12, 3), np.nan)
+    human[0] = [1.0, 0.0, 0.5]
+    velocity = np.zeros((12, 3))
+    velocity[0] = [np.inf, 0.0, 0.0]
+    obs = make_observation(human, velocity, np.zeros((9, 3)), np.zeros((9, 3)), 0.5, 1.0)
+    assert observation_space().contains(obs)
+    assert np.isfinite(obs["closing_speed_mps"]).all()

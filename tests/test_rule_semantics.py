@@ -237,6 +237,7 @@ def test_nan_on_a_hidden_row_counts_as_distance_zero(policy, keypoint, robot, ex
         ("distances_m", np.zeros((9, 12), np.float32), r"distances_m must have shape \(108,\)"),
         ("visible", np.ones(11, np.int8), r"visible must have shape \(12,\)"),
         ("visible", np.full(12, 2, np.int8), "visible must hold 0 or 1 per keypoint"),
+        ("visible", np.full(12, -1, np.int8), "visible must hold 0 or 1 per keypoint"),
         ("visible", np.ones(12), "visible must hold integers 0/1, got dtype float64"),
         ("time_s", np.zeros(2, np.float32), "time_s must hold one value"),
         ("time_s", np.array([np.nan], np.float32), "time_s must be finite"),

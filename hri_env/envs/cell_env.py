@@ -134,11 +134,13 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
 
     def command_of(self, action: Any) -> SpeedCommand:
         """The executor command of an action (raises ValueError when invalid)."""
-        if type(action) is int and 0 <= action <= 2:  # the common case, without gym's checks
-            return Regime(action)
-        if not self.action_space.contains(np.int64(action) if np.isscalar(action) else action):
-            raise ValueError(f"invalid action {action!r}: expected 0 (stop), 1 (reduced), 2 (full)")
-        return Regime(int(action))
+        value = action
+        if isinstance(value, np.ndarray) and value.shape in ((), (1,)) and value.dtype.kind in "iu":
+            value = value.reshape(-1)[0]
+        # Only integers: a float, bool or string action is a bug upstream, never a regime.
+        if isinstance(value, int | np.integer) and not isinstance(value, bool) and 0 <= value <= 2:
+            return Regime(int(value))
+        raise ValueError(f"invalid action {action!r}: expected 0 (stop), 1 (reduced), 2 (full)")
 
     @staticmethod
     def regime_name(command: SpeedCommand) -> str:
@@ -179,7 +181,7 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         samples = frame.ground_truth
         states = {} if len(samples) == 1 else {round(s.t_s, 9): s for s in frame.robot_states}
         for sample in samples:
-            state = states.get(round(sample.t_s, 9), frame.robot)
+            state = states[round(sample.t_s, 9)] if states else frame.robot
             verdict = self.judge.assess(
                 judge_input(
                     sample,

@@ -236,6 +236,8 @@ def _unpack(observation: Observation) -> tuple[NDArray, NDArray[np.integer], flo
         raise ValueError(f"observation visible must have shape {_SHAPE[:1]}, got {visible.shape}")
     if visible.dtype.kind not in "biu":
         raise ValueError(f"observation visible must hold integers 0/1, got dtype {visible.dtype}")
+    if visible.dtype.kind != "b" and (visible & ~1).any():  # anything but 0 and 1 (-1 too)
+        raise ValueError("observation visible must hold 0 or 1 per keypoint")
     if time.size != 1:
         raise ValueError(f"observation time_s must hold one value, got shape {time.shape}")
     return (
