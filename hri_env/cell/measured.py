@@ -10,12 +10,12 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 from pathlib import Path
 
 from hri_env.cell.loader import load_cell
 from hri_env.cell.spec import TRANSITIONS, MeasuredStopping
 from hri_env.config import ConfigError, read_toml
+from hri_env.fileio import atomic_path
 
 _HEADER = re.compile(r"^\s*\[")
 _MEASURED_HEADER = re.compile(r"^\s*\[\s*stopping_measured\s*[\].]")
@@ -117,14 +117,7 @@ def write_measured_stopping(
         lines += ["\n", block]
     else:
         lines.insert(first, block + ("\n" if first < len(lines) else ""))
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write("".join(lines))
-        load_cell(tmp_name)
-        os.replace(tmp_name, dst)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
+    with atomic_path(dst) as temp:
+        temp.write_text("".join(lines), encoding="utf-8")
+        load_cell(temp)  # the copy must load before it replaces anything
     return dst

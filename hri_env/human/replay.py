@@ -24,8 +24,6 @@ documented header it is readable from other languages.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -35,6 +33,7 @@ from typing import Final, Literal
 import numpy as np
 
 from hri_env.config import ConfigError
+from hri_env.fileio import atomic_path
 from hri_env.geometry import FloatArray
 from hri_env.human.anthropometry import (
     FOREARM_FRACTION,
@@ -224,16 +223,8 @@ def save_recording(path: str | Path, recording: Recording) -> None:
         path: Destination; written exactly there (no suffix is added).
         recording: What to write.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **recording.arrays())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as temp, temp.open("wb") as f:
+        np.savez_compressed(f, **recording.arrays())
 
 
 class KeypointRecorder:

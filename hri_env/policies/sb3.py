@@ -9,8 +9,6 @@ imported only when a model is loaded or saved, so the core package works without
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,6 +18,7 @@ import numpy as np
 
 from hri_env import __version__
 from hri_env.config import ConfigError, Table
+from hri_env.fileio import atomic_write
 from hri_env.observation import Observation, observation_space
 from hri_env.robot.command import Regime, SpeedCommand
 
@@ -181,11 +180,7 @@ def save_with_metadata(model: Any, path: str | Path, metadata: ModelMetadata) ->
         )
     model.save(zip_path)
     target = metadata_path(zip_path)
-    with tempfile.NamedTemporaryFile(
-        "w", dir=target.parent, prefix=f".{target.name}.", delete=False, encoding="utf-8"
-    ) as tmp:
-        tmp.write(metadata.to_json())
-    os.replace(tmp.name, target)
+    atomic_write(target, metadata.to_json())
     return zip_path
 
 
