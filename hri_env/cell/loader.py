@@ -313,9 +313,11 @@ def _layout(table: Table) -> LayoutSpec:
 
 def _objects(table: Table, table_layout: TableLayout) -> ObjectsLayout:
     raw = table.raw("positions_m")
-    if not isinstance(raw, list) or not raw:
+    if not isinstance(raw, list) or len(raw) != 2:
         raise table.error(
-            "positions_m", f"must be a non-empty list of [x, y, z] points, got {raw!r}"
+            "positions_m",
+            f"must list the 2 task objects as [x, y, z] points (the pick-and-place task "
+            f"moves between two), got {raw!r}",
         )
     positions = []
     for i, value in enumerate(raw):

@@ -21,7 +21,7 @@ from typing import Any
 from hri_env import __version__
 from hri_env.bench.plots import plot_task_time, plot_timeline, threshold_ranges
 from hri_env.bench.results import (
-    atomic_write,
+    RunRecord,
     csv_text,
     markdown_report,
     results_document,
@@ -40,7 +40,9 @@ from hri_env.bench.runner import (
 from hri_env.cell import CellSpec, load_cell
 from hri_env.commands.arguments import add_scene_arguments, positive_int
 from hri_env.config import ConfigError
+from hri_env.fileio import atomic_write
 from hri_env.policies import load, load_policy_spec, resolve
+from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
 
 DEFAULT_OUT = Path("results/benchmark")
 
@@ -112,12 +114,21 @@ def run(args: argparse.Namespace) -> int:
             cell=str(cell.path),
             jobs=args.jobs,
         )
+        # Build the scene once here, so a bad cell, URDF or operator fails before any run.
+        CellSimulation(cell, SimulationConfig(cycles=1, operator=args.operator, sensor=args.sensor))
         args.out.mkdir(parents=True, exist_ok=True)
     except (ConfigError, ValueError, OSError) as exc:
         print(f"hri-env benchmark: error: {exc}", file=sys.stderr)
         return 2
     started = datetime.now(UTC).isoformat(timespec="seconds")
-    outcome = run_benchmark(config)
+    finished: list[RunRecord] = []
+    try:
+        outcome = run_benchmark(
+            config, on_result=lambda r: finished.append(r) if isinstance(r, RunRecord) else None
+        )
+    except KeyboardInterrupt:
+        _write_partial(args.out, finished, config, labels, started)
+        return 130
     summaries = summarize(outcome.records)
     meta = _config_document(config, labels, outcome, started)
     if summaries:
@@ -135,6 +146,25 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 1 if outcome.failures else 0
+
+
+def _write_partial(
+    out: Path,
+    records: list[RunRecord],
+    config: BenchmarkConfig,
+    labels: dict[str, str],
+    started: str,
+) -> None:
+    """On an interrupt, keep the runs that finished (results.json and results.csv)."""
+    partial = BenchmarkOutcome(records=records, timelines=[], failures=[], wall_time_s=0.0)
+    meta = {**_config_document(config, labels, partial, started), "interrupted": True}
+    summaries = summarize(records)
+    write_json(out / "results.json", _with_failures(partial, summaries, meta))
+    atomic_write(out / "results.csv", csv_text(records))
+    print(
+        f"hri-env benchmark: interrupted; kept {len(records)} finished runs in {out}/results.json",
+        file=sys.stderr,
+    )
 
 
 def _with_failures(
