@@ -84,7 +84,7 @@ def test_failing_runs_in_the_pool_are_reported_not_hung():
     assert "unknown policy 'nope'" in outcome.failures[0].error
 
 
-def test_a_failing_env_gives_exit_1_naming_the_run(tmp_path, capsys):
+def test_a_broken_operator_recording_fails_before_any_run(tmp_path, capsys):
     recording = tmp_path / "broken.json"
     recording.write_text("not a recording")
     out = tmp_path / "out"
@@ -102,10 +102,10 @@ def test_a_failing_env_gives_exit_1_naming_the_run(tmp_path, capsys):
         "--out",
         str(out),
     ]
-    assert benchmark.run(parse(*argv)) == 1
-    assert "run failed: policy 'full' seed 0" in capsys.readouterr().err
-    data = json.loads((out / "results.json").read_text())
-    assert data["results"] == [] and data["failures"][0]["policy"] == "full"
+    assert benchmark.run(parse(*argv)) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hri-env benchmark: error:") and "broken.json" in err
+    assert not (out / "results.json").exists()
 
 
 @needs_env
