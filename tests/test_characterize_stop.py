@@ -119,16 +119,8 @@ def test_measured_holds_the_maxima(plateau):
         assert stop.distance_m == samples.ee_distance_m.max()
 
 
-def test_points_must_be_positive():
-    path = JointPath([[0.0, 0.0], [1.0, 0.0]])
-    timing = PathTiming(
-        path,
-        lambda q: np.eye(3, 2),
-        velocity_limits_radps=[1.0, 1.0],
-        acceleration_limits_radps2=[1.0, 1.0],
-        full_speed_mps=1.0,
-        reduced_speed_mps=0.5,
-    )
+def test_points_must_be_positive(straight_open_timing):
+    timing = straight_open_timing
     with pytest.raises(ValueError, match="points must be an integer >= 1"):
         characterize_stops(timing, points=0)
 

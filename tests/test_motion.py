@@ -336,16 +336,8 @@ def test_passes_wrap_on_a_closed_path(timing):
     assert executor.finished and executor.state.s_rad == timing.path.length
 
 
-def test_open_path_cannot_repeat():
-    path = JointPath([[0.0, 0.0], [1.0, 0.0]])
-    timing = PathTiming(
-        path,
-        lambda q: np.eye(3, 2),
-        velocity_limits_radps=[1.0, 1.0],
-        acceleration_limits_radps2=[1.0, 1.0],
-        full_speed_mps=1.0,
-        reduced_speed_mps=0.5,
-    )
+def test_open_path_cannot_repeat(straight_open_timing):
+    timing = straight_open_timing
     with pytest.raises(ValueError, match="closed path"):
         SpeedExecutor(timing, passes=2)
 

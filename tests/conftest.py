@@ -1,0 +1,19 @@
+"""Fixtures shared by several test modules."""
+
+import numpy as np
+import pytest
+
+from hri_env.robot.path import JointPath, PathTiming
+
+
+@pytest.fixture
+def straight_open_timing() -> PathTiming:
+    """A 1 rad straight, open two-joint path with unit limits and an identity-like EE map."""
+    return PathTiming(
+        JointPath([[0.0, 0.0], [1.0, 0.0]]),
+        lambda q: np.eye(3, 2),
+        velocity_limits_radps=[1.0, 1.0],
+        acceleration_limits_radps2=[1.0, 1.0],
+        full_speed_mps=1.0,
+        reduced_speed_mps=0.5,
+    )
