@@ -1,15 +1,19 @@
 # Single source of dev commands. Every target creates .venv on first use.
+# The venv installs the versions the suite was tested with (constraints.txt);
+# `make lock` resolves the newest allowed versions again and rewrites that file.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+EXTRAS := dev,rl,hardware
+PIP_QUIET := --quiet --disable-pip-version-check
 
-.PHONY: bench test test-all lint format thresholds clean
+.PHONY: bench test test-all lint format thresholds lock clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,rl]'
+	$(BIN)/pip install $(PIP_QUIET) -c constraints.txt --upgrade pip
+	$(BIN)/pip install $(PIP_QUIET) -c constraints.txt -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
 bench: $(STAMP)
@@ -32,6 +36,16 @@ format: $(STAMP)
 
 thresholds: $(STAMP)
 	$(BIN)/hri-env thresholds
+
+# Resolve every dependency afresh in a scratch venv and record the versions.
+lock:
+	rm -rf build/lock-venv
+	$(PYTHON) -m venv build/lock-venv
+	build/lock-venv/bin/pip install $(PIP_QUIET) --upgrade pip
+	build/lock-venv/bin/pip install $(PIP_QUIET) '.[$(EXTRAS)]'
+	{ echo "# Versions the test suite passed with. Regenerate with 'make lock'."; \
+	  build/lock-venv/bin/pip freeze --all --exclude-editable | grep -v '^hri[-_]env'; } > constraints.txt
+	rm -rf build/lock-venv
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

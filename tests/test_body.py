@@ -40,6 +40,9 @@ ISO_REGIONS = {
     "lower_leg",
 }
 
+ATOL_M = 1e-12
+"""Coordinates by hand vs computed: a zero component may come out as ~1e-18."""
+
 
 def _random_poses(rng: np.random.Generator, n: int) -> np.ndarray:
     poses = np.zeros((n, POSE_SIZE))
@@ -197,13 +200,13 @@ def test_capsule_end_points_by_hand():
     hip_mid = 0.5 * (kp[K["r_hip"]] + kp[K["l_hip"]])
     neck = kp[K["neck"]]
     i = PART_INDEX
-    np.testing.assert_allclose(c.start_m[i["chest"]], neck + 0.30 * (hip_mid - neck))
-    np.testing.assert_allclose(c.end_m[i["abdomen"]], neck + 0.85 * (hip_mid - neck))
+    np.testing.assert_allclose(c.start_m[i["chest"]], neck + 0.30 * (hip_mid - neck), atol=ATOL_M)
+    np.testing.assert_allclose(c.end_m[i["abdomen"]], neck + 0.85 * (hip_mid - neck), atol=ATOL_M)
     ears = 0.5 * (kp[K["r_ear"]] + kp[K["l_ear"]])
-    np.testing.assert_allclose(c.start_m[i["skull"]], ears)
-    np.testing.assert_allclose(c.end_m[i["neck"]], neck + 0.5 * (ears - neck))
-    np.testing.assert_allclose(c.start_m[i["r_upper_arm"]], kp[K["r_shoulder"]])
-    np.testing.assert_allclose(c.end_m[i["r_forearm"]], kp[K["r_wrist"]])
+    np.testing.assert_allclose(c.start_m[i["skull"]], ears, atol=ATOL_M)
+    np.testing.assert_allclose(c.end_m[i["neck"]], neck + 0.5 * (ears - neck), atol=ATOL_M)
+    np.testing.assert_allclose(c.start_m[i["r_upper_arm"]], kp[K["r_shoulder"]], atol=ATOL_M)
+    np.testing.assert_allclose(c.end_m[i["r_forearm"]], kp[K["r_wrist"]], atol=ATOL_M)
     # The pelvis capsule's surface spans the hips exactly.
     pelvis_span = np.linalg.norm(c.end_m[i["pelvis"]] - c.start_m[i["pelvis"]])
     assert pelvis_span + 2 * c.radius_m[i["pelvis"]] == pytest.approx(body.hip_width_m)
@@ -211,8 +214,10 @@ def test_capsule_end_points_by_hand():
     wrist, elbow = kp[K["r_wrist"]], kp[K["r_elbow"]]
     u = (wrist - elbow) / np.linalg.norm(wrist - elbow)
     tip = c.end_m[i["r_hand"]] + c.radius_m[i["r_hand"]] * u
-    np.testing.assert_allclose(tip, wrist + body.hand_m * u)
-    np.testing.assert_allclose(grasp_points(kp, body)[0], wrist + 0.5 * body.hand_m * u)
+    np.testing.assert_allclose(tip, wrist + body.hand_m * u, atol=ATOL_M)
+    np.testing.assert_allclose(
+        grasp_points(kp, body)[0], wrist + 0.5 * body.hand_m * u, atol=ATOL_M
+    )
 
 
 def test_keypoints_lie_in_their_own_parts():
