@@ -7,9 +7,9 @@ from hri_env.cell import load_cell
 from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
 from hri_env.human.skeleton import Pose, synthesize_skeleton
-from hri_env.keypoints import COCO18_INDEX
 from hri_env.robot.model import RobotModel
-from hri_env.sim.ground_truth import GroundTruth, link_sweep_radii
+from hri_env.robot.sweep import link_sweep_radii
+from hri_env.sim.ground_truth import GroundTruth
 from hri_env.sim.world import BulletWorld
 
 Q_HORIZONTAL = np.array([0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -314,31 +314,13 @@ def test_swept_check_never_misses_a_contact_seen_at_the_control_rate(robot):
     assert 0 < refined < 40
 
 
-def test_part_robot_speeds_equal_the_jacobian_at_the_closest_points(robot, body):
-    cell = load_cell()
+def test_samples_carry_their_joint_state(robot, body):
     truth = GroundTruth(robot, body.names, body.regions)
-    rng = np.random.default_rng(5)
-    for _ in range(5):
-        q = rng.uniform(robot.lower_limits_rad, robot.upper_limits_rad) * 0.8
-        qdot = rng.uniform(-1.0, 1.0, 7) * robot.velocity_limits_radps
-        pose = Pose(pelvis_xy_m=(rng.uniform(0.6, 1.2), rng.uniform(-0.5, 0.5)), yaw_rad=math.pi)
-        keypoints = synthesize_skeleton(pose, body.anthropometry, cell.layout.floor_z_m)
-        keypoints[COCO18_INDEX["r_wrist"]] = np.nan
-        sample = truth.reset(0.0, q, qdot, body.capsules(keypoints))
-        pairs = sample.pairs
-        for j, part in enumerate(body.names):
-            i = sample.part_link_index[j]
-            if np.isnan(sample.part_distance_m[j]):
-                assert np.isnan(sample.part_robot_normal_speed_mps[j])
-                continue
-            assert sample.part_distance_m[j] == np.nanmin(pairs.distance_m[:, j])
-            assert sample.part_links[j] == pairs.links[i]
-            velocity = robot.point_velocity(q, qdot, pairs.links[i], pairs.robot_point_m[i, j])
-            expected = velocity @ pairs.normal[i, j]
-            assert sample.part_robot_normal_speed_mps[j] == pytest.approx(expected, abs=1e-12), part
-            np.testing.assert_allclose(sample.part_robot_velocity_mps[j], velocity, atol=1e-12)
-        assert np.isnan(sample.part_robot_velocity_mps[body.names.index("r_hand")]).all()
-        assert np.isnan(sample.part_human_speed_mps).all()
+    human = body.capsules(np.full((18, 3), np.nan))
+    first = truth.reset(0.0, np.zeros(7), np.zeros(7), human, state="s0")
+    times = [0.005, 0.01]
+    samples = truth.advance(times, np.zeros((2, 7)), np.zeros((2, 7)), human, states=["a", "b"])
+    assert first.state == "s0" and [s.state for s in samples] == ["b"]  # nobody: no refinement
 
 
 def test_part_human_speeds_by_finite_difference(truth):

@@ -14,14 +14,13 @@ from hri_env.safety import (
     ContactInput,
     JudgeInput,
     SafetyJudge,
-    transient_limit_mps,
+    fixed_pair_speeds,
 )
 from hri_env.standard.pfl import max_relative_speed
-from hri_env.standard.ssm import dynamic_protective_separation
 
 CELL = load_cell()
 CHEST_LIMIT_MPS = 0.5004  # 240 N / sqrt(mu k), mu = (1/40 + 1/11.95)^-1, k = 25 N/mm
-V_H, T_R, Z_R = 1.6, 0.1, 0.0001  # the paper cell: v_h, t_r, Z_r (C = Z_d = 0)
+Z_R = 0.0001  # the paper cell's Z_r (C = Z_d = 0)
 PARTS = ("skull", "chest", "r_hand")
 REGIONS = ("skull_forehead", "chest", "hand")
 
@@ -31,32 +30,44 @@ def judge(**kwargs: object) -> SafetyJudge:
 
 
 def sample(
-    distance_m: list[float],
-    toward_mps: list[float],
+    distance_m: list[float] | list[list[float]],
+    toward_mps: list[float] | list[list[float]],
     *,
-    t_stop_s: float = 0.4,
+    travel_m: list[float] | None = None,
+    stop_time_s: float = 0.4,
+    human_toward_mps: list[float] | list[list[float]] | None = None,
+    human_speed_mps: list[float] | None = None,
     max_speed_mps: float | None = None,
     contacts: tuple[ContactInput, ...] = (),
     dt_s: float = 0.005,
     masses: list[float] | None = None,
 ) -> JudgeInput:
+    """One link (1-D lists) or several (2-D lists: links x parts)."""
+    distance = np.atleast_2d(np.array(distance_m, dtype=float))
+    toward = np.atleast_2d(np.array(toward_mps, dtype=float))
+    human = np.zeros_like(toward) if human_toward_mps is None else np.atleast_2d(human_toward_mps)
     if max_speed_mps is None:
-        max_speed_mps = max(1.0, *toward_mps)
+        max_speed_mps = max(1.0, float(np.nanmax(toward)))
     return JudgeInput(
         t_s=1.0,
         dt_s=dt_s,
-        distance_m=np.array(distance_m, dtype=float),
-        robot_speed_toward_mps=np.array(toward_mps, dtype=float),
-        human_speed_mps=np.full(len(distance_m), 0.2),
-        robot_stopping_time_s=t_stop_s,
+        distance_m=distance,
+        robot_travel_m=np.full(len(distance), 0.2) if travel_m is None else np.array(travel_m),
+        stop_time_s=stop_time_s,
         robot_max_point_speed_mps=max_speed_mps,
+        human_speed_mps=None if human_speed_mps is None else np.array(human_speed_mps),
+        pair_speeds=fixed_pair_speeds(toward, human),
         contacts=contacts,
         robot_effective_mass_kg=None if masses is None else np.array(masses),
     )
 
 
-def hand_separation_m(v_r: float, t_s: float) -> float:
-    return V_H * (T_R + t_s) + v_r * T_R + v_r * t_s / 2 + Z_R
+def hand_separation_m(travel_m: float, t_s: float, measured_mps: float = 0.0) -> float:
+    """ISO 13855 by hand: K = 2.0 if that gives <= 0.5 m, else 1.6 and >= 0.5 m."""
+    rest = travel_m + Z_R
+    near = 2.0 * t_s + rest
+    standard = near if near <= 0.5 else max(1.6 * t_s + rest, 0.5)
+    return max(standard, measured_mps * t_s + rest)
 
 
 def test_pfl_limits_per_part_from_the_cell() -> None:
@@ -69,61 +80,106 @@ def test_pfl_limits_per_part_from_the_cell() -> None:
 
 def test_chest_within_pfl_is_no_violation_even_inside_the_separation() -> None:
     verdict = judge().assess(sample([5.0, 0.5, 5.0], [0.0, 0.3, 0.0]))
-    s_chest = hand_separation_m(0.3, 0.4)  # 0.8 + 0.03 + 0.06 + 0.0001 = 0.8901 m
-    assert verdict.required_separation_m[1] == pytest.approx(0.8901, abs=1e-12)
-    assert verdict.required_separation_m[1] == pytest.approx(s_chest)
-    assert verdict.separation_margin_m[1] == pytest.approx(0.5 - 0.8901)
-    assert verdict.pfl_margin_mps[1] == pytest.approx(CHEST_LIMIT_MPS - 0.3, abs=5e-5)
+    # 2.0 x 0.4 + 0.2 + 1e-4 > 0.5, so K = 1.6: 0.64 + 0.2001 = 0.8401 m
+    assert verdict.required_separation_m[0, 1] == pytest.approx(0.8401, abs=1e-12)
+    assert verdict.required_separation_m[0, 1] == pytest.approx(hand_separation_m(0.2, 0.4))
+    assert verdict.separation_margin_m[1] == pytest.approx(0.5 - 0.8401)
+    assert verdict.relative_speed_mps[1] == pytest.approx(0.3)
+    assert math.isnan(verdict.relative_speed_mps[0])  # SSM holds for the skull
     assert not verdict.violation
     assert verdict.violating_parts == ()
     assert verdict.cost == 0.0
 
 
 def test_chest_above_pfl_the_separation_decides() -> None:
-    s_chest = hand_separation_m(0.6, 0.4)  # 0.8 + 0.06 + 0.12 + 0.0001 = 0.9801 m
-    assert s_chest == pytest.approx(0.9801)
     inside = judge().assess(sample([5.0, 0.5, 5.0], [0.0, 0.6, 0.0]))
     assert inside.violation
     assert inside.violating_parts == ("chest",)
     assert inside.violating.tolist() == [False, True, False]
-    assert inside.required_separation_m[1] == pytest.approx(0.9801)
     assert inside.violation_cost == inside.cost == 0.005
-    just_outside = judge().assess(sample([5.0, 0.9802, 5.0], [0.0, 0.6, 0.0]))
-    assert not just_outside.violation
-    assert judge().assess(sample([5.0, 0.9800, 5.0], [0.0, 0.6, 0.0])).violation
+    assert not judge().assess(sample([5.0, 0.8402, 5.0], [0.0, 0.6, 0.0])).violation
+    assert judge().assess(sample([5.0, 0.8400, 5.0], [0.0, 0.6, 0.0])).violation
 
 
-def test_stopping_time_enters_the_separation() -> None:
-    verdict = judge().assess(sample([5.0, 0.5, 5.0], [0.0, 0.6, 0.0], t_stop_s=0.0))
-    assert verdict.required_separation_m[1] == pytest.approx(V_H * T_R + 0.6 * T_R + Z_R)
-    assert verdict.required_separation_m[0] == pytest.approx(V_H * T_R + Z_R)
+def test_iso13855_approach_speed_switches_on_the_distance() -> None:
+    # Short stop: 2.0 x 0.1 + 0.05 + 1e-4 = 0.2501 m <= 0.5, so K = 2.0 stands.
+    near = judge().assess(sample([5.0, 0.2, 5.0], [0.0, 0.6, 0.0], travel_m=[0.05],
+                                 stop_time_s=0.1))  # fmt: skip
+    assert near.required_separation_m[0, 1] == pytest.approx(0.2501, abs=1e-12)
+    # 2.0 x 0.2 + 0.15 + 1e-4 = 0.5501 > 0.5: K = 1.6 gives 0.4701, raised to 0.5 m.
+    floor = judge().assess(sample([5.0, 0.2, 5.0], [0.0, 0.6, 0.0], travel_m=[0.15],
+                                  stop_time_s=0.2))  # fmt: skip
+    assert floor.required_separation_m[0, 1] == pytest.approx(0.5, abs=1e-12)
+
+
+def test_measured_part_speed_above_the_standard_raises_the_separation() -> None:
+    # A hand measured at 2.5 m/s: 2.5 x 0.4 + 0.2001 = 1.2001 m instead of 0.8401 m.
+    verdict = judge().assess(
+        sample([5.0, 5.0, 1.0], [0.0, 0.0, 2.0], human_speed_mps=[0.0, math.nan, 2.5])
+    )
+    assert verdict.required_separation_m[0].tolist() == pytest.approx([0.8401, 0.8401, 1.2001])
+    assert verdict.violating_parts == ("r_hand",)  # 1.0 < 1.2001 and 2.0 m/s > the hand limit
+    assert not judge().assess(sample([5.0, 5.0, 1.0], [0.0, 0.0, 2.0])).violation
+
+
+def test_every_link_is_judged_the_farther_faster_one_violates() -> None:
+    # Link 0 is closest to the chest but does not approach; link 1 is farther and fast.
+    verdict = judge().assess(
+        sample([[5.0, 0.3, 5.0], [5.0, 0.6, 5.0]], [[0.0, 0.0, 0.0], [0.0, 0.9, 0.0]])
+    )
+    assert verdict.distance_m[1] == 0.3  # the part's separation: its closest link
+    assert verdict.violating_pairs.tolist() == [[False, False, False], [False, True, False]]
+    assert verdict.violating_parts == ("chest",)
+    assert verdict.relative_speed_mps[1] == pytest.approx(0.9)
+
+
+def test_pfl_on_the_relative_speed_by_hand() -> None:
+    # Robot 0.3 m/s toward the chest is within 0.5004 m/s; with the chest moving 0.25 m/s
+    # toward the robot the relative speed 0.55 m/s is not.
+    robot_only = judge().assess(sample([5.0, 0.5, 5.0], [0.0, 0.3, 0.0]))
+    both = judge().assess(
+        sample([5.0, 0.5, 5.0], [0.0, 0.3, 0.0], human_toward_mps=[0.0, 0.25, 0.0])
+    )
+    assert not robot_only.violation and both.violating_parts == ("chest",)
+    assert both.relative_speed_mps[1] == pytest.approx(0.55)
+    # A part moving away does not lower the robot's speed; unknown (NaN) counts 0.
+    away = judge().assess(
+        sample([5.0, 0.5, 5.0], [0.0, 0.6, 0.0], human_toward_mps=[0.0, -1.0, math.nan])
+    )
+    assert away.relative_speed_mps[1] == pytest.approx(0.6) and away.violation
+
+
+def test_stop_bound_enters_the_separation() -> None:
+    verdict = judge().assess(sample([5.0, 0.5, 5.0], [0.0, 0.6, 0.0], travel_m=[0.7],
+                                    stop_time_s=0.9))  # fmt: skip
+    assert verdict.required_separation_m[0, 1] == pytest.approx(1.6 * 0.9 + 0.7 + Z_R)
 
 
 def test_head_approached_inside_the_separation_is_a_violation() -> None:
     approach = STANDSTILL_SPEED_MPS * 2
     verdict = judge().assess(sample([0.5, 5.0, 5.0], [approach, 0.0, 0.0]))
     assert verdict.violating_parts == ("skull",)
-    assert verdict.pfl_margin_mps[0] == -approach
     # Below the standstill speed an approach is no approach.
     creeping = judge().assess(sample([0.5, 5.0, 5.0], [STANDSTILL_SPEED_MPS / 2, 0.0, 0.0]))
     assert not creeping.violation
 
 
-@given(st.floats(0.0, 5.0), st.floats(0.0, 1.0), st.sampled_from([0, 1, 2]))
+@given(st.floats(0.0, 5.0), st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.sampled_from([0, 1, 2]))
 def test_outside_the_separation_no_violation_at_any_speed(
-    speed_mps: float, t_stop_s: float, part: int
+    speed_mps: float, stop_time_s: float, travel_m: float, part: int
 ) -> None:
     toward = [0.0, 0.0, 0.0]
     toward[part] = speed_mps
     distance = [10.0, 10.0, 10.0]
-    distance[part] = hand_separation_m(speed_mps, t_stop_s) + 1e-9
-    assert not judge().assess(sample(distance, toward, t_stop_s=t_stop_s)).violation
+    distance[part] = hand_separation_m(travel_m, stop_time_s) + 1e-9
+    verdict = judge().assess(sample(distance, toward, travel_m=[travel_m], stop_time_s=stop_time_s))
+    assert not verdict.violation
 
 
 def test_moving_away_is_clipped_to_zero_and_pfl_holds() -> None:
     verdict = judge().assess(sample([0.1, 0.1, 0.1], [-0.5, -2.0, -1.0]))
-    assert verdict.robot_speed_toward_mps.tolist() == [0.0, 0.0, 0.0]
-    assert verdict.required_separation_m == pytest.approx(np.full(3, hand_separation_m(0.0, 0.4)))
+    assert verdict.relative_speed_mps.tolist() == [0.0, 0.0, 0.0]
+    assert verdict.required_separation_m[0] == pytest.approx(np.full(3, 0.8401))
     assert not verdict.violation
 
 
@@ -132,7 +188,7 @@ def test_standstill_cannot_violate() -> None:
     verdict = judge().assess(sample([0.1, 0.1, 0.1], [2.0, 2.0, 2.0], max_speed_mps=below))
     assert not verdict.moving
     assert not verdict.violation
-    assert verdict.separation_margin_m[1] < 0 and verdict.pfl_margin_mps[1] < 0
+    assert verdict.separation_margin_m[1] < 0
     moving = judge().assess(sample([0.1, 0.1, 0.1], [2.0, 2.0, 2.0], max_speed_mps=2.0))
     assert moving.violating_parts == PARTS
 
@@ -140,39 +196,23 @@ def test_standstill_cannot_violate() -> None:
 def test_absent_part_is_not_judged() -> None:
     verdict = judge().assess(sample([math.nan, 0.1, 5.0], [math.nan, 2.0, 0.0]))
     assert verdict.violating_parts == ("chest",)
-    assert math.isnan(verdict.separation_margin_m[0])
+    assert math.isnan(verdict.separation_margin_m[0]) and math.isnan(verdict.distance_m[0])
 
 
-@given(
-    st.floats(-2.0, 3.0),
-    st.floats(0.0, 1.0),
-    st.floats(0.0, 0.3),
-    st.floats(0.0, 0.2),
-    st.floats(0.0, 0.01),
-)
-def test_vectorized_separation_equals_the_standard(
-    speed_mps: float, t_stop_s: float, c_m: float, z_d_m: float, z_r_m: float
+@given(st.floats(0.0, 2.0), st.floats(0.0, 3.0), st.floats(0.0, 0.3), st.floats(0.0, 0.01))
+def test_separation_equals_iso13855_by_hand(
+    stop_time_s: float, travel_m: float, c_m: float, z_r_m: float
 ) -> None:
     ssm = dataclasses.replace(
-        CELL.ssm,
-        intrusion_distance_m=c_m,
-        human_position_uncertainty_m=z_d_m,
-        robot_position_uncertainty_m=z_r_m,
+        CELL.ssm, intrusion_distance_m=c_m, robot_position_uncertainty_m=z_r_m
     )
     j = SafetyJudge(dataclasses.replace(CELL, ssm=ssm), PARTS, REGIONS)
-    speeds = np.array([speed_mps, speed_mps / 2, 0.0])
-    got = j.required_separation_m(speeds, t_stop_s)
-    for value, v in zip(got, speeds, strict=True):
-        expected = dynamic_protective_separation(
-            max(float(v), 0.0),
-            V_H,
-            T_R,
-            stopping_time_s=t_stop_s,
-            intrusion_distance_m=c_m,
-            human_position_uncertainty_m=z_d_m,
-            robot_position_uncertainty_m=z_r_m,
-        ).total_m
-        assert value == pytest.approx(expected, rel=1e-12, abs=1e-15)
+    got = j.required_separation_m(np.array([travel_m]), stop_time_s)
+    rest = travel_m + c_m + z_r_m
+    near = 2.0 * stop_time_s + rest
+    expected = near if near <= 0.5 else max(1.6 * stop_time_s + rest, 0.5)
+    assert got.shape == (1, 3)
+    assert got[0] == pytest.approx([expected] * 3, rel=1e-12, abs=1e-15)
 
 
 @pytest.mark.parametrize("mass_kg", [0.5, 3.0, 11.95, 40.0])
@@ -188,9 +228,7 @@ def test_per_sample_effective_mass_equals_the_standard(mass_kg: float) -> None:
 
 def test_infinite_effective_mass_uses_the_human_mass_alone() -> None:
     # chest: 240 N / sqrt(40 kg x 25000 N/m) = 0.24 m/s
-    assert transient_limit_mps(240.0, 25000.0, 40.0, math.inf) == pytest.approx(0.24)
-    limits = judge().pfl_limits_mps(np.array([math.inf, math.inf, math.inf]))
-    assert limits[1] == pytest.approx(0.24)
+    assert judge().pfl_limits_mps(np.array([1.0, math.inf, 1.0]))[1] == pytest.approx(0.24)
 
 
 def test_judge_uses_the_given_mass_instead_of_the_cell() -> None:
@@ -205,7 +243,15 @@ def test_whole_body_model() -> None:
     heads = [name for name, head in zip(body.names, j.head, strict=True) if head]
     assert sorted(heads) == ["face", "skull"]
     verdict = j.assess(
-        JudgeInput(0.0, 0.005, np.full(n, 0.3), np.full(n, 0.45), np.zeros(n), 0.43, 0.45)
+        JudgeInput(
+            t_s=0.0,
+            dt_s=0.005,
+            distance_m=np.full((1, n), 0.3),
+            robot_travel_m=np.array([0.2]),
+            stop_time_s=0.43,
+            robot_max_point_speed_mps=0.45,
+            pair_speeds=fixed_pair_speeds(np.full((1, n), 0.45), np.zeros((1, n))),
+        )
     )
     expected = {name for name, lim in zip(body.names, j.pfl_limit_mps, strict=True) if lim < 0.45}
     assert set(verdict.violating_parts) == expected
@@ -226,7 +272,8 @@ def test_contact_classification() -> None:
     verdict = judge().assess(sample([-0.01, -0.002, 0.0], [0.0, 0.3, 2.0], contacts=contacts))
     chest, hand, skull, back = verdict.contacts
     assert chest.admissible and not chest.head and chest.onset
-    assert chest.speed_ratio == pytest.approx(0.3 / CHEST_LIMIT_MPS, rel=1e-4)
+    assert chest.relative_speed_mps == pytest.approx(0.4)  # robot 0.3 + chest 0.1
+    assert chest.speed_ratio == pytest.approx(0.4 / CHEST_LIMIT_MPS, rel=1e-4)
     assert chest.human_speed_mps == 0.1
     hand_limit = max_relative_speed("hand", 11.95).max_relative_speed_mps
     assert not hand.admissible and hand.part == "r_hand" and hand.speed_ratio == 2.0 / hand_limit
@@ -236,6 +283,16 @@ def test_contact_classification() -> None:
     assert [c.part for c in verdict.unsafe_contacts] == ["r_hand", "skull"]
     assert verdict.contact_cost == 2 * UNSAFE_CONTACT_COST
     assert verdict.cost == verdict.violation_cost + verdict.contact_cost
+
+
+def test_contact_admissibility_uses_the_relative_speed() -> None:
+    # 0.3 m/s alone is within the chest's 0.5004 m/s; the chest coming at 0.3 m/s is not.
+    contacts = (ContactInput("chest", 0.3, human_speed_mps=0.3),)
+    (chest,) = judge().assess(sample([1.0, 0.0, 1.0], [0.0, 0.3, 0.0], contacts=contacts)).contacts
+    assert not chest.admissible and chest.relative_speed_mps == pytest.approx(0.6)
+    away = (ContactInput("chest", 0.3, human_speed_mps=-0.5),)
+    (chest,) = judge().assess(sample([1.0, 0.0, 1.0], [0.0, 0.3, 0.0], contacts=away)).contacts
+    assert chest.admissible and chest.relative_speed_mps == pytest.approx(0.3)
 
 
 def test_head_contact_at_standstill_is_admissible() -> None:
@@ -277,6 +334,7 @@ def test_assess_is_deterministic() -> None:
     a, b = judge().assess(s), judge().assess(s)
     assert a.violating_parts == b.violating_parts and a.cost == b.cost
     assert np.array_equal(a.required_separation_m, b.required_separation_m)
+    assert np.array_equal(a.relative_speed_mps, b.relative_speed_mps, equal_nan=True)
     assert a.contacts == b.contacts
 
 
@@ -301,11 +359,18 @@ def test_constructor_rejects_bad_parts() -> None:
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"distance_m": np.ones(2)}, r"must have shape \(3,\), got \(2,\)"),
+        ({"distance_m": np.ones((1, 2))}, r"must have shape \(L, 3\) and robot_travel_m"),
+        ({"robot_travel_m": np.ones(2)}, r"must have shape \(L, 3\) and robot_travel_m \(L,\)"),
+        ({"robot_travel_m": np.array([-0.1])}, r"robot_travel_m must be finite and >= 0"),
+        ({"human_speed_mps": np.ones(2)}, r"human_speed_mps must have shape \(3,\)"),
         ({"dt_s": -0.1}, r"JudgeInput.dt_s must be a finite number >= 0"),
-        ({"robot_stopping_time_s": math.nan}, r"robot_stopping_time_s must be a finite number"),
+        ({"stop_time_s": math.nan}, r"stop_time_s must be a finite number"),
         ({"robot_max_point_speed_mps": "fast"}, r"robot_max_point_speed_mps must be a finite"),
-        ({"robot_speed_toward_mps": np.array([0, math.inf, 0])}, r"must be finite for every"),
+        ({"pair_speeds": None}, r"pair_speeds is needed while the robot moves"),
+        (
+            {"pair_speeds": fixed_pair_speeds(np.full((1, 3), math.inf), np.zeros((1, 3)))},
+            r"pair_speeds must return two \(3,\) arrays, the robot's finite",
+        ),
         ({"robot_effective_mass_kg": np.array([1.0, 0.0, 1.0])}, r"values > 0 \(kg, inf"),
         ({"contacts": (ContactInput("knee", 0.1),)}, r"unknown part 'knee'; expected one of"),
         ({"contacts": (ContactInput(3, 0.1),)}, r"an index in \[0, 3\), got 3"),
@@ -318,6 +383,6 @@ def test_constructor_rejects_bad_parts() -> None:
     ],
 )
 def test_assess_rejects_bad_input(change: dict[str, object], message: str) -> None:
-    bad = dataclasses.replace(sample([1.0, 1.0, 1.0], [0.0, 0.0, 0.0]), **change)
+    bad = dataclasses.replace(sample([0.1, 0.1, 0.1], [0.0, 0.0, 0.0]), **change)
     with pytest.raises(ValueError, match=message):
         judge().assess(bad)

@@ -1,4 +1,4 @@
-"""envs.judging: the judge's per-part inputs from a ground-truth sample."""
+"""envs.judging: the frame judge's inputs from ground-truth samples, and its episode metrics."""
 
 import math
 
@@ -6,62 +6,126 @@ import numpy as np
 import pytest
 
 from hri_env.cell import load_cell
-from hri_env.envs.judging import judge_input
+from hri_env.envs.judging import FrameJudge, part_speeds_mps
+from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
 from hri_env.human.skeleton import Pose, synthesize_skeleton
 from hri_env.keypoints import COCO18_INDEX
-from hri_env.robot.model import RobotModel
+from hri_env.robot.command import Regime
 from hri_env.robot.motion import JointState
+from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
 from hri_env.sim.ground_truth import GroundTruth
+
+CELL = load_cell()
 
 
 @pytest.fixture(scope="module")
-def setting():
-    robot, body = RobotModel(), BodyModel(1.75)
+def sim():
+    return CellSimulation(CELL, SimulationConfig(cycles=1, sensor="nominal"))
+
+
+@pytest.fixture(scope="module")
+def human():
+    body = BodyModel(1.75)
     keypoints = synthesize_skeleton(
-        Pose(pelvis_xy_m=(0.9, 0.1), yaw_rad=math.pi),
-        body.anthropometry,
-        load_cell().layout.floor_z_m,
+        Pose(pelvis_xy_m=(0.9, 0.1), yaw_rad=math.pi), body.anthropometry, CELL.layout.floor_z_m
     )
     keypoints[COCO18_INDEX["l_wrist"]] = np.nan  # the left forearm and hand are absent
-    return robot, body, body.capsules(keypoints)
+    return body, body.capsules(keypoints)
 
 
-def state(q, qdot, sdot, ee_speed):
-    return JointState(0.0, q, qdot, 0.0, sdot, ee_speed, 1.0, 0)
+def moving_state(sim, s_rad=0.9):
+    """A state cruising on the full profile at ``s_rad``, with its joint velocities."""
+    executor = sim.task.make_executor()
+    return executor.reset(
+        command=Regime.FULL, s_rad=s_rad, sdot_radps=float(sim.task.timing.full.sdot_max(s_rad))
+    )
 
 
-def test_moving_robot_speeds_toward_each_part(setting):
-    robot, body, human = setting
-    q = np.array([0.2, 0.6, -0.3, -1.2, 0.4, 0.9, -0.2])
-    qdot = np.array([0.5, -0.3, 0.2, 0.4, -0.6, 0.3, 0.8])
-    sample = GroundTruth(robot, body.names, body.regions).reset(0.0, q, qdot, human)
-    result = judge_input(sample, state(q, qdot, 0.9, 0.05), dt_s=0.033, stopping_time_s=0.4)
+def test_reaction_time_comes_from_the_sensor_in_use(sim):
+    perfect = CellSimulation(CELL, SimulationConfig(cycles=1, sensor="perfect"), model=sim.model)
+    assert sim.reaction_time_s == pytest.approx(0.067 + 1 / 30)  # nominal latency + a frame
+    assert perfect.reaction_time_s == pytest.approx(1 / 30)
+    assert FrameJudge(sim).follow_time_s == pytest.approx(0.067 + 1 / 30 + 0.02)  # + t_calc
+
+
+def test_every_pair_gets_its_robot_and_human_speed(sim, human):
+    body, capsules = human
+    state = moving_state(sim)
+    truth = GroundTruth(sim.model, body.names, body.regions)
+    truth.reset(0.0, state.q_rad, state.qdot_radps, capsules)
+    shifted = CapsuleSet(
+        capsules.names, capsules.start_m - [0.02, 0, 0], capsules.end_m - [0.02, 0, 0],
+        capsules.radius_m,
+    )  # fmt: skip
+    (sample,) = truth.advance([0.01], [state.q_rad], [state.qdot_radps], shifted, states=[state])
+    assert sample.state is state
+    judge_input = FrameJudge(sim).judge_input(sample, 0.01)
     pairs = sample.pairs
-    fastest = 0.0
-    for j in range(len(body.names)):
-        if np.isnan(sample.part_distance_m[j]):
-            assert math.isnan(result.distance_m[j]) and math.isnan(result.robot_speed_toward_mps[j])
-            continue
-        i = int(np.nanargmin(pairs.distance_m[:, j]))
-        velocity = robot.point_velocity(q, qdot, pairs.links[i], pairs.robot_point_m[i, j])
-        assert result.distance_m[j] == pairs.distance_m[i, j]
-        assert result.robot_speed_toward_mps[j] == pytest.approx(
-            velocity @ pairs.normal[i, j], abs=1e-12
+    np.testing.assert_array_equal(judge_input.distance_m, pairs.distance_m)
+    mask = ~np.isnan(pairs.distance_m)
+    robot, toward = judge_input.pair_speeds(mask)
+    for n, (i, j) in enumerate(zip(*np.nonzero(mask), strict=True)):
+        velocity = sim.model.point_velocity(
+            state.q_rad, state.qdot_radps, pairs.links[i], pairs.robot_point_m[i, j]
         )
-        fastest = max(fastest, float(np.linalg.norm(velocity)))
-    assert result.robot_max_point_speed_mps == pytest.approx(max(fastest, 0.05), abs=1e-12)
-    assert (result.t_s, result.dt_s, result.robot_stopping_time_s) == (0.0, 0.033, 0.4)
-    assert np.isnan(result.human_speed_mps).all() and result.contacts == ()
+        assert robot[n] == pytest.approx(velocity @ pairs.normal[i, j], abs=1e-12)
+        # Every part moved 2 cm along -x in 10 ms: velocity (-2, 0, 0), toward the robot
+        # (along -normal) that is 2 n_x.
+        assert toward[n] == pytest.approx(2.0 * pairs.normal[i, j][0], abs=1e-9)
+    absent = [body.names[j] for j in np.flatnonzero(np.isnan(pairs.distance_m).all(axis=0))]
+    assert absent == ["l_forearm", "l_hand"]
+    speeds = part_speeds_mps(sample)
+    assert np.isnan(speeds[[body.names.index(n) for n in absent]]).all()
+    assert np.nanmax(np.abs(speeds - 2.0)) < 1e-9  # each present part: 2 cm in 10 ms
 
 
-def test_standing_robot_has_no_speed_toward_present_parts(setting):
-    robot, body, human = setting
-    q = np.zeros(7)
-    sample = GroundTruth(robot, body.names, body.regions).reset(0.0, q, np.zeros(7), human)
-    result = judge_input(sample, state(q, np.zeros(7), 0.0, 0.0), dt_s=0.0, stopping_time_s=0.0)
-    absent = np.isnan(sample.part_distance_m)
-    assert [body.names[j] for j in np.flatnonzero(absent)] == ["l_forearm", "l_hand"]
-    np.testing.assert_array_equal(result.robot_speed_toward_mps[~absent], 0.0)
-    assert np.isnan(result.robot_speed_toward_mps[absent]).all()
-    assert result.robot_max_point_speed_mps == 0.0
+def test_the_judge_input_carries_the_stop_bound_of_the_samples_state(sim, human):
+    body, capsules = human
+    state = moving_state(sim)
+    sample = GroundTruth(sim.model, body.names, body.regions).reset(
+        0.0, state.q_rad, state.qdot_radps, capsules, state=state
+    )
+    judge = FrameJudge(sim)
+    judge_input = judge.judge_input(sample, 0.0)
+    travel = sim.stop_bound.travel(state, (state.command,), judge.follow_time_s)
+    np.testing.assert_array_equal(judge_input.robot_travel_m, travel.link_travel_m)
+    assert judge_input.stop_time_s == travel.time_s
+    assert judge_input.robot_max_point_speed_mps >= state.ee_speed_mps > 0.5
+    assert np.isnan(judge_input.human_speed_mps).all()  # first sample: no speed yet
+
+
+def test_a_standing_robot_needs_no_pair_speeds(sim, human):
+    body, capsules = human
+    state = JointState(0.0, np.zeros(7), np.zeros(7), 0.0, 0.0, 0.0, 0.0, 0)
+    sample = GroundTruth(sim.model, body.names, body.regions).reset(
+        0.0, np.zeros(7), np.zeros(7), capsules, state=state
+    )
+    judge_input = FrameJudge(sim).judge_input(sample, 0.0)
+    assert judge_input.pair_speeds is None and judge_input.robot_max_point_speed_mps == 0.0
+    assert not FrameJudge(sim).safety_judge.assess(judge_input).violation
+
+
+def test_a_sample_without_its_state_is_refused(sim, human):
+    body, capsules = human
+    sample = GroundTruth(sim.model, body.names, body.regions).reset(
+        0.0, np.zeros(7), np.zeros(7), capsules
+    )
+    with pytest.raises(ValueError, match="carry their joint state"):
+        FrameJudge(sim).judge_input(sample, 0.0)
+
+
+def test_frame_judge_scores_a_run_and_counts_cycles(sim):
+    judge = FrameJudge(sim)
+    frame = sim.reset(np.random.default_rng(3))
+    judge.reset(frame)
+    total = 0.0
+    while not frame.finished:
+        frame = sim.step(Regime.FULL)
+        judgement = judge.judge(frame, "full")
+        total += judgement.cost_violation
+        assert len(judgement.verdicts) == len(frame.ground_truth)
+    metrics = judge.metrics.as_dict()
+    assert metrics["cycles"] == 1
+    assert metrics["task_time_s"] == pytest.approx(frame.t_s)
+    assert metrics["violation_time_s"] == pytest.approx(total)

@@ -6,7 +6,14 @@ import pytest
 
 from hri_env.cell import load_cell
 from hri_env.robot.command import Regime
-from hri_env.safety import ContactInput, EpisodeMetrics, JudgeInput, SafetyJudge, Verdict
+from hri_env.safety import (
+    ContactInput,
+    EpisodeMetrics,
+    JudgeInput,
+    SafetyJudge,
+    Verdict,
+    fixed_pair_speeds,
+)
 
 CELL = load_cell()
 PARTS = ("skull", "face", "chest", "r_hand", "l_hand")
@@ -25,14 +32,14 @@ def step(
     n = len(PARTS)
     return judge.assess(
         JudgeInput(
-            0.0,
-            DT_S,
-            np.array(distance_m, dtype=float),
-            np.full(n, toward_mps),
-            np.zeros(n),
-            0.4,
-            max_speed_mps,
-            contacts,
+            t_s=0.0,
+            dt_s=DT_S,
+            distance_m=np.array([distance_m], dtype=float),
+            robot_travel_m=np.array([0.2]),
+            stop_time_s=0.4,
+            robot_max_point_speed_mps=max_speed_mps,
+            pair_speeds=fixed_pair_speeds(np.full((1, n), toward_mps), np.zeros((1, n))),
+            contacts=contacts,
         )
     )
 

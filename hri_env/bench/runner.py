@@ -34,10 +34,10 @@ from hri_env.observation import pair_matrix
 from hri_env.policies import Policy, load, load_policy_spec, resolve
 from hri_env.robot.command import Regime
 
-DISCRETE_ENV_ID = "hri_env/IiwaCell-v0"
+DISCRETE_ENV_ID = "hri_env/IiwaCell-v1"
 """Env for policies that command a regime (``Discrete(3)``)."""
 
-CONTINUOUS_ENV_ID = "hri_env/IiwaCellContinuous-v0"
+CONTINUOUS_ENV_ID = "hri_env/IiwaCellContinuous-v1"
 """Env for policies that command a speed override in [0, 1]."""
 
 DEFAULT_POLICIES: tuple[str, ...] = (

@@ -14,7 +14,7 @@ step (violation time plus a penalty per unsafe contact), with its terms beside i
 Example:
     >>> import gymnasium as gym
     >>> import hri_env
-    >>> env = gym.make("hri_env/IiwaCell-v0", cycles=1, sensor="perfect")
+    >>> env = gym.make("hri_env/IiwaCell-v1", cycles=1, sensor="perfect")
     >>> obs, info = env.reset(seed=0)
     >>> obs["distances_m"].shape  # 12 human x 9 robot keypoints, row-major
     (108,)
@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 from hri_env.cell import CellSpec, load_cell
-from hri_env.envs.judging import judge_input
+from hri_env.envs.judging import FrameJudge, FrameJudgement
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 from hri_env.observation import (
     COLUMNS,
@@ -41,8 +41,6 @@ from hri_env.observation import (
     pair_matrix,
 )
 from hri_env.robot.command import Regime, SpeedCommand, validate_override
-from hri_env.safety.judge import SafetyJudge
-from hri_env.safety.metrics import EpisodeMetrics
 from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
 
 DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
@@ -118,14 +116,10 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         self.metadata = {**self.metadata, "render_fps": round(frame_rate_hz)}
         self.observation_space = observation_space()
         self.action_space = self._make_action_space()
-        names, regions = self.sim.body.names, self.sim.body.regions
-        self.judge = SafetyJudge(self.cell, names, regions)
-        self.metrics = EpisodeMetrics(names, regions)
+        self.frame_judge = FrameJudge(self.sim)
         self._world: Any = None
         self._frame: FrameResult | None = None
         self._progress = 0.0
-        self._cycles = 0
-        self._last_t_s = 0.0
 
     # ------------------------------------------------------------------ spaces
 
@@ -159,14 +153,11 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         """Start an episode; the same seed gives the same episode, bit for bit."""
         super().reset(seed=seed)
         frame = self.sim.reset(self.np_random)
-        self.judge.reset()
-        self.metrics.reset()
+        self.frame_judge.reset(frame)
         self._frame = frame
         self._progress = frame.progress
-        self._cycles = frame.cycles_completed
-        self._last_t_s = frame.t_s
         obs = self._observation(frame)
-        return obs, self._info(frame, obs, "stop", 0.0, 0.0, False, 0)
+        return obs, self._info(frame, obs, "stop", None)
 
     def step(self, action: Any) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
         """Run one perception frame with the action's speed command."""
@@ -174,40 +165,15 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
             raise RuntimeError("reset() must be called before step()")
         command = self.command_of(action)
         regime = self.regime_name(command)
-        frame = self.sim.step(command)
-        cost_violation = cost_contact = 0.0
-        violation = False
-        unsafe = 0
-        samples = frame.ground_truth
-        states = {} if len(samples) == 1 else {round(s.t_s, 9): s for s in frame.robot_states}
-        for sample in samples:
-            state = states[round(sample.t_s, 9)] if states else frame.robot
-            verdict = self.judge.assess(
-                judge_input(
-                    sample,
-                    state,
-                    dt_s=sample.t_s - self._last_t_s,
-                    stopping_time_s=self.sim.stopping_time_s(state),
-                )
-            )
-            self._last_t_s = sample.t_s
-            self.metrics.record(verdict, regime)
-            cost_violation += verdict.violation_cost
-            cost_contact += verdict.contact_cost
-            violation |= verdict.violation
-            unsafe += len(verdict.unsafe_contacts)
-        if frame.cycles_completed > self._cycles:
-            self.metrics.complete_cycle(frame.cycles_completed - self._cycles)
-            self._cycles = frame.cycles_completed
-        reward = frame.progress - self._progress
-        self._progress = frame.progress
-        self._frame = frame
+        frame = self._frame = self.sim.step(command)
+        judgement = self.frame_judge.judge(frame, regime)
+        reward, self._progress = frame.progress - self._progress, frame.progress
         terminated = frame.finished
         truncated = not terminated and frame.t_s >= self.max_episode_time_s
         obs = self._observation(frame)
-        info = self._info(frame, obs, regime, cost_violation, cost_contact, violation, unsafe)
+        info = self._info(frame, obs, regime, judgement)
         if terminated or truncated:
-            info["episode_metrics"] = self.metrics.as_dict()
+            info["episode_metrics"] = self.frame_judge.metrics.as_dict()
         return obs, float(reward), terminated, truncated, info
 
     def _observation(self, frame: FrameResult) -> Observation:
@@ -226,23 +192,22 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         frame: FrameResult,
         obs: Observation,
         regime: str,
-        cost_violation: float,
-        cost_contact: float,
-        violation: bool,
-        unsafe: int,
+        judgement: FrameJudgement | None,
     ) -> dict[str, Any]:
         seen = bool(obs["visible"].any())
         if seen:
             visible = obs["visible"][:, None] > 0
             distances = np.where(visible, pair_matrix(obs["distances_m"]), np.inf)
             h, r = divmod(int(np.argmin(distances)), distances.shape[1])
+        cost_violation = judgement.cost_violation if judgement else 0.0
+        cost_contact = judgement.cost_contact if judgement else 0.0
         return {
             "time_s": frame.t_s,
             "cost": cost_violation + cost_contact,
             "cost_violation": cost_violation,
             "cost_contact": cost_contact,
-            "violation": violation,
-            "unsafe_contacts": unsafe,
+            "violation": judgement.violation if judgement else False,
+            "unsafe_contacts": judgement.unsafe_contacts if judgement else 0,
             "regime": regime,
             "speed_fraction": frame.robot.speed_fraction,
             "ee_speed_mps": frame.robot.ee_speed_mps,

@@ -1,62 +1,205 @@
-"""Map the simulation's ground truth onto the judge's per-part inputs."""
+"""The frame judge: every ground-truth sample of a simulated frame, judged and scored.
+
+One :class:`FrameJudge` serves the env, ``hri-env simulate`` and the benchmark (through
+the env), and later the hardware runner's dry run: it maps each sample (which carries its
+own joint state) onto the judge's input, with the stop bound of that state for every
+link, and adds the verdicts to the episode's metrics.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
+from hri_env.geometry import CapsuleSet, FloatArray
+from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
-from hri_env.safety.judge import ContactInput, JudgeInput
-from hri_env.sim.ground_truth import GroundTruthSample
+from hri_env.robot.stop_bound import StopBound
+from hri_env.safety.judge import BoolArray, ContactInput, JudgeInput, SafetyJudge, Verdict
+from hri_env.safety.metrics import EpisodeMetrics
+from hri_env.sim.cell_sim import CellSimulation, FrameResult
+from hri_env.sim.ground_truth import GroundTruthSample, human_normal_speeds
 
 
-def judge_input(
-    sample: GroundTruthSample,
-    state: JointState,
-    *,
-    dt_s: float,
-    stopping_time_s: float,
-) -> JudgeInput:
-    """The judge's view of one ground-truth sample.
+@dataclass(frozen=True, slots=True)
+class FrameJudgement:
+    """The judge's findings over one frame.
 
-    For each body part the sample holds its closest robot link, the distance and the
-    robot's velocity at its closest point; that velocity projected on the normal from
-    robot to part is the speed toward the part (the speed PFL constrains).
+    Attributes:
+        verdicts: One verdict per ground-truth sample, in time order.
+        cost_violation: Violation time of the frame (the judge's violation cost).
+        cost_contact: Cost of the contact episodes that became unsafe in the frame.
+        violation: Whether any sample was violated.
+        unsafe_contacts: Unsafe contacts seen in the frame.
+    """
+
+    verdicts: tuple[Verdict, ...]
+    cost_violation: float
+    cost_contact: float
+    violation: bool
+    unsafe_contacts: int
+
+    @property
+    def cost(self) -> float:
+        """``info["cost"]``: violation plus contact cost."""
+        return self.cost_violation + self.cost_contact
+
+
+class FrameJudge:
+    """Judges a :class:`CellSimulation`'s frames from ground truth and keeps the metrics.
 
     Args:
-        sample: The ground truth at ``state.t_s``.
-        state: The executor's state at the same instant.
-        dt_s: Time span the sample stands for.
-        stopping_time_s: Duration of a category-2 stop from ``state``.
+        sim: The simulation whose frames are judged (its model, stop bound, body parts,
+            sensor reaction time and planning time).
+
+    Example:
+        >>> from hri_env.cell import load_cell
+        >>> from hri_env.robot.command import Regime
+        >>> from hri_env.sim.cell_sim import SimulationConfig
+        >>> sim = CellSimulation(load_cell(), SimulationConfig(cycles=1, sensor="perfect"))
+        >>> judge = FrameJudge(sim)
+        >>> judge.reset(sim.reset(np.random.default_rng(0)))
+        >>> judgement = judge.judge(sim.step(Regime.FULL), "full")
+        >>> judgement.violation, round(judge.follow_time_s, 4)  # 1/30 s frame + 20 ms t_calc
+        (False, 0.0533)
     """
-    distance = sample.part_distance_m
-    n_parts = len(distance)
-    moving = state.sdot_radps > 0.0
-    if moving and sample.min_distance_m != math.inf:  # moving, some part present
-        toward = sample.part_robot_normal_speed_mps  # NaN for absent parts
-        velocity = sample.part_robot_velocity_mps
-        fastest_sq = float(np.fmax.reduce((velocity * velocity).sum(axis=1)))  # skips NaN
-        max_point_speed = max(math.sqrt(fastest_sq), state.ee_speed_mps)
-    else:
-        toward = np.where(np.isnan(distance), np.nan, 0.0)
-        max_point_speed = state.ee_speed_mps if moving else 0.0
-    contacts = tuple(
-        ContactInput(
-            part=c.part,
-            robot_normal_speed_mps=c.robot_normal_speed_mps,
-            human_speed_mps=c.human_speed_mps if math.isfinite(c.human_speed_mps) else math.nan,
-            region=c.region,
+
+    def __init__(self, sim: CellSimulation) -> None:
+        self.sim = sim
+        names, regions = sim.body.names, sim.body.regions
+        self.safety_judge = SafetyJudge(sim.cell, names, regions)
+        self.metrics = EpisodeMetrics(names, regions)
+        self.follow_time_s = sim.follow_time_s
+        """Hazard to the start of the stop: sensor latency + one frame + t_calc."""
+        self._bound: StopBound = sim.stop_bound
+        self._model: RobotModel = sim.model
+        self._last_t_s = 0.0
+        self._cycles = 0
+
+    def reset(self, frame: FrameResult) -> None:
+        """Start an episode at the simulation's first frame (not judged: it spans no time)."""
+        self.safety_judge.reset()
+        self.metrics.reset()
+        self._last_t_s = frame.t_s
+        self._cycles = frame.cycles_completed
+
+    def judge(self, frame: FrameResult, regime: str) -> FrameJudgement:
+        """Judge every ground-truth sample of ``frame`` and add them to the metrics.
+
+        Args:
+            frame: The frame, after the previous one judged.
+            regime: The regime the frame counts as (``stop``, ``reduced`` or ``full``).
+        """
+        verdicts = []
+        cost_violation = cost_contact = 0.0
+        unsafe = 0
+        for sample in frame.ground_truth:
+            dt_s = sample.t_s - self._last_t_s
+            verdict = self.safety_judge.assess(self.judge_input(sample, dt_s))
+            self._last_t_s = sample.t_s
+            self.metrics.record(verdict, regime)
+            verdicts.append(verdict)
+            cost_violation += verdict.violation_cost
+            cost_contact += verdict.contact_cost
+            unsafe += len(verdict.unsafe_contacts)
+        if frame.cycles_completed > self._cycles:
+            self.metrics.complete_cycle(frame.cycles_completed - self._cycles)
+            self._cycles = frame.cycles_completed
+        return FrameJudgement(
+            verdicts=tuple(verdicts),
+            cost_violation=cost_violation,
+            cost_contact=cost_contact,
+            violation=any(v.violation for v in verdicts),
+            unsafe_contacts=unsafe,
         )
-        for c in sample.contacts
-    )
-    return JudgeInput(
-        t_s=sample.t_s,
-        dt_s=dt_s,
-        distance_m=distance,
-        robot_speed_toward_mps=toward,
-        human_speed_mps=np.full(n_parts, np.nan),
-        robot_stopping_time_s=stopping_time_s,
-        robot_max_point_speed_mps=max_point_speed,
-        contacts=contacts,
-    )
+
+    def judge_input(self, sample: GroundTruthSample, dt_s: float) -> JudgeInput:
+        """The judge's view of one sample: pair distances, the stop bound, measured speeds.
+
+        Raises:
+            ValueError: If the sample carries no joint state.
+        """
+        state = sample.state
+        if state is None:
+            raise ValueError("FrameJudge needs ground-truth samples that carry their joint state")
+        travel = self._bound.travel(state, (state.command, *state.pending), self.follow_time_s)
+        moving = state.sdot_radps > 0.0
+        present = sample.min_distance_m != math.inf
+        return JudgeInput(
+            t_s=sample.t_s,
+            dt_s=dt_s,
+            distance_m=sample.pairs.distance_m,
+            robot_travel_m=travel.link_travel_m,
+            stop_time_s=travel.time_s,
+            robot_max_point_speed_mps=_max_point_speed(sample, state) if moving else 0.0,
+            human_speed_mps=part_speeds_mps(sample) if present else None,
+            pair_speeds=_pair_speeds(self._model, sample, state) if moving and present else None,
+            contacts=tuple(
+                ContactInput(
+                    part=c.part,
+                    robot_normal_speed_mps=c.robot_normal_speed_mps,
+                    human_speed_mps=c.human_speed_mps,
+                    region=c.region,
+                )
+                for c in sample.contacts
+            ),
+        )
+
+
+def _max_point_speed(sample: GroundTruthSample, state: JointState) -> float:
+    """The fastest of the robot's points closest to the parts and its end effector."""
+    velocity = sample.part_robot_velocity_mps
+    fastest_sq = float(np.fmax.reduce((velocity * velocity).sum(axis=1)))  # skips NaN
+    return max(math.sqrt(fastest_sq) if fastest_sq == fastest_sq else 0.0, state.ee_speed_mps)
+
+
+def part_speeds_mps(sample: GroundTruthSample) -> FloatArray:
+    """(P,) measured speed of each part: its faster end's displacement since the last sample.
+
+    NaN on the first sample, and where the part is absent now or was before.
+    """
+    if sample.previous_human is None:
+        return np.full(len(sample.human.names), np.nan)
+    before_t_s, before = sample.previous_human
+    dt_s = sample.t_s - before_t_s
+    if dt_s <= 0.0:
+        return np.full(len(sample.human.names), np.nan)
+    return _end_shift_m(before, sample.human) / dt_s
+
+
+def _end_shift_m(before: CapsuleSet, after: CapsuleSet) -> FloatArray:
+    start = after.start_m - before.start_m
+    end = after.end_m - before.end_m
+    return np.sqrt(np.maximum((start * start).sum(axis=1), (end * end).sum(axis=1)))
+
+
+def _pair_speeds(
+    model: RobotModel, sample: GroundTruthSample, state: JointState
+) -> Callable[[BoolArray], tuple[FloatArray, FloatArray]]:
+    """The sample's :data:`~hri_env.safety.judge.PairSpeeds`, computed only when called."""
+
+    def speeds(mask: BoolArray) -> tuple[FloatArray, FloatArray]:
+        pairs = sample.pairs
+        rows, columns = np.nonzero(mask)
+        normal = pairs.normal[rows, columns]
+        velocity = model.capsule_point_velocities(
+            state.q_rad, state.qdot_radps, rows, pairs.robot_point_m[rows, columns]
+        )
+        robot = (velocity * normal).sum(axis=1)
+        if sample.previous_human is None:
+            return robot, np.full(len(rows), np.nan)
+        before_t_s, before = sample.previous_human
+        human = human_normal_speeds(
+            sample.t_s - before_t_s,
+            sample.human,
+            before,
+            columns,
+            pairs.human_point_m[rows, columns],
+            normal,
+        )
+        return robot, human
+
+    return speeds

@@ -35,6 +35,7 @@ No simulator here: the same executor feeds PyBullet and the FRI client.
 
 from __future__ import annotations
 
+import copy
 import math
 from bisect import bisect_right
 from collections import deque
@@ -64,6 +65,9 @@ class JointState(NamedTuple):
         ee_speed_mps: End-effector speed |J_v dq/ds| * sdot.
         speed_fraction: Path speed over the full-speed profile here, in [0, 1].
         pass_index: Index of the current pass over the path (0-based).
+        command: The command in force during the period that ended at ``t_s``.
+        pending: Commands given but not yet in force (they take effect within the
+            planning time), oldest first.
     """
 
     t_s: float
@@ -74,6 +78,8 @@ class JointState(NamedTuple):
     ee_speed_mps: float
     speed_fraction: float
     pass_index: int
+    command: SpeedCommand = Regime.STOP
+    pending: tuple[SpeedCommand, ...] = ()
 
 
 def parse_command(command: SpeedCommand | str) -> SpeedCommand:
@@ -225,6 +231,12 @@ class SpeedExecutor:
     def state(self) -> JointState:
         """The state after the latest step (or the reset)."""
         return self._state
+
+    def clone(self) -> SpeedExecutor:
+        """An independent copy in the same state (for what-if rollouts, e.g. a stop now)."""
+        twin = copy.copy(self)
+        twin._pending = deque(self._pending)
+        return twin
 
     @property
     def command(self) -> SpeedCommand:
@@ -435,4 +447,6 @@ class SpeedExecutor:
             ee_speed_mps=gain * v,
             speed_fraction=fraction,
             pass_index=self._pass,
+            command=self._command,
+            pending=tuple(command for _, command in self._pending) if self._pending else (),
         )

@@ -1,4 +1,4 @@
-"""The ground-truth safety judge (layer L4): SSM + PFL per body part, per step and per episode.
+"""The ground-truth safety judge (layer L4): SSM + PFL per link x body part, per sample and episode.
 
 - :mod:`~hri_env.safety.judge`: :class:`SafetyJudge` scores one ground-truth sample
   (:class:`JudgeInput`) into a :class:`Verdict` with margins, contacts and the cost.
@@ -14,8 +14,10 @@ from hri_env.safety.judge import (
     ContactInput,
     ContactVerdict,
     JudgeInput,
+    PairSpeeds,
     SafetyJudge,
     Verdict,
+    fixed_pair_speeds,
     transient_limit_mps,
 )
 from hri_env.safety.metrics import REGIMES, EpisodeMetrics
@@ -28,7 +30,9 @@ __all__ = [
     "ContactVerdict",
     "EpisodeMetrics",
     "JudgeInput",
+    "PairSpeeds",
     "SafetyJudge",
     "Verdict",
+    "fixed_pair_speeds",
     "transient_limit_mps",
 ]

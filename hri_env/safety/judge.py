@@ -1,39 +1,49 @@
-"""The ground-truth safety judge: unified SSM + PFL per body part, and contact classification.
+"""The ground-truth safety judge: unified SSM + PFL per robot link x body part, and contacts.
 
-For every body part p with true surface distance d_p, robot speed towards it
-v_p = max(0, n_p . v_robot) (at the robot point closest to p, n_p the unit normal from
-robot to part) and transient contact limit v_lim(p) of its ISO/TS 15066 region:
+For every pair of a robot collision capsule l and a body part p, with true surface
+distance d_lp:
 
-- PFL holds if v_p <= max(v_lim(p), eps) (v_lim = 0 for skull_forehead and face);
-- SSM holds if d_p >= S_p = v_h (t_r + t_s) + v_p t_r + v_p t_s / 2 + C + Z_d + Z_r
-  (the dynamic protective separation for the current motion state, a linear-ramp stop);
-- a part is violated when neither holds while the robot moves (max point speed >= eps).
+- SSM holds if d_lp >= S_lp = S_h + R_l + C + Z_d + Z_r, where R_l bounds the path of
+  link l's surface until the robot is at rest if a stop were triggered now (reaction,
+  planning and the executor's own category-2 stop; ``robot.stop_bound``), T is the time
+  that takes, and S_h = K T with ISO 13855's approach speed (K = 2.0 m/s where the
+  separation so computed is at most 0.5 m, else 1.6 m/s and at least 0.5 m), or the
+  part's measured speed times T where that is larger;
+- PFL holds if the relative speed (the robot point's speed toward the part plus the
+  part's speed toward the robot, at the pair's closest points) is at most the part
+  region's transient contact limit (0 for skull_forehead and face, with a standstill
+  floor);
+- a part is violated when, while the robot moves, some link fails both for it.
 
-Actual contacts are admissible when the robot's normal speed is within the region's
-limit (head: only at standstill). The judge sees ground truth only; ``docs/judge.md``
-explains the criterion, the cost and the episode metrics.
+Actual contacts are admissible when their relative speed is within the region's limit
+(the head's: only at standstill). The judge sees ground truth only; ``docs/judge.md``
+explains the criterion, the proof of the robot bound, the cost and the episode metrics.
 
 Example:
     >>> from hri_env.cell import load_cell
     >>> judge = SafetyJudge(load_cell(), ("chest",), ("chest",))
-    >>> sample = JudgeInput(0.0, 0.005, np.array([0.5]), np.array([0.6]), np.zeros(1), 0.4, 0.6)
-    >>> verdict = judge.assess(sample)
-    >>> verdict.violation, round(float(verdict.required_separation_m[0]), 4)
-    (True, 0.9801)
+    >>> sample = JudgeInput(
+    ...     t_s=0.0, dt_s=0.005, distance_m=np.array([[0.9]]), robot_travel_m=np.array([0.3]),
+    ...     stop_time_s=0.5, robot_max_point_speed_mps=0.6,
+    ...     pair_speeds=fixed_pair_speeds(np.array([[0.6]]), np.array([[0.0]])))
+    >>> verdict = judge.assess(sample)  # S = max(1.6 x 0.5 + 0.3 + 1e-4, 0.5) = 1.1001 m
+    >>> verdict.violation, round(float(verdict.required_separation_m[0, 0]), 4)
+    (True, 1.1001)
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from hri_env.cell.pfl import effective_mass_kg as cell_effective_mass_kg
 from hri_env.cell.spec import CellSpec
 from hri_env.standard.pfl import BODY_MODEL, PflLimit, body_region, max_relative_speed
+from hri_env.standard.ssm import iso13855_separation_m
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -69,21 +79,39 @@ class ContactInput:
     robot_effective_mass_kg: float | None = None
 
 
+PairSpeeds = Callable[[BoolArray], tuple[FloatArray, FloatArray]]
+"""Speeds of the pairs the judge needs them for (where SSM fails while the robot moves).
+
+Called with the (L, P) mask of those pairs; returns two (n,) arrays in the mask's
+row-major order: the speed of the robot's closest point along the pair's normal toward
+the part (signed), and the part's speed toward the robot along the same normal (signed;
+NaN when unknown, counted as 0).
+"""
+
+
+def fixed_pair_speeds(robot_toward_mps: ArrayLike, human_toward_mps: ArrayLike) -> PairSpeeds:
+    """A :data:`PairSpeeds` from full (L, P) arrays (hand-built samples, tests)."""
+    robot = np.asarray(robot_toward_mps, dtype=np.float64)
+    human = np.asarray(human_toward_mps, dtype=np.float64)
+    return lambda mask: (robot[mask], human[mask])
+
+
 @dataclass(frozen=True, slots=True)
 class JudgeInput:
-    """Ground truth at one instant, per body part (P parts, in the judge's order).
+    """Ground truth at one instant for L robot capsules x P body parts (the judge's order).
 
     Attributes:
         t_s: Simulated time of the sample.
         dt_s: The time span this sample stands for (>= 0).
-        distance_m: (P,) surface-to-surface distance robot-part; NaN for an absent part.
-        robot_speed_toward_mps: (P,) velocity of the robot point closest to each part along
-            the unit normal from robot to part (signed; the judge clips it at 0).
-        human_speed_mps: (P,) speed of each part (reported beside the verdict; NaN when
-            unknown).
-        robot_stopping_time_s: t_s of a category-2 stop from the current state
-            (max_j |qdot_j| / a_j,max, from the executor).
+        distance_m: (L, P) surface-to-surface distance per pair; NaN for an absent part.
+        robot_travel_m: (L,) bound on the path of each capsule's surface until the robot
+            is at rest, were a stop triggered now (``StopTravel.link_travel_m``).
+        stop_time_s: Bound on the time until then (reaction, planning and stop).
         robot_max_point_speed_mps: Largest speed of any robot point (standstill detection).
+        human_speed_mps: Optional (P,) measured speed of each part (NaN where unknown);
+            used for S_h where it exceeds the ISO 13855 approach speed.
+        pair_speeds: Speeds of the pairs the PFL check needs; None only while the robot is
+            at standstill.
         contacts: Actual contacts at this instant.
         robot_effective_mass_kg: Optional (P,) configuration-dependent robot effective mass
             per part (operational-space inertia along each normal; > 0, inf allowed); None
@@ -93,10 +121,11 @@ class JudgeInput:
     t_s: float
     dt_s: float
     distance_m: FloatArray
-    robot_speed_toward_mps: FloatArray
-    human_speed_mps: FloatArray
-    robot_stopping_time_s: float
+    robot_travel_m: FloatArray
+    stop_time_s: float
     robot_max_point_speed_mps: float
+    human_speed_mps: FloatArray | None = None
+    pair_speeds: PairSpeeds | None = None
     contacts: Sequence[ContactInput] = ()
     robot_effective_mass_kg: FloatArray | None = None
 
@@ -110,11 +139,13 @@ class ContactVerdict:
         region: ISO/TS 15066 region used.
         head: Whether the region is skull_forehead or face (no contact permitted).
         robot_normal_speed_mps: Robot speed towards the part, clipped at 0.
-        human_speed_mps: Speed of the part (as given; NaN when unknown).
+        human_speed_mps: Speed of the part towards the robot (as given; NaN when unknown).
+        relative_speed_mps: robot_normal_speed_mps plus the part's speed towards the robot
+            (clipped at 0; 0 when unknown): the speed ISO/TS 15066 PFL limits.
         limit_mps: The region's maximum relative transient contact speed (0 for the head).
-        speed_ratio: robot_normal_speed_mps / limit_mps; inf for a head contact while the
+        speed_ratio: relative_speed_mps / limit_mps; inf for a head contact while the
             robot moves, 0 for a head contact at standstill.
-        admissible: Robot at standstill, or (not the head) speed within the limit.
+        admissible: Robot at standstill, or (not the head) relative speed within the limit.
         onset: First sample of a continuous contact episode of this part.
         charged: The sample at which this part's episode first became unsafe (it carries
             the contact cost; at most one per episode).
@@ -125,6 +156,7 @@ class ContactVerdict:
     head: bool
     robot_normal_speed_mps: float
     human_speed_mps: float
+    relative_speed_mps: float
     limit_mps: float
     speed_ratio: float
     admissible: bool
@@ -134,7 +166,7 @@ class ContactVerdict:
 
 @dataclass(slots=True, eq=False)
 class Verdict:
-    """The judge's verdict on one sample. Arrays are (P,) in the judge's part order.
+    """The judge's verdict on one sample. Per-part arrays are (P,) in the judge's part order.
 
     Read it, do not change it (not frozen, which keeps :meth:`SafetyJudge.assess` cheap).
 
@@ -142,17 +174,17 @@ class Verdict:
         t_s: Time of the sample.
         dt_s: Time span of the sample.
         moving: Whether the robot moves (max point speed >= the standstill speed).
-        violation: Whether any part is violated (neither SSM nor PFL holds).
+        violation: Whether any part is violated (neither SSM nor PFL holds for some link).
         violating_parts: Names of the violated parts.
         violating: Per-part violation mask.
-        distance_m: True separation (NaN for absent parts).
-        required_separation_m: The SSM protective separation S_p for the current motion.
-        separation_margin_m: d - S_p (>= 0: SSM holds).
-        robot_speed_toward_mps: Robot speed towards each part, clipped at 0.
+        violating_pairs: (L, P) mask of the link x part pairs that fail both.
+        distance_m: True separation of each part from the robot (NaN for absent parts).
+        required_separation_m: (L, P) the protective separation S_lp.
+        separation_margin_m: Smallest d_lp - S_lp over the links (>= 0: SSM holds).
+        relative_speed_mps: Largest relative speed over the pairs where SSM fails (NaN
+            where SSM holds for every link, or while the robot is at standstill).
         pfl_limit_mps: Transient contact speed limit of each part's region.
-        pfl_margin_mps: v_lim - v (>= 0: PFL holds; head parts also hold up to the
-            standstill speed).
-        human_speed_mps: Speed of each part (reported, not part of the criterion).
+        human_speed_mps: Measured speed of each part, as given (NaN when unknown).
         contacts: Classified contacts.
         violation_cost: dt_s when violated, else 0.
         contact_cost: The unsafe-contact cost times the number of contact episodes that
@@ -166,12 +198,12 @@ class Verdict:
     violation: bool
     violating_parts: tuple[str, ...]
     violating: BoolArray
+    violating_pairs: BoolArray
     distance_m: FloatArray
     required_separation_m: FloatArray
     separation_margin_m: FloatArray
-    robot_speed_toward_mps: FloatArray
+    relative_speed_mps: FloatArray
     pfl_limit_mps: FloatArray
-    pfl_margin_mps: FloatArray
     human_speed_mps: FloatArray
     contacts: tuple[ContactVerdict, ...]
     violation_cost: float
@@ -224,8 +256,9 @@ class SafetyJudge:
     and :meth:`assess` once per sample, in time order.
 
     Args:
-        cell: The cell: human speed v_h, reaction time t_r, C, Z_d, Z_r, the PFL contact
-            area and effective-mass option, robot moving mass and payload.
+        cell: The cell: C, Z_d, Z_r, the PFL contact area and effective-mass option, robot
+            moving mass and payload. (Reaction and stopping come with each sample, from
+            the simulated chain; the approach speed is ISO 13855's.)
         part_names: Names of the P body parts, in the order of the sample arrays.
         part_regions: ISO/TS 15066 region of each part (names of ``standard.pfl.BODY_MODEL``).
         robot_effective_mass_kg: Robot effective mass m_r for PFL; None uses the cell's
@@ -286,8 +319,6 @@ class SafetyJudge:
         )
         self._human_mass_kg = _readonly([BODY_MODEL[r].effective_mass_kg for r in regions])
         self._pfl_floor_mps = np.maximum(self.pfl_limit_mps, standstill)
-        self._human_speed_mps = cell.human.speed_mps
-        self._reaction_time_s = cell.timing.reaction_time_s
         ssm = cell.ssm
         self._constant_m = (
             ssm.intrusion_distance_m
@@ -303,20 +334,27 @@ class SafetyJudge:
         self._charged = set()
 
     def required_separation_m(
-        self, robot_speed_toward_mps: FloatArray, stopping_time_s: float
+        self,
+        robot_travel_m: ArrayLike,
+        stop_time_s: float,
+        human_speed_mps: ArrayLike | None = None,
     ) -> FloatArray:
-        """The dynamic protective separation S_p per part for the current motion state.
+        """(L, P) protective separation per link x part: S_h + R_l + C + Z_d + Z_r.
 
-        S_p = v_h (t_r + t_s) + v_r t_r + v_r t_s / 2 + C + Z_d + Z_r, with v_r the robot
-        speed towards the part clipped at 0: ``standard.ssm.dynamic_protective_separation``
-        with a stopping time (linear-ramp stop), vectorized over parts.
+        S_h follows ISO 13855 (:func:`hri_env.standard.ssm.iso13855_separation_m`) over the
+        time ``stop_time_s``, or the part's measured speed times it where that is larger.
+
+        Args:
+            robot_travel_m: (L,) bound on each link's remaining path (>= 0).
+            stop_time_s: Time until the robot is at rest (>= 0).
+            human_speed_mps: Optional (P,) measured part speeds (NaN: unknown).
         """
-        return self._separation_m(np.maximum(robot_speed_toward_mps, 0.0), stopping_time_s)
-
-    def _separation_m(self, v_r: FloatArray, t_s: float) -> FloatArray:
-        """:meth:`required_separation_m` for speeds already clipped at 0."""
-        t_r = self._reaction_time_s
-        return v_r * (t_r + 0.5 * t_s) + (self._human_speed_mps * (t_r + t_s) + self._constant_m)
+        rest = np.asarray(robot_travel_m, dtype=np.float64)[:, None] + self._constant_m
+        standard = iso13855_separation_m(stop_time_s, rest)
+        if human_speed_mps is None:
+            return np.broadcast_to(standard, (len(rest), len(self.part_names))).copy()
+        measured = np.asarray(human_speed_mps, dtype=np.float64)[None, :] * stop_time_s + rest
+        return np.fmax(standard, measured)  # fmax: NaN (unknown speed) keeps the standard
 
     def pfl_limits_mps(self, robot_effective_mass_kg: FloatArray) -> FloatArray:
         """Per-part transient contact limit for a per-part robot effective mass.
@@ -332,45 +370,58 @@ class SafetyJudge:
             )
         return transient_limit_mps(self._force_n, self._stiffness_n_per_m, self._human_mass_kg, m_r)
 
+    def _check(self, sample: JudgeInput) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+        """The sample's distance, travel and human speed arrays, validated."""
+        n = len(self.part_names)
+        d = np.asarray(sample.distance_m, dtype=np.float64)
+        travel = np.asarray(sample.robot_travel_m, dtype=np.float64)
+        if d.ndim != 2 or d.shape[1] != n or travel.shape != (d.shape[0],):
+            raise ValueError(
+                f"JudgeInput.distance_m must have shape (L, {n}) and robot_travel_m (L,), "
+                f"got {d.shape} and {travel.shape}"
+            )
+        if not (np.isfinite(travel).all() and (travel >= 0.0).all()):
+            raise ValueError(f"JudgeInput.robot_travel_m must be finite and >= 0, got {travel!r}")
+        human = sample.human_speed_mps
+        if human is not None:
+            human = np.asarray(human, dtype=np.float64)
+            if human.shape != (n,):
+                raise ValueError(
+                    f"JudgeInput.human_speed_mps must have shape ({n},), got {human.shape}"
+                )
+        return d, travel, human
+
     def assess(self, sample: JudgeInput) -> Verdict:
         """Judge one ground-truth sample and advance the contact episodes.
 
         Raises:
-            ValueError: On arrays of the wrong shape, a non-finite robot speed of a present
-                part, a negative time span, stopping time or speed, or an unknown contact
-                part or region.
+            ValueError: On arrays of the wrong shape, a negative or non-finite time span,
+                stop time, travel or speed, missing pair speeds while the robot moves,
+                or an unknown contact part or region.
         """
-        n = len(self.part_names)
-        d = np.asarray(sample.distance_m, dtype=np.float64)
-        v_raw = np.asarray(sample.robot_speed_toward_mps, dtype=np.float64)
-        v_h = np.asarray(sample.human_speed_mps, dtype=np.float64)
-        if d.shape != (n,) or v_raw.shape != (n,) or v_h.shape != (n,):
-            raise ValueError(
-                f"JudgeInput.distance_m, robot_speed_toward_mps and human_speed_mps must have "
-                f"shape ({n},), got {d.shape}, {v_raw.shape} and {v_h.shape}"
-            )
+        d, travel, human = self._check(sample)
         owner = "JudgeInput"
         dt_s = _number(owner, "dt_s", sample.dt_s)
-        t_s = _number(owner, "robot_stopping_time_s", sample.robot_stopping_time_s)
+        stop_s = _number(owner, "stop_time_s", sample.stop_time_s)
         max_speed = _number(owner, "robot_max_point_speed_mps", sample.robot_max_point_speed_mps)
-        finite_sum = math.isfinite(np.add.reduce(v_raw))  # cheap test, exact one below
-        if not finite_sum and not np.isfinite(v_raw[~np.isnan(d)]).all():
-            raise ValueError(
-                f"{owner}.robot_speed_toward_mps must be finite for every part with a distance, "
-                f"got {v_raw!r}"
-            )
         if sample.robot_effective_mass_kg is None:
             limit, floor = self.pfl_limit_mps, self._pfl_floor_mps
         else:
             limit = self.pfl_limits_mps(sample.robot_effective_mass_kg)
             floor = np.maximum(limit, self.standstill_speed_mps)
-        v = np.maximum(v_raw, 0.0)
-        required = self._separation_m(v, t_s)
+        required = self.required_separation_m(travel, stop_s, human)
         moving = max_speed >= self.standstill_speed_mps
-        violating = (d < required) & (v > floor)  # False for absent parts: d is NaN
-        if not moving:
-            violating[:] = False
-        violation = bool(np.count_nonzero(violating))
+        n = len(self.part_names)
+        violating_pairs = np.zeros(d.shape, dtype=bool)
+        relative = np.full(n, np.nan)
+        ssm_fails = d < required  # False for absent parts: d is NaN
+        if moving and ssm_fails.any():
+            relative_pairs = self._relative_speeds(sample, ssm_fails)
+            columns = np.nonzero(ssm_fails)[1]
+            violating_pairs[ssm_fails] = relative_pairs > floor[columns]
+            np.fmax.at(relative, columns, relative_pairs)
+        violating = violating_pairs.any(axis=0)
+        violation = bool(violating.any())
         names = self.part_names
         violating_parts = tuple(names[i] for i in np.flatnonzero(violating)) if violation else ()
         contacts, charged = self._contacts(sample.contacts, moving, sample.robot_effective_mass_kg)
@@ -383,18 +434,36 @@ class SafetyJudge:
             violation=violation,
             violating_parts=violating_parts,
             violating=violating,
-            distance_m=d,
+            violating_pairs=violating_pairs,
+            distance_m=np.fmin.reduce(d, axis=0),
             required_separation_m=required,
-            separation_margin_m=d - required,
-            robot_speed_toward_mps=v,
+            separation_margin_m=np.fmin.reduce(d - required, axis=0),
+            relative_speed_mps=relative,
             pfl_limit_mps=limit,
-            pfl_margin_mps=limit - v,
-            human_speed_mps=v_h,
+            human_speed_mps=np.full(n, np.nan) if human is None else human,
             contacts=contacts,
             violation_cost=violation_cost,
             contact_cost=contact_cost,
             cost=violation_cost + contact_cost,
         )
+
+    @staticmethod
+    def _relative_speeds(sample: JudgeInput, mask: BoolArray) -> FloatArray:
+        """(n,) relative speed of the masked pairs: robot toward part plus part toward robot."""
+        if sample.pair_speeds is None:
+            raise ValueError(
+                "JudgeInput.pair_speeds is needed while the robot moves and SSM fails somewhere"
+            )
+        robot, human = sample.pair_speeds(mask)
+        robot = np.asarray(robot, dtype=np.float64)
+        human = np.asarray(human, dtype=np.float64)
+        count = int(np.count_nonzero(mask))
+        if robot.shape != (count,) or human.shape != (count,) or not np.isfinite(robot).all():
+            raise ValueError(
+                f"JudgeInput.pair_speeds must return two ({count},) arrays, the robot's finite, "
+                f"got {robot!r} and {human!r}"
+            )
+        return np.maximum(robot, 0.0) + np.fmax(human, 0.0)  # fmax: unknown (NaN) counts 0
 
     def _part(self, part: int | str) -> int:
         if isinstance(part, str):
@@ -451,13 +520,15 @@ class SafetyJudge:
             speed = max(
                 _number("ContactInput", "robot_normal_speed_mps", raw_speed, minimum=None), 0.0
             )
+            toward = float(contact.human_speed_mps)
+            relative = speed + (toward if toward > 0.0 else 0.0)  # NaN (unknown) counts 0
             head = not BODY_MODEL[region].contact_permitted
             if head:
                 admissible = not moving
                 ratio = math.inf if moving else 0.0
             else:
-                admissible = not moving or speed <= limit
-                ratio = speed / limit
+                admissible = not moving or relative <= limit
+                ratio = relative / limit
             charged = not admissible and index not in self._charged
             if charged:
                 self._charged.add(index)
@@ -470,7 +541,8 @@ class SafetyJudge:
                     region=region,
                     head=head,
                     robot_normal_speed_mps=speed,
-                    human_speed_mps=float(contact.human_speed_mps),
+                    human_speed_mps=toward,
+                    relative_speed_mps=relative,
                     limit_mps=limit,
                     speed_ratio=ratio,
                     admissible=admissible,

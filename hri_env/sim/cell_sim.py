@@ -32,6 +32,7 @@ from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
+from hri_env.robot.stop_bound import StopBound
 from hri_env.robot.task import PickPlaceTask
 from hri_env.sim.ground_truth import GroundTruth, GroundTruthSample
 
@@ -183,7 +184,9 @@ class CellSimulation:
         self.tracker = KeypointTracker(TrackerConfig())
         self.body = BodyModel(1.75)
         self.ground_truth = GroundTruth(self.model, BodyModel.names, BodyModel.regions)
-        self._accel = np.asarray(cell.robot.joint_acceleration_limit_radps2, dtype=float)
+        self.stop_bound = StopBound(
+            self.task.timing, self.model, control_period_s=config.control_period_s
+        )
         self._t_s = 0.0
         self._frame_index = 0
         self._tracked: tuple[FloatArray, FloatArray] | None = None
@@ -202,9 +205,20 @@ class CellSimulation:
             raise RuntimeError("CellSimulation.reset must be called first")
         return self._last
 
-    def stopping_time_s(self, state: JointState) -> float:
-        """Duration of a category-2 stop from ``state``: max_j |qdot_j| / a_j,max."""
-        return float(np.max(np.abs(state.qdot_radps) / self._accel))
+    @property
+    def reaction_time_s(self) -> float:
+        """Hazard to command: the sensor's latency plus one frame period.
+
+        A hazard shows in the first frame captured after it (up to one frame period
+        later), which reaches the policy after the sensor's latency; the policy's command
+        then waits the executor's planning time (not included here).
+        """
+        return self.sensor.config.latency_s + self.config.frame_period_s
+
+    @property
+    def follow_time_s(self) -> float:
+        """Hazard to the start of the stop: reaction time plus the planning time t_calc."""
+        return self.reaction_time_s + self.executor.planning_time_s
 
     def reset(self, rng: np.random.Generator) -> FrameResult:
         """Start an episode; ``rng`` drives the operator and the sensor.
@@ -224,7 +238,7 @@ class CellSimulation:
         human = self.body.capsules(keypoints)
         robot_caps = self.model.collision_capsules(state.q_rad)
         sample = self.ground_truth.reset(
-            0.0, state.q_rad, state.qdot_radps, human, robot_capsules=robot_caps
+            0.0, state.q_rad, state.qdot_radps, human, robot_capsules=robot_caps, state=state
         )
         self._perceive(0.0, keypoints, robot_caps, human)
         self._last = self._result(state, (state,), keypoints, (sample,))
@@ -264,6 +278,7 @@ class CellSimulation:
             human,
             human_at=self._human_at,
             robot_capsules=robot_caps,
+            states=states,
         )
         self._t_s = t_frame
         self._perceive(t_frame, keypoints, robot_caps, human)

@@ -31,6 +31,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from hri_env.geometry import CapsuleSet, FloatArray, capsule_distances
 from hri_env.robot.model import RobotModel
+from hri_env.robot.motion import JointState
+from hri_env.robot.sweep import link_sweep_radii
 
 DEFAULT_CONTACT_MARGIN_M = 1e-3
 """Surfaces closer than 1 mm count as touching."""
@@ -39,10 +41,6 @@ DEFAULT_HUMAN_SPEED_BOUND_MPS = 4.0
 """Fastest a body part may move between two samples: walking (1.6 m/s) plus arm motion
 relative to the trunk (2.0 m/s), rounded up (FACTS.md section 4)."""
 
-_GENERIC_Q_RAD = np.array([0.3, 0.5, -0.4, -1.0, 0.6, 0.8, -0.5])
-"""A configuration without aligned axes, to find which joints move which capsule."""
-_PROBE_RAD = 1e-3
-_MOVED_M = 1e-9
 _TINY_M2 = 1e-300
 """Guards divisions by squared segment lengths (a sphere's axis has length 0)."""
 
@@ -126,6 +124,8 @@ class GroundTruthSample:
         region_minima_m: (R,) smallest distance per region (NaN where none present).
         previous_human: ``(t_s, capsules)`` of the sample before (None on the first), for
             the finite differences of :attr:`part_human_speed_mps`.
+        state: The robot's joint state at ``t_s`` when the caller passed it (the
+            executor's :class:`~hri_env.robot.motion.JointState`), else None.
     """
 
     t_s: float
@@ -142,6 +142,7 @@ class GroundTruthSample:
     regions: tuple[str, ...] = field(repr=False)
     region_minima_m: FloatArray = field(repr=False)
     previous_human: tuple[float, CapsuleSet] | None = field(default=None, repr=False)
+    state: JointState | None = field(default=None, repr=False)
 
     @cached_property
     def region_distance_m(self) -> dict[str, float]:
@@ -168,7 +169,7 @@ class GroundTruthSample:
             return np.full(len(parts), np.nan)
         rows = self.part_link_index
         before_t_s, before = self.previous_human
-        return _human_normal_speeds(
+        return human_normal_speeds(
             self.t_s - before_t_s,
             self.human,
             before,
@@ -240,6 +241,7 @@ class GroundTruth:
         human: CapsuleSet,
         *,
         robot_capsules: CapsuleSet | None = None,
+        state: JointState | None = None,
     ) -> GroundTruthSample:
         """Start an episode: the ground truth at ``t_s``.
 
@@ -249,6 +251,7 @@ class GroundTruth:
             qdot: (7,) joint velocities (rad/s).
             human: The body parts at ``t_s`` (absent parts NaN).
             robot_capsules: ``robot.collision_capsules(q)`` when the caller has it already.
+            state: The joint state at ``t_s``, carried by the sample.
 
         Returns:
             The sample at ``t_s``; human speeds are NaN (no earlier sample).
@@ -259,7 +262,7 @@ class GroundTruth:
         q_arr = self._check_q(q, "q")
         qdot_arr = self._check_q(qdot, "qdot")
         self._check_human(human)
-        return self._sample(float(t_s), q_arr, qdot_arr, human, robot_capsules)
+        return self._sample(float(t_s), q_arr, qdot_arr, human, robot_capsules, state=state)
 
     def advance(
         self,
@@ -270,6 +273,7 @@ class GroundTruth:
         *,
         human_at: HumanAt | None = None,
         robot_capsules: CapsuleSet | None = None,
+        states: Sequence[JointState] | None = None,
     ) -> list[GroundTruthSample]:
         """The ground truth over one frame: from the last sample to ``t_s[-1]``.
 
@@ -286,6 +290,7 @@ class GroundTruth:
             human_at: Body parts at an inner instant; None interpolates the part end
                 points linearly between the last sample and ``human``.
             robot_capsules: ``robot.collision_capsules(q[-1])`` when the caller has it.
+            states: (K,) the joint states at those instants; each sample carries its own.
 
         Returns:
             The samples in time order: the refined inner instants (if any), then the
@@ -313,8 +318,12 @@ class GroundTruth:
                 else:
                     inner = human_at(t_k)
                     self._check_human(inner)
-                samples.append(self._sample(t_k, q_arr[k], qdot_arr[k], inner, None))
-        samples.append(self._sample(times[-1], q_arr[-1], qdot_arr[-1], human, end_robot, end))
+                state = None if states is None else states[k]
+                samples.append(self._sample(t_k, q_arr[k], qdot_arr[k], inner, None, state=state))
+        end_state = None if states is None else states[-1]
+        samples.append(
+            self._sample(times[-1], q_arr[-1], qdot_arr[-1], human, end_robot, end, end_state)
+        )
         return samples
 
     # ---------------------------------------------------------------- sampling
@@ -327,6 +336,7 @@ class GroundTruth:
         human: CapsuleSet,
         robot_capsules: CapsuleSet | None,
         closest: _Closest | None = None,
+        state: JointState | None = None,
     ) -> GroundTruthSample:
         if closest is None:
             if robot_capsules is None:
@@ -363,6 +373,7 @@ class GroundTruth:
             regions=self.regions,
             region_minima_m=region_min,
             previous_human=previous,
+            state=state,
         )
 
     def _closest(self, pairs: PairDistances) -> _Closest:
@@ -423,7 +434,7 @@ class GroundTruth:
             human_speed = np.full(len(rows), np.nan)
         else:
             dt_s = t_s - previous[0]
-            human_speed = _human_normal_speeds(dt_s, human, previous[1], columns, on_human, normal)
+            human_speed = human_normal_speeds(dt_s, human, previous[1], columns, on_human, normal)
         contacts = []
         for n, (i, j) in enumerate(zip(rows.tolist(), columns.tolist(), strict=True)):
             link = pairs.links[i]
@@ -573,52 +584,7 @@ def _absent_pairs(links: tuple[str, ...], parts: tuple[str, ...]) -> PairDistanc
     return PairDistances(links, parts, distance, points, points, points)
 
 
-def link_sweep_radii(robot: RobotModel) -> FloatArray:
-    """(L, nq) bound on how far each robot capsule's surface moves per radian of each joint.
-
-    A point x of a link turns about joint j's axis at |qdot_j| dist(x, axis_j) <=
-    |qdot_j| |x - o_j|. For a serial chain, |x - o_j| <= sum of the (constant) distances
-    between consecutive joint origins from j to the link's last moving joint m, plus
-    the farthest capsule end from o_m, plus the radius. The joints that move a
-    capsule are found by turning each joint a little at a generic configuration.
-
-    Args:
-        robot: The robot model; keypoints ``j1``..``j<nq>`` are the joint origins.
-
-    Returns:
-        rho with ``rho @ |delta q|`` bounding each capsule's surface path length (m/rad).
-    """
-    nq = robot.nq
-    q = np.clip(_GENERIC_Q_RAD[:nq], robot.lower_limits_rad, robot.upper_limits_rad)
-    base = robot.collision_capsules(q)
-    start, end = base.start_m.copy(), base.end_m.copy()
-    moved = np.zeros((len(base), nq), dtype=bool)
-    for j in range(nq):
-        probe = robot.collision_capsules(q + _PROBE_RAD * np.eye(nq)[j])
-        shift = np.maximum(
-            np.linalg.norm(probe.start_m - start, axis=1), np.linalg.norm(probe.end_m - end, axis=1)
-        )
-        moved[:, j] = shift > _MOVED_M
-    origins = robot.keypoint_positions(q)[
-        [robot.keypoint_names.index(f"j{j + 1}") for j in range(nq)]
-    ]
-    hops = np.linalg.norm(np.diff(origins, axis=0), axis=1)
-    radii = np.zeros((len(base), nq))
-    for i in range(len(base)):
-        moving = np.flatnonzero(moved[i])
-        if not len(moving):
-            continue
-        last = int(moving[-1])
-        reach = max(
-            np.linalg.norm(start[i] - origins[last]), np.linalg.norm(end[i] - origins[last])
-        )
-        reach += float(base.radius_m[i])
-        for j in range(last + 1):
-            radii[i, j] = hops[j:last].sum() + reach
-    return radii
-
-
-def _human_normal_speeds(
+def human_normal_speeds(
     dt_s: float,
     human: CapsuleSet,
     before: CapsuleSet,

@@ -379,3 +379,32 @@ def integral_protective_separation(
         _integrate(robot_speed, "robot_speed", t0 + t_r, t0 + t_r + t_s, samples),
         *rest,
     )
+
+
+ISO13855_NEAR_SPEED_MPS = 2.0
+"""ISO 13855 approach speed K when the separation so computed is at most 0.5 m."""
+ISO13855_FAR_SPEED_MPS = 1.6
+"""ISO 13855 approach speed K when the separation with K = 2.0 m/s exceeds 0.5 m."""
+ISO13855_SWITCH_M = 0.5
+"""The separation at which K switches, and the least separation with K = 1.6 m/s."""
+
+
+def iso13855_separation_m(time_s: ArrayLike, other_terms_m: ArrayLike) -> NDArray[np.float64]:
+    """Separation S = K T + other terms with ISO 13855's approach speed rule, vectorized.
+
+    S = 2.0 T + rest when that is at most 0.5 m; otherwise S = max(1.6 T + rest, 0.5 m).
+    The rule switches on the computed distance, not on the body part.
+
+    Args:
+        time_s: T, the time the person approaches for (reaction plus stopping), >= 0.
+        other_terms_m: The rest of the separation (robot travel, C, Z_d, Z_r), >= 0.
+
+    Example:
+        >>> iso13855_separation_m([0.1, 0.5], [0.2, 0.2]).round(3).tolist()
+        [0.4, 1.0]
+    """
+    time = np.asarray(time_s, dtype=np.float64)
+    rest = np.asarray(other_terms_m, dtype=np.float64)
+    near = ISO13855_NEAR_SPEED_MPS * time + rest
+    far = np.maximum(ISO13855_FAR_SPEED_MPS * time + rest, ISO13855_SWITCH_M)
+    return np.where(near <= ISO13855_SWITCH_M, near, far)

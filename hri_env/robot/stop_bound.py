@@ -1,0 +1,290 @@
+"""A bound on how far every robot link can still travel if a stop is triggered now.
+
+The judge's protective separation needs, for the robot's state at a sample, the
+distance each link's surface can cover until the robot is at rest when the
+hazard is seen at that instant. :class:`StopBound` answers that with tables built
+once per path, in two phases (``docs/judge.md`` has the proof):
+
+1. Follow, for ``follow_time_s`` (the sensing reaction time plus the planning
+   time t_calc plus one control period): the robot keeps its command. Its path
+   speed never exceeds the full-speed profile, so it gets no farther than a robot
+   riding that profile from the same point (cumulative profile time ``tau(s)``),
+   and no farther than ``cap * follow_time_s``, where ``cap`` is the fastest of its
+   current speed and the profiles of the command in force and the pending ones
+   over that stretch. Its speed at the end is at most ``cap`` and the full
+   profile's largest value over the stretch (where along it the robot is, is open).
+2. Stop: the executor's category-2 stop decelerates the path at least at
+   ``d(s) = min(stop rate, what the motion limits leave with the centripetal
+   term)`` at every point (harder where the profile brakes into a rest point), so
+   from speed ``v`` it stops within ``v / d`` seconds and ``v^2 / (2 d)`` rad of
+   path, ``d`` the smallest over the stretch it can reach.
+
+A point of link l moves at most ``sum_j r_lj(q) |qdot_j|``, with ``r_lj`` the
+largest distance of the link's surface from joint j's axis. Its path over the
+path interval ``[s0, s_end]`` is therefore at most ``P_l(s_end) - P_l(s0)`` with
+``P_l`` the cumulative of ``sum_j r_lj |dq_j/ds|`` along the path, tabulated on a
+coarse grid with the within-cell growth of ``r`` and of the tangent added. That
+path bounds how much closer the link can get to anything.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left, bisect_right
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from hri_env.robot.command import Regime, SpeedCommand
+from hri_env.robot.model import RobotModel
+from hri_env.robot.motion import JointState
+from hri_env.robot.path import FloatArray, PathTiming, acceleration_bounds
+from hri_env.robot.sweep import axis_distances, link_sweep_radii
+
+TRAVEL_GRID_STEP_RAD = 0.01
+"""Spacing of the link-travel table along the path (rad of s)."""
+
+_PROFILE_SLACK = 1e-6
+"""Relative tolerance the executor allows itself on a profile (motion._ON_PROFILE_REL)."""
+
+
+@dataclass(frozen=True, slots=True)
+class StopTravel:
+    """What the robot can still do if a stop is triggered at a sample.
+
+    Attributes:
+        time_s: Bound on the time until the robot is at rest (follow phase plus stop).
+        stop_time_s: The stop phase alone (from the end of the follow phase).
+        end_s_rad: Bound on the path parameter where it comes to rest (unrolled: may
+            exceed the path length when the stop runs into the next pass).
+        link_travel_m: (L,) bound on the path length of any surface point of each
+            collision capsule meanwhile, in ``RobotModel.collision_capsules`` order.
+    """
+
+    time_s: float
+    stop_time_s: float
+    end_s_rad: float
+    link_travel_m: FloatArray
+
+
+class StopBound:
+    """Tables over a timed path that bound the robot's remaining motion after a stop trigger.
+
+    Args:
+        timing: The timed path the executor follows (a closed path may be run in passes).
+        model: The robot model (collision capsules and their point velocities).
+        control_period_s: The executor's control period: a command waits for the next
+            control instant, so one period joins the follow phase.
+        travel_grid_step_rad: Spacing of the link-travel table.
+
+    Raises:
+        ValueError: On a non-positive period or grid step.
+    """
+
+    def __init__(
+        self,
+        timing: PathTiming,
+        model: RobotModel,
+        *,
+        control_period_s: float,
+        travel_grid_step_rad: float = TRAVEL_GRID_STEP_RAD,
+    ) -> None:
+        for name, value in (
+            ("control_period_s", control_period_s),
+            ("travel_grid_step_rad", travel_grid_step_rad),
+        ):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"StopBound.{name} must be > 0, got {value!r}")
+        self.timing = timing
+        self.control_period_s = float(control_period_s)
+        path = timing.path
+        self.length_rad = path.length
+        grid = timing.s_grid
+        full_sq = timing.full.sdot_sq
+        reduced_sq = timing.reduced.sdot_sq
+        # Two laps, so that a stretch starting near the end of a pass needs no wrap logic.
+        self._grid = np.concatenate((grid, grid[1:] + path.length))
+        self._grid_list: list[float] = self._grid.tolist()
+        self._last_cell = len(self._grid_list) - 2
+        self._full_sq = np.concatenate((full_sq, full_sq[1:]))
+        self._reduced_sq = np.concatenate((reduced_sq, reduced_sq[1:]))
+        speed = np.sqrt(full_sq)
+        pair = speed[:-1] + speed[1:]
+        cell_time = np.where(pair > 0.0, 2.0 * np.diff(grid) / np.where(pair > 0, pair, 1.0), 0.0)
+        tau = np.concatenate(([0.0], np.cumsum(cell_time)))
+        self._lap_time_s = float(tau[-1])
+        self._tau = np.concatenate((tau, tau[1:] + tau[-1]))
+        """Cumulative time riding the full-speed profile (finite: it leaves rest points)."""
+        self._tau_list: list[float] = self._tau.tolist()
+        self._full_sq_list: list[float] = self._full_sq.tolist()
+        decel = _stop_deceleration(timing)
+        cell_decel = np.minimum(decel[:-1], decel[1:])
+        self._cell_decel = np.concatenate((cell_decel, cell_decel))
+        self._min_decel = float(cell_decel.min())
+        travel_grid, travel = _link_travel_table(timing, model, travel_grid_step_rad)
+        self._travel_grid_list: list[float] = travel_grid.tolist()
+        self._travel_columns = np.ascontiguousarray(travel.T)
+        """(M, L) cumulative link travel bound at each coarse grid point."""
+
+    @property
+    def min_deceleration_radps2(self) -> float:
+        """The smallest path deceleration of a stop anywhere on the path."""
+        return self._min_decel
+
+    def _index(self, s: float) -> int:
+        """Cell of the two-lap grid holding ``s``."""
+        return min(max(bisect_right(self._grid_list, s) - 1, 0), self._last_cell)
+
+    def _time_at(self, s: float) -> float:
+        """Cumulative full-profile time at ``s`` (linear between grid points)."""
+        i = self._index(s)
+        grid, tau = self._grid_list, self._tau_list
+        return tau[i] + (tau[i + 1] - tau[i]) * (s - grid[i]) / (grid[i + 1] - grid[i])
+
+    def _s_at_time(self, t: float) -> float:
+        """Inverse of :meth:`_time_at` (the first s reaching ``t``)."""
+        tau, grid = self._tau_list, self._grid_list
+        i = min(max(bisect_right(tau, t) - 1, 0), self._last_cell)
+        span = tau[i + 1] - tau[i]
+        share = (t - tau[i]) / span if span > 0.0 else 1.0
+        return grid[i] + (grid[i + 1] - grid[i]) * min(max(share, 0.0), 1.0)
+
+    def _window_max(self, values: FloatArray, s_from: float, s_to: float) -> float:
+        """Largest grid value over the cells covering [s_from, s_to] (linear in between)."""
+        return float(values[self._index(s_from) : self._index(s_to) + 2].max())
+
+    def _decel_over(self, s_from: float, s_to: float) -> float:
+        """Smallest stop deceleration over the cells covering [s_from, s_to], one cell beyond."""
+        return float(self._cell_decel[self._index(s_from) : self._index(s_to) + 2].min())
+
+    def travel(
+        self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
+    ) -> StopTravel:
+        """The bound for a stop triggered at ``state``.
+
+        Args:
+            state: The executor's state at the trigger.
+            commands: The command in force and any still pending (the robot may follow
+                any of them during the follow phase).
+            follow_time_s: Time from the trigger until the stop command is given to the
+                executor, planning time included (the control period is added here).
+
+        Raises:
+            ValueError: On a negative follow time or a state off the path.
+        """
+        if not (math.isfinite(follow_time_s) and follow_time_s >= 0.0):
+            raise ValueError(f"follow_time_s must be finite and >= 0, got {follow_time_s!r}")
+        s0, v0 = state.s_rad, state.sdot_radps
+        if not 0.0 <= s0 <= self.length_rad * (1.0 + 1e-12):
+            raise ValueError(f"state.s_rad must be in [0, {self.length_rad:.6g}], got {s0!r}")
+        follow = follow_time_s + self.control_period_s
+        # Phase 1: no farther than riding the full profile from s0 for the follow time.
+        tau_end = min(self._time_at(s0) + follow, self._tau_list[-1])
+        s1_profile = self._s_at_time(tau_end)
+        cap_sq = v0 * v0
+        for command in commands:
+            cap_sq = max(cap_sq, self._command_max_sq(command, s0, s1_profile))
+        cap_sq *= 1.0 + _PROFILE_SLACK
+        s1 = min(s1_profile, s0 + math.sqrt(cap_sq) * follow)
+        # The robot is somewhere in [s0, s1] then, never above the full profile there.
+        full_max_sq = self._window_max(self._full_sq, s0, s1) * (1.0 + _PROFILE_SLACK)
+        v1 = math.sqrt(min(cap_sq, full_max_sq))
+        # Phase 2: decelerate at least at the smallest rate over the reachable stretch.
+        reach = s1 + v1 * v1 / (2.0 * self._min_decel)
+        decel = self._decel_over(s1, reach)
+        stop_s = v1 / decel
+        end = min(s1 + v1 * v1 / (2.0 * decel), self._grid_list[-1])
+        return StopTravel(
+            time_s=follow + stop_s,
+            stop_time_s=stop_s,
+            end_s_rad=end,
+            link_travel_m=self.link_travel_m(s0, end),
+        )
+
+    def _command_max_sq(self, command: SpeedCommand, s_from: float, s_to: float) -> float:
+        """Largest sdot^2 of a command's target profile over [s_from, s_to]."""
+        if isinstance(command, Regime):
+            if command is Regime.STOP:
+                return 0.0
+            profile = self._full_sq if command is Regime.FULL else self._reduced_sq
+            return self._window_max(profile, s_from, s_to)
+        return command * command * self._window_max(self._full_sq, s_from, s_to)
+
+    def link_travel_m(self, s_from: float, s_to: float) -> FloatArray:
+        """(L,) bound on each capsule surface's path while the path runs from s_from to s_to.
+
+        Both may lie on the two-lap range [0, 2 * length]; the table's cells covering
+        the interval are counted whole.
+        """
+        grid = self._travel_grid_list
+        last = len(grid) - 1
+        low = min(max(bisect_right(grid, s_from) - 1, 0), last)
+        high = min(max(bisect_left(grid, s_to), low), last)
+        return self._travel_columns[high] - self._travel_columns[low]
+
+
+def _stop_deceleration(timing: PathTiming) -> FloatArray:
+    """(N,) smallest path deceleration of a commanded stop at each grid point.
+
+    The executor decelerates at ``max(-rate, low)``: ``rate`` is the stop limits' path
+    rate, ``low`` the motion limits' lower bound with the centripetal term, which is
+    linear in sdot^2 per joint, so its worst case over [0, full_sq] is at an end.
+    """
+    stop = timing.stop_acceleration_limits_radps2.tolist()
+    motion = timing.acceleration_limits_radps2.tolist()
+    curved = np.abs(timing.curvature).max(axis=1) > 0.0
+    result = np.empty(len(timing.s_grid))
+    for i, (tangent, curvature, bent, top_sq) in enumerate(
+        zip(
+            timing.tangent.tolist(),
+            timing.curvature.tolist(),
+            curved,
+            timing.full.sdot_sq.tolist(),
+            strict=True,
+        )
+    ):
+        rate = acceleration_bounds(tangent, None, 0.0, stop)[1]
+        bend = curvature if bent else None
+        low = max(acceleration_bounds(tangent, bend, v_sq, motion)[0] for v_sq in (0.0, top_sq))
+        result[i] = min(rate, -low)
+    if not (result > 0.0).all():
+        raise ValueError("the motion limits leave no deceleration somewhere on the path")
+    return result
+
+
+def _link_travel_table(
+    timing: PathTiming, model: RobotModel, step_rad: float
+) -> tuple[FloatArray, FloatArray]:
+    """The coarse grid over two laps and (L, M) cumulative bounds on each capsule's path.
+
+    Per coarse cell: ``sum_j (max_r_j + growth) * Q_j`` with ``Q_j`` a bound on the
+    cell's integral of ``|dq_j/ds|`` (from the fine grid: the larger end of each fine
+    cell plus half the curvature times its length squared), ``max_r_j`` the larger of
+    the cell ends' ``r_lj`` and ``growth = sum_k rho_lk Q_k`` the most ``r_lj`` can grow
+    inside the cell (``rho`` the configuration-free sweep radii of the ground truth).
+    """
+    path = timing.path
+    fine = timing.s_grid
+    n_fine = len(fine)
+    stride = max(1, round(step_rad / float(np.median(np.diff(fine)))))
+    coarse_index = np.unique(np.concatenate((np.arange(0, n_fine, stride), [n_fine - 1])))
+    tangent = np.abs(timing.tangent)
+    bend = np.linalg.norm(timing.curvature, axis=1)
+    ds = np.diff(fine)
+    per_fine = (
+        np.maximum(tangent[:-1], tangent[1:]) * ds[:, None]
+        + 0.5 * np.maximum(bend[:-1], bend[1:])[:, None] * (ds * ds)[:, None]
+    )  # (N-1, nq)
+    cumulative = np.concatenate((np.zeros((1, path.nq)), np.cumsum(per_fine, axis=0)))
+    joint_travel = np.diff(cumulative[coarse_index], axis=0)  # (M-1, nq)
+    radii = np.stack([axis_distances(model, q) for q in path.positions(fine[coarse_index])])
+    rho = link_sweep_radii(model)  # (L, nq)
+    growth = joint_travel @ rho.T  # (M-1, L)
+    reach = np.maximum(radii[:-1], radii[1:]) + growth[:, :, None]  # (M-1, L, nq)
+    cell = (reach * joint_travel[:, None, :]).sum(axis=2)  # (M-1, L)
+    lap = np.concatenate((np.zeros((1, cell.shape[1])), np.cumsum(cell, axis=0))).T  # (L, M)
+    grid = fine[coarse_index]
+    two_laps_grid = np.concatenate((grid, grid[1:] + path.length))
+    two_laps = np.concatenate((lap, lap[:, 1:] + lap[:, -1:]), axis=1)
+    return two_laps_grid, two_laps
