@@ -21,6 +21,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "hri_env.commands.characterize_stop",
         "measure the executor's stopping time and distance on the task",
     ),
+    "audit-judge": (
+        "hri_env.commands.audit_judge",
+        "check the judge's stop bound against real stops of the executor",
+    ),
     "benchmark": ("hri_env.commands.benchmark", "benchmark policies on seeded operator runs"),
     "simulate": ("hri_env.commands.simulate", "run the cell at a fixed speed and report safety"),
     "speed": ("hri_env.commands.speed", "measure the simulation's real-time factor and step rate"),

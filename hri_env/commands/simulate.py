@@ -23,6 +23,7 @@ from tqdm import tqdm
 from hri_env.cell import CellSpec, load_cell, stage_distances
 from hri_env.commands.arguments import add_scene_arguments, non_negative_int, positive_int
 from hri_env.config import ConfigError
+from hri_env.envs.judging import FrameJudge
 from hri_env.human import OPERATOR_NAMES
 from hri_env.human.replay import KeypointRecorder
 from hri_env.robot.command import Regime
@@ -57,6 +58,7 @@ def simulate(
     *,
     recorder: KeypointRecorder | None = None,
     progress: bool = False,
+    judge: list[FrameJudge] | None = None,
 ) -> RunTrace:
     """Run ``config`` with ``regime`` commanded every frame until every cycle is done.
 
@@ -67,6 +69,8 @@ def simulate(
         seed: Seed of ``numpy.random.default_rng`` that drives operator and sensor.
         recorder: Receives the operator's true keypoints of every frame.
         progress: Show a tqdm bar over cycles on stderr.
+        judge: When given (an empty list), receives the run's frame judge, which scored
+            every frame as the env does (its ``metrics`` hold the judge's episode metrics).
 
     Returns:
         The run's trace.
@@ -79,6 +83,11 @@ def simulate(
     sim = CellSimulation(cell, config)
     trace = RunTrace()
     frame = sim.reset(np.random.default_rng(seed))
+    frame_judge = FrameJudge(sim)
+    frame_judge.reset(frame)
+    if judge is not None:
+        judge.append(frame_judge)
+    regime_name = regime.name.lower()
     limit_s = MAX_TIME_PER_CYCLE_S * config.cycles
     with tqdm(
         total=config.cycles, unit="cycle", disable=not progress, file=sys.stderr, leave=False
@@ -91,6 +100,7 @@ def simulate(
             if frame.finished or frame.t_s >= limit_s:
                 return trace
             frame = sim.step(regime)
+            frame_judge.judge(frame, regime_name)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -107,8 +117,15 @@ def run(args: argparse.Namespace) -> int:
                 f"--operator {args.operator}"
             )
         )
+        judges: list[FrameJudge] = []
         trace = simulate(
-            cell, config, regime, args.seed, recorder=recorder, progress=sys.stderr.isatty()
+            cell,
+            config,
+            regime,
+            args.seed,
+            recorder=recorder,
+            progress=sys.stderr.isatty(),
+            judge=judges,
         )
         if recorder is not None:
             recorder.save(args.record)
@@ -126,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError, OSError) as exc:
         print(f"hri-env simulate: error: {exc}", file=sys.stderr)
         return 2
-    data = document(summary, args)
+    data = document(summary, args, judges[0])
     print(json.dumps(data, indent=2) if args.json else render(data), end="\n" if args.json else "")
     return 0
 
@@ -135,8 +152,13 @@ def _label(operator: str) -> str:
     return operator if operator in OPERATOR_NAMES else Path(operator).name
 
 
-def document(summary: RunSummary, args: argparse.Namespace) -> dict[str, Any]:
-    """The JSON output: the run's settings, then its summary (inf -> null)."""
+JUDGE_KEYS = ("violation_time_s", "violations", "contacts", "unsafe_contacts")
+"""The judge's episode metrics that ``simulate`` reports (the benchmark has them all)."""
+
+
+def document(summary: RunSummary, args: argparse.Namespace, judge: FrameJudge) -> dict[str, Any]:
+    """The JSON output: the run's settings, its summary (inf -> null), the judge's findings."""
+    metrics = judge.metrics.as_dict()
     return {
         "speed": args.speed,
         "seed": args.seed,
@@ -145,6 +167,8 @@ def document(summary: RunSummary, args: argparse.Namespace) -> dict[str, Any]:
         "cell": args.cell,
         **summary.as_dict(),
         "separation": "min_distance_m: surface distance between robot and body capsules",
+        **{key: metrics[key] for key in JUDGE_KEYS},
+        "judge_reaction_time_s": judge.follow_time_s - judge.sim.executor.planning_time_s,
         "plot": args.plot,
         "record": args.record,
     }
@@ -165,6 +189,9 @@ def render(data: dict[str, Any]) -> str:
         f"max EE speed              {data['max_ee_speed_mps']:.3f} m/s",
         f"time inside S_p = {data['protective_separation_m']:.2f} m  "
         f"{data['time_inside_protective_separation_s']:.2f} s",
+        f"judge: violation          {data['violation_time_s']:.2f} s in {data['violations']} "
+        f"events; {data['unsafe_contacts']} unsafe of {data['contacts']} contacts "
+        f"(reaction {data['judge_reaction_time_s']:.3f} s)",
     ]
     lines += [f"wrote {data[k]}" for k in ("plot", "record") if data[k]]
     return "\n".join(lines) + "\n"

@@ -408,6 +408,11 @@ class RobotModel:
 
     # ------------------------------------------------------------- geometry
 
+    @property
+    def capsule_joint_count(self) -> NDArray[np.int_]:
+        """(L,) how many joints move each collision capsule (0 for the fixed base)."""
+        return self._cap_joint[: self._n_cap].copy()
+
     def collision_capsules(self, q: ArrayLike) -> CapsuleSet:
         """The robot's collision capsules (one or more per link) in the base frame."""
         points = self._points(self._check_q(q))

@@ -69,17 +69,19 @@ def axis_distances(model: RobotModel, q: FloatArray) -> FloatArray:
 
     Per joint, the capsule ends' speeds under a unit joint rate are their distances from
     the axis; a segment's distance from a line is convex along it (largest at an end),
-    and the surface adds the radius. Joints that do not move a capsule give 0.
+    and the surface adds the radius (also for a capsule on the axis: its surface turns).
+    Joints that do not move a capsule give 0.
     """
     capsules = model.collision_capsules(q)
     count = len(capsules)
     index = np.concatenate((np.arange(count), np.arange(count)))
     ends = np.concatenate((capsules.start_m, capsules.end_m))
+    moved_by = model.capsule_joint_count
     result = np.zeros((count, model.nq))
     for j in range(model.nq):
         rate = np.zeros(model.nq)
         rate[j] = 1.0
         speed = np.linalg.norm(model.capsule_point_velocities(q, rate, index, ends), axis=1)
         farthest = np.maximum(speed[:count], speed[count:])
-        result[:, j] = np.where(farthest > 0.0, farthest + capsules.radius_m, 0.0)
+        result[:, j] = np.where(moved_by > j, farthest + capsules.radius_m, 0.0)
     return result

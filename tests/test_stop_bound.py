@@ -1,0 +1,131 @@
+"""robot.stop_bound: the judge's bound on the remaining motion, against hand calculations and
+real stops rolled out with the executor (robot.stop_audit, the `audit-judge` command)."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hri_env.cell import load_cell
+from hri_env.robot.command import Regime
+from hri_env.robot.model import RobotModel
+from hri_env.robot.path import acceleration_bounds
+from hri_env.robot.stop_audit import SEGMENT_KINDS, audit_stops, summarize
+from hri_env.robot.stop_bound import StopBound
+from hri_env.robot.task import PickPlaceTask
+
+CELL = load_cell()
+FOLLOW_S = 0.067 + 1 / 30 + 0.02
+
+
+@pytest.fixture(scope="module")
+def task():
+    return PickPlaceTask.from_cell(CELL, RobotModel(CELL.robot.urdf_path), cycles=2)
+
+
+@pytest.fixture(scope="module")
+def bound(task):
+    return StopBound(task.timing, task.model, control_period_s=0.005)
+
+
+def cruising(task, command=Regime.FULL, s_rad=None):
+    """The executor on its profile in the middle of the longest straight piece."""
+    path = task.path
+    starts = np.append(path.piece_starts_s, path.length)
+    lengths = np.diff(starts) * (path.piece_curvatures == 0.0)
+    piece = int(np.argmax(lengths))
+    s = 0.5 * (starts[piece] + starts[piece + 1]) if s_rad is None else s_rad
+    profile = task.timing.full if command is Regime.FULL else task.timing.reduced
+    executor = task.make_executor()
+    return executor.reset(command=command, s_rad=s, sdot_radps=float(profile.sdot_max(s))), piece
+
+
+def test_cruising_stop_time_by_hand(task, bound):
+    state, _ = cruising(task)
+    travel = bound.travel(state, (Regime.FULL,), FOLLOW_S)
+    # The follow phase lasts follow + one control period; the stop then runs at no less
+    # than the straight piece's own rate min_j a_j / |u_j| (>= the path's smallest).
+    stop = task.timing.stop_acceleration_limits_radps2
+    rate = acceleration_bounds(task.path.tangents(state.s_rad), None, 0.0, stop)[1]
+    assert bound.min_deceleration_radps2 <= rate
+    assert travel.time_s == pytest.approx(FOLLOW_S + 0.005 + travel.stop_time_s)
+    # At cruise the speed cannot rise: the stop starts from at most the cruise speed.
+    assert travel.stop_time_s <= state.sdot_radps * (1 + 1e-6) / bound.min_deceleration_radps2
+    assert travel.stop_time_s >= state.sdot_radps / rate * (1 - 1e-9)
+    assert travel.end_s_rad > state.s_rad + state.sdot_radps * (FOLLOW_S + 0.005) * 0.99
+
+
+def test_a_robot_at_rest_under_stop_has_nothing_left(task, bound):
+    executor = task.make_executor()
+    state = executor.reset(command=Regime.STOP, s_rad=0.3)
+    travel = bound.travel(state, (Regime.STOP,), FOLLOW_S)
+    assert travel.stop_time_s == 0.0 and travel.end_s_rad == pytest.approx(0.3)
+    # At most the one table cell (0.01 rad of path) the point lies in is counted.
+    assert travel.link_travel_m.max() < 0.02
+
+
+def test_a_pending_faster_command_counts(task, bound):
+    state, _ = cruising(task, Regime.REDUCED)
+    reduced = bound.travel(state, (Regime.REDUCED,), FOLLOW_S)
+    pending_full = bound.travel(state, (Regime.REDUCED, Regime.FULL), FOLLOW_S)
+    assert (pending_full.link_travel_m >= reduced.link_travel_m).all()
+    assert pending_full.time_s > reduced.time_s
+
+
+def test_the_bound_grows_with_the_follow_time(task, bound):
+    state, _ = cruising(task)
+    short, long = (bound.travel(state, (Regime.FULL,), t) for t in (0.0, 0.3))
+    assert (long.link_travel_m >= short.link_travel_m).all() and long.time_s > short.time_s
+    with pytest.raises(ValueError, match="follow_time_s must be finite and >= 0"):
+        bound.travel(state, (Regime.FULL,), -0.1)
+
+
+def test_link_travel_is_additive_and_zero_for_the_base(bound):
+    whole = bound.link_travel_m(0.0, 2.0)
+    parts = bound.link_travel_m(0.0, 1.0) + bound.link_travel_m(1.0, 2.0)
+    # 1.0 is not on the table's grid: the cell holding it counts in both parts.
+    assert (parts >= whole).all() and (parts - whole).max() < 0.02
+    assert whole[0] == 0.0 and (whole[1:] > 0).all()  # the fixed base never moves
+
+
+@pytest.mark.parametrize("cell", ["assets/cells/paper.toml", "assets/cells/paper_measured.toml"])
+def test_real_stops_stay_within_the_bound(cell):
+    loaded = load_cell(cell)
+    model = RobotModel(loaded.robot.urdf_path)
+    task = PickPlaceTask.from_cell(loaded, model, cycles=2)
+    bound = StopBound(task.timing, model, control_period_s=0.005)
+    points = audit_stops(task, bound, reaction_time_s=0.067 + 1 / 30, planning_time_s=0.02,
+                         points=3)  # fmt: skip
+    summary = summarize(points, model.link_names)
+    assert summary["per_kind"] == dict.fromkeys(SEGMENT_KINDS, 15)  # 3 points x 5 commands
+    assert summary["min_travel_margin_m"] >= 0.0 and summary["min_time_margin_s"] >= 0.0
+    for point in points:
+        assert (point.bound_travel_m >= point.real_travel_m).all(), point
+        assert point.bound_time_s >= point.real_time_s, point
+    # The old stopping time max_j |qdot_j| / a_j + t_calc is not a bound: some real stop
+    # (the follow phase included) outlasts it by more than the follow phase.
+    assert summary["max_real_time_s"] > 0.9
+
+
+def test_audit_judge_command_json():
+    out = subprocess.run(
+        [sys.executable, "-m", "hri_env.cli", "audit-judge", "--points", "2", "--json"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["reaction_time_s"] == pytest.approx(0.067 + 1 / 30)
+    assert data["min_travel_margin_m"] >= 0 and data["min_time_margin_s"] >= 0
+    assert set(data["links"]) == set(RobotModel().link_names)
+    assert math.isfinite(data["links"]["iiwa_link_7"]["median_bound_over_real"])
+
+
+def test_audit_judge_rejects_bad_input():
+    out = subprocess.run(
+        [sys.executable, "-m", "hri_env.cli", "audit-judge", "--cell", "nope.toml"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert out.returncode == 2 and "hri-env audit-judge:" in out.stderr
