@@ -16,6 +16,7 @@ from hri_env.safety import (
     SafetyJudge,
     fixed_pair_speeds,
 )
+from hri_env.safety.judge import FixedPairSpeeds
 from hri_env.standard.pfl import max_relative_speed
 
 CELL = load_cell()
@@ -131,6 +132,24 @@ def test_every_link_is_judged_the_farther_faster_one_violates() -> None:
     assert verdict.violating_pairs.tolist() == [[False, False, False], [False, True, False]]
     assert verdict.violating_parts == ("chest",)
     assert verdict.relative_speed_mps[1] == pytest.approx(0.9)
+
+
+def test_part_speeds_are_asked_for_only_where_they_can_decide() -> None:
+    asked = []
+
+    class Counting(FixedPairSpeeds):
+        def human_toward(self, mask):
+            asked.append(int(mask.sum()))
+            return super().human_toward(mask)
+
+    speeds = Counting(np.array([[0.0, 0.3, 2.0]]), np.array([[0.0, 0.3, 0.0]]))
+    base = sample([0.1, 0.1, 0.1], [0.0, 0.0, 0.0], human_speed_mps=[0.0, 0.4, 0.0])
+    verdict = judge().assess(dataclasses.replace(base, pair_speeds=speeds))
+    # skull: robot 0 + part at most 0 -> decided; hand: robot 2.0 > limit -> decided;
+    # chest: robot 0.3 + part up to 0.4 could exceed 0.5004 -> asked (0.3 more: 0.6).
+    assert asked == [1]
+    assert verdict.violating_parts == ("chest", "r_hand")
+    assert verdict.relative_speed_mps[1] == pytest.approx(0.6)
 
 
 def test_pfl_on_the_relative_speed_by_hand() -> None:
@@ -369,7 +388,7 @@ def test_constructor_rejects_bad_parts() -> None:
         ({"pair_speeds": None}, r"pair_speeds is needed while the robot moves"),
         (
             {"pair_speeds": fixed_pair_speeds(np.full((1, 3), math.inf), np.zeros((1, 3)))},
-            r"pair_speeds must return two \(3,\) arrays, the robot's finite",
+            r"pair_speeds.robot_toward must return 3 finite speeds",
         ),
         ({"robot_effective_mass_kg": np.array([1.0, 0.0, 1.0])}, r"values > 0 \(kg, inf"),
         ({"contacts": (ContactInput("knee", 0.1),)}, r"unknown part 'knee'; expected one of"),

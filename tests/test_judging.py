@@ -64,7 +64,8 @@ def test_every_pair_gets_its_robot_and_human_speed(sim, human):
     pairs = sample.pairs
     np.testing.assert_array_equal(judge_input.distance_m, pairs.distance_m)
     mask = ~np.isnan(pairs.distance_m)
-    robot, toward = judge_input.pair_speeds(mask)
+    robot = judge_input.pair_speeds.robot_toward(mask)
+    toward = judge_input.pair_speeds.human_toward(mask)
     for n, (i, j) in enumerate(zip(*np.nonzero(mask), strict=True)):
         velocity = sim.model.point_velocity(
             state.q_rad, state.qdot_radps, pairs.links[i], pairs.robot_point_m[i, j]

@@ -9,7 +9,6 @@ link, and adds the verdicts to the episode's metrics.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -136,7 +135,9 @@ class FrameJudge:
             stop_time_s=travel.time_s,
             robot_max_point_speed_mps=_max_point_speed(sample, state) if moving else 0.0,
             human_speed_mps=part_speeds_mps(sample) if present else None,
-            pair_speeds=_pair_speeds(self._model, sample, state) if moving and present else None,
+            pair_speeds=SamplePairSpeeds(self._model, sample, state)
+            if moving and present
+            else None,
             contacts=tuple(
                 ContactInput(
                     part=c.part,
@@ -176,30 +177,39 @@ def _end_shift_m(before: CapsuleSet, after: CapsuleSet) -> FloatArray:
     return np.sqrt(np.maximum((start * start).sum(axis=1), (end * end).sum(axis=1)))
 
 
-def _pair_speeds(
-    model: RobotModel, sample: GroundTruthSample, state: JointState
-) -> Callable[[BoolArray], tuple[FloatArray, FloatArray]]:
-    """The sample's :data:`~hri_env.safety.judge.PairSpeeds`, computed only when called."""
+@dataclass(frozen=True, slots=True)
+class SamplePairSpeeds:
+    """The :class:`~hri_env.safety.judge.PairSpeeds` of a ground-truth sample.
 
-    def speeds(mask: BoolArray) -> tuple[FloatArray, FloatArray]:
-        pairs = sample.pairs
+    Robot speeds from the model's velocity fields at the pairs' closest robot points;
+    part speeds by finite difference from the sample before (NaN on the first).
+    """
+
+    model: RobotModel
+    sample: GroundTruthSample
+    state: JointState
+
+    def robot_toward(self, mask: BoolArray) -> FloatArray:
+        """Speed of each masked pair's closest robot point along its normal."""
+        pairs = self.sample.pairs
         rows, columns = np.nonzero(mask)
-        normal = pairs.normal[rows, columns]
-        velocity = model.capsule_point_velocities(
-            state.q_rad, state.qdot_radps, rows, pairs.robot_point_m[rows, columns]
+        velocity = self.model.capsule_point_velocities(
+            self.state.q_rad, self.state.qdot_radps, rows, pairs.robot_point_m[rows, columns]
         )
-        robot = (velocity * normal).sum(axis=1)
+        return (velocity * pairs.normal[rows, columns]).sum(axis=1)
+
+    def human_toward(self, mask: BoolArray) -> FloatArray:
+        """Speed of each masked pair's part point toward the robot, along the normal."""
+        sample = self.sample
+        rows, columns = np.nonzero(mask)
         if sample.previous_human is None:
-            return robot, np.full(len(rows), np.nan)
+            return np.full(len(rows), np.nan)
         before_t_s, before = sample.previous_human
-        human = human_normal_speeds(
+        return human_normal_speeds(
             sample.t_s - before_t_s,
             sample.human,
             before,
             columns,
-            pairs.human_point_m[rows, columns],
-            normal,
+            sample.pairs.human_point_m[rows, columns],
+            sample.pairs.normal[rows, columns],
         )
-        return robot, human
-
-    return speeds

@@ -34,8 +34,9 @@ Example:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -79,21 +80,43 @@ class ContactInput:
     robot_effective_mass_kg: float | None = None
 
 
-PairSpeeds = Callable[[BoolArray], tuple[FloatArray, FloatArray]]
-"""Speeds of the pairs the judge needs them for (where SSM fails while the robot moves).
+class PairSpeeds(Protocol):
+    """Speeds of the link x part pairs the PFL check needs, computed only when asked.
 
-Called with the (L, P) mask of those pairs; returns two (n,) arrays in the mask's
-row-major order: the speed of the robot's closest point along the pair's normal toward
-the part (signed), and the part's speed toward the robot along the same normal (signed;
-NaN when unknown, counted as 0).
-"""
+    Each method takes an (L, P) mask and returns an (n,) array in the mask's row-major
+    order. The judge asks for the robot's speeds where SSM fails while the robot moves,
+    and for the parts' only where they can decide PFL.
+    """
+
+    def robot_toward(self, mask: BoolArray) -> FloatArray:
+        """Speed of the robot's closest point along each pair's normal toward the part."""
+        ...
+
+    def human_toward(self, mask: BoolArray) -> FloatArray:
+        """The part's speed toward the robot along each pair's normal (NaN: unknown, 0)."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class FixedPairSpeeds:
+    """:class:`PairSpeeds` from full (L, P) arrays (hand-built samples, tests)."""
+
+    robot_toward_mps: FloatArray
+    human_toward_mps: FloatArray
+
+    def robot_toward(self, mask: BoolArray) -> FloatArray:
+        """The masked robot speeds."""
+        return self.robot_toward_mps[mask]
+
+    def human_toward(self, mask: BoolArray) -> FloatArray:
+        """The masked part speeds."""
+        return self.human_toward_mps[mask]
 
 
 def fixed_pair_speeds(robot_toward_mps: ArrayLike, human_toward_mps: ArrayLike) -> PairSpeeds:
-    """A :data:`PairSpeeds` from full (L, P) arrays (hand-built samples, tests)."""
+    """A :class:`PairSpeeds` from full (L, P) arrays."""
     robot = np.asarray(robot_toward_mps, dtype=np.float64)
-    human = np.asarray(human_toward_mps, dtype=np.float64)
-    return lambda mask: (robot[mask], human[mask])
+    return FixedPairSpeeds(robot, np.asarray(human_toward_mps, dtype=np.float64))
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,7 +205,9 @@ class Verdict:
         required_separation_m: (L, P) the protective separation S_lp.
         separation_margin_m: Smallest d_lp - S_lp over the links (>= 0: SSM holds).
         relative_speed_mps: Largest relative speed over the pairs where SSM fails (NaN
-            where SSM holds for every link, or while the robot is at standstill).
+            where SSM holds for every link, or while the robot is at standstill). The
+            part's share is included where it could decide PFL; elsewhere this is the
+            robot's speed toward the part alone.
         pfl_limit_mps: Transient contact speed limit of each part's region.
         human_speed_mps: Measured speed of each part, as given (NaN when unknown).
         contacts: Classified contacts.
@@ -416,10 +441,9 @@ class SafetyJudge:
         relative = np.full(n, np.nan)
         ssm_fails = d < required  # False for absent parts: d is NaN
         if moving and ssm_fails.any():
-            relative_pairs = self._relative_speeds(sample, ssm_fails)
-            columns = np.nonzero(ssm_fails)[1]
-            violating_pairs[ssm_fails] = relative_pairs > floor[columns]
-            np.fmax.at(relative, columns, relative_pairs)
+            pfl_fails, relative_pairs = self._pfl_fails(sample, ssm_fails, floor, human)
+            violating_pairs[ssm_fails] = pfl_fails
+            np.fmax.at(relative, np.nonzero(ssm_fails)[1], relative_pairs)
         violating = violating_pairs.any(axis=0)
         violation = bool(violating.any())
         names = self.part_names
@@ -448,22 +472,48 @@ class SafetyJudge:
         )
 
     @staticmethod
-    def _relative_speeds(sample: JudgeInput, mask: BoolArray) -> FloatArray:
-        """(n,) relative speed of the masked pairs: robot toward part plus part toward robot."""
-        if sample.pair_speeds is None:
+    def _pfl_fails(
+        sample: JudgeInput, mask: BoolArray, floor: FloatArray, part_speed: FloatArray | None
+    ) -> tuple[BoolArray, FloatArray]:
+        """PFL on the masked pairs: (fails, relative speed), both (n,) in mask order.
+
+        The robot's speed toward the part decides alone where it exceeds the limit; the
+        part's speed toward the robot is asked for only where it can tip the balance:
+        its measured speed (a bound on its speed along any normal) is unknown or large
+        enough. Elsewhere the relative speed is reported as the robot's alone.
+        """
+        speeds = sample.pair_speeds
+        if speeds is None:
             raise ValueError(
                 "JudgeInput.pair_speeds is needed while the robot moves and SSM fails somewhere"
             )
-        robot, human = sample.pair_speeds(mask)
-        robot = np.asarray(robot, dtype=np.float64)
-        human = np.asarray(human, dtype=np.float64)
         count = int(np.count_nonzero(mask))
-        if robot.shape != (count,) or human.shape != (count,) or not np.isfinite(robot).all():
+        robot = np.asarray(speeds.robot_toward(mask), dtype=np.float64)
+        if robot.shape != (count,) or not np.isfinite(robot).all():
             raise ValueError(
-                f"JudgeInput.pair_speeds must return two ({count},) arrays, the robot's finite, "
-                f"got {robot!r} and {human!r}"
+                f"JudgeInput.pair_speeds.robot_toward must return {count} finite speeds, "
+                f"got {robot!r}"
             )
-        return np.maximum(robot, 0.0) + np.fmax(human, 0.0)  # fmax: unknown (NaN) counts 0
+        relative = np.maximum(robot, 0.0)
+        columns = np.nonzero(mask)[1]
+        limit = floor[columns]
+        fails = relative > limit
+        undecided = ~fails
+        if part_speed is not None:  # NaN (unknown) must be asked for: fmin keeps it NaN
+            reach = relative + part_speed[columns]
+            undecided &= ~(reach <= limit)
+        if undecided.any():
+            ask = np.zeros_like(mask)
+            ask[mask] = undecided
+            human = np.asarray(speeds.human_toward(ask), dtype=np.float64)
+            if human.shape != (int(np.count_nonzero(undecided)),):
+                raise ValueError(
+                    f"JudgeInput.pair_speeds.human_toward must return "
+                    f"{int(np.count_nonzero(undecided))} speeds, got {human!r}"
+                )
+            relative[undecided] += np.fmax(human, 0.0)  # fmax: unknown (NaN) counts 0
+            fails[undecided] = relative[undecided] > limit[undecided]
+        return fails, relative
 
     def _part(self, part: int | str) -> int:
         if isinstance(part, str):
