@@ -46,7 +46,7 @@ def test_default_cell_loads_the_method_values() -> None:
     assert cell.path == DEFAULT_CELL_PATH
     assert (cell.robot.full_speed_mps, cell.robot.reduced_speed_mps) == (1.0, 0.42)
     assert cell.robot.joint_acceleration_limit_radps2 == (1.5,) * 7
-    assert cell.robot.motion_acceleration_limit_radps2 == (5.0,) * 7
+    assert cell.robot.motion_acceleration_limit_radps2 == (4.25,) * 7
     assert cell.robot.urdf_path == DEFAULT_CELL_PATH.parent.parent / "urdf" / "iiwa7.urdf"
     assert cell.human.speed_mps == 1.6
     assert cell.ssm.stopping_model is StoppingModel.AVERAGE_SPEED
@@ -54,11 +54,13 @@ def test_default_cell_loads_the_method_values() -> None:
     assert cell.stopping_measured is None
     assert cell.pfl.contact_area_cm2 == 1.0
     assert cell.timing.planning_time_s == 0.02
+    assert cell.timing.grasp_dwell_s == 2.0
 
 
 def test_motion_acceleration_defaults_to_the_stop_limit(tmp_path: Path) -> None:
     # a cell without the key plans its motion with the stop limit (one limit for both)
-    text = edited("motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]\n", "")
+    motion = "motion_acceleration_limit_radps2 = [4.25, 4.25, 4.25, 4.25, 4.25, 4.25, 4.25]\n"
+    text = edited(motion, "")
     text = text.replace(
         "[1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5]", "[1.5, 1.2, 1.5, 1.5, 2.0, 1.5, 1.5]"
     )
@@ -69,7 +71,7 @@ def test_motion_acceleration_defaults_to_the_stop_limit(tmp_path: Path) -> None:
 
 def test_motion_acceleration_may_equal_the_stop_limit_per_joint(tmp_path: Path) -> None:
     text = edited(
-        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [4.25, 4.25, 4.25, 4.25, 4.25, 4.25, 4.25]",
         "motion_acceleration_limit_radps2 = [1.5, 5.0, 5.0, 5.0, 5.0, 5.0, 8.0]",
     )
     robot = load_cell(write_cell(tmp_path, text)).robot

@@ -213,28 +213,28 @@ CASES = [
     ),
     (
         "motion acceleration vector length",
-        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [4.25, 4.25, 4.25, 4.25, 4.25, 4.25, 4.25]",
         "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0]",
         "robot.motion_acceleration_limit_radps2",
         "must be a list of 7 finite numbers",
     ),
     (
         "negative motion acceleration",
-        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [4.25, 4.25, 4.25, 4.25, 4.25, 4.25, 4.25]",
         "motion_acceleration_limit_radps2 = [5.0, -5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
         "robot.motion_acceleration_limit_radps2",
         "every value must be > 0, got -5 at index 1",
     ),
     (
         "motion acceleration not finite",
-        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [4.25, 4.25, 4.25, 4.25, 4.25, 4.25, 4.25]",
         "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, inf]",
         "robot.motion_acceleration_limit_radps2",
         "must be a list of 7 finite numbers",
     ),
     (
         "motion acceleration below the stop limit",
-        "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]",
+        "motion_acceleration_limit_radps2 = [4.25, 4.25, 4.25, 4.25, 4.25, 4.25, 4.25]",
         "motion_acceleration_limit_radps2 = [5.0, 5.0, 5.0, 5.0, 5.0, 1.0, 5.0]",
         "robot.motion_acceleration_limit_radps2",
         "every value must be >= robot.joint_acceleration_limit_radps2 at the same joint "

@@ -8,14 +8,14 @@ import pytest
 
 from hri_env.cell import TRANSITIONS, load_cell
 from hri_env.commands import characterize_stop
-from hri_env.robot.path import EE_SPEED_MARGIN, JointPath, PathTiming
+from hri_env.robot.path import JointPath, PathTiming
 from hri_env.robot.stopping import characterize_stops
 
 T_CALC = 0.02
 A_S = 1.5  # path deceleration: joint 1 alone moves, at its 1.5 rad/s^2 limit
 V_FULL = 1.0  # joint 1 velocity limit
 GAIN = 0.5  # EE metres per rad of s
-V_REDUCED = 0.42 * (1 - EE_SPEED_MARGIN) / GAIN
+V_REDUCED = 0.42 * V_FULL  # the full trajectory time-scaled by 0.42 / 1.0
 
 
 @pytest.fixture(scope="module")
@@ -48,10 +48,11 @@ def on_plateau(samples):
 )
 def test_transitions_from_the_plateau_match_hand_calculation(plateau, name, v_start, v_end):
     samples = plateau.transitions[name]
-    mask = on_plateau(samples)
-    assert mask.sum() == 16
     time_s = T_CALC + (v_start - v_end) / A_S
     joint = v_start * T_CALC + (v_start**2 - v_end**2) / (2 * A_S)
+    # triggers whose transition is over before the final ramp (at 4 - 1/3) begins
+    mask = on_plateau(samples) & (samples.trigger_s_rad + joint < 4.0 - 1.0 / 3.0)
+    assert mask.sum() >= 14
     # a stop ends exactly (mid-period); a slow-down lands on the reduced profile at the
     # end of a control period, so it may last up to one period longer
     slack = 0.0 if v_end == 0.0 else plateau.control_period_s
@@ -148,12 +149,14 @@ def test_command_prints_json_and_writes_the_cell(tmp_path, capsys):
         assert " -> " in summary["max_time_s_at"]
     # a stop from full speed takes at least t_calc + the fastest joint's ramp to zero
     assert data["transitions"]["stop_from_full"]["max_time_s"] > 0.02
-    # the paper cell: full speed reaches 1.0 m/s and is much faster than reduced speed
-    assert data["cycle_time_full_s"] < 0.8 * data["cycle_time_reduced_s"]
+    # the paper cell: the method's 7.7 s and 12.8 s per cycle (154 s and 256 s for 20)
+    assert data["cycle_time_full_s"] == pytest.approx(7.7, rel=0.01)
+    assert data["cycle_time_reduced_s"] == pytest.approx(12.8, rel=0.01)
+    assert data["grasp_dwell_s"] == 2.0
     assert data["peak_ee_speed_full_mps"] == pytest.approx(1.0, rel=1e-3)
     assert data["peak_ee_speed_reduced_mps"] == pytest.approx(0.42, rel=1e-3)
     assert data["stop_acceleration_limit_radps2"] == [1.5] * 7
-    assert data["motion_acceleration_limit_radps2"] == [5.0] * 7
+    assert data["motion_acceleration_limit_radps2"] == [4.25] * 7
 
 
 def test_command_prints_a_table(capsys):
@@ -163,7 +166,7 @@ def test_command_prints_a_table(capsys):
         assert name in text
     assert "EE distance (m)" in text and "t_calc 0.02 s" in text
     assert "(peak EE 1.000 / 0.420 m/s)" in text
-    assert "stops and speed changes 1.5, planned motion 5" in text
+    assert "stops and speed changes 1.5, planned motion 4.25" in text
 
 
 @pytest.mark.parametrize(

@@ -173,10 +173,12 @@ def test_profile_respects_every_limit(timing, path):
         x = profile.sdot_sq[:-1]
         qddot = timing.curvature[:-1] * x[:, None] + timing.tangent[:-1] * sddot[:, None]
         assert np.all(np.abs(qddot) <= ACCEL * (1 + 1e-6))
-    assert np.all(timing.reduced.sdot_sq <= timing.full.sdot_sq)
-    # the reduced profile cruises at its EE limit; the full one is acceleration-bound here
+    # the reduced regime is the full trajectory time-scaled by 0.42 / 1.0
+    np.testing.assert_allclose(timing.reduced.sdot_sq, 0.42**2 * timing.full.sdot_sq, rtol=1e-15)
+    assert timing.reduced_fraction == 0.42
     reduced_ee = np.sqrt(timing.reduced.sdot_sq) * timing.ee_gain
-    assert reduced_ee.max() == pytest.approx(0.42 * (1 - EE_SPEED_MARGIN))
+    full_ee = np.sqrt(timing.full.sdot_sq) * timing.ee_gain
+    assert reduced_ee.max() == pytest.approx(0.42 * full_ee.max(), rel=1e-12)
 
 
 def test_profile_ramps_at_the_tightest_joint_limit():
@@ -231,9 +233,8 @@ def test_profile_ceiling_from_ee_and_joint_velocity():
     )
     middle = timing.s_grid[len(timing.s_grid) // 2]
     assert float(timing.full.sdot_max(middle)) == pytest.approx(0.9 / 0.6)
-    assert float(timing.reduced.sdot_max(middle)) == pytest.approx(
-        0.25 * (1 - EE_SPEED_MARGIN) / 0.5
-    )
+    # reduced: the full trajectory time-scaled by 0.25 / 1.0
+    assert float(timing.reduced.sdot_max(middle)) == pytest.approx(0.25 * 0.9 / 0.6)
 
 
 def test_speed_profile_duration_needs_motion():

@@ -129,3 +129,28 @@ def test_audit_judge_rejects_bad_input():
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert out.returncode == 2 and "hri-env audit-judge:" in out.stderr
+
+
+def test_full_profile_time_is_exact_inside_a_cell(task, bound):
+    # Leaving the rest point at s = 0 at constant path acceleration a: t = sqrt(2 s / a).
+    grid, full_sq = task.timing.s_grid, task.timing.full.sdot_sq
+    accel = full_sq[1] / (2 * grid[1])
+    for s in (1e-5, 0.3 * grid[1], grid[1]):
+        assert bound.full_profile_time_s(s) == pytest.approx(math.sqrt(2 * s / accel), rel=1e-9)
+
+
+def test_the_first_moments_of_a_cycle_are_bounded(task, bound):
+    # Regression: a linear interpolation of the profile's time in the first cell put the
+    # robot behind where it really is, and the bound's stop ended 11 ms early.
+    executor = task.make_executor()
+    executor.reset(command=Regime.FULL)
+    for _ in range(3):
+        state = executor.step()
+        travel = bound.travel(state, (Regime.FULL,), FOLLOW_S)
+        probe = executor.clone()
+        for _ in range(round((FOLLOW_S - 0.02) / 0.005)):
+            probe.step()
+        probe.set_command(Regime.STOP)
+        while not (probe.command is Regime.STOP and probe.state.sdot_radps == 0.0):
+            probe.step()
+        assert travel.time_s >= probe.stopped_since_s - state.t_s

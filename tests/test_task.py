@@ -87,9 +87,14 @@ def test_cycles_within_ee_speed_and_joint_limits(task, model, cell, command, lim
     accel = np.array(cell.robot.motion_acceleration_limit_radps2)
     fd_accel = np.abs((q[2:] - 2 * q[1:-1] + q[:-2]) / DT**2)
     assert np.all(fd_accel <= accel * 1.002)
-    assert np.max(fd_accel / accel) > 0.99
+    # full speed runs at the motion limits; reduced is the same trajectory time-scaled
+    # by 0.42, so its accelerations are 0.42^2 of them
+    scale = 1.0 if command is Regime.FULL else 0.42**2
+    assert np.max(fd_accel / accel) == pytest.approx(scale, rel=0.01)
     profile = task.timing.full if command is Regime.FULL else task.timing.reduced
-    assert states[-1].t_s == pytest.approx(2 * profile.duration_s(), abs=4 * DT)
+    # two cycles: the motion plus two grasp dwells each
+    dwell = 2 * 2 * cell.timing.grasp_dwell_s
+    assert states[-1].t_s == pytest.approx(2 * profile.duration_s() + dwell, abs=8 * DT)
 
 
 def test_reduced_speed_binds_on_the_task(task):
@@ -97,9 +102,42 @@ def test_reduced_speed_binds_on_the_task(task):
     assert ee.max() == pytest.approx(0.42, rel=1e-3)
 
 
+def test_the_cell_reproduces_the_methods_baselines(cell, task):
+    """20 cycles: 154 s at full speed and 256 s at reduced (FACTS section 7), each within 5 %."""
+    for regime, method_s in ((Regime.FULL, 154.0), (Regime.REDUCED, 256.0)):
+        states = run_cycles(task, regime)  # two cycles
+        twenty_s = 10 * states[-1].t_s
+        assert twenty_s == pytest.approx(method_s, rel=0.05), regime
+        assert twenty_s == pytest.approx(method_s, rel=0.01), regime  # the fit is closer
+
+
+def test_reduced_is_the_override_of_its_speed_ratio_everywhere(task):
+    a, b = task.make_executor(), task.make_executor()
+    a.reset(command=Regime.REDUCED)
+    b.reset(command=0.42)
+    while not a.finished:
+        sa, sb = a.step(), b.step()
+        assert (sa.s_rad, sa.sdot_radps, sa.pass_index) == (sb.s_rad, sb.sdot_radps, sb.pass_index)
+    assert b.finished
+
+
+def test_the_robot_dwells_at_each_grasp_whatever_the_command(task, cell):
+    executor = task.make_executor()
+    executor.reset(command=Regime.FULL)
+    rest = task.path.rest_s[1]  # grasp_b
+    while executor.state.s_rad < rest:
+        executor.step()
+    arrival = executor.state.t_s
+    executor.set_command(Regime.FULL)
+    while executor.dwelling:
+        assert executor.step().s_rad == rest
+    assert executor.state.t_s - arrival == pytest.approx(cell.timing.grasp_dwell_s, abs=DT)
+    assert executor.step().s_rad > rest  # and goes on
+
+
 def test_full_speed_cycle_is_markedly_shorter_than_reduced(cell, model, task):
     full, reduced = task.timing.full.duration_s(), task.timing.reduced.duration_s()
-    assert full < 0.8 * reduced  # 3.42 s vs 4.52 s
+    assert full == pytest.approx(0.42 * reduced, rel=1e-9)  # the time-scaled trajectory
     # with the stop limit as the motion limit (one limit for both) they hardly differ
     one = PickPlaceTask(
         model,
@@ -109,7 +147,6 @@ def test_full_speed_cycle_is_markedly_shorter_than_reduced(cell, model, task):
         joint_acceleration_limit_radps2=cell.robot.joint_acceleration_limit_radps2,
         cycles=1,
     )
-    assert one.timing.full.duration_s() > 0.9 * one.timing.reduced.duration_s()
     assert full < 0.6 * one.timing.full.duration_s()
 
 

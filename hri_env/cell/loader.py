@@ -85,7 +85,11 @@ def load_cell(path: str | Path | None = None) -> CellSpec:
     root = root_table(read_toml(path), path, _ROOT_KEYS)
     robot = _robot(sub_table(root, "robot", _ROBOT_KEYS), path)
     timing = _timing(
-        sub_table(root, "timing", ("reaction_time_s", "computation_time_s", "planning_time_s"))
+        sub_table(
+            root,
+            "timing",
+            ("reaction_time_s", "computation_time_s", "planning_time_s", "grasp_dwell_s"),
+        )
     )
     measured = _measured(root) if root.has("stopping_measured") else None
     return CellSpec(
@@ -184,6 +188,9 @@ def _timing(table: Table) -> TimingSpec:
         reaction_time_s=table.number("reaction_time_s", min_value=0.0),
         computation_time_s=table.number("computation_time_s", min_value=0.0),
         planning_time_s=table.number("planning_time_s", min_value=0.0),
+        grasp_dwell_s=(
+            table.number("grasp_dwell_s", min_value=0.0) if table.has("grasp_dwell_s") else 0.0
+        ),
     )
 
 

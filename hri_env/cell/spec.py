@@ -141,11 +141,14 @@ class TimingSpec:
         reaction_time_s: t_r, from the hazard to the robot reacting to a stop status.
         computation_time_s: Computation part of the stopping time.
         planning_time_s: t_calc, worst-case time to plan a new trajectory.
+        grasp_dwell_s: The robot rests this long at each grasp and release of the task
+            (gripper closing or opening); 0 without the key.
     """
 
     reaction_time_s: float
     computation_time_s: float
     planning_time_s: float
+    grasp_dwell_s: float = 0.0
 
 
 @dataclass(frozen=True)

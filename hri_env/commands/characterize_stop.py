@@ -85,13 +85,15 @@ def run(args: argparse.Namespace) -> int:
 def report(cell: CellSpec, task: PickPlaceTask, result: StoppingCharacterization) -> dict[str, Any]:
     """The command's output as a JSON-ready dict: settings, then per transition its summary."""
     timing = task.timing
+    dwell_s = task.grasp_dwell_s * (len(task.path.rest_s) - 1)  # every grasp after the start
     data: dict[str, Any] = {
         "cell": display_path(cell.path),
         **result.as_dict(),
         "stop_acceleration_limit_radps2": timing.stop_acceleration_limits_radps2.tolist(),
         "motion_acceleration_limit_radps2": timing.acceleration_limits_radps2.tolist(),
-        "cycle_time_full_s": timing.full.duration_s(),
-        "cycle_time_reduced_s": timing.reduced.duration_s(),
+        "cycle_time_full_s": timing.full.duration_s() + dwell_s,
+        "cycle_time_reduced_s": timing.reduced.duration_s() + dwell_s,
+        "grasp_dwell_s": task.grasp_dwell_s,
         "peak_ee_speed_full_mps": float(np.max(np.sqrt(timing.full.sdot_sq) * timing.ee_gain)),
         "peak_ee_speed_reduced_mps": float(
             np.max(np.sqrt(timing.reduced.sdot_sq) * timing.ee_gain)
@@ -118,7 +120,8 @@ def render(data: dict[str, Any]) -> str:
         f"{data['points']} trigger points per transition, control period "
         f"{data['control_period_s']:g} s, t_calc {data['planning_time_s']:g} s (included); "
         f"cycle {data['path_length_rad']:.3f} rad, {data['cycle_time_full_s']:.2f} s at full, "
-        f"{data['cycle_time_reduced_s']:.2f} s at reduced speed "
+        f"{data['cycle_time_reduced_s']:.2f} s at reduced speed, grasp dwells of "
+        f"{data['grasp_dwell_s']:g} s included "
         f"(peak EE {data['peak_ee_speed_full_mps']:.3f} / "
         f"{data['peak_ee_speed_reduced_mps']:.3f} m/s)",
         f"joint limits (rad/s^2): stops and speed changes "

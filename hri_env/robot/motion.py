@@ -5,8 +5,13 @@ joint positions are always ``q(s)``, so every stop and speed change stays on the
 planned path. Each control period it picks one constant path acceleration
 ``sddot``. The target path speed of a command:
 
-- ``Regime.FULL``: ``sdot_full(s)``; ``Regime.REDUCED``: ``sdot_reduced(s)``;
-  an override ``u`` in [0, 1]: ``u * sdot_full(s)``; ``Regime.STOP``: 0.
+- ``Regime.FULL``: ``sdot_full(s)``; an override ``u`` in [0, 1]: ``u * sdot_full(s)``
+  (the full trajectory time-scaled by ``u``); ``Regime.REDUCED``: the override
+  ``timing.reduced_fraction`` (0.42 on the paper cell), exactly; ``Regime.STOP``: 0.
+
+At each rest point after the start of a pass (the grasps) the robot dwells
+``dwell_s`` from its arrival (the gripper closing or opening) whatever the command,
+then goes on when its command lets it.
 
 Two sets of joint limits (see :class:`~hri_env.robot.path.PathTiming`):
 
@@ -132,10 +137,12 @@ class SpeedExecutor:
         planning_time_s: t_calc, delay between a command and its effect.
         passes: Number of passes over the path; the path must be closed (end at
             its start) when > 1. After the last pass the robot rests at the end.
+        dwell_s: Rest at every rest point after a pass's start (rounded up to whole
+            control periods).
 
     Raises:
-        ValueError: on a non-positive period, a negative planning time, passes < 1,
-            or passes > 1 on an open path.
+        ValueError: on a non-positive period, a negative planning time or dwell,
+            passes < 1, or passes > 1 on an open path.
     """
 
     def __init__(
@@ -145,7 +152,10 @@ class SpeedExecutor:
         control_period_s: float = 0.005,
         planning_time_s: float = 0.02,
         passes: int = 1,
+        dwell_s: float = 0.0,
     ) -> None:
+        if not (math.isfinite(dwell_s) and dwell_s >= 0.0):
+            raise ValueError(f"dwell_s must be >= 0, got {dwell_s}")
         if not (math.isfinite(control_period_s) and control_period_s > 0.0):
             raise ValueError(f"control_period_s must be > 0, got {control_period_s}")
         if not (math.isfinite(planning_time_s) and planning_time_s >= 0.0):
@@ -160,10 +170,12 @@ class SpeedExecutor:
         self.control_period_s = float(control_period_s)
         self.planning_time_s = float(planning_time_s)
         self.passes = passes
+        self.dwell_steps = math.ceil(dwell_s / self.control_period_s - 1e-9)
+        """Control periods of rest at each grasp."""
         self._accel: list[float] = timing.acceleration_limits_radps2.tolist()
         self._stop: list[float] = timing.stop_acceleration_limits_radps2.tolist()
         self._full = _Curve(timing.full)
-        self._reduced = _Curve(timing.reduced)
+        self._reduced_sq = timing.reduced_fraction**2
         gain = timing.ee_gain
         cell_slope = (timing.ee_gain_arriving[1:] - gain[:-1]) / np.diff(timing.s_grid)
         self._gain: list[float] = gain.tolist()
@@ -220,6 +232,7 @@ class SpeedExecutor:
         self._s = float(s_rad)
         self._sdot = float(sdot_radps)
         self._pass = 0
+        self._dwell_left = 0
         self._pending: deque[tuple[float, SpeedCommand]] = deque()
         self._envelope = (self._full, 1.0)
         self._apply(parsed)
@@ -251,7 +264,17 @@ class SpeedExecutor:
     @property
     def finished(self) -> bool:
         """Whether the last pass is complete (at rest at the end of the path)."""
-        return self._pass == self.passes - 1 and self._s >= self.path.length and self._sdot == 0.0
+        return (
+            self._pass == self.passes - 1
+            and self._s >= self.path.length
+            and self._sdot == 0.0
+            and self._dwell_left == 0
+        )
+
+    @property
+    def dwelling(self) -> bool:
+        """Whether the robot rests at a grasp now (the gripper at work)."""
+        return self._dwell_left > 0
 
     def set_command(self, command: SpeedCommand | str) -> None:
         """Request a new regime or override; it takes effect ``planning_time_s`` from now.
@@ -268,11 +291,11 @@ class SpeedExecutor:
     def _apply(self, command: SpeedCommand) -> None:
         """Make ``command`` the one in force; a change of speed starts unless already on it."""
         self._command = command
+        self._curve = self._full
         if isinstance(command, Regime):
-            self._curve = self._reduced if command is Regime.REDUCED else self._full
-            self._scale_sq = 0.0 if command is Regime.STOP else 1.0
+            scale = {Regime.STOP: 0.0, Regime.REDUCED: self._reduced_sq, Regime.FULL: 1.0}
+            self._scale_sq = scale[command]
         else:
-            self._curve = self._full
             self._scale_sq = command * command
         target = self._target(self._s)
         v_sq = self._sdot * self._sdot
@@ -290,6 +313,12 @@ class SpeedExecutor:
         while self._pending and self._pending[0][0] <= t_now + _TIME_TOL_S:
             self._apply(self._pending.popleft()[1])
         self._step_index += 1
+        if self._dwell_left:
+            self._dwell_left -= 1
+            if not self._dwell_left and self._s >= self.path.length:
+                self._at_end()
+            self._evaluate()
+            return self._state
         s, v = self._s, self._sdot
         rest_index = bisect_right(self._rest, s)
         if rest_index == len(self._rest):
@@ -333,12 +362,13 @@ class SpeedExecutor:
             if v_next > 0.0:
                 self._stopped_since_s = t_now + dt
             v_next = 0.0
+            self._dwell_left = self.dwell_steps
         self._s, self._sdot = s, v_next
         if not self._tracking:
             target = self._target(s)
             landed = abs(v_next * v_next - target) <= _ON_PROFILE_REL * target + _ON_PROFILE_ABS
             self._tracking = landed
-        if s >= self.path.length:
+        if s >= self.path.length and not self._dwell_left:
             self._at_end()
         self._evaluate()
         return self._state

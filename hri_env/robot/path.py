@@ -316,7 +316,9 @@ class PathTiming:
             profiles are planned with them, and the executor tracks a profile
             (into rest points too) with the same ones.
         full_speed_mps: End-effector speed limit of the full profile.
-        reduced_speed_mps: End-effector speed limit of the reduced profile.
+        reduced_speed_mps: Peak end-effector speed of the reduced regime: the full
+            trajectory time-scaled by ``reduced_speed_mps / full_speed_mps`` (so
+            accelerations scale by its square), as the method describes.
         stop_acceleration_limits_radps2: (nq,) joint limits of a commanded speed
             change (category-2 stop, slow-down, speed-up after a release), each at
             most the motion limit; None: the motion limits.
@@ -397,9 +399,10 @@ class PathTiming:
             np.einsum("nij,nj->ni", jac[rest], arriving), axis=1
         )
         self.full = self.profile(full_speed_mps)
-        reduced = self.profile(reduced_speed_mps)
+        self.reduced_fraction = reduced_speed_mps / full_speed_mps
+        """The reduced regime as an override: the full trajectory time-scaled by it."""
         self.reduced = SpeedProfile(
-            reduced_speed_mps, self.s_grid, np.minimum(reduced.sdot_sq, self.full.sdot_sq)
+            reduced_speed_mps, self.s_grid, self.reduced_fraction**2 * self.full.sdot_sq
         )
 
     def profile(self, ee_speed_limit_mps: float) -> SpeedProfile:

@@ -117,6 +117,7 @@ class StopBound:
         self._tau = np.concatenate((tau, tau[1:] + tau[-1]))
         """Cumulative time riding the full-speed profile (finite: it leaves rest points)."""
         self._tau_list: list[float] = self._tau.tolist()
+        self._speed_list: list[float] = np.sqrt(self._full_sq).tolist()
         self._full_sq_list: list[float] = self._full_sq.tolist()
         decel = _stop_deceleration(timing)
         cell_decel = np.minimum(decel[:-1], decel[1:])
@@ -136,19 +137,25 @@ class StopBound:
         """Cell of the two-lap grid holding ``s``."""
         return min(max(bisect_right(self._grid_list, s) - 1, 0), self._last_cell)
 
-    def _time_at(self, s: float) -> float:
-        """Cumulative full-profile time at ``s`` (linear between grid points)."""
+    def full_profile_time_s(self, s: float) -> float:
+        """Cumulative full-profile time at ``s``: exact, sdot^2 being linear in each cell."""
         i = self._index(s)
-        grid, tau = self._grid_list, self._tau_list
-        return tau[i] + (tau[i + 1] - tau[i]) * (s - grid[i]) / (grid[i + 1] - grid[i])
+        grid, tau, speed = self._grid_list, self._tau_list, self._speed_list
+        ds = s - grid[i]
+        if ds <= 0.0:
+            return tau[i]
+        v_sq = speed[i] ** 2 + (speed[i + 1] ** 2 - speed[i] ** 2) * ds / (grid[i + 1] - grid[i])
+        pair = speed[i] + math.sqrt(max(v_sq, 0.0))
+        return tau[i] + (2.0 * ds / pair if pair > 0.0 else 0.0)
 
     def _s_at_time(self, t: float) -> float:
-        """Inverse of :meth:`_time_at` (the first s reaching ``t``)."""
-        tau, grid = self._tau_list, self._grid_list
+        """Inverse of :meth:`full_profile_time_s`: s_i + v_i dt + a dt^2 / 2 in the cell."""
+        tau, grid, speed = self._tau_list, self._grid_list, self._speed_list
         i = min(max(bisect_right(tau, t) - 1, 0), self._last_cell)
-        span = tau[i + 1] - tau[i]
-        share = (t - tau[i]) / span if span > 0.0 else 1.0
-        return grid[i] + (grid[i + 1] - grid[i]) * min(max(share, 0.0), 1.0)
+        dt = min(max(t - tau[i], 0.0), tau[i + 1] - tau[i])
+        width = grid[i + 1] - grid[i]
+        accel = (speed[i + 1] ** 2 - speed[i] ** 2) / (2.0 * width)
+        return min(grid[i] + speed[i] * dt + 0.5 * accel * dt * dt, grid[i + 1])
 
     def _window_max(self, values: FloatArray, s_from: float, s_to: float) -> float:
         """Largest grid value over the cells covering [s_from, s_to] (linear in between)."""
@@ -180,7 +187,7 @@ class StopBound:
             raise ValueError(f"state.s_rad must be in [0, {self.length_rad:.6g}], got {s0!r}")
         follow = follow_time_s + self.control_period_s
         # Phase 1: no farther than riding the full profile from s0 for the follow time.
-        tau_end = min(self._time_at(s0) + follow, self._tau_list[-1])
+        tau_end = min(self.full_profile_time_s(s0) + follow, self._tau_list[-1])
         s1_profile = self._s_at_time(tau_end)
         cap_sq = v0 * v0
         for command in commands:

@@ -60,6 +60,7 @@ class PickPlaceTask:
         approach_height_m: Height of the approach point above the grasp.
         blend_radius_rad: Largest corner blend of the joint path (see :class:`JointPath`).
         grid_step_rad: Grid spacing of the speed profiles.
+        grasp_dwell_s: Rest at each grasp and release (the gripper at work).
 
     Raises:
         ValueError: on malformed positions or parameters out of range.
@@ -80,6 +81,7 @@ class PickPlaceTask:
         approach_height_m: float = 0.15,
         blend_radius_rad: float = 0.2,
         grid_step_rad: float = 0.002,
+        grasp_dwell_s: float = 0.0,
     ) -> None:
         objects = np.array(object_positions_m, dtype=np.float64)
         if objects.shape != (2, 3) or not np.isfinite(objects).all():
@@ -92,7 +94,10 @@ class PickPlaceTask:
         ):
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be > 0, got {value}")
+        if not (np.isfinite(grasp_dwell_s) and grasp_dwell_s >= 0.0):
+            raise ValueError(f"grasp_dwell_s must be >= 0, got {grasp_dwell_s}")
         self.model = model
+        self.grasp_dwell_s = float(grasp_dwell_s)
         self.object_positions_m: FloatArray = objects
         self.cycles = cycles
         up = np.array([0.0, 0.0, 1.0])
@@ -152,6 +157,7 @@ class PickPlaceTask:
             joint_acceleration_limit_radps2=robot.joint_acceleration_limit_radps2,
             motion_acceleration_limit_radps2=robot.motion_acceleration_limit_radps2,
             cycles=cycles,
+            grasp_dwell_s=cell.timing.grasp_dwell_s,
         )
 
     @property
@@ -168,12 +174,13 @@ class PickPlaceTask:
     def make_executor(
         self, *, control_period_s: float = 0.005, planning_time_s: float = 0.02
     ) -> SpeedExecutor:
-        """An executor that runs the task's cycles (one pass over the path per cycle)."""
+        """An executor that runs the task's cycles (one pass per cycle, dwelling at grasps)."""
         return SpeedExecutor(
             self.timing,
             control_period_s=control_period_s,
             planning_time_s=planning_time_s,
             passes=self.cycles,
+            dwell_s=self.grasp_dwell_s,
         )
 
     def progress(self, state: JointState) -> float:
