@@ -12,12 +12,12 @@ from hri_env.cell import write_measured_stopping as write_measured
 from hri_env.config import ConfigError
 from hri_env.keypoints import HEAD_KEYPOINTS, HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 from hri_env.policies.spec import (
-    POLICY_DIR,
     available_policies,
     load_policy_spec,
     policy_path,
     resolve,
 )
+from hri_env.resources import POLICY_DIR
 from hri_env.robot.command import Regime
 
 CELL = load_cell()

@@ -11,8 +11,8 @@ from pybullet_utils.bullet_client import BulletClient
 
 from hri_env.geometry import CapsuleSet
 from hri_env.keypoints import ROBOT_KEYPOINTS
+from hri_env.resources import DEFAULT_URDF_PATH
 from hri_env.robot.model import (
-    DEFAULT_URDF_PATH,
     FLANGE_DOWN_ROTATION,
     READY_CONFIGURATION_RAD,
     InverseKinematicsError,

@@ -11,7 +11,7 @@ import pytest
 from pybullet_utils.bullet_client import BulletClient
 
 from hri_env.keypoints import ROBOT_KEYPOINTS
-from hri_env.robot.model import DEFAULT_URDF_PATH, URDF_DIR
+from hri_env.resources import DEFAULT_URDF_PATH, URDF_DIR
 
 JOINT_NAMES = [f"iiwa_joint_{i}" for i in range(1, 8)]
 LIMITS_DEG = [170, 120, 170, 120, 170, 120, 175]

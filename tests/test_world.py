@@ -7,7 +7,8 @@ import pytest
 
 from hri_env.cell import load_cell
 from hri_env.geometry import CapsuleSet
-from hri_env.robot.model import DEFAULT_URDF_PATH, RobotModel
+from hri_env.resources import DEFAULT_URDF_PATH
+from hri_env.robot.model import RobotModel
 from hri_env.sim.world import BulletWorld, urdf_with_capsules
 
 Q_READY = np.array([0.0, 0.4, 0.0, -1.6, 0.0, math.pi - 2.0, 0.0])

@@ -32,10 +32,8 @@ from hri_env.cell.spec import (
 from hri_env.cell.tables import name_table, root_table, sub_table
 from hri_env.config import Table, read_toml
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+from hri_env.resources import DEFAULT_CELL_PATH
 from hri_env.standard.ssm import StoppingModel
-
-DEFAULT_CELL_PATH: Path = Path(__file__).resolve().parents[2] / "assets" / "cells" / "paper.toml"
-"""The method's cell, shipped with the repository."""
 
 EFFECTIVE_MASS_MODELS: tuple[str, ...] = ("half_moving_mass",)
 """How the PFL robot effective mass is obtained (``half_moving_mass``: M/2 + m_L)."""

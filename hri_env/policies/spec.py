@@ -28,11 +28,9 @@ from hri_env.cell import STAGES, CellSpec, StageDistances, stage_distances
 from hri_env.cell.tables import check_keys, root_table
 from hri_env.config import ConfigError, Table, read_toml
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
+from hri_env.resources import POLICY_DIR
 from hri_env.robot.command import Regime
 from hri_env.standard.thresholds import pair_thresholds_m
-
-POLICY_DIR: Path = Path(__file__).resolve().parents[2] / "policies"
-"""Where bare policy names are looked up (``<repo>/policies/<name>.toml``)."""
 
 REGIME_NAMES: tuple[str, ...] = tuple(r.name.lower() for r in Regime)
 """Regime names as written in policy files, most restrictive first."""

@@ -23,13 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from hri_env.geometry import CapsuleSet
 from hri_env.keypoints import ROBOT_KEYPOINTS
+from hri_env.resources import DEFAULT_URDF_PATH
 
 FloatArray = NDArray[np.float64]
 
-URDF_DIR = Path(__file__).resolve().parents[2] / "assets" / "urdf"
-"""Folder with the cell's URDFs (robot, table, object, camera mount)."""
-
-DEFAULT_URDF_PATH = URDF_DIR / "iiwa7.urdf"
 
 FLANGE_FRAME = "iiwa_flange"
 

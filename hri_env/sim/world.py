@@ -35,7 +35,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from hri_env.cell.spec import CellSpec, LayoutSpec
 from hri_env.geometry import CapsuleSet
-from hri_env.robot.model import DEFAULT_URDF_PATH, URDF_DIR
+from hri_env.resources import DEFAULT_URDF_PATH, URDF_DIR
 
 FloatArray = NDArray[np.float64]
 
