@@ -11,9 +11,9 @@ from __future__ import annotations
 from typing import Final
 
 import numpy as np
-import pybullet
 from numpy.typing import NDArray
 
+from hri_env.sim.bullet import pybullet
 from hri_env.sim.world import BulletWorld
 
 CAMERAS: Final[tuple[str, ...]] = ("sensor", "overview")

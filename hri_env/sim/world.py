@@ -29,13 +29,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pybullet
 from numpy.typing import ArrayLike, NDArray
-from pybullet_utils.bullet_client import BulletClient
 
 from hri_env.cell.spec import CellSpec, LayoutSpec
 from hri_env.geometry import CapsuleSet
 from hri_env.resources import DEFAULT_URDF_PATH, URDF_DIR
+from hri_env.sim.bullet import BulletClient, pybullet
 
 FloatArray = NDArray[np.float64]
 
