@@ -2,6 +2,9 @@
 
 Each subcommand lives in the layer it belongs to and exposes
 ``add_arguments(parser)`` and ``run(args) -> int``; this module only wires them.
+Only the subcommand being run is imported (``hri-env --help`` imports none), and
+a command module imports its heavy dependencies (simulation, robot model, plots)
+inside the functions that use them, so its parser and ``--help`` stay cheap.
 """
 
 from __future__ import annotations
@@ -9,7 +12,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+
+from hri_env.commands.arguments import HelpFormatter, plain_text
 
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "thresholds": ("hri_env.commands.thresholds", "print the ISO/TS 15066 threshold derivation"),
@@ -28,16 +33,30 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 """Subcommand name -> (module with add_arguments/run, one-line help)."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand registered."""
+def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser; the subcommands in ``commands`` get their options.
+
+    Args:
+        commands: Subcommands whose modules are imported to register their options
+            and ``run``; None for all. The others are listed with their help only.
+    """
+    wanted = set(SUBCOMMANDS if commands is None else commands)
     parser = argparse.ArgumentParser(
         prog="hri-env",
         description="Evaluate, train and deploy speed-modulation policies for an iiwa 7 cell.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module_name, help_text) in SUBCOMMANDS.items():
+        if name not in wanted:
+            sub.add_parser(name, help=help_text)
+            continue
         module = importlib.import_module(module_name)
-        sub_parser = sub.add_parser(name, help=help_text, description=module.__doc__)
+        sub_parser = sub.add_parser(
+            name,
+            help=help_text,
+            description=plain_text(module.__doc__ or help_text),
+            formatter_class=HelpFormatter,
+        )
         module.add_arguments(sub_parser)
         sub_parser.set_defaults(_run=module.run)
     return parser
@@ -45,7 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``hri-env`` with ``argv`` (defaults to ``sys.argv[1:]``)."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # The top-level parser has no options but --help, so the first word names the command.
+    command = next((word for word in argv if not word.startswith("-")), None)
+    args = build_parser([command] if command in SUBCOMMANDS else []).parse_args(argv)
     return int(args._run(args))
 
 

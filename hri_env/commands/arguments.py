@@ -1,13 +1,72 @@
-"""Argument types and small output helpers shared by the subcommands."""
+"""Argument types, help formatting and small output helpers shared by the subcommands.
+
+It imports only the lowest layer, so building a subcommand's parser stays cheap.
+"""
 
 from __future__ import annotations
 
 import argparse
+import re
+import textwrap
 from collections.abc import Callable
 from pathlib import Path
 
-from hri_env.human.scripted import OPERATOR_NAMES
-from hri_env.sim.cell_sim import SENSOR_PRESETS
+from hri_env.presets import OPERATOR_NAMES, SENSOR_PRESETS
+
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`(~?)([^`]+)`")
+_LITERAL = re.compile(r"``(.+?)``")
+
+
+def plain_text(text: str) -> str:
+    """``text`` without reStructuredText markup, for ``--help``.
+
+    ``:class:`~a.b.C``` becomes ``C``, ``:func:`a.b``` becomes ``a.b`` and a double
+    backquoted literal loses its backquotes.
+    """
+
+    def role(match: re.Match[str]) -> str:
+        tilde, target = match.groups()
+        return target.rsplit(".", 1)[-1] if tilde else target
+
+    return _LITERAL.sub(r"\1", _ROLE.sub(role, text))
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Wraps each paragraph and ``- `` item of a description; shows every option's default.
+
+    ``(default: ...)`` is appended unless the help already mentions the default or the
+    default is None or False (an optional file, a flag).
+    """
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        blocks = []
+        for block in text.strip().split("\n\n"):
+            items = re.split(r"\n\s*(?=- )", block.strip())
+            blocks.append(
+                "\n".join(
+                    textwrap.fill(
+                        " ".join(item.split()),
+                        width,
+                        initial_indent=indent,
+                        subsequent_indent=indent + ("  " if item.startswith("- ") else ""),
+                    )
+                    for item in items
+                )
+            )
+        return "\n\n".join(blocks)
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        """Wrap at spaces only: a long default (a path, a list) is not cut mid-word."""
+        return textwrap.wrap(
+            " ".join(text.split()), width, break_long_words=False, break_on_hyphens=False
+        )
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        shown = "default" in text or action.default in (None, False, argparse.SUPPRESS)
+        if shown or not action.option_strings:
+            return text
+        return f"{text} (default: %(default)s)"
 
 
 def int_at_least(minimum: int) -> Callable[[str], int]:
@@ -46,10 +105,15 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
         "--sensor",
         choices=SENSOR_PRESETS,
         default="nominal",
-        help="sensor preset (default: nominal)",
+        help="sensor preset (default: %(default)s)",
     )
+    add_cell_argument(parser)
+
+
+def add_cell_argument(parser: argparse.ArgumentParser) -> None:
+    """Register ``--cell``; without it the commands load the shipped ``paper.toml``."""
     parser.add_argument(
-        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
+        "--cell", metavar="FILE", help="cell file (default: the method's cell, paper.toml)"
     )
 
 

@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 from hri_env import __version__
-from hri_env.bench.plots import plot_task_time, plot_timeline, threshold_ranges
 from hri_env.bench.results import (
     RunRecord,
     csv_text,
@@ -42,7 +41,6 @@ from hri_env.commands.arguments import add_scene_arguments, positive_int
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
 from hri_env.policies import load, load_policy_spec, resolve
-from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
 
 DEFAULT_OUT = Path("results/benchmark")
 
@@ -102,6 +100,8 @@ def _file_stem(name: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark; 0 when every run finished, 1 if any failed, 2 for bad arguments."""
+    from hri_env.sim.cell_sim import CellSimulation, SimulationConfig  # loaded only to run
+
     try:
         cell = load_cell(args.cell)
         labels = _check_policies(_policy_list(args.policies), cell)
@@ -212,6 +212,8 @@ def _plots(
     labels: dict[str, str],
     cell: CellSpec,
 ) -> None:
+    from hri_env.bench.plots import plot_task_time, plot_timeline, threshold_ranges  # matplotlib
+
     if summaries and all("task_time_s" in s.stats for s in summaries.values()):
         plot_task_time(summaries, out / "task_time.png")
     plotted: set[str] = set()

@@ -15,24 +15,24 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hri_env.cell import CellSpec, load_cell, write_measured_stopping
-from hri_env.commands.arguments import display_path
+from hri_env.commands.arguments import add_cell_argument, display_path
 from hri_env.config import ConfigError
 from hri_env.robot.stopping import StoppingCharacterization, characterize_stops
-from hri_env.robot.task import PickPlaceTask
+
+if TYPE_CHECKING:
+    from hri_env.robot.task import PickPlaceTask
 
 FORMATS = ("table", "json")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
-    parser.add_argument(
-        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
-    )
+    add_cell_argument(parser)
     parser.add_argument(
         "--points", type=int, default=200, metavar="N", help="trigger points per transition"
     )
@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=0.005,
         metavar="T",
-        help="executor control period (0.005 in simulation, 0.001 for FRI)",
+        help="executor control period in s, 0.001 for FRI (default: %(default)s, the simulation's)",
     )
     parser.add_argument(
         "--write",
@@ -53,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Measure and print; 2 with a message on stderr for bad input."""
+    from hri_env.robot.task import PickPlaceTask  # pinocchio, loaded only to run
+
     try:
         cell = load_cell(args.cell)
         task = PickPlaceTask.from_cell(cell, cycles=1)

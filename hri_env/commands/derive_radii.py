@@ -12,12 +12,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hri_env.cell import load_cell
-from hri_env.commands.arguments import int_at_least
+from hri_env.commands.arguments import add_cell_argument, int_at_least
 from hri_env.config import ConfigError
 from hri_env.keypoints import ROBOT_KEYPOINTS
 from hri_env.robot.compensation import (
@@ -27,36 +27,37 @@ from hri_env.robot.compensation import (
     nearest_keypoint_radii,
     sample_configurations,
 )
-from hri_env.robot.model import RobotModel
+
+if TYPE_CHECKING:
+    from hri_env.robot.model import RobotModel
 
 FORMATS = ("table", "json")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
-    parser.add_argument(
-        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
-    )
+    add_cell_argument(parser)
     parser.add_argument("--format", choices=FORMATS, default="table", help="output format")
     parser.add_argument(
         "--samples",
         type=int_at_least(16),
         default=DEFAULT_SAMPLES_PER_PRIMITIVE,
         metavar="N",
-        help=f"surface points per collision primitive (default {DEFAULT_SAMPLES_PER_PRIMITIVE})",
+        help="surface points per collision primitive",
     )
     parser.add_argument(
         "--configurations",
         type=int_at_least(0),
         default=DEFAULT_CONFIGURATION_COUNT,
         metavar="N",
-        help="random collision-free configurations for the plain assignment, besides q = 0 "
-        f"(default {DEFAULT_CONFIGURATION_COUNT})",
+        help="random collision-free configurations for the plain assignment, besides q = 0",
     )
 
 
 def run(args: argparse.Namespace) -> int:
     """Print the radii; 2 with a message on stderr for a bad cell or robot file."""
+    from hri_env.robot.model import RobotModel  # pinocchio, loaded only to run
+
     try:
         cell = load_cell(args.cell)
         model = RobotModel(cell.robot.urdf_path)

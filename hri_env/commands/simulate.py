@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -23,11 +23,13 @@ from tqdm import tqdm
 from hri_env.cell import CellSpec, load_cell, stage_distances
 from hri_env.commands.arguments import add_scene_arguments, non_negative_int, positive_int
 from hri_env.config import ConfigError
-from hri_env.human import OPERATOR_NAMES
 from hri_env.human.replay import KeypointRecorder
+from hri_env.presets import OPERATOR_NAMES
 from hri_env.robot.command import Regime
-from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
-from hri_env.sim.report import RunSummary, RunTrace, plot_run
+
+if TYPE_CHECKING:
+    from hri_env.sim.cell_sim import SimulationConfig
+    from hri_env.sim.report import RunSummary, RunTrace
 
 SPEEDS: dict[str, Regime] = {"full": Regime.FULL, "reduced": Regime.REDUCED}
 """``--speed`` value -> the regime commanded every frame."""
@@ -74,6 +76,9 @@ def simulate(
     Raises:
         ValueError: For ``Regime.STOP`` or invalid settings.
     """
+    from hri_env.sim.cell_sim import CellSimulation  # the simulation, loaded only to run
+    from hri_env.sim.report import RunTrace
+
     if regime == Regime.STOP:
         raise ValueError("a run at Regime.STOP never finishes: use full or reduced")
     sim = CellSimulation(cell, config)
@@ -95,6 +100,9 @@ def simulate(
 
 def run(args: argparse.Namespace) -> int:
     """Simulate and print; 2 with a message on stderr for bad arguments."""
+    from hri_env.sim.cell_sim import SimulationConfig  # the simulation, loaded only to run
+    from hri_env.sim.report import plot_run
+
     try:
         cell = load_cell(args.cell)
         config = SimulationConfig(cycles=args.cycles, operator=args.operator, sensor=args.sensor)

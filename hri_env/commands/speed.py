@@ -34,7 +34,7 @@ import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -44,7 +44,9 @@ from hri_env.commands.arguments import add_scene_arguments, positive_int
 from hri_env.config import ConfigError
 from hri_env.policies import load
 from hri_env.robot.command import Regime
-from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
+
+if TYPE_CHECKING:
+    from hri_env.sim.cell_sim import SimulationConfig
 
 ENV_ID = "hri_env/IiwaCell-v0"
 ENV_POLICY = "scenario4"
@@ -62,7 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_scene_arguments(parser)
     parser.add_argument(
-        "--profile", metavar="FILE", help="cProfile one simulation run into FILE; print the top"
+        "--profile",
+        metavar="FILE",
+        help=f"cProfile one simulation run into FILE and print its top {PROFILE_TOP} functions",
     )
     parser.add_argument(
         "--pin",
@@ -121,6 +125,8 @@ def one_cpu() -> Iterator[int | None]:
 
 def time_simulation(cell: CellSpec, config: SimulationConfig, seed: int = 0) -> Timing:
     """Run ``config`` at full speed until every cycle is done; time reset to last frame."""
+    from hri_env.sim.cell_sim import CellSimulation  # the simulation, loaded only to run
+
     sim = CellSimulation(cell, config)
     start = time.perf_counter()
     frame = sim.reset(np.random.default_rng(seed))
@@ -171,6 +177,8 @@ def measure(
     in the machine's load touches all three alike; the simulation/baseline ratio is
     the median of the per-repeat ratios.
     """
+    from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
+
     config = SimulationConfig(cycles=cycles, operator=operator, sensor=sensor)
     baseline_config = SimulationConfig(cycles=cycles, operator="none", sensor="perfect")
     start = time.perf_counter()
@@ -211,6 +219,8 @@ def profile(cell: CellSpec, config: SimulationConfig, path: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Measure and print; 2 with a message on stderr for bad arguments."""
+    from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
+
     try:
         cell = load_cell(args.cell)
         config = SimulationConfig(cycles=args.cycles, operator=args.operator, sensor=args.sensor)

@@ -17,7 +17,7 @@ from typing import Any
 
 from hri_env.cell import STAGES, TRANSITIONS, CellSpec, load_cell, stage_distances
 from hri_env.cell.pfl import effective_mass_kg, pfl_limits
-from hri_env.commands.arguments import display_path
+from hri_env.commands.arguments import add_cell_argument, display_path
 from hri_env.config import ConfigError
 from hri_env.policies.spec import available_policies, load_policy_spec, resolve
 
@@ -26,15 +26,13 @@ FORMATS = ("table", "markdown", "json")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
-    parser.add_argument(
-        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
-    )
+    add_cell_argument(parser)
     parser.add_argument(
         "--policy",
         metavar="NAME",
         nargs="+",
         action="extend",
-        help="policy names or .toml files (default: every file in policies/)",
+        help="policy names or .toml files (default: every shipped policy file)",
     )
     parser.add_argument("--format", choices=FORMATS, default="table", help="output format")
 

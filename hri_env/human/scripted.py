@@ -57,10 +57,7 @@ from hri_env.human.skeleton import (
     trunk_rotation,
 )
 from hri_env.keypoints import COCO18_INDEX
-
-SCRIPTED_VARIANTS: Final = ("replace_object", "lean_in", "reach_across", "walk_past")
-OPERATOR_NAMES: Final = (*SCRIPTED_VARIANTS, "none")
-"""Names accepted by :func:`make_operator` (besides the path of a recording)."""
+from hri_env.presets import OPERATOR_NAMES, SCRIPTED_VARIANTS
 
 MAX_WALKING_SPEED_MPS: Final = 1.6
 """Human walking speed of ISO 13855 (FACTS.md section 1): the upper bound for walking."""

@@ -22,12 +22,16 @@ points stay covered by their own link's keypoints.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hri_env.geometry import CapsuleSet, capsule_distances, point_capsule_distances
 from hri_env.keypoints import ROBOT_KEYPOINTS
-from hri_env.robot.model import RobotModel
+
+if TYPE_CHECKING:
+    from hri_env.robot.model import RobotModel
 
 FloatArray = NDArray[np.float64]
 

@@ -24,11 +24,12 @@ from hri_env.cell import CellSpec
 from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
 from hri_env.human.operator import Operator
-from hri_env.human.scripted import OPERATOR_NAMES, make_operator
+from hri_env.human.scripted import make_operator
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
 from hri_env.perception.sensor import KeypointSensor, SensorConfig
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
+from hri_env.presets import OPERATOR_NAMES, SENSOR_PRESETS
 from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
@@ -37,7 +38,6 @@ from hri_env.sim.ground_truth import GroundTruth, GroundTruthSample
 
 FloatArray = NDArray[np.float64]
 
-SENSOR_PRESETS: tuple[str, ...] = ("perfect", "nominal")
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
 _FRAMES_AHEAD = 32
 """Frame ends whose operator keypoints and body parts are evaluated in one batch."""

@@ -1,0 +1,21 @@
+"""Names of the built-in operators and sensor presets.
+
+They live at the lowest layer so the ``hri-env`` parser can offer them without
+importing the operator and simulation modules that build them.
+"""
+
+from typing import Final
+
+SCRIPTED_VARIANTS: Final[tuple[str, ...]] = (
+    "replace_object",
+    "lean_in",
+    "reach_across",
+    "walk_past",
+)
+"""Scripted operator variants (``hri_env.human.scripted``)."""
+
+OPERATOR_NAMES: Final[tuple[str, ...]] = (*SCRIPTED_VARIANTS, "none")
+"""Operator names accepted by ``make_operator`` (besides the path of a recording)."""
+
+SENSOR_PRESETS: Final[tuple[str, ...]] = ("perfect", "nominal")
+"""Sensor presets of ``hri_env.sim.cell_sim.SimulationConfig``."""
