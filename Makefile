@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 EXTRAS := dev,rl,hardware
 PIP_QUIET := --quiet --disable-pip-version-check
 
-.PHONY: bench test test-all lint format thresholds lock clean
+.PHONY: bench test test-all test-wheel lint format thresholds lock clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,10 @@ test: $(STAMP)
 
 test-all: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m ''
+
+# Build the wheel, install it into a new venv outside the repo, run the CLI there (~1 min).
+test-wheel: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m expensive tests/test_wheel.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
