@@ -46,11 +46,11 @@ def test_parsing_and_thresholds_load_no_heavy_module(args):
     assert result["loaded"] == []
 
 
-def test_running_a_simulation_command_does_load_them():
-    # The same check sees the simulation's modules once a command needs them.
-    result = _run_cli(["simulate", "--cycles", "1", "--operator", "none", "--json"])
+def test_running_a_robot_model_command_does_load_them():
+    # The same check sees the robot model's modules once a command needs them.
+    result = _run_cli(["derive-radii", "--samples", "16", "--configurations", "0"])
     assert result["rc"] == 0
-    assert {"pinocchio", "filterpy"} <= set(result["loaded"])
+    assert "pinocchio" in result["loaded"]
 
 
 def test_an_unknown_command_lists_the_known_ones(capsys):

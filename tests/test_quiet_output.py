@@ -51,3 +51,15 @@ def test_silenced_output_drops_buffered_c_output_and_raw_writes():
     assert out.returncode == 0, out.stderr
     assert out.stdout == "before\nafter\n"
     assert out.stderr == ""
+
+
+def test_importing_every_module_prints_nothing():
+    script = (
+        "import importlib, pkgutil, hri_env\n"
+        "names = [m.name for m in pkgutil.walk_packages(hri_env.__path__, 'hri_env.')]\n"
+        "for name in names:\n"
+        "    importlib.import_module(name)\n"
+        "assert 'hri_env.sim.world' in names and 'hri_env.commands.speed' in names, names\n"
+    )
+    out = _run([sys.executable, "-c", script])
+    assert (out.stdout, out.stderr) == ("", "")
