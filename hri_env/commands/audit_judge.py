@@ -17,31 +17,33 @@ import json
 import sys
 from typing import Any
 
-from hri_env.commands.arguments import display_path, positive_int
+from hri_env.commands.arguments import add_cell_argument, display_path, positive_int
 
 SENSORS = ("nominal", "perfect")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
-    parser.add_argument(
-        "--cell", metavar="FILE", help="cell file (default: assets/cells/paper.toml)"
-    )
+    add_cell_argument(parser)
     parser.add_argument(
         "--points",
         type=positive_int,
         default=20,
         metavar="N",
-        help="trigger points per segment kind and command (default: 20)",
+        help="trigger points per segment kind and command (default: %(default)s)",
     )
     parser.add_argument(
         "--sensor",
         choices=SENSORS,
         default="nominal",
-        help="sensor preset whose latency sets the reaction time (default: nominal)",
+        help="sensor preset whose latency sets the reaction time (default: %(default)s)",
     )
     parser.add_argument(
-        "--frame-rate-hz", type=float, default=30.0, help="perception frame rate (default: 30)"
+        "--frame-rate-hz",
+        type=float,
+        default=30.0,
+        metavar="HZ",
+        help="perception frame rate (default: %(default)s)",
     )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
