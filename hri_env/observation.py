@@ -52,6 +52,44 @@ def pair_matrix(values: NDArray) -> NDArray:
     return np.asarray(values).reshape(PAIR_SHAPE)
 
 
+def closest_pair(
+    distances_m: NDArray, visible: NDArray, watched: NDArray | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
+    """The closest visible (and watched) keypoint pair of each observation, batched.
+
+    The one place where "the closest observed pair" is computed: the env's info, the
+    benchmark's timelines and ``hri-env simulate`` use it.
+
+    Args:
+        distances_m: (..., 108) flat or (..., 12, 9) pair distances (``distances_m``).
+        visible: (..., 12) the ``visible`` mask.
+        watched: Optional (12, 9) mask of the pairs that count (a policy's rules).
+
+    Returns:
+        The distance (inf where no pair counts), and the human and robot keypoint
+        indices of the pair (-1 there), each of the leading shape.
+
+    Example:
+        >>> d = np.full(PAIR_SHAPE, 5.0); d[3, 2] = 1.5; d[0, 0] = 0.5
+        >>> seen = np.ones(12); seen[0] = 0
+        >>> closest_pair(d, seen)
+        (array(1.5), array(3), array(2))
+    """
+    distance = np.asarray(distances_m, dtype=np.float64)
+    lead = distance.shape[: -1 if distance.shape[-1] == PAIR_SHAPE[0] * PAIR_SHAPE[1] else -2]
+    distance = distance.reshape((*lead, *PAIR_SHAPE))
+    counts = np.asarray(visible, dtype=bool)[..., :, None]
+    if watched is not None:
+        counts = counts & np.asarray(watched, dtype=bool)
+    masked = np.where(counts, distance, np.inf).reshape((*lead, -1))
+    flat = np.argmin(masked, axis=-1)
+    best = np.take_along_axis(masked, flat[..., None], axis=-1)[..., 0]
+    seen = np.isfinite(best)
+    human = np.where(seen, flat // PAIR_SHAPE[1], -1)
+    robot = np.where(seen, flat % PAIR_SHAPE[1], -1)
+    return best, human, robot
+
+
 def observation_space() -> gym.spaces.Dict:
     """The Gymnasium space of :func:`make_observation`'s result."""
     n_h, n_r = len(ROWS), len(COLUMNS)

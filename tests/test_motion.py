@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from hri_env.robot.command import Regime
-from hri_env.robot.motion import SpeedExecutor, parse_command
+from hri_env.robot.command import Regime, parse_command
+from hri_env.robot.motion import SpeedExecutor
 from hri_env.robot.path import JointPath, PathTiming
 
 # A closed 3-joint path: a long first segment where both EE limits bind, a blended

@@ -14,9 +14,10 @@ import pytest
 from hri_env.cell import load_cell
 from hri_env.commands import simulate
 from hri_env.human.replay import load_recording
+from hri_env.observation import closest_pair
 from hri_env.robot.command import Regime
 from hri_env.sim.cell_sim import SimulationConfig
-from hri_env.sim.report import RunSummary, closest_pair_distance_m
+from hri_env.sim.report import RunSummary
 
 
 def parse(*argv: str) -> argparse.Namespace:
@@ -138,12 +139,21 @@ def test_stop_regime_is_refused():
         simulate.simulate(load_cell(), SimulationConfig(cycles=1), Regime.STOP, 0)
 
 
-def test_closest_pair_distance_by_hand():
-    human = np.array([[0.0, 0.0, 1.0], [np.nan, np.nan, np.nan], [3.0, 4.0, 0.0]])
-    robot = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 3.0]])
-    assert closest_pair_distance_m(human, robot) == pytest.approx(1.0)
-    assert closest_pair_distance_m(human[[2]], robot) == pytest.approx(5.0)
-    assert math.isinf(closest_pair_distance_m(human[[1]], robot))
+def test_closest_pair_by_hand():
+    distances = np.full((2, 12, 9), 5.0)
+    distances[0, 3, 2], distances[0, 0, 0] = 1.5, 0.5  # keypoint 0 is not visible
+    distances[1, 7, 8] = 0.25
+    visible = np.ones((2, 12))
+    visible[0, 0] = 0
+    d, h, r = closest_pair(distances, visible)
+    assert d.tolist() == [1.5, 0.25] and h.tolist() == [3, 7] and r.tolist() == [2, 8]
+    watched = np.zeros((12, 9), dtype=bool)
+    watched[3, 2] = True
+    visible[1, 3] = 0  # the watched pair is not seen in the second observation
+    d, h, r = closest_pair(distances, visible, watched)
+    assert d[0] == 1.5 and math.isinf(d[1]) and (h[1], r[1]) == (-1, -1)
+    flat = closest_pair(distances[0].reshape(-1), visible[0])  # one flat observation
+    assert float(flat[0]) == 1.5 and int(flat[1]) == 3
 
 
 def test_summary_maps_inf_to_none():

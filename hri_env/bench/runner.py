@@ -30,9 +30,9 @@ from hri_env.bench.results import RunRecord, Timeline
 from hri_env.cell import CellSpec, load_cell
 from hri_env.human import OPERATOR_NAMES
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
-from hri_env.observation import pair_matrix
+from hri_env.observation import closest_pair, pair_matrix
 from hri_env.policies import Policy, load, load_policy_spec, resolve
-from hri_env.robot.command import Regime
+from hri_env.robot.command import ActionKind, Regime, encode_action
 
 DISCRETE_ENV_ID = "hri_env/IiwaCell-v1"
 """Env for policies that command a regime (``Discrete(3)``)."""
@@ -165,21 +165,16 @@ def watched_pairs(name_or_path: str, cell: CellSpec) -> NDArray[np.bool_]:
     return np.logical_or.reduce([m > 0.0 for m in thresholds.values()])
 
 
+ENV_ID_OF: dict[ActionKind, str] = {
+    ActionKind.DISCRETE: DISCRETE_ENV_ID,
+    ActionKind.CONTINUOUS: CONTINUOUS_ENV_ID,
+}
+"""The env each kind of policy runs in."""
+
+
 def env_id_for(policy: Policy) -> str:
-    """The env a policy runs in: the continuous one for override policies, else the discrete."""
-    metadata = getattr(policy, "metadata", None)
-    continuous = getattr(metadata, "action_type", "discrete") == "continuous"
-    return CONTINUOUS_ENV_ID if continuous else DISCRETE_ENV_ID
-
-
-def _action(command: Any, env_id: str) -> int | NDArray[np.float32]:
-    if env_id == DISCRETE_ENV_ID:
-        if isinstance(command, Regime):
-            return int(command)
-        raise TypeError(f"policy returned {command!r} but the discrete env needs a Regime")
-    if isinstance(command, Regime) or not isinstance(command, float | np.floating):
-        raise TypeError(f"policy returned {command!r} but the continuous env needs a float")
-    return np.array([command], dtype=np.float32)
+    """The env a policy runs in, by the action kind it declares."""
+    return ENV_ID_OF[policy.action_kind]
 
 
 EPISODE_INFO_KEYS: tuple[str, ...] = ("episode_metrics", "episode")
@@ -220,7 +215,6 @@ def decimate(
 
 def run_episode(
     env: gym.Env,
-    env_id: str,
     policy: Policy,
     seed: int,
     watched: NDArray[np.bool_],
@@ -230,8 +224,7 @@ def run_episode(
     """Run one episode to its end and return its record and timeline.
 
     Args:
-        env: An env made from ``env_id`` (reset here with ``seed``).
-        env_id: Which env it is (decides how commands become actions).
+        env: An env of the policy's action kind (reset here with ``seed``).
         policy: The policy (reset here with ``seed``).
         seed: Episode seed.
         watched: (12, 9) mask of the pairs whose closest distance the timeline traces.
@@ -243,6 +236,7 @@ def run_episode(
         TypeError: If the policy's command does not fit the env.
     """
     start = time.perf_counter()
+    kind = env.unwrapped.action_kind
     policy.reset(seed)
     obs, info = env.reset(seed=seed)
     distances, visible = [], []
@@ -251,7 +245,7 @@ def run_episode(
     while not done:
         distances.append(pair_matrix(obs["distances_m"]).astype(np.float32))
         visible.append(np.array(obs["visible"], dtype=bool))
-        obs, _, terminated, truncated, info = env.step(_action(policy.act(obs), env_id))
+        obs, _, terminated, truncated, info = env.step(encode_action(kind, policy.act(obs)))
         done = terminated or truncated
         time_s.append(info["time_s"])
         regime.append(Regime.parse(info["regime"]))
@@ -290,14 +284,8 @@ def _timeline(
     speed: list,
     max_points: int,
 ) -> Timeline:
-    n_robot = distances.shape[2]
-    masked = np.where(visible[:, :, None] & watched[None], distances, np.inf).reshape(
-        len(time_s), -1
-    )
-    flat = np.argmin(masked, axis=1)
-    closest = masked[np.arange(len(flat)), flat].astype(np.float64)
-    seen = np.isfinite(closest)
-    closest[~seen] = np.nan
+    closest, human, robot = closest_pair(distances, visible, watched)
+    closest[~np.isfinite(closest)] = np.nan
     regimes = np.array(regime, dtype=np.int8)
     observed_m = np.array(observed, dtype=np.float64)
     observed_m[~np.isfinite(observed_m)] = np.nan
@@ -309,8 +297,8 @@ def _timeline(
         time_s=np.array(time_s, dtype=np.float64)[keep],
         regime=regimes[keep],
         distance_m=closest[keep],
-        human_index=np.where(seen, flat // n_robot, -1).astype(np.int8)[keep],
-        robot_index=np.where(seen, flat % n_robot, -1).astype(np.int8)[keep],
+        human_index=human.astype(np.int8)[keep],
+        robot_index=robot.astype(np.int8)[keep],
         observed_min_m=observed_m[keep],
         true_separation_m=true_m[keep],
         speed_fraction=np.array(speed, dtype=np.float64)[keep],
@@ -338,7 +326,6 @@ class _Worker:
             )
         return run_episode(
             self.envs[env_id],
-            env_id,
             policy,
             seed,
             watched,

@@ -36,11 +36,11 @@ from hri_env.observation import (
     COLUMNS,
     ROWS,
     Observation,
+    closest_pair,
     make_observation,
     observation_space,
-    pair_matrix,
 )
-from hri_env.robot.command import Regime, SpeedCommand, validate_override
+from hri_env.robot.command import ActionKind, Regime, SpeedCommand, decode_action
 from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
 
 DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
@@ -123,18 +123,15 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
 
     # ------------------------------------------------------------------ spaces
 
+    action_kind = ActionKind.DISCRETE
+    """How actions encode commands (``robot.command.decode_action``)."""
+
     def _make_action_space(self) -> gym.Space:
         return gym.spaces.Discrete(3)
 
     def command_of(self, action: Any) -> SpeedCommand:
         """The executor command of an action (raises ValueError when invalid)."""
-        value = action
-        if isinstance(value, np.ndarray) and value.shape in ((), (1,)) and value.dtype.kind in "iu":
-            value = value.reshape(-1)[0]
-        # Only integers: a float, bool or string action is a bug upstream, never a regime.
-        if isinstance(value, int | np.integer) and not isinstance(value, bool) and 0 <= value <= 2:
-            return Regime(int(value))
-        raise ValueError(f"invalid action {action!r}: expected 0 (stop), 1 (reduced), 2 (full)")
+        return decode_action(self.action_kind, action)
 
     @staticmethod
     def regime_name(command: SpeedCommand) -> str:
@@ -194,11 +191,8 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         regime: str,
         judgement: FrameJudgement | None,
     ) -> dict[str, Any]:
-        seen = bool(obs["visible"].any())
-        if seen:
-            visible = obs["visible"][:, None] > 0
-            distances = np.where(visible, pair_matrix(obs["distances_m"]), np.inf)
-            h, r = divmod(int(np.argmin(distances)), distances.shape[1])
+        distance, h, r = closest_pair(obs["distances_m"], obs["visible"])
+        seen = bool(h >= 0)
         cost_violation = judgement.cost_violation if judgement else 0.0
         cost_contact = judgement.cost_contact if judgement else 0.0
         return {
@@ -211,7 +205,7 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
             "regime": regime,
             "speed_fraction": frame.robot.speed_fraction,
             "ee_speed_mps": frame.robot.ee_speed_mps,
-            "min_observed_pair_distance_m": float(distances[h, r]) if seen else math.inf,
+            "min_observed_pair_distance_m": float(distance),
             "closest_observed_pair": (HUMAN_KEYPOINTS[h], ROBOT_KEYPOINTS[r]) if seen else None,
             "min_true_separation_m": frame.ground_truth[-1].min_distance_m,
             "cycles_completed": frame.cycles_completed,
@@ -254,12 +248,7 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
 class IiwaCellContinuousEnv(IiwaCellEnv):
     """The cell with a continuous speed override in [0, 1] as action (``Box(0, 1, (1,))``)."""
 
+    action_kind = ActionKind.CONTINUOUS
+
     def _make_action_space(self) -> gym.Space:
         return gym.spaces.Box(0.0, 1.0, (1,), np.float32)
-
-    def command_of(self, action: Any) -> SpeedCommand:
-        """The override of an action; NaN or out-of-range raise ValueError."""
-        value = np.asarray(action, dtype=np.float64).reshape(-1)
-        if value.shape != (1,):
-            raise ValueError(f"action must hold one override in [0, 1], got {action!r}")
-        return validate_override(float(value[0]))

@@ -10,18 +10,22 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 from hri_env.observation import Observation
-from hri_env.robot.command import SpeedCommand
+from hri_env.robot.command import ActionKind, SpeedCommand
 
 
 @runtime_checkable
 class Policy(Protocol):
-    """A speed-modulation policy.
+    r"""A speed-modulation policy.
 
     Attributes:
         name: Short identifier used in benchmark tables and logs.
+        action_kind: What :meth:`act` returns: :class:`Regime`\ s for
+            ``ActionKind.DISCRETE`` (the ``Discrete(3)`` env), overrides for
+            ``ActionKind.CONTINUOUS`` (the ``Box`` env).
     """
 
     name: str
+    action_kind: ActionKind
 
     def reset(self, seed: int | None = None) -> None:
         """Forget all state (hold timers, memories) before a new episode.

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from hri_env.observation import Observation
-from hri_env.robot.command import Regime
+from hri_env.robot.command import ActionKind, Regime
 
 
 class ConstantPolicy:
@@ -16,6 +16,8 @@ class ConstantPolicy:
     Raises:
         ValueError: If ``regime`` is not a known regime.
     """
+
+    action_kind = ActionKind.DISCRETE
 
     def __init__(self, regime: Regime | str | int, name: str | None = None) -> None:
         self.regime = Regime.parse(regime)

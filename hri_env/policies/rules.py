@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from hri_env.observation import COLUMNS, ROWS, Observation
 from hri_env.policies.spec import ResolvedPolicy
-from hri_env.robot.command import Regime
+from hri_env.robot.command import ActionKind, Regime
 
 OnMissing = Literal["ignore", "hold"]
 ON_MISSING: tuple[str, ...] = ("ignore", "hold")
@@ -109,6 +109,8 @@ class RulePolicy:
     Raises:
         ValueError: If ``on_missing`` or ``hold_time_s`` is invalid.
     """
+
+    action_kind = ActionKind.DISCRETE
 
     def __init__(
         self,

@@ -20,7 +20,7 @@ from hri_env import __version__
 from hri_env.config import ConfigError, Table
 from hri_env.fileio import atomic_write
 from hri_env.observation import Observation, observation_space
-from hri_env.robot.command import Regime, SpeedCommand
+from hri_env.robot.command import ActionKind, Regime, SpeedCommand
 
 ActionType = Literal["discrete", "continuous"]
 ACTION_TYPES: tuple[str, ...] = ("discrete", "continuous")
@@ -214,7 +214,8 @@ class SB3Policy:
         self._check_model()
         self.deterministic = deterministic
         self.name = name if name is not None else self.model_path.stem
-        self._discrete = self.metadata.action_type == "discrete"
+        self.action_kind = ActionKind(self.metadata.action_type)
+        self._discrete = self.action_kind is ActionKind.DISCRETE
         # act() calls the network directly: model.predict() walks every module to set eval
         # mode and re-validates the observation each call (about 2/3 of its ~450 us).
         import torch

@@ -1,9 +1,18 @@
-"""The speed command a policy gives the executor: a regime or a continuous override."""
+"""The speed command a policy gives the executor, and the one boundary to env actions.
+
+A command is a :class:`Regime` or a continuous override in [0, 1]. Everything that turns
+input into a command goes through this module: :func:`parse_command` (the executor's
+and the CLI's input), :func:`decode_action` (an env action) and :func:`encode_action`
+(a policy's command as an env action).
+"""
 
 from __future__ import annotations
 
 import math
-from enum import IntEnum
+from enum import IntEnum, StrEnum
+from typing import Any
+
+import numpy as np
 
 
 class Regime(IntEnum):
@@ -44,3 +53,78 @@ def validate_override(override: float) -> float:
     if not math.isfinite(value) or not 0.0 <= value <= 1.0:
         raise ValueError(f"speed override must be a finite number in [0, 1], got {override!r}")
     return value
+
+
+def parse_command(command: SpeedCommand | str) -> SpeedCommand:
+    """Validate a speed command: a :class:`Regime`, a regime name, or an override in [0, 1].
+
+    A plain integer is refused: ``1`` could mean ``Regime.REDUCED`` (a discrete
+    action) or a full-speed override; pass ``Regime(action)`` or ``float(u)``.
+
+    Raises:
+        ValueError: for an unknown regime, a NaN or out-of-range override, an
+            integer, or another type.
+    """
+    if isinstance(command, Regime | str):
+        return Regime.parse(command)
+    if isinstance(command, bool | int | np.integer):
+        raise ValueError(
+            f"speed command {command!r} is ambiguous or not a command: pass Regime(action) "
+            "for a regime or float(u) for an override in [0, 1]"
+        )
+    try:
+        return validate_override(command)
+    except TypeError:
+        raise ValueError(
+            f"speed command must be a Regime or an override in [0, 1], got {command!r}"
+        ) from None
+
+
+class ActionKind(StrEnum):
+    """How an env's actions encode commands (a policy declares which it gives)."""
+
+    DISCRETE = "discrete"
+    """``Discrete(3)``: 0 stop, 1 reduced, 2 full (the :class:`Regime` values)."""
+    CONTINUOUS = "continuous"
+    """``Box(0, 1, (1,))``: a speed override."""
+
+
+def decode_action(kind: ActionKind, action: Any) -> SpeedCommand:
+    """The command of an env action; bad input raises and never becomes a command.
+
+    Discrete: only integers 0-2 (a float, bool or string is a bug upstream, never a
+    regime). Continuous: one finite value in [0, 1], as a number or a 1-element array.
+
+    Raises:
+        ValueError: for an action that is not a valid action of ``kind``.
+    """
+    if kind is ActionKind.DISCRETE:
+        value = action
+        if isinstance(value, np.ndarray) and value.shape in ((), (1,)) and value.dtype.kind in "iu":
+            value = value.reshape(-1)[0]
+        if isinstance(value, int | np.integer) and not isinstance(value, bool) and 0 <= value <= 2:
+            return Regime(int(value))
+        raise ValueError(f"invalid action {action!r}: expected 0 (stop), 1 (reduced), 2 (full)")
+    try:
+        value = np.asarray(action, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        value = np.empty(0)
+    if value.shape != (1,):
+        raise ValueError(f"action must hold one override in [0, 1], got {action!r}")
+    return validate_override(float(value[0]))
+
+
+def encode_action(kind: ActionKind, command: SpeedCommand) -> int | np.ndarray:
+    """The env action of a policy's command: the inverse of :func:`decode_action`.
+
+    Raises:
+        TypeError: if the command does not fit the kind (a regime for the continuous
+            env, an override for the discrete one).
+    """
+    if kind is ActionKind.DISCRETE:
+        if isinstance(command, Regime):
+            return int(command)
+        raise TypeError(f"policy returned {command!r} but the discrete env needs a Regime")
+    if isinstance(command, Regime) or not isinstance(command, float | np.floating):
+        raise TypeError(f"policy returned {command!r} but the continuous env needs a float")
+    return np.array([command], dtype=np.float32)

@@ -48,7 +48,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hri_env.robot.command import Regime, SpeedCommand, validate_override
+from hri_env.robot.command import Regime, SpeedCommand, parse_command
 from hri_env.robot.path import FloatArray, PathTiming, SpeedProfile, acceleration_bounds
 
 _SNAP_RAD = 1e-12
@@ -85,31 +85,6 @@ class JointState(NamedTuple):
     pass_index: int
     command: SpeedCommand = Regime.STOP
     pending: tuple[SpeedCommand, ...] = ()
-
-
-def parse_command(command: SpeedCommand | str) -> SpeedCommand:
-    """Validate a speed command: a :class:`Regime`, a regime name, or an override in [0, 1].
-
-    A plain integer is refused: ``1`` could mean ``Regime.REDUCED`` (a discrete
-    action) or a full-speed override; pass ``Regime(action)`` or ``float(u)``.
-
-    Raises:
-        ValueError: for an unknown regime, a NaN or out-of-range override, an
-            integer, or another type.
-    """
-    if isinstance(command, Regime | str):
-        return Regime.parse(command)
-    if isinstance(command, bool | int | np.integer):
-        raise ValueError(
-            f"speed command {command!r} is ambiguous or not a command: pass Regime(action) "
-            "for a regime or float(u) for an override in [0, 1]"
-        )
-    try:
-        return validate_override(command)
-    except TypeError:
-        raise ValueError(
-            f"speed command must be a Regime or an override in [0, 1], got {command!r}"
-        ) from None
 
 
 class _Curve:

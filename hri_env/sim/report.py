@@ -26,26 +26,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hri_env.fileio import atomic_write
+from hri_env.observation import closest_pair, make_observation
 from hri_env.sim.cell_sim import FrameResult
 
 FloatArray = NDArray[np.float64]
 
 
-def closest_pair_distance_m(human_m: FloatArray, robot_m: FloatArray) -> float:
-    """Smallest distance between any human and any robot keypoint.
-
-    Args:
-        human_m: (H, 3) human keypoints, NaN rows for missing ones.
-        robot_m: (R, 3) robot keypoints.
+def observed_pair_distance_m(frame: FrameResult) -> float:
+    """The frame's closest observed keypoint pair, as the env's observation sees it.
 
     Returns:
-        The distance in m; inf when no human keypoint is present.
+        The distance in m; inf when no human keypoint is tracked.
     """
-    present = human_m[np.isfinite(human_m).all(axis=1)]
-    if not len(present):
-        return math.inf
-    diff = present[:, None, :] - robot_m[None, :, :]
-    return float(np.sqrt(np.min(np.einsum("hrk,hrk->hr", diff, diff))))
+    observation = make_observation(
+        frame.human_keypoints_m,
+        frame.human_velocities_mps,
+        frame.robot_keypoints_m,
+        frame.robot_keypoint_velocities_mps,
+        frame.robot.speed_fraction,
+        frame.t_s,
+    )
+    return float(closest_pair(observation["distances_m"], observation["visible"])[0])
 
 
 @dataclass(frozen=True)
@@ -103,9 +104,7 @@ class RunTrace:
         self._frame_t.append(frame.t_s)
         self._frame_dt.append(frame.t_s - previous)
         self._true_m.append(min(s.min_distance_m for s in frame.ground_truth))
-        self._observed_m.append(
-            closest_pair_distance_m(frame.human_keypoints_m, frame.robot_keypoints_m)
-        )
+        self._observed_m.append(observed_pair_distance_m(frame))
         states = frame.robot_states
         if self._control_t and states[-1].t_s <= self._control_t[-1]:
             states = ()  # a frame without new control steps (robot already finished)
