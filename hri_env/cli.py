@@ -25,6 +25,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "hri_env.commands.audit_judge",
         "check the judge's stop bound against real stops of the executor",
     ),
+    "coverage": (
+        "hri_env.commands.coverage",
+        "report the body surface beyond the tracked keypoints' spheres",
+    ),
     "benchmark": ("hri_env.commands.benchmark", "benchmark policies on seeded operator runs"),
     "simulate": ("hri_env.commands.simulate", "run the cell at a fixed speed and report safety"),
     "speed": ("hri_env.commands.speed", "measure the simulation's real-time factor and step rate"),

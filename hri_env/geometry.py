@@ -27,6 +27,9 @@ _PARALLEL_SIN_SQ = 1e-12
 """Segments whose directions differ by less than 1 µrad are treated as parallel."""
 _TINY = 1e-300
 _UP = np.array([0.0, 0.0, 1.0])
+_SURFACE_TOLERANCE_M = 1e-9
+"""Sampled points this far inside a capsule still count as on the surface."""
+_GOLDEN_ANGLE_RAD = np.pi * (3.0 - np.sqrt(5.0))
 
 
 @dataclass(frozen=True)
@@ -429,3 +432,51 @@ def ray_capsule_hit(
     """
     clearance_m, _ = ray_capsule_clearance(origins, targets, capsules, target_margin_m)
     return clearance_m < 0.0
+
+
+def capsule_surface_points(capsules: CapsuleSet, samples_per_primitive: int) -> FloatArray:
+    """Quasi-uniform points on the surface of the union of ``capsules``.
+
+    Each capsule is three primitives (a cylinder and two end spheres), each sampled
+    with ``samples_per_primitive`` points; points inside any capsule are dropped.
+
+    Args:
+        capsules: Capsules in one frame.
+        samples_per_primitive: Points per primitive (at least 16).
+
+    Returns:
+        (K, 3) surface points.
+    """
+    if samples_per_primitive < 16:
+        raise ValueError(f"samples_per_primitive must be >= 16, got {samples_per_primitive}")
+    n = samples_per_primitive
+    k = np.arange(n) + 0.5
+    angle = k * _GOLDEN_ANGLE_RAD
+    # Unit sphere (Fibonacci) and unit cylinder side (height fraction, angle), axis z.
+    cos_polar = 1.0 - 2.0 * k / n
+    sin_polar = np.sqrt(1.0 - cos_polar**2)
+    sphere = np.stack([sin_polar * np.cos(angle), sin_polar * np.sin(angle), cos_polar], axis=1)
+    ring = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    height = k / n
+    points = []
+    for start, end, radius in zip(capsules.start_m, capsules.end_m, capsules.radius_m, strict=True):
+        basis = _axis_frame(end - start)
+        side = ring @ basis[:, :2].T * radius
+        points += [
+            start + sphere @ basis.T * radius,
+            end + sphere @ basis.T * radius,
+            start + height[:, None] * (end - start) + side,
+        ]
+    samples = np.concatenate(points)
+    outside = point_capsule_distances(samples, capsules).min(axis=1) >= -_SURFACE_TOLERANCE_M
+    return samples[outside]
+
+
+def _axis_frame(axis: FloatArray) -> FloatArray:
+    """Orthonormal columns (x, y, z) with z along ``axis`` (+z for a zero-length axis)."""
+    length = float(np.linalg.norm(axis))
+    z = axis / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)

@@ -25,7 +25,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hri_env.geometry import CapsuleSet, capsule_distances, point_capsule_distances
+from hri_env.geometry import (
+    CapsuleSet,
+    capsule_distances,
+    capsule_surface_points,
+)
 from hri_env.keypoints import ROBOT_KEYPOINTS
 from hri_env.robot.model import RobotModel
 
@@ -34,47 +38,7 @@ FloatArray = NDArray[np.float64]
 DEFAULT_SAMPLES_PER_PRIMITIVE = 2000
 DEFAULT_CONFIGURATION_COUNT = 64
 DEFAULT_SEED = 15066
-_SURFACE_TOLERANCE_M = 1e-9
 _MAX_DRAWS_PER_CONFIGURATION = 100
-_GOLDEN_ANGLE_RAD = np.pi * (3.0 - np.sqrt(5.0))
-
-
-def capsule_surface_points(capsules: CapsuleSet, samples_per_primitive: int) -> FloatArray:
-    """Quasi-uniform points on the surface of the union of ``capsules``.
-
-    Each capsule is three primitives (a cylinder and two end spheres), each sampled
-    with ``samples_per_primitive`` points; points inside any capsule are dropped.
-
-    Args:
-        capsules: Capsules in one frame.
-        samples_per_primitive: Points per primitive (at least 16).
-
-    Returns:
-        (K, 3) surface points.
-    """
-    if samples_per_primitive < 16:
-        raise ValueError(f"samples_per_primitive must be >= 16, got {samples_per_primitive}")
-    n = samples_per_primitive
-    k = np.arange(n) + 0.5
-    angle = k * _GOLDEN_ANGLE_RAD
-    # Unit sphere (Fibonacci) and unit cylinder side (height fraction, angle), axis z.
-    cos_polar = 1.0 - 2.0 * k / n
-    sin_polar = np.sqrt(1.0 - cos_polar**2)
-    sphere = np.stack([sin_polar * np.cos(angle), sin_polar * np.sin(angle), cos_polar], axis=1)
-    ring = np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    height = k / n
-    points = []
-    for start, end, radius in zip(capsules.start_m, capsules.end_m, capsules.radius_m, strict=True):
-        basis = _axis_frame(end - start)
-        side = ring @ basis[:, :2].T * radius
-        points += [
-            start + sphere @ basis.T * radius,
-            end + sphere @ basis.T * radius,
-            start + height[:, None] * (end - start) + side,
-        ]
-    samples = np.concatenate(points)
-    outside = point_capsule_distances(samples, capsules).min(axis=1) >= -_SURFACE_TOLERANCE_M
-    return samples[outside]
 
 
 def attached_keypoints(model: RobotModel, trials: int = 4) -> dict[str, tuple[str, ...]]:
@@ -198,13 +162,3 @@ def _assign_to_nearest(
     distance = np.linalg.norm(points[:, None, :] - keypoints[None, :, :], axis=2)
     nearest = distance.argmin(axis=1)
     np.maximum.at(radius, index[nearest], distance[np.arange(len(points)), nearest])
-
-
-def _axis_frame(axis: FloatArray) -> FloatArray:
-    """Orthonormal columns (x, y, z) with z along ``axis`` (+z for a zero-length axis)."""
-    length = float(np.linalg.norm(axis))
-    z = axis / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], axis=1)
