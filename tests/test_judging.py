@@ -130,3 +130,5 @@ def test_frame_judge_scores_a_run_and_counts_cycles(sim):
     assert metrics["cycles"] == 1
     assert metrics["task_time_s"] == pytest.approx(frame.t_s)
     assert metrics["violation_time_s"] == pytest.approx(total)
+    assert judge.metrics.untracked_regions == ("pelvis", "thigh", "lower_leg")
+    assert 0.0 <= metrics["violation_time_untracked_s"] <= metrics["violation_time_s"]

@@ -46,6 +46,7 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("time_full_s", "full s", ".1f"),
     ("min_separation_m", "min sep m", ".3f"),
     ("violation_time_s", "viol time s", ".2f"),
+    ("violation_time_untracked_s", "untracked s", ".2f"),
     ("violations", "viol events", ".1f"),
     ("unsafe_contacts", "unsafe", ".1f"),
     ("head_contacts", "head", ".1f"),

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hri_env.geometry import CapsuleSet, FloatArray
+from hri_env.human.coverage import untracked_regions
+from hri_env.keypoints import HUMAN_KEYPOINTS
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound
@@ -52,7 +54,9 @@ class FrameJudge:
 
     Args:
         sim: The simulation whose frames are judged (its model, stop bound, body parts,
-            sensor reaction time and planning time).
+            sensor reaction time and planning time). The regions its body model builds
+            from none of the observed keypoints (``HUMAN_KEYPOINTS``) are the metrics'
+            untracked regions.
 
     Example:
         >>> from hri_env.cell import load_cell
@@ -70,7 +74,7 @@ class FrameJudge:
         self.sim = sim
         names, regions = sim.body.names, sim.body.regions
         self.safety_judge = SafetyJudge(sim.cell, names, regions)
-        self.metrics = EpisodeMetrics(names, regions)
+        self.metrics = EpisodeMetrics(names, regions, untracked_regions(sim.body, HUMAN_KEYPOINTS))
         self.follow_time_s = sim.follow_time_s
         """Hazard to the start of the stop: sensor latency + one frame + t_calc."""
         self._bound: StopBound = sim.stop_bound

@@ -9,7 +9,7 @@ Example:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 import numpy as np
 
@@ -28,16 +28,26 @@ class EpisodeMetrics:
     Time terms add up each verdict's ``dt_s``. Violation events are rising edges of
     ``Verdict.violation``; contact events are contact episodes as the judge marks them
     (``onset``), and unsafe contacts the episodes the judge charged.
+    ``violation_time_untracked_s`` adds the ``dt_s`` of the violated verdicts whose
+    violated parts all lie in ``untracked_regions`` (no part the policies track is
+    violated), so ``violation_time_s`` minus it is the time some tracked part is violated.
 
     Args:
         part_names: The judge's part names (for the per-region minima).
         part_regions: Their ISO/TS 15066 regions.
+        untracked_regions: Regions no tracked keypoint covers
+            (``hri_env.human.coverage.untracked_regions``); each one of ``part_regions``.
 
     Raises:
         ValueError: On mismatched lengths or an unknown region.
     """
 
-    def __init__(self, part_names: Sequence[str], part_regions: Sequence[str]) -> None:
+    def __init__(
+        self,
+        part_names: Sequence[str],
+        part_regions: Sequence[str],
+        untracked_regions: Collection[str] = (),
+    ) -> None:
         names, regions = tuple(part_names), tuple(part_regions)
         if len(names) != len(regions) or not names:
             raise ValueError(
@@ -46,7 +56,15 @@ class EpisodeMetrics:
             )
         for region in regions:
             body_region(region)
+        stray = sorted(set(untracked_regions) - set(regions))
+        if stray:
+            raise ValueError(f"untracked regions {stray} are not regions of the parts {regions}")
         self.part_names = names
+        self.untracked_regions: tuple[str, ...] = tuple(
+            r for r in dict.fromkeys(regions) if r in untracked_regions
+        )
+        """Regions whose violations count toward ``violation_time_untracked_s``."""
+        self._tracked = np.array([r not in untracked_regions for r in regions])
         self.regions: tuple[str, ...] = tuple(r for r in BODY_MODEL if r in regions)
         """Regions covered by the parts, in Annex A table order (keys of the minima)."""
         member = np.array([[r == region for r in regions] for region in self.regions])
@@ -60,6 +78,7 @@ class EpisodeMetrics:
         self.samples = 0
         self.violations = 0
         self.violation_time_s = 0.0
+        self.violation_time_untracked_s = 0.0
         self.contacts = 0
         self.unsafe_contacts = 0
         self.head_contacts = 0
@@ -88,6 +107,8 @@ class EpisodeMetrics:
         self.cost += verdict.cost
         if verdict.violation:
             self.violation_time_s += dt_s
+            if not verdict.violating[self._tracked].any():
+                self.violation_time_untracked_s += dt_s
             if not self._was_violating:
                 self.violations += 1
         self._was_violating = verdict.violation
@@ -134,6 +155,7 @@ class EpisodeMetrics:
             "samples": self.samples,
             "violations": self.violations,
             "violation_time_s": self.violation_time_s,
+            "violation_time_untracked_s": self.violation_time_untracked_s,
             "contacts": self.contacts,
             "unsafe_contacts": self.unsafe_contacts,
             "admissible_contacts": self.contacts - self.unsafe_contacts,
