@@ -131,4 +131,8 @@ def test_frame_judge_scores_a_run_and_counts_cycles(sim):
     assert metrics["task_time_s"] == pytest.approx(frame.t_s)
     assert metrics["violation_time_s"] == pytest.approx(total)
     assert judge.metrics.untracked_regions == ("pelvis", "thigh", "lower_leg")
-    assert 0.0 <= metrics["violation_time_untracked_s"] <= metrics["violation_time_s"]
+    untracked, with_untracked = (
+        metrics["violation_time_untracked_s"],
+        metrics["violation_time_with_untracked_s"],
+    )
+    assert 0.0 <= untracked <= with_untracked <= metrics["violation_time_s"]

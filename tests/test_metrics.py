@@ -65,6 +65,7 @@ def test_as_dict_keys_are_stable() -> None:
         "violations",
         "violation_time_s",
         "violation_time_untracked_s",
+        "violation_time_with_untracked_s",
         "contacts",
         "unsafe_contacts",
         "admissible_contacts",
@@ -178,12 +179,12 @@ def test_bad_input() -> None:
         EpisodeMetrics(("a",), ("belly",))
 
 
-def test_violation_time_untracked_counts_samples_with_only_untracked_parts_violated(
+def test_violation_time_on_untracked_regions(
     judge: SafetyJudge,
 ) -> None:
     """The hands stand for an untracked region: chest only, hand only, both, neither."""
     metrics = EpisodeMetrics(PARTS, REGIONS, untracked_regions=("hand",))
-    untracked_only = EpisodeMetrics(PARTS, REGIONS)
+    no_untracked = EpisodeMetrics(PARTS, REGIONS)
     near = 0.2  # 0.2 m at 2 m/s violates
     pattern = [
         [5.0, 5.0, near, 5.0, 5.0],  # chest: tracked
@@ -195,14 +196,17 @@ def test_violation_time_untracked_counts_samples_with_only_untracked_parts_viola
     for distance in pattern:
         verdict = step(judge, distance, toward_mps=2.0)
         metrics.record(verdict, "full")
-        untracked_only.record(verdict, "full")
+        no_untracked.record(verdict, "full")
     values = metrics.as_dict()
     assert values["violation_time_s"] == pytest.approx(4 * DT_S)
     assert values["violation_time_untracked_s"] == pytest.approx(2 * DT_S)
+    assert values["violation_time_with_untracked_s"] == pytest.approx(3 * DT_S)
     assert metrics.untracked_regions == ("hand",)
-    assert untracked_only.as_dict()["violation_time_untracked_s"] == 0.0
+    none_untracked = no_untracked.as_dict()
+    assert none_untracked["violation_time_untracked_s"] == 0.0
+    assert none_untracked["violation_time_with_untracked_s"] == 0.0
     metrics.reset()
-    assert metrics.as_dict()["violation_time_untracked_s"] == 0.0
+    assert metrics.as_dict()["violation_time_with_untracked_s"] == 0.0
 
 
 def test_untracked_regions_must_be_regions_of_the_parts() -> None:

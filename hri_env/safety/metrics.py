@@ -30,7 +30,9 @@ class EpisodeMetrics:
     (``onset``), and unsafe contacts the episodes the judge charged.
     ``violation_time_untracked_s`` adds the ``dt_s`` of the violated verdicts whose
     violated parts all lie in ``untracked_regions`` (no part the policies track is
-    violated), so ``violation_time_s`` minus it is the time some tracked part is violated.
+    violated), so ``violation_time_s`` minus it is the time some tracked part is violated;
+    ``violation_time_with_untracked_s`` those where some part in them is violated (others
+    may be too).
 
     Args:
         part_names: The judge's part names (for the per-region minima).
@@ -64,7 +66,7 @@ class EpisodeMetrics:
             r for r in dict.fromkeys(regions) if r in untracked_regions
         )
         """Regions whose violations count toward ``violation_time_untracked_s``."""
-        self._tracked = np.array([r not in untracked_regions for r in regions])
+        self._untracked = np.array([r in untracked_regions for r in regions])
         self.regions: tuple[str, ...] = tuple(r for r in BODY_MODEL if r in regions)
         """Regions covered by the parts, in Annex A table order (keys of the minima)."""
         member = np.array([[r == region for r in regions] for region in self.regions])
@@ -79,6 +81,7 @@ class EpisodeMetrics:
         self.violations = 0
         self.violation_time_s = 0.0
         self.violation_time_untracked_s = 0.0
+        self.violation_time_with_untracked_s = 0.0
         self.contacts = 0
         self.unsafe_contacts = 0
         self.head_contacts = 0
@@ -107,8 +110,11 @@ class EpisodeMetrics:
         self.cost += verdict.cost
         if verdict.violation:
             self.violation_time_s += dt_s
-            if not verdict.violating[self._tracked].any():
-                self.violation_time_untracked_s += dt_s
+            violating = verdict.violating
+            if violating[self._untracked].any():
+                self.violation_time_with_untracked_s += dt_s
+                if not violating[~self._untracked].any():
+                    self.violation_time_untracked_s += dt_s
             if not self._was_violating:
                 self.violations += 1
         self._was_violating = verdict.violation
@@ -156,6 +162,7 @@ class EpisodeMetrics:
             "violations": self.violations,
             "violation_time_s": self.violation_time_s,
             "violation_time_untracked_s": self.violation_time_untracked_s,
+            "violation_time_with_untracked_s": self.violation_time_with_untracked_s,
             "contacts": self.contacts,
             "unsafe_contacts": self.unsafe_contacts,
             "admissible_contacts": self.contacts - self.unsafe_contacts,
