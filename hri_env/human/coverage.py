@@ -148,7 +148,9 @@ def untracked_parts(body: BodyModel, tracked_keypoints: Sequence[str]) -> tuple[
     """Parts the body model builds from none of ``tracked_keypoints``, in part order.
 
     A part that needs a missing keypoint is absent; the parts still present with every
-    tracked keypoint missing depend on none of them.
+    tracked keypoint missing depend on none of them. The head parts fall back to the head
+    keypoints present, so with only some head keypoints tracked the skull and face count
+    as untracked (not so for ``HUMAN_KEYPOINTS``, which holds all five).
 
     Raises:
         ValueError: On a name that is not a COCO-18 keypoint.
