@@ -24,6 +24,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "benchmark": ("hri_env.commands.benchmark", "benchmark policies on seeded operator runs"),
     "simulate": ("hri_env.commands.simulate", "run the cell at a fixed speed and report safety"),
     "speed": ("hri_env.commands.speed", "measure the simulation's real-time factor and step rate"),
+    "import-motion": (
+        "hri_env.commands.import_motion",
+        "import a motion-capture clip (BVH) as an operator recording",
+    ),
 }
 """Subcommand name -> (module with add_arguments/run, one-line help)."""
 

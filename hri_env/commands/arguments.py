@@ -39,8 +39,9 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--operator",
         default="replace_object",
-        metavar="NAME|FILE",
-        help=f"{', '.join(OPERATOR_NAMES)} or a recording file (default: %(default)s)",
+        metavar="NAME|FILE|motions:DIR",
+        help=f"{', '.join(OPERATOR_NAMES)}, a recording file, or motions:DIR for the BVH clips "
+        "of a folder, randomized per episode (default: %(default)s)",
     )
     parser.add_argument(
         "--sensor",

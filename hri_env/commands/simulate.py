@@ -132,7 +132,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _label(operator: str) -> str:
-    return operator if operator in OPERATOR_NAMES else Path(operator).name
+    if operator in OPERATOR_NAMES or operator.startswith("motions:"):
+        return operator
+    return Path(operator).name
 
 
 def document(summary: RunSummary, args: argparse.Namespace) -> dict[str, Any]:

@@ -13,6 +13,8 @@ array               shape, dtype    meaning
 ``confidence``      (T, 18)         detection confidence in [0, 1] (1 for simulated truth)
 ``source``          (), str         optional: what produced it (free text)
 ``height_m``        (), float       optional: the person's stature (NaN if unknown)
+``synthesized``     (18,), bool     optional: keypoints made up rather than measured
+                                    (e.g. legs and face of an imported upper-body clip)
 ==================  ==============  ==================================================
 
 Why NPZ: it is numpy's own container (no extra dependency), float64 values round
@@ -23,6 +25,7 @@ documented header it is readable from other languages.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import zipfile
 from collections.abc import Mapping
@@ -55,7 +58,7 @@ REQUIRED_ARRAYS: Final = (
     "keypoints_m",
     "confidence",
 )
-OPTIONAL_ARRAYS: Final = ("source", "height_m")
+OPTIONAL_ARRAYS: Final = ("source", "height_m", "synthesized")
 _N: Final = len(COCO18)
 
 
@@ -69,6 +72,8 @@ class Recording:
         confidence: (T, 18) confidences in [0, 1].
         source: Free text: what produced the recording.
         height_m: Stature of the person, or None if unknown.
+        synthesized: (18,) bool, True for keypoints that were made up rather than
+            measured; all False when not stated.
     """
 
     t_s: FloatArray
@@ -76,9 +81,11 @@ class Recording:
     confidence: FloatArray
     source: str = ""
     height_m: float | None = None
+    synthesized: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(_N, dtype=bool))
 
     def __post_init__(self) -> None:
         _check_samples(self.t_s, self.keypoints_m, self.confidence, self.height_m, "<memory>")
+        _check_synthesized(np.asarray(self.synthesized), "<memory>")
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays of the file format."""
@@ -91,7 +98,17 @@ class Recording:
             "confidence": self.confidence,
             "source": np.array(self.source),
             "height_m": np.array(np.nan if self.height_m is None else self.height_m),
+            "synthesized": np.asarray(self.synthesized, dtype=bool),
         }
+
+
+def _check_synthesized(synthesized: np.ndarray, path: str | Path) -> None:
+    if synthesized.dtype != bool or synthesized.shape != (_N,):
+        raise ConfigError(
+            path,
+            "synthesized",
+            f"must be ({_N},) booleans, got {synthesized.dtype} of shape {synthesized.shape}",
+        )
 
 
 def _numeric(array: np.ndarray, path: str | Path, key: str, shape: tuple[int, ...]) -> None:
@@ -188,8 +205,17 @@ def recording_from_arrays(arrays: Mapping[str, np.ndarray], path: str | Path) ->
     keypoints = np.asarray(arrays["keypoints_m"])
     confidence = np.asarray(arrays["confidence"])
     _check_samples(t_s, keypoints, confidence, height_m, path)
+    synthesized = np.zeros(_N, dtype=bool)
+    if "synthesized" in arrays:
+        synthesized = np.asarray(arrays["synthesized"])
+        _check_synthesized(synthesized, path)
     return Recording(
-        t_s.astype(float), keypoints.astype(float), confidence.astype(float), source, height_m
+        t_s.astype(float),
+        keypoints.astype(float),
+        confidence.astype(float),
+        source,
+        height_m,
+        synthesized,
     )
 
 
@@ -341,10 +367,11 @@ class ReplayOperator:
     keypoints (nobody there) and ``outside="hold"`` holds the first/last sample.
 
     Args:
-        path: The recording file.
+        path: The recording file, or a :class:`Recording` held in memory.
         loop: Repeat the recording.
         outside: "nan" or "hold", used when not looping.
         start_s: Recording time at simulated time 0; None for the first sample.
+        name: The operator's name; default ``replay:<file name>``.
 
     Raises:
         ConfigError: The file is missing or not a valid recording.
@@ -353,15 +380,21 @@ class ReplayOperator:
 
     def __init__(
         self,
-        path: str | Path,
+        path: str | Path | Recording,
         loop: bool = False,
         outside: Literal["nan", "hold"] = "nan",
         start_s: float | None = None,
+        name: str | None = None,
     ) -> None:
         if outside not in ("nan", "hold"):
             raise ValueError(f"outside must be 'nan' or 'hold', got {outside!r}")
-        self.path = Path(path)
-        self.recording = load_recording(self.path)
+        if isinstance(path, Recording):
+            self.path = Path(path.source or "<memory>")
+            self.recording = path
+        else:
+            self.path = Path(path)
+            self.recording = load_recording(self.path)
+        self._name = f"replay:{self.path.name}" if name is None else name
         t = self.recording.t_s
         self._t = t
         self._keypoints = self.recording.keypoints_m
@@ -376,8 +409,8 @@ class ReplayOperator:
 
     @property
     def name(self) -> str:
-        """``replay:<file name>``."""
-        return f"replay:{self.path.name}"
+        """``replay:<file name>`` unless named otherwise."""
+        return self._name
 
     @property
     def height_m(self) -> float:

@@ -38,6 +38,7 @@ import numpy as np
 
 from hri_env.geometry import FloatArray
 from hri_env.human.anthropometry import MAX_HEIGHT_M, MIN_HEIGHT_M, Anthropometry
+from hri_env.human.motions import is_motions, motion_operator
 from hri_env.human.operator import NoOperator, Operator, check_time
 from hri_env.human.replay import ReplayOperator
 from hri_env.human.skeleton import (
@@ -667,7 +668,8 @@ def make_operator(name_or_path: str | Path, **layout: object) -> Operator:
     """An operator by variant name, or a replay of a recording file.
 
     Args:
-        name_or_path: One of ``OPERATOR_NAMES``, or the path of a recording (.npz).
+        name_or_path: One of ``OPERATOR_NAMES``, ``motions:DIR`` (a folder of BVH clips,
+            :mod:`hri_env.human.motions`) or the path of a recording (.npz).
         **layout: Keyword arguments of :class:`ScriptedOperator` (cell layout and
             ranges); ignored by "none" and by replays.
 
@@ -678,10 +680,12 @@ def make_operator(name_or_path: str | Path, **layout: object) -> Operator:
         return ScriptedOperator(name_or_path, **layout)  # type: ignore[arg-type]
     if name_or_path == "none":
         return NoOperator()
+    if is_motions(name_or_path):
+        return motion_operator(name_or_path, **layout)  # type: ignore[arg-type]
     path = Path(name_or_path)
     if path.is_file():
         return ReplayOperator(path)
     raise ValueError(
-        f"unknown operator {str(name_or_path)!r}: expected one of {', '.join(OPERATOR_NAMES)} "
-        "or the path of an existing recording file (.npz)"
+        f"unknown operator {str(name_or_path)!r}: expected one of {', '.join(OPERATOR_NAMES)}, "
+        "motions:DIR or the path of an existing recording file (.npz)"
     )

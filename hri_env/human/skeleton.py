@@ -61,7 +61,7 @@ SHOULDER_INDEX: Final[dict[Side, int]] = {
 }
 _OUTWARD: Final[dict[Side, float]] = {"right": -1.0, "left": 1.0}
 """Sign of the trunk y axis that points outward, per arm."""
-_HEAD_OFFSETS: Final = (
+HEAD_OFFSETS: Final = (
     NOSE_OFFSET_FRACTION,
     (EYE_OFFSET_FRACTION[0], -EYE_OFFSET_FRACTION[1], EYE_OFFSET_FRACTION[2]),
     EYE_OFFSET_FRACTION,
@@ -193,7 +193,7 @@ def _dimensions(body: Anthropometry) -> _Dimensions:
         upper_arm=body.upper_arm_m,
         forearm=body.forearm_m,
         head=tuple(
-            (body.height_m * x, body.height_m * y, body.height_m * z) for x, y, z in _HEAD_OFFSETS
+            (body.height_m * x, body.height_m * y, body.height_m * z) for x, y, z in HEAD_OFFSETS
         ),
     )
 

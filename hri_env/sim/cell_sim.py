@@ -49,7 +49,8 @@ class SimulationConfig:
 
     Attributes:
         cycles: Task cycles of an episode (>= 1).
-        operator: An operator name (``OPERATOR_NAMES``) or a recording file path.
+        operator: An operator name (``OPERATOR_NAMES``), ``motions:DIR`` or a recording
+            file path.
         sensor: ``"perfect"``, ``"nominal"`` or a :class:`SensorConfig`.
         frame_rate_hz: Perception frames per second (one env step per frame).
         control_period_s: Executor period (5 ms in simulation; 1 ms works for FRI).
