@@ -56,7 +56,8 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         cell: A cell file path or a loaded :class:`CellSpec`; None is the paper cell.
         cycles: Task cycles of an episode; the episode terminates when they are done.
         operator: Operator name (``replace_object``, ``lean_in``, ``reach_across``,
-            ``walk_past``, ``none``) or a recording file.
+            ``walk_past``, ``none``), ``motions:DIR`` (BVH clips of a folder) or a
+            recording file.
         sensor: ``"nominal"`` or ``"perfect"``.
         frame_rate_hz: Perception frames (env steps) per second.
         control_period_s: Executor period inside a step.

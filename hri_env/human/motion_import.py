@@ -369,7 +369,9 @@ def retarget(clip: MocapClip, height_m: float) -> FloatArray:
     pelvis = p["pelvis"] * s
     standing = float(np.quantile(pelvis[:, 2], STANDING_QUANTILE))
     hip_mid = pelvis.copy()
-    hip_mid[:, 2] = body.hip_height_m + np.minimum(pelvis[:, 2] - standing, 0.0)
+    leg = body.thigh_m + body.shank_m
+    stand_z = body.ankle_height_m + math.sqrt(leg**2 - (0.5 * FOOT_SPREAD_M) ** 2)
+    hip_mid[:, 2] = stand_z + np.minimum(pelvis[:, 2] - standing, 0.0)
 
     def rotated_up(a: str, b: str) -> FloatArray:
         rest_dir = np.broadcast_to(_unit(rest[b] - rest[a]), (n, 3))
