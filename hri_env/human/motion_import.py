@@ -103,6 +103,10 @@ STANDING_QUANTILE: Final = 0.9
 FOOT_SPREAD_M: Final = 0.05
 """Ankles this much wider apart than the hips, in total (the skeleton's default)."""
 
+MIRROR_BELOW: Final = -0.1
+"""Mirror a clip only on clear evidence: a :func:`handedness_score` below this.
+Near zero (arms mostly stretched) the labels are kept."""
+
 _UP: Final = np.array([0.0, 0.0, 1.0])
 _AXIS_INDEX: Final = {"x": 0, "y": 1, "z": 2}
 
@@ -227,8 +231,8 @@ def handedness_score(positions_m: Mapping[str, FloatArray]) -> float:
     so upper arm x forearm points to the person's right, for both arms, in a
     right-handed frame. A negative mean (over both arms and every frame) means
     the labels contradict the geometry: a mirrored clip. Of the 21 clips of
-    ``shared/motions``, 20 score +0.02 to +0.9 (PickPlaceCloseHuman/3 scores
-    -0.02: its arms are mostly stretched, so it is a weak vote either way).
+    ``shared/motions``, 20 score +0.16 to +0.88; PickPlaceCloseHuman/3 scores
+    -0.01 (its arms are mostly stretched: no evidence either way).
     The head joint is no guide: in these clips it sits 3-19 cm behind the neck joint.
     """
     p = positions_m
@@ -259,7 +263,7 @@ def read_clip(
         up_axis: The file's vertical axis.
         joints: Role -> BVH joint name (every role of ``DEFAULT_JOINTS``).
         mirror: Mirror the clip (swap the geometry's sides); None decides from
-            :func:`handedness_score` (mirror when it is negative).
+            :func:`handedness_score` (mirror when it is below ``MIRROR_BELOW``).
 
     Raises:
         ValueError: Not a readable BVH file, a missing joint, unknown options, or
@@ -313,7 +317,7 @@ def read_clip(
     rest = {role: to_up @ rest_pos[name] for role, name in joints.items()}
     pelvis_rot = to_up @ world_rot[joints["pelvis"]] @ to_up.T
     if mirror is None:
-        mirror = handedness_score(positions) < 0.0
+        mirror = handedness_score(positions) < MIRROR_BELOW
     if mirror:
         m = np.diag([1.0, -1.0, 1.0])
         positions = {role: p @ m for role, p in positions.items()}
