@@ -9,6 +9,9 @@
 - :mod:`~hri_env.human.scripted`: scripted operators and :func:`make_operator`.
 - :mod:`~hri_env.human.replay`: the recording format, :class:`KeypointRecorder`,
   :class:`ReplayOperator`.
+- :mod:`~hri_env.human.motion_import`: motion capture (BVH) -> COCO-18 keypoints in the cell.
+- :mod:`~hri_env.human.motions`: ``motions:DIR``, recorded clips as a randomized
+  :class:`MotionOperator`.
 """
 
 from hri_env.human.anthropometry import Anthropometry
@@ -20,6 +23,7 @@ from hri_env.human.body import (
     grasp_points,
     present_parts,
 )
+from hri_env.human.motions import MotionOperator
 from hri_env.human.operator import HumanState, NoOperator, Operator
 from hri_env.human.replay import (
     FORMAT_VERSION,
@@ -50,6 +54,7 @@ __all__ = [
     "BodyModel",
     "HumanState",
     "KeypointRecorder",
+    "MotionOperator",
     "NoOperator",
     "Operator",
     "Pose",

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Final
 
 import numpy as np
+import pybvh
 
 from hri_env.geometry import FloatArray
 from hri_env.human.anthropometry import (
@@ -269,8 +270,6 @@ def read_clip(
         ValueError: Not a readable BVH file, a missing joint, unknown options, or
             non-finite values.
     """
-    import pybvh
-
     path = Path(path)
     if unit not in BVH_UNITS_M:
         raise ValueError(f"unit must be one of {', '.join(BVH_UNITS_M)}, got {unit!r}")
@@ -337,7 +336,9 @@ def _min_rotation_apply(a: FloatArray, b: FloatArray, v: FloatArray) -> FloatArr
     return v * c + np.cross(k, v) + k * kv / np.maximum(1.0 + c, 1e-9)
 
 
-def _knees(hip: FloatArray, ankle: FloatArray, forward: FloatArray, body: Anthropometry):
+def _knees(
+    hip: FloatArray, ankle: FloatArray, forward: FloatArray, body: Anthropometry
+) -> tuple[FloatArray, FloatArray]:
     """Knee positions bending forward, and the ankles pulled in where out of reach."""
     thigh, shank = body.thigh_m, body.shank_m
     d_vec = ankle - hip
