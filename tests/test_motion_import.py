@@ -303,3 +303,37 @@ def test_real_clips_import_plausibly(path, height_m):
     pelvis = 0.5 * (rec.keypoints_m[:, IDX["r_hip"]] + rec.keypoints_m[:, IDX["l_hip"]])
     assert pelvis[:, 0].min() > 1.3  # never inside the table
     assert np.isfinite(rec.keypoints_m).all()
+
+
+# Vicon joint positions (mm, Vicon frame: z up) of frame 1100 of the recording that
+# assets/motions/PickPlaceCloseHuman/0.bvh was converted from (the authors' 0.csv in
+# JakobThumm/human-robot-animations, MIT); BVH frame 1104 (a few missing frames were
+# dropped). The person had turned about 90 degrees from the calibration pose.
+VICON_FRAME_1100_MM = {
+    "pelvis": (281.193237, -571.157104, 185.921021),
+    "neck": (304.854065, -547.448486, 514.157349),
+    "head": (484.767883, -546.859558, 931.422668),
+    "l_shoulder": (301.665161, -675.402527, 513.803772),
+    "r_shoulder": (380.753082, -402.585083, 494.895111),
+    "r_elbow": (480.769653, -123.340363, 566.621277),
+    "r_wrist": (373.406403, 117.290916, 550.197876),
+}
+
+
+def _vicon_errors_mm(convention):
+    clip = read_clip(ASSETS / "PickPlaceCloseHuman" / "0.bvh", convention=convention, mirror=False)
+    errors = {}
+    for role, (x, y, z) in VICON_FRAME_1100_MM.items():
+        expected = np.array([-y, x, z]) / 1000.0  # Vicon (x, y, z) -> BVH (x, z, -y) -> cell
+        errors[role] = 1000.0 * np.linalg.norm(clip.positions_m[role][1104] - expected)
+    return errors
+
+
+def test_zxy_extrinsic_reproduces_the_vicon_positions():
+    errors = _vicon_errors_mm("zxy-extrinsic")
+    for role in ("pelvis", "neck", "head", "l_shoulder", "r_shoulder"):
+        assert errors[role] < 12.0, (role, errors[role])
+    # the fixed BVH upper arm (0.34 m) against Vicon segment origins 0.21-0.34 m apart
+    assert errors["r_elbow"] < 40.0 and errors["r_wrist"] < 40.0
+    standard = _vicon_errors_mm("channels")
+    assert min(standard[r] for r in ("neck", "head", "l_shoulder", "r_shoulder")) > 300.0
