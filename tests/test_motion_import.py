@@ -1,11 +1,13 @@
 """BVH import: rotation conventions, reading hand-made files, retargeting, placement, checks."""
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from hri_env.cli import main
 from hri_env.human import Anthropometry
 from hri_env.human.motion_import import (
     SYNTHESIZED,
@@ -337,3 +339,15 @@ def test_zxy_extrinsic_reproduces_the_vicon_positions():
     assert errors["r_elbow"] < 40.0 and errors["r_wrist"] < 40.0
     standard = _vicon_errors_mm("channels")
     assert min(standard[r] for r in ("neck", "head", "l_shoulder", "r_shoulder")) > 300.0
+
+
+def test_import_motion_strict_and_mirror(tmp_path, capsys):
+    fast = write_bvh(tmp_path / "fast.bvh", [((100.0 * k, 1000, 0), {}) for k in range(5)])
+    argv = ["import-motion", str(fast), "--out", str(tmp_path / "f.npz"), "--json"]
+    assert main(argv) == 0  # 10 m/s of the whole body: written, check failed
+    report = json.loads(capsys.readouterr().out)
+    assert not {c["name"]: c for c in report["checks"]}["hand speed, maximum"]["ok"]
+    assert main([*argv, "--strict"]) == 1
+    capsys.readouterr()
+    assert main([*argv, "--mirror", "yes"]) == 0
+    assert json.loads(capsys.readouterr().out)["mirrored_input"] is True
