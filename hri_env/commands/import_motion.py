@@ -66,7 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--height", type=_finite, metavar="M", help="stature (default: the performer's estimate)"
     )
     parser.add_argument(
-        "--side", choices=SIDES, help="table edge to work at (default: the cell's approach side)"
+        "--side",
+        choices=SIDES,
+        help="table edge to work at (default: the cell's approach side); write --side=-y",
     )
     parser.add_argument(
         "--offset", type=_offset, default=(0.0, 0.0), metavar="X,Y", help="shift (m, base frame)"
