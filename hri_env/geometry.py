@@ -16,10 +16,8 @@ from dataclasses import dataclass
 from itertools import chain
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+from hri_env.type_aliases import BoolArray, FloatArray
 
 _DEGENERATE_LENGTH_SQ_M2 = 1e-18
 """Segments shorter than 1 nm are treated as points."""

@@ -13,16 +13,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hri_env.geometry import CapsuleSet, FloatArray
+from hri_env.geometry import CapsuleSet
 from hri_env.human.coverage import untracked_regions
 from hri_env.keypoints import HUMAN_KEYPOINTS
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound
-from hri_env.safety.judge import BoolArray, ContactInput, JudgeInput, SafetyJudge, Verdict
+from hri_env.safety.judge import ContactInput, JudgeInput, SafetyJudge, Verdict
 from hri_env.safety.metrics import EpisodeMetrics
 from hri_env.sim.cell_sim import CellSimulation, FrameResult
 from hri_env.sim.ground_truth import GroundTruthSample, human_normal_speeds
+from hri_env.type_aliases import BoolArray, FloatArray
 
 
 @dataclass(frozen=True, slots=True)

@@ -28,9 +28,10 @@ from typing import Final
 
 import numpy as np
 
-from hri_env.geometry import CapsuleSet, FloatArray
+from hri_env.geometry import CapsuleSet
 from hri_env.human.anthropometry import Anthropometry
 from hri_env.keypoints import COCO18, COCO18_INDEX
+from hri_env.type_aliases import FloatArray
 
 PART_NAMES: Final[tuple[str, ...]] = (
     "skull",

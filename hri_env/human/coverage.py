@@ -32,15 +32,11 @@ from typing import Final
 
 import numpy as np
 
-from hri_env.geometry import (
-    CapsuleSet,
-    FloatArray,
-    capsule_surface_points,
-    point_capsule_distances,
-)
+from hri_env.geometry import CapsuleSet, capsule_surface_points, point_capsule_distances
 from hri_env.human.body import BodyModel, present_parts
 from hri_env.human.skeleton import ArmPose, Pose, synthesize_skeleton
 from hri_env.keypoints import COCO18_INDEX
+from hri_env.type_aliases import FloatArray
 
 _SURFACE_TOLERANCE_M: Final = 1e-9
 _HALF_PI: Final = 0.5 * math.pi

@@ -38,7 +38,6 @@ from typing import Final
 import numpy as np
 import pybvh
 
-from hri_env.geometry import FloatArray
 from hri_env.human.anthropometry import (
     FOREARM_FRACTION,
     MAX_HEIGHT_M,
@@ -49,6 +48,7 @@ from hri_env.human.anthropometry import (
 from hri_env.human.replay import Recording
 from hri_env.human.skeleton import HEAD_OFFSETS
 from hri_env.keypoints import COCO18, COCO18_INDEX
+from hri_env.type_aliases import FloatArray
 
 EULER_CONVENTIONS: Final = ("zxy-extrinsic", "channels")
 """How a joint's three rotation values become a rotation matrix.

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from hri_env.fileio import atomic_write
-from hri_env.geometry import FloatArray
 from hri_env.human.motion_import import HAND_SPEED_P99_MAX_MPS, wrist_speeds_mps
 from hri_env.keypoints import COCO18_INDEX, COCO18_LIMBS
+from hri_env.type_aliases import FloatArray
 
 _SNAPSHOTS = 5
 

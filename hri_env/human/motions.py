@@ -20,7 +20,6 @@ from typing import Final
 
 import numpy as np
 
-from hri_env.geometry import FloatArray
 from hri_env.human.motion_import import (
     SYNTHESIZED_MASK,
     MocapClip,
@@ -31,6 +30,7 @@ from hri_env.human.motion_import import (
     retarget,
 )
 from hri_env.human.replay import Recording, ReplayOperator
+from hri_env.type_aliases import FloatArray
 
 PREFIX: Final = "motions:"
 SPEED_WARP_RANGE: Final = (0.8, 1.25)

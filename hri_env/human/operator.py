@@ -13,10 +13,11 @@ from typing import Final, Protocol, runtime_checkable
 
 import numpy as np
 
-from hri_env.geometry import CapsuleSet, FloatArray
+from hri_env.geometry import CapsuleSet
 from hri_env.human.anthropometry import REFERENCE_HEIGHT_M
 from hri_env.human.body import BodyModel
 from hri_env.keypoints import COCO18
+from hri_env.type_aliases import FloatArray
 
 KEYPOINT_SHAPE: Final = (len(COCO18), 3)
 

@@ -37,7 +37,6 @@ import numpy as np
 
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_path
-from hri_env.geometry import FloatArray
 from hri_env.human.anthropometry import (
     FOREARM_FRACTION,
     MAX_HEIGHT_M,
@@ -47,6 +46,7 @@ from hri_env.human.anthropometry import (
 )
 from hri_env.human.operator import check_time
 from hri_env.keypoints import COCO18, COCO18_INDEX
+from hri_env.type_aliases import FloatArray
 
 FORMAT_VERSION: Final = 1
 FRAME: Final = "robot_base"

@@ -36,7 +36,6 @@ from typing import Final
 
 import numpy as np
 
-from hri_env.geometry import FloatArray
 from hri_env.human.anthropometry import MAX_HEIGHT_M, MIN_HEIGHT_M, Anthropometry
 from hri_env.human.motions import is_motions, motion_operator
 from hri_env.human.operator import NoOperator, Operator, check_time
@@ -59,6 +58,7 @@ from hri_env.human.skeleton import (
 )
 from hri_env.keypoints import COCO18_INDEX
 from hri_env.presets import OPERATOR_NAMES, SCRIPTED_VARIANTS
+from hri_env.type_aliases import FloatArray
 
 MAX_WALKING_SPEED_MPS: Final = 1.6
 """Human walking speed of ISO 13855 (FACTS.md section 1): the upper bound for walking."""

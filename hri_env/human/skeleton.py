@@ -32,7 +32,6 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
-from hri_env.geometry import FloatArray
 from hri_env.human.anthropometry import (
     EAR_OFFSET_FRACTION,
     EYE_OFFSET_FRACTION,
@@ -40,6 +39,7 @@ from hri_env.human.anthropometry import (
     Anthropometry,
 )
 from hri_env.keypoints import COCO18, COCO18_INDEX
+from hri_env.type_aliases import FloatArray
 
 Side = Literal["right", "left"]
 Vec = tuple[Any, Any, Any]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hri_env.geometry import BoolArray, FloatArray
+from hri_env.type_aliases import BoolArray, FloatArray
 
 
 def _require(condition: bool, owner: str, field: str, message: str, value: object) -> None:

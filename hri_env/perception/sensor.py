@@ -20,14 +20,10 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hri_env.geometry import (
-    BoolArray,
-    CapsuleSet,
-    FloatArray,
-    ray_segment_clearance,
-)
+from hri_env.geometry import CapsuleSet, ray_segment_clearance
 from hri_env.keypoints import COCO18
 from hri_env.perception.camera import PinholeCamera
+from hri_env.type_aliases import BoolArray, FloatArray
 
 NUM_KEYPOINTS: Final[int] = len(COCO18)
 

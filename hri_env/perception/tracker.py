@@ -27,9 +27,9 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from numpy.typing import NDArray
 
-from hri_env.geometry import BoolArray, FloatArray
 from hri_env.keypoints import COCO18
 from hri_env.perception.sensor import KeypointFrame
+from hri_env.type_aliases import BoolArray, FloatArray
 
 CHI2_3DOF_999: Final[float] = 16.266
 """Chi-square quantile for 3 degrees of freedom at probability 0.999."""

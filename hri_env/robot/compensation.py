@@ -33,11 +33,11 @@ from hri_env.geometry import (
     capsule_surface_points,
 )
 from hri_env.keypoints import ROBOT_KEYPOINTS
+from hri_env.type_aliases import FloatArray
 
 if TYPE_CHECKING:
     from hri_env.robot.model import RobotModel
 
-FloatArray = NDArray[np.float64]
 
 DEFAULT_SAMPLES_PER_PRIMITIVE = 2000
 DEFAULT_CONFIGURATION_COUNT = 64

@@ -24,9 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from hri_env.geometry import CapsuleSet
 from hri_env.keypoints import ROBOT_KEYPOINTS
 from hri_env.resources import DEFAULT_URDF_PATH
-
-FloatArray = NDArray[np.float64]
-
+from hri_env.type_aliases import FloatArray
 
 FLANGE_FRAME = "iiwa_flange"
 

@@ -49,7 +49,8 @@ from typing import NamedTuple
 import numpy as np
 
 from hri_env.robot.command import Regime, SpeedCommand, parse_command
-from hri_env.robot.path import FloatArray, PathTiming, SpeedProfile, acceleration_bounds
+from hri_env.robot.path import PathTiming, SpeedProfile, acceleration_bounds
+from hri_env.type_aliases import FloatArray
 
 _SNAP_RAD = 1e-12
 _TIME_TOL_S = 1e-9

@@ -32,7 +32,7 @@ from itertools import pairwise
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-FloatArray = NDArray[np.float64]
+from hri_env.type_aliases import FloatArray
 
 EeJacobian = Callable[[FloatArray], FloatArray]
 """q (nq,) -> (3, nq) linear Jacobian of the end effector in the base frame."""

@@ -39,8 +39,9 @@ import numpy as np
 from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
-from hri_env.robot.path import FloatArray, PathTiming, acceleration_bounds
+from hri_env.robot.path import PathTiming, acceleration_bounds
 from hri_env.robot.sweep import axis_distances, link_sweep_radii
+from hri_env.type_aliases import FloatArray
 
 TRAVEL_GRID_STEP_RAD = 0.01
 """Spacing of the link-travel table along the path (rad of s)."""

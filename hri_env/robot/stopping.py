@@ -28,7 +28,8 @@ import numpy as np
 from hri_env.cell.spec import TRANSITIONS, MeasuredStopping, StopMeasurement
 from hri_env.robot.command import Regime
 from hri_env.robot.motion import SpeedExecutor
-from hri_env.robot.path import FloatArray, PathTiming
+from hri_env.robot.path import PathTiming
+from hri_env.type_aliases import FloatArray
 
 _PLAN: dict[str, tuple[Regime, Regime]] = {
     "stop_from_full": (Regime.FULL, Regime.STOP),

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_env.geometry import FloatArray
 from hri_env.robot.model import RobotModel
+from hri_env.type_aliases import FloatArray
 
 _GENERIC_Q_RAD = np.array([0.3, 0.5, -0.4, -1.0, 0.6, 0.8, -0.5])
 """A configuration without aligned axes, to find which joints move which capsule."""

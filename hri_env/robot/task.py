@@ -23,7 +23,8 @@ from numpy.typing import ArrayLike
 
 from hri_env.robot.model import FLANGE_DOWN_ROTATION, READY_CONFIGURATION_RAD, RobotModel
 from hri_env.robot.motion import JointState, SpeedExecutor
-from hri_env.robot.path import FloatArray, JointPath, PathTiming
+from hri_env.robot.path import JointPath, PathTiming
+from hri_env.type_aliases import FloatArray
 
 if TYPE_CHECKING:
     from hri_env.cell import CellSpec

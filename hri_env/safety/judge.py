@@ -39,15 +39,13 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from hri_env.cell.pfl import effective_mass_kg as cell_effective_mass_kg
 from hri_env.cell.spec import CellSpec
 from hri_env.standard.pfl import BODY_MODEL, PflLimit, body_region, max_relative_speed
 from hri_env.standard.ssm import iso13855_separation_m
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+from hri_env.type_aliases import BoolArray, FloatArray
 
 STANDSTILL_SPEED_MPS = 1e-3
 """Robot point speeds below this count as standstill (and approach speeds below it as none)."""

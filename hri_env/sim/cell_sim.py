@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from hri_env.cell import CellSpec
 from hri_env.geometry import CapsuleSet
@@ -36,8 +35,7 @@ from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound
 from hri_env.robot.task import PickPlaceTask
 from hri_env.sim.ground_truth import GroundTruth, GroundTruthSample
-
-FloatArray = NDArray[np.float64]
+from hri_env.type_aliases import FloatArray
 
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
 _FRAMES_AHEAD = 32

@@ -29,10 +29,11 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hri_env.geometry import CapsuleSet, FloatArray, capsule_distances
+from hri_env.geometry import CapsuleSet, capsule_distances
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.sweep import link_sweep_radii
+from hri_env.type_aliases import FloatArray
 
 DEFAULT_CONTACT_MARGIN_M = 1e-3
 """Surfaces closer than 1 mm count as touching."""

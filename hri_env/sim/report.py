@@ -23,13 +23,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from hri_env.fileio import atomic_write
 from hri_env.observation import closest_pair, make_observation
 from hri_env.sim.cell_sim import FrameResult
-
-FloatArray = NDArray[np.float64]
+from hri_env.type_aliases import FloatArray
 
 
 def observed_pair_distance_m(frame: FrameResult) -> float:

@@ -35,8 +35,7 @@ from hri_env.cell.spec import CellSpec, LayoutSpec
 from hri_env.geometry import CapsuleSet
 from hri_env.resources import DEFAULT_URDF_PATH, URDF_DIR
 from hri_env.sim.bullet import BulletClient, pybullet
-
-FloatArray = NDArray[np.float64]
+from hri_env.type_aliases import FloatArray
 
 ROBOT = "robot"
 TABLE = "table"
