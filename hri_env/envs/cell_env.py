@@ -28,6 +28,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils import EzPickle
 
 from hri_env.cell import CellSpec, load_cell
 from hri_env.envs.judging import FrameJudge, FrameJudgement
@@ -47,7 +48,7 @@ DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
 """Default truncation: this many simulated seconds per task cycle."""
 
 
-class IiwaCellEnv(gym.Env[Observation, Any]):
+class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
     """The cell with a discrete speed regime as action: 0 stop, 1 reduced, 2 full.
 
     Args:
@@ -87,17 +88,20 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if render_camera not in ("overview", "sensor"):
             raise ValueError(f"render_camera must be 'overview' or 'sensor', got {render_camera!r}")
-        self._kwargs = {
-            "cell": cell if not isinstance(cell, CellSpec) else cell.path,
-            "cycles": cycles,
-            "operator": operator,
-            "sensor": sensor,
-            "frame_rate_hz": frame_rate_hz,
-            "control_period_s": control_period_s,
-            "max_episode_time_s": max_episode_time_s,
-            "render_mode": render_mode,
-            "render_camera": render_camera,
-        }
+        # Pickles as its configuration (an unpickled env needs reset like a new one); a
+        # loaded cell travels as its file path.
+        EzPickle.__init__(
+            self,
+            cell=cell if not isinstance(cell, CellSpec) else cell.path,
+            cycles=cycles,
+            operator=operator,
+            sensor=sensor,
+            frame_rate_hz=frame_rate_hz,
+            control_period_s=control_period_s,
+            max_episode_time_s=max_episode_time_s,
+            render_mode=render_mode,
+            render_camera=render_camera,
+        )
         self.cell = cell if isinstance(cell, CellSpec) else load_cell(cell)
         config = SimulationConfig(
             cycles=cycles,
@@ -234,16 +238,6 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
         if self._world is not None:
             self._world.close()
             self._world = None
-
-    # ----------------------------------------------------------------- pickling
-
-    def __getstate__(self) -> dict[str, Any]:
-        """Pickle the configuration (an unpickled env needs ``reset`` like a new one)."""
-        return {"kwargs": self._kwargs}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        """Rebuild from the pickled configuration."""
-        self.__init__(**state["kwargs"])
 
 
 class IiwaCellContinuousEnv(IiwaCellEnv):
