@@ -3,7 +3,21 @@
 import numpy as np
 import pytest
 
+from hri_env.cell import CellSpec, load_cell
+from hri_env.robot.model import RobotModel
 from hri_env.robot.path import JointPath, PathTiming
+
+
+@pytest.fixture(scope="session")
+def robot_model() -> RobotModel:
+    """The iiwa 7 model, built once per test session (its caches are keyed by input)."""
+    return RobotModel()
+
+
+@pytest.fixture(scope="session")
+def paper_cell() -> CellSpec:
+    """The shipped paper cell, loaded once per test session."""
+    return load_cell()
 
 
 @pytest.fixture

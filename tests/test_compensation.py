@@ -49,8 +49,8 @@ def _by_hand() -> dict[str, float]:
 
 
 @pytest.fixture(scope="module")
-def model() -> RobotModel:
-    return RobotModel()
+def model(robot_model: RobotModel) -> RobotModel:
+    return robot_model
 
 
 @pytest.fixture(scope="module")

@@ -18,8 +18,8 @@ joint 5 at x = 0.6075 m (link 4, radius 0.07 m, between them)."""
 
 
 @pytest.fixture(scope="module")
-def robot():
-    return RobotModel()
+def robot(robot_model: RobotModel) -> RobotModel:
+    return robot_model
 
 
 @pytest.fixture(scope="module")

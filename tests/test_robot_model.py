@@ -26,8 +26,8 @@ APPROACH_HEIGHT_M = 0.15  # approach pose above the grasp pose
 
 
 @pytest.fixture(scope="module")
-def model() -> RobotModel:
-    return RobotModel()
+def model(robot_model: RobotModel) -> RobotModel:
+    return robot_model
 
 
 @pytest.fixture(scope="module")

@@ -17,13 +17,12 @@ from hri_env.robot.stop_audit import SEGMENT_KINDS, audit_stops, summarize
 from hri_env.robot.stop_bound import StopBound
 from hri_env.robot.task import PickPlaceTask
 
-CELL = load_cell()
 FOLLOW_S = 0.067 + 1 / 30 + 0.02
 
 
 @pytest.fixture(scope="module")
-def task():
-    return PickPlaceTask.from_cell(CELL, RobotModel(CELL.robot.urdf_path), cycles=2)
+def task(paper_cell, robot_model):
+    return PickPlaceTask.from_cell(paper_cell, robot_model, cycles=2)
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +109,7 @@ def test_real_stops_stay_within_the_bound(cell):
     assert summary["max_real_time_s"] > 0.9
 
 
-def test_audit_judge_command_json():
+def test_audit_judge_command_json(robot_model):
     out = subprocess.run(
         [sys.executable, "-m", "hri_env.cli", "audit-judge", "--points", "2", "--json"],
         capture_output=True, text=True, check=False,
@@ -119,7 +118,7 @@ def test_audit_judge_command_json():
     data = json.loads(out.stdout)
     assert data["reaction_time_s"] == pytest.approx(0.067 + 1 / 30)
     assert data["min_travel_margin_m"] >= 0 and data["min_time_margin_s"] >= 0
-    assert set(data["links"]) == set(RobotModel().link_names)
+    assert set(data["links"]) == set(robot_model.link_names)
     assert math.isfinite(data["links"]["iiwa_link_7"]["median_bound_over_real"])
 
 

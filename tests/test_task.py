@@ -21,8 +21,8 @@ def cell():
 
 
 @pytest.fixture(scope="module")
-def model():
-    return RobotModel()
+def model(robot_model: RobotModel) -> RobotModel:
+    return robot_model
 
 
 @pytest.fixture(scope="module")

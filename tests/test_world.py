@@ -8,7 +8,6 @@ import pytest
 from hri_env.cell import load_cell
 from hri_env.geometry import CapsuleSet
 from hri_env.resources import DEFAULT_URDF_PATH
-from hri_env.robot.model import RobotModel
 from hri_env.sim.world import BulletWorld, urdf_with_capsules
 
 Q_READY = np.array([0.0, 0.4, 0.0, -1.6, 0.0, math.pi - 2.0, 0.0])
@@ -30,10 +29,10 @@ def ball(x, y, z, radius=0.05, name="ball"):
     return CapsuleSet((name,), point, point.copy(), np.array([radius]))
 
 
-def test_loads_the_cell_with_named_bodies(world, cell):
+def test_loads_the_cell_with_named_bodies(world, cell, robot_model):
     expected = {"robot", "table", "floor", "camera_mount", "object_0", "object_1"}
     assert expected == set(world.body_names)
-    assert world.joint_names == RobotModel().joint_names
+    assert world.joint_names == robot_model.joint_names
     assert world.link_names("robot")[0] == "iiwa_link_0"
     assert world.link_index("robot", "iiwa_link_0") == -1
     position, _ = world.client.getBasePositionAndOrientation(world.body_id("object_1"))
@@ -64,8 +63,8 @@ def test_camera_mount_aims_at_the_look_at_point(world, cell):
     np.testing.assert_allclose(state[4], camera.position_m, atol=1e-9)
 
 
-def test_robot_pose_matches_the_pinocchio_model(world):
-    model = RobotModel()
+def test_robot_pose_matches_the_pinocchio_model(world, robot_model):
+    model = robot_model
     world.set_robot_joint_positions(Q_READY)
     client = world.client
     robot = world.body_id("robot")
@@ -200,11 +199,11 @@ def test_close_is_idempotent_and_later_use_fails(cell):
         _ = world.client
 
 
-def test_urdf_capsules_replace_cylinder_and_end_spheres():
+def test_urdf_capsules_replace_cylinder_and_end_spheres(robot_model):
     root = ET.fromstring(urdf_with_capsules(DEFAULT_URDF_PATH))
     collisions = root.findall("link/collision")
     capsules = root.findall("link/collision/geometry/capsule")
-    assert len(capsules) == len(collisions) == len(RobotModel().link_names)
+    assert len(capsules) == len(collisions) == len(robot_model.link_names)
     assert not root.findall("link/collision/geometry/cylinder")
     assert not root.findall("link/collision/geometry/sphere")
     assert root.findall("link/visual/geometry/cylinder")
