@@ -18,11 +18,11 @@ from dataclasses import dataclass, fields
 from typing import Final
 
 import numpy as np
-from numpy.typing import NDArray
 
-from hri_env.geometry import CapsuleSet, ray_segment_clearance
+from hri_env.geometry import CapsuleSet
 from hri_env.keypoints import COCO18
 from hri_env.perception.camera import PinholeCamera
+from hri_env.perception.occlusion import IgnoreSets, Occlusion
 from hri_env.type_aliases import BoolArray, FloatArray
 
 NUM_KEYPOINTS: Final[int] = len(COCO18)
@@ -207,11 +207,6 @@ class KeypointFrame:
     measurement_std_m: FloatArray | None = None
 
 
-IgnoreSets = Sequence[Sequence[int]]
-"""For each COCO-18 keypoint, indices of capsules that may not hide it (its own body parts)."""
-_IndexSets = tuple[tuple[int, ...], ...]
-
-
 class KeypointSensor:
     """The camera + pose estimator: true keypoints in, delayed noisy detections out.
 
@@ -262,9 +257,11 @@ class KeypointSensor:
         self._rng: np.random.Generator | None = None
         self._queue: deque[KeypointFrame] = deque()
         self._next_capture_s = 0.0
-        self._ignore_cache: dict[tuple, FloatArray] = {}
-        self._last_ignore: tuple[tuple[int, ...], tuple, FloatArray] | None = None
-        self._stack_buffers: dict[tuple[int, ...], tuple[FloatArray, FloatArray, FloatArray]] = {}
+        self._occlusion = Occlusion(
+            camera.position_m,
+            margin_m=config.occlusion_margin_m,
+            edge_band_m=config.edge_band_m if config.occluder_depth_at_edges else None,
+        )
 
     @property
     def period_s(self) -> float:
@@ -351,7 +348,7 @@ class KeypointSensor:
             return self._queue_frame(t_s, np.full((NUM_KEYPOINTS, 3), np.nan), seen)
         depth_read = z
         if cfg.occlusion and occluders:
-            hidden, edge_rows, edge_depth = self._occlusion(kp, pc, occluders, ignore)
+            hidden, edge_rows, edge_depth = self._occlusion.hidden(kp, pc, occluders, ignore)
             seen &= ~hidden
             if edge_rows is not None:
                 depth_read = z.copy()
@@ -447,132 +444,3 @@ class KeypointSensor:
         while self._queue and self._queue[0].t_available_s <= t_s + 1e-12:
             out.append(self._queue.popleft())
         return out
-
-    def _occlusion(
-        self,
-        kp: FloatArray,
-        pc: FloatArray,
-        occluders: Sequence[CapsuleSet],
-        ignore: Sequence[IgnoreSets | None] | None,
-    ) -> tuple[BoolArray, NDArray[np.intp] | None, FloatArray | None]:
-        """Keypoints hidden by the occluders, and those seen at an occluder's depth.
-
-        Args:
-            kp: (18, 3) true keypoints, base frame.
-            pc: (18, 3) the same in the camera frame.
-            occluders: Capsule sets that can hide keypoints.
-            ignore: Per occluder set, the capsules that may not hide each keypoint.
-
-        Returns:
-            ``(hidden, edge_rows, edge_depth_m)``: keypoints to drop; the keypoints hidden
-            only by an occluder's edge (None when there are none or the option is off) and
-            the camera depth of the occluder along their sight lines.
-        """
-        cfg = self.config
-        starts, ends, radius = self._stack(occluders)
-        clearance, along = ray_segment_clearance(
-            self.camera.position_m, kp, starts, ends, radius, cfg.occlusion_margin_m
-        )
-        if ignore is not None:
-            clearance += self._ignore_offsets(occluders, ignore)
-        # fmin skips NaN: an absent capsule (NaN end points) or keypoint never blocks.
-        worst_m = np.fmin.reduce(clearance, axis=1)
-        hidden = worst_m < 0.0
-        if not cfg.occluder_depth_at_edges:
-            return hidden, None, None
-        at_edge = hidden & (worst_m > -cfg.edge_band_m)
-        rows = at_edge.nonzero()[0]
-        if not len(rows):
-            return hidden, None, None
-        clearance = clearance[rows]
-        # Entry of the sight line into the capsule, as for a sphere of the capsule's radius
-        # around the closest axis point (exact for spheres, slightly deep for slanted
-        # cylinders): along - sqrt(r^2 - axis^2), with axis = clearance + r.
-        chord_sq = -clearance * (clearance + radius + radius)
-        entry_m = along[rows] - np.sqrt(np.maximum(chord_sq, 0.0))
-        entry_m = np.where(clearance < 0.0, entry_m, np.inf).min(axis=1)
-        p = pc[rows]
-        depth_m = p[:, 2] * entry_m / np.maximum(np.sqrt((p * p).sum(axis=1)), 1e-12)
-        hidden[rows] = False
-        return hidden, rows, depth_m
-
-    def _stack(self, occluders: Sequence[CapsuleSet]) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The occluders' starts, ends and radii stacked, in buffers reused per set sizes.
-
-        Copying into kept buffers costs a few slice assignments, where building a joined
-        ``CapsuleSet`` costs about ten times more.
-        """
-        sizes = tuple(len(o) for o in occluders)
-        buffers = self._stack_buffers.get(sizes)
-        if buffers is None:
-            total = sum(sizes)
-            buffers = (np.empty((total, 3)), np.empty((total, 3)), np.empty(total))
-            self._stack_buffers[sizes] = buffers
-        starts, ends, radius = buffers
-        low = 0
-        for occluder, size in zip(occluders, sizes, strict=True):
-            high = low + size
-            starts[low:high] = occluder.start_m
-            ends[low:high] = occluder.end_m
-            radius[low:high] = occluder.radius_m
-            low = high
-        return buffers
-
-    def _ignore_offsets(
-        self, occluders: Sequence[CapsuleSet], ignore: Sequence[IgnoreSets | None]
-    ) -> FloatArray:
-        """(18, N): +inf for the capsules that may not hide each keypoint, else 0; cached."""
-        if len(ignore) != len(occluders):
-            raise ValueError(
-                f"ignore must have one entry per occluder set ({len(occluders)}), got {len(ignore)}"
-            )
-        sizes = tuple(len(o) for o in occluders)
-        # Fast path: the same index-set objects as last time (the simulation passes the body
-        # model's constant tuples every frame); only kept for tuples, which cannot change.
-        last = self._last_ignore
-        if (
-            last is not None
-            and last[0] == sizes
-            and len(last[1]) == len(ignore)
-            and all(a is b for a, b in zip(last[1], ignore, strict=True))
-        ):
-            return last[2]
-        key = (sizes, _hashable(ignore))
-        mask = self._ignore_cache.get(key)
-        if mask is None:
-            mask = np.where(_build_ignore_mask(sizes, key[1]), np.inf, 0.0)
-            self._ignore_cache[key] = mask
-        immutable = all(sets is None or _all_tuples(sets) for sets in ignore)
-        self._last_ignore = (sizes, tuple(ignore), mask) if immutable else None
-        return mask
-
-
-def _all_tuples(sets: IgnoreSets) -> bool:
-    """Whether ``sets`` and every index set in it are tuples (so they cannot change)."""
-    return type(sets) is tuple and all(type(indices) is tuple for indices in sets)
-
-
-def _hashable(ignore: Sequence[IgnoreSets | None]) -> tuple[_IndexSets | None, ...]:
-    """``ignore`` as nested tuples."""
-    return tuple(None if sets is None else tuple(map(tuple, sets)) for sets in ignore)
-
-
-def _build_ignore_mask(
-    sizes: tuple[int, ...], ignore: tuple[tuple[tuple[int, ...], ...] | None, ...]
-) -> BoolArray:
-    """(18, sum(sizes)) mask from per-occluder, per-keypoint capsule index sets."""
-    mask = np.zeros((NUM_KEYPOINTS, sum(sizes)), dtype=bool)
-    offsets = np.cumsum((0, *sizes[:-1]))
-    for i, (size, offset, sets) in enumerate(zip(sizes, offsets, ignore, strict=True)):
-        if sets is None:
-            continue
-        if len(sets) != NUM_KEYPOINTS:
-            raise ValueError(f"ignore[{i}] must hold one index set per keypoint, got {len(sets)}")
-        for kp_index, indices in enumerate(sets):
-            bad = [j for j in indices if not 0 <= j < size]
-            if bad:
-                raise ValueError(
-                    f"ignore[{i}][{kp_index}]: capsule index {bad[0]} outside [0, {size})"
-                )
-            mask[kp_index, [offset + j for j in indices]] = True
-    return mask
