@@ -5,8 +5,9 @@ the robot's collision capsules (:meth:`RobotModel.collision_capsules`) and the
 operator's body parts (:meth:`BodyModel.capsules`); PyBullet computes the same
 numbers on the same primitives (:meth:`BulletWorld.robot_human_distances`) about
 ten times slower and serves as the cross-check. How contacts between perception
-frames are caught (a conservative swept bound, refined at the control rate only
-when it can reach contact) is explained in ``docs/ground-truth.md``.
+frames are caught (a conservative swept bound, :mod:`hri_env.sim.swept`, refined at
+the control rate only when it can reach contact) is explained in
+``docs/ground-truth.md``.
 
 Example:
     >>> from hri_env.human.body import BodyModel
@@ -33,6 +34,7 @@ from hri_env.geometry import CapsuleSet, capsule_distances
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.sweep import link_sweep_radii
+from hri_env.sim.swept import SweptBound
 from hri_env.type_aliases import FloatArray
 
 DEFAULT_CONTACT_MARGIN_M = 1e-3
@@ -228,8 +230,7 @@ class GroundTruth:
         self._region_order = order
         self._region_starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
         self._part_index = np.arange(len(self.part_names))
-        self._sweep_radius_m = link_sweep_radii(robot)
-        self._sweep_radius_max_m = self._sweep_radius_m.max(axis=0)
+        self._swept = SweptBound(link_sweep_radii(robot), self.human_speed_bound_mps)
         self._last: _State | None = None
 
     # ------------------------------------------------------------------ public
@@ -460,46 +461,25 @@ class GroundTruth:
     # ------------------------------------------------------------ swept bound
 
     def _may_touch(
-        self,
-        last: _State,
-        t_end_s: float,
-        q: FloatArray,
-        human: CapsuleSet,
-        end: _Closest,
+        self, last: _State, t_end_s: float, q: FloatArray, human: CapsuleSet, end: _Closest
     ) -> bool:
-        """Whether any pair could come within the contact margin during the frame.
-
-        A surface distance changes no faster than the two surfaces move, so over the
-        frame d(t) >= max(d0 - X(t), d1 - (X - X(t))) with X the largest path length
-        both surfaces can cover together; its minimum is (d0 + d1 - X) / 2. The test
-        runs on the closest pair first: (min d0 + min d1 - max X) / 2 bounds every pair.
-        """
-        d0, d1 = last.pairs.distance_m, end.pairs.distance_m
+        """Whether any pair could come within the contact margin during the frame."""
         if last.min_distance_m == math.inf and end.min_distance_m == math.inf:
             return False  # nobody at either end
-        path = np.concatenate((last.q[None], q))
-        steps = path[1:] - path[:-1]
-        travel_rad = np.abs(steps, out=steps).sum(axis=0)
-        speed_path_m = self.human_speed_bound_mps * (t_end_s - last.t_s)
         same_parts = (end.present is None and last.all_present) or bool(
-            (np.isnan(d1[0]) == np.isnan(d0[0])).all()
+            (np.isnan(end.pairs.distance_m[0]) == np.isnan(last.pairs.distance_m[0])).all()
         )
-        if same_parts:
-            # Bounds of the largest robot and human paths (the per-link radii's column
-            # maxima; the parts' largest end point shift): no per-pair work.
-            robot_max_m = float(self._sweep_radius_max_m @ travel_rad)
-            human_max_m = _human_path_max_m(last.human, human, speed_path_m)
-            closest = last.min_distance_m + end.min_distance_m
-            quick = 0.5 * (closest - robot_max_m - human_max_m)
-            if not quick <= self.contact_margin_m:  # also when nobody is present (NaN)
-                return False
-        robot_path_m = self._sweep_radius_m @ travel_rad
-        human_path_m = _human_path_bound_m(last.human, human, speed_path_m)
-        travel = robot_path_m[:, None] + human_path_m[None, :]
-        bound = 0.5 * (d0 + d1 - travel)
-        if not same_parts:  # a part present at one end only: bound from that end
-            bound = np.where(np.isnan(bound), np.fmin(d0 - travel, d1 - travel), bound)
-        return bool(np.fmin.reduce(bound, axis=None) <= self.contact_margin_m)
+        return self._swept.may_come_within(
+            self.contact_margin_m,
+            last.pairs.distance_m,
+            end.pairs.distance_m,
+            last.min_distance_m + end.min_distance_m,
+            np.concatenate((last.q[None], q)),
+            last.human,
+            human,
+            t_end_s - last.t_s,
+            same_parts,
+        )
 
     # -------------------------------------------------------------- validation
 
@@ -607,38 +587,6 @@ def human_normal_speeds(
     end_shift = human.end_m[parts] - before.end_m[parts]
     shift = start_shift + fraction[:, None] * (end_shift - start_shift)
     return -(shift * normal).sum(axis=1) / dt_s
-
-
-def _human_path_bound_m(before: CapsuleSet, after: CapsuleSet, speed_path_m: float) -> FloatArray:
-    """(P,) bound on each part's surface path over the frame.
-
-    The larger of the speed bound's path and the straight-line motion of the part's
-    ends and radius, so that a part faster than the bound still counts its chord.
-    """
-    start_shift = after.start_m - before.start_m
-    end_shift = after.end_m - before.end_m
-    shift_sq = np.fmax((start_shift * start_shift).sum(axis=1), (end_shift * end_shift).sum(axis=1))
-    chord = np.sqrt(shift_sq, out=shift_sq)
-    if after.radius_m is not before.radius_m:  # the body model keeps one radius array
-        chord += np.abs(after.radius_m - before.radius_m)
-    return np.fmax(chord, speed_path_m, out=chord)
-
-
-def _human_path_max_m(before: CapsuleSet, after: CapsuleSet, speed_path_m: float) -> float:
-    """A bound on the largest of :func:`_human_path_bound_m`, without per-part arrays.
-
-    The largest end point shift of any part plus the largest radius change: the maximum
-    itself when no radius changes.
-    """
-    start_shift = after.start_m - before.start_m
-    end_shift = after.end_m - before.end_m
-    start_sq = np.fmax.reduce((start_shift * start_shift).sum(axis=1))  # NaN: all absent
-    end_sq = np.fmax.reduce((end_shift * end_shift).sum(axis=1))
-    shift_sq = max(start_sq, end_sq) if start_sq == start_sq else end_sq
-    chord_m = math.sqrt(shift_sq) if shift_sq == shift_sq else 0.0
-    if after.radius_m is not before.radius_m:  # the body model keeps one radius array
-        chord_m += float(np.fmax.reduce(np.abs(after.radius_m - before.radius_m)))
-    return max(chord_m, speed_path_m)
 
 
 def _interpolate(before: CapsuleSet, after: CapsuleSet, fraction: float) -> CapsuleSet:
