@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 EXTRAS := dev,rl,hardware
 PIP_QUIET := --quiet --disable-pip-version-check
 
-.PHONY: bench test test-all lint format thresholds lock clean
+.PHONY: bench test test-all lint format thresholds lock proto clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -46,6 +46,16 @@ lock:
 	{ echo "# Versions the test suite passed with. Regenerate with 'make lock'."; \
 	  build/lock-venv/bin/pip freeze --all --exclude-editable | grep -v '^hri[-_]env'; } > constraints.txt
 	rm -rf build/lock-venv
+
+# Regenerate the FRI messages module from its .proto. grpcio-tools is only the
+# generator (its protoc 35.1 writes gencode for protobuf 7.35, which the pinned
+# runtime 7.x accepts); it lives in a scratch venv, never in .venv.
+PROTO := hri_env/hardware/fri/messages.proto
+PROTOC_VENV := build/protoc-venv
+proto:
+	test -x $(PROTOC_VENV)/bin/python || $(PYTHON) -m venv $(PROTOC_VENV)
+	$(PROTOC_VENV)/bin/pip install $(PIP_QUIET) 'grpcio-tools==1.86.0'
+	$(PROTOC_VENV)/bin/python -m grpc_tools.protoc -I . --python_out=. $(PROTO)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
