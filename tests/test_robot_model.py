@@ -311,3 +311,30 @@ def test_urdf_with_unsupported_collision_geometry_is_rejected(
     path.write_text(text)
     with pytest.raises(ValueError, match=rf"broken.urdf: link 'iiwa_link_7'.*{message}"):
         RobotModel(path)
+
+
+def test_inverse_dynamics_is_the_potential_gradient_plus_mass_matrix_times_acceleration():
+    import pinocchio as pin
+
+    model = RobotModel()
+    reference = pin.buildModelFromUrdf(str(model.urdf_path))
+    data = reference.createData()
+    q = np.array([0.3, 0.8, -0.4, -1.2, 0.5, 0.9, -0.2])
+    zero = np.zeros(7)
+
+    def potential(x):
+        return pin.computePotentialEnergy(reference, data, x)
+
+    gradient = np.array(
+        [(potential(q + 1e-6 * e) - potential(q - 1e-6 * e)) / 2e-6 for e in np.eye(7)]
+    )
+    gravity = model.inverse_dynamics(q, zero, zero)
+    assert np.allclose(gravity, gradient, atol=1e-5)
+    qddot = np.array([1.0, -0.5, 0.2, 0.0, 0.3, -1.0, 2.0])
+    mass = pin.crba(reference, data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    assert np.allclose(model.inverse_dynamics(q, zero, qddot) - gravity, mass @ qddot)
+    upright = model.inverse_dynamics(zero, zero, zero)  # every link above the base axis
+    assert np.allclose(upright, 0.0, atol=1e-9)
+    with pytest.raises(ValueError, match="qddot must have shape"):
+        model.inverse_dynamics(q, zero, np.zeros(6))

@@ -131,6 +131,7 @@ class RobotModel:
         self._cached_fields = np.zeros((model.njoints, 3, 4))
         # Summing columns 1..i of J * qdot for every i at once: J @ (qdot[:, None] * this).
         self._chain_sum = np.triu(np.ones((self.nq, self.nq)))
+        self._dynamics_data: pin.Data | None = None
 
     # ----------------------------------------------------------------- inputs
 
@@ -323,6 +324,22 @@ class RobotModel:
         ju = jacobian.T @ u
         inverse_mass = float(ju @ np.linalg.solve(mass_matrix, ju))
         return 1.0 / inverse_mass if inverse_mass > 1e-12 else float("inf")
+
+    def inverse_dynamics(self, q: ArrayLike, qdot: ArrayLike, qddot: ArrayLike) -> FloatArray:
+        """(nq,) joint torques (Nm) that produce ``qddot`` at (q, qdot): pinocchio's RNEA.
+
+        tau = M(q) qddot + C(q, qdot) qdot + g(q), with gravity along -z of the base
+        frame (9.81 m/s^2) and no external force. Uses its own pinocchio data, so the
+        kinematic caches of the other methods are untouched.
+        """
+        q, qdot, qddot = (
+            self._check_q(q),
+            self._check_q(qdot, "qdot"),
+            self._check_q(qddot, "qddot"),
+        )
+        if self._dynamics_data is None:
+            self._dynamics_data = self._model.createData()
+        return pin.rnea(self._model, self._dynamics_data, q, qdot, qddot).copy()
 
     # -------------------------------------------------------------------- IK
 
