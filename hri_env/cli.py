@@ -24,6 +24,18 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "benchmark": ("hri_env.commands.benchmark", "benchmark policies on seeded operator runs"),
     "simulate": ("hri_env.commands.simulate", "run the cell at a fixed speed and report safety"),
     "speed": ("hri_env.commands.speed", "measure the simulation's real-time factor and step rate"),
+    "fri-emulator": (
+        "hri_env.commands.fri_emulator",
+        "run the KUKA controller emulator: FRI monitoring messages to a client over UDP",
+    ),
+    "fri-client": (
+        "hri_env.commands.fri_client",
+        "run the FRI client: hold the robot or move one joint through the SpeedExecutor",
+    ),
+    "fri-bench": (
+        "hri_env.commands.fri_bench",
+        "measure FRI reply times and missed cycles against the emulator; fuzz the codec",
+    ),
 }
 """Subcommand name -> (module with add_arguments/run, one-line help)."""
 

@@ -60,3 +60,15 @@ def display_path(path: Path) -> str:
         return str(absolute.relative_to(Path.cwd()))
     except ValueError:
         return str(absolute)
+
+
+def host_port(text: str) -> tuple[str, int]:
+    """An argparse ``type`` for ``HOST:PORT`` (an IPv4 address or name, port 1-65535)."""
+    host, sep, port = text.rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        number = -1
+    if not sep or not host or not 1 <= number <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT with a port 1-65535, got '{text}'")
+    return host, number

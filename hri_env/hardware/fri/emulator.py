@@ -57,6 +57,9 @@ from hri_env.robot.model import FLANGE_FRAME, RobotModel
 SEND_PERIODS_MS: tuple[int, ...] = (1, 2, 5, 10)
 """Send periods the emulator offers (the controller's typical ones)."""
 
+DEFAULT_SEND_PERIOD_MS = 2
+"""The fastest send period the Python client holds on the project machine (docs/hardware.md)."""
+
 DEFAULT_CLIENT_ADDRESS: tuple[str, int] = ("127.0.0.1", 30200)
 
 _HISTORY = 4096
@@ -89,7 +92,7 @@ class EmulatorConfig:
         faults: Fault injection on the outgoing datagrams.
     """
 
-    send_period_ms: int = 2
+    send_period_ms: int = DEFAULT_SEND_PERIOD_MS
     receive_multiplier: int = 1
     version: str = "2.7"
     auto_command: bool = True
@@ -131,6 +134,7 @@ class EmulatorStats:
             the monitoring message it reflects.
         missed: Expected replies that did not arrive before the next message
             went out (while a session was open).
+        missed_at: Per send, 1 when it found the reply it rated missing, else 0.
         quality: FRIConnectionQuality at each send.
         session: FRISessionState at each send.
         ignored: Replies ignored as stale or duplicate.
@@ -143,6 +147,7 @@ class EmulatorStats:
     replies: int = 0
     reply_time_s: array = field(default_factory=lambda: array("d"))
     missed: int = 0
+    missed_at: bytearray = field(default_factory=bytearray)
     quality: bytearray = field(default_factory=bytearray)
     session: bytearray = field(default_factory=bytearray)
     ignored: int = 0
@@ -208,6 +213,7 @@ class FriEmulator:
         self._qdot = np.zeros(nq)
         self._qddot = np.zeros(nq)
         self._sent_ns = [0] * _HISTORY
+        self._pose_cache: dict[bytes, list[float]] = {}
         self._cycle = 0
         self._stopped = False
         self._start_session()
@@ -360,6 +366,7 @@ class FriEmulator:
         with self._lock:
             if self._stopped:
                 return
+            missed = False
             if self._faults.restart_now():
                 self._start_session()
             elif self._seq > 0 and self._seq % self.config.receive_multiplier == 0:
@@ -367,8 +374,10 @@ class FriEmulator:
                 good = self._last_reflected is not None and (
                     (last - self._last_reflected) % _U32 < self.config.receive_multiplier
                 )
-                self.stats.missed += not good
+                missed = not good
+                self.stats.missed += missed
                 self._quality.record(good)
+            self.stats.missed_at.append(missed)
             self._update_motion()
             self._advance_session(self._quality.quality)
             message = self._compose()
@@ -445,20 +454,24 @@ class FriEmulator:
 
     def _pose(self, target: Any, q: np.ndarray, sec: int, nanosec: int) -> None:
         """Flange pose as a 2.x QuaternionTransformation (mm, qw qx qy qz)."""
-        position_m, rotation = self.model.frame_placement(q, FLANGE_FRAME)
-        quaternion = pin.Quaternion(rotation)
         target.name = FLANGE_FRAME
-        target.element.extend(
-            [
-                *(1000.0 * position_m).tolist(),
-                quaternion.w,
-                quaternion.x,
-                quaternion.y,
-                quaternion.z,
-            ]
-        )
+        target.element.extend(self._pose_elements(q))
         target.timestamp.sec = sec % _U32
         target.timestamp.nanosec = nanosec
+
+    def _pose_elements(self, q: np.ndarray) -> list[float]:
+        """The flange pose at ``q``: x y z in mm, qw qx qy qz (the last two are cached)."""
+        key = q.tobytes()
+        cached = self._pose_cache.get(key)
+        if cached is None:
+            position_m, rotation = self.model.frame_placement(q, FLANGE_FRAME)
+            quaternion = pin.Quaternion(rotation)
+            orientation = [quaternion.w, quaternion.x, quaternion.y, quaternion.z]
+            cached = [*(1000.0 * position_m).tolist(), *orientation]
+            if len(self._pose_cache) >= 2:
+                self._pose_cache.pop(next(iter(self._pose_cache)))
+            self._pose_cache[key] = cached
+        return cached
 
     # ------------------------------------------------------------ receiving
 
