@@ -9,7 +9,8 @@ sample time, through the command guard. --hold keeps the robot where it is
 back, repeatedly, at the --speed regime of the cell. Any anomaly while
 commanding (quality below GOOD, a decode error, a receive timeout, a guard
 violation) stops the robot along its path (category 2) and holds it.
-With --controller HOST:PORT it accepts datagrams from there only.
+It ends when the controller ends the session (IDLE), after --duration seconds,
+or on Ctrl-C. With --controller HOST:PORT it accepts datagrams from there only.
 Exit status: 0; 1 if the robot was stopped for an anomaly; 2 for bad arguments;
 130 on Ctrl-C.
 """
@@ -62,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
 
     from hri_env.cell import load_cell
     from hri_env.config import ConfigError
+    from hri_env.hardware.fri import messages_pb2 as pb
     from hri_env.hardware.fri.client import FriClient
     from hri_env.hardware.fri.motion import ExecutorMotion, excursion_planner
     from hri_env.robot.command import Regime
@@ -104,11 +106,13 @@ def run(args: argparse.Namespace) -> int:
         end = time.monotonic() + args.duration
         try:
             while time.monotonic() < end:
-                client.step()
+                state = client.step().state
                 line = client.describe()
                 if line != last:
                     print(f"  {line}", flush=True)
                     last = line
+                if state == pb.IDLE:
+                    break  # the controller ended the session
         except KeyboardInterrupt:
             status = 130
         stats = client.stats

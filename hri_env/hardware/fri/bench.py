@@ -188,8 +188,7 @@ def run_bench(
         process.start()
         emulator_realtime = client_realtime = False
         try:
-            if not parent.poll(60.0):
-                raise RuntimeError("the emulator process did not start within 60 s")
+            _wait_for(parent, process, 60.0, "did not start")
             home_list, emulator_realtime = parent.recv()
             client.prepare(np.array(home_list), period_ms / 1000.0)
             _pin(cpu)
@@ -205,8 +204,7 @@ def run_bench(
                 if progress is not None and now >= report:
                     progress(now - start)
                     report += 1.0
-            if not parent.poll(30.0):
-                raise RuntimeError("the emulator process sent no results")
+            _wait_for(parent, process, 30.0, "sent no results")
             raw = parent.recv()
         finally:
             gc.unfreeze()
@@ -218,6 +216,16 @@ def run_bench(
     realtime_used = bool(emulator_realtime and client_realtime)
     result = _summarise(raw, period_ms, version, duration_s, client, load_before, realtime_used)
     return result, raw
+
+
+def _wait_for(connection: Any, process: Any, timeout_s: float, what: str) -> None:
+    """Wait for the child's next message; fail early if it died."""
+    end = time.monotonic() + timeout_s
+    while not connection.poll(0.2):
+        if not process.is_alive():
+            raise RuntimeError(f"the emulator process exited ({process.exitcode}) and {what}")
+        if time.monotonic() > end:
+            raise RuntimeError(f"the emulator process {what} within {timeout_s:g} s")
 
 
 def _summarise(

@@ -121,12 +121,25 @@ class CommandGuard:
         self.upper: list[float] = model.upper_limits_rad.tolist()
         self.velocity: list[float] = (model.velocity_limits_radps * (1.0 + slack)).tolist()
 
+    def _within(
+        self, requested: Sequence[float], previous: Sequence[float], sample_time_s: float
+    ) -> bool:
+        lower, upper, velocity = self.lower, self.upper, self.velocity
+        for j, value in enumerate(requested):
+            if not lower[j] <= value <= upper[j]:
+                return False
+            if abs(value - previous[j]) > velocity[j] * sample_time_s:
+                return False
+        return True
+
     def check(
         self, requested: Sequence[float], previous: Sequence[float], sample_time_s: float
     ) -> tuple[list[float], str | None]:
         """The position to send and, if ``requested`` had to be changed, why."""
         if not math.isfinite(sum(requested)):
             return list(previous), f"non-finite joint command {list(requested)}"
+        if self._within(requested, previous, sample_time_s):
+            return list(requested), None
         safe, why = [], None
         for j, (value, last) in enumerate(zip(requested, previous, strict=True)):
             step = self.velocity[j] * sample_time_s

@@ -194,7 +194,7 @@ class FriCodec:
                 f"{self.dialect.label} cannot encode a {type(message).__name__}: expected "
                 f"{self.monitoring_type.__name__} or {self.command_type.__name__}"
             )
-        problem = self._content_problem(message, kind, identifier)
+        problem = self._content_problem(message, kind, identifier, markers=False)
         if problem is not None:
             raise FriEncodeError(f"{self.dialect.label} {kind} message: {problem}")
         try:
@@ -282,8 +282,14 @@ class FriCodec:
 
     # ------------------------------------------------------------- content
 
-    def _content_problem(self, message: Any, kind: str, identifier: int) -> str | None:
-        """What makes a parsed (or to-be-sent) message invalid for this dialect, or None."""
+    def _content_problem(
+        self, message: Any, kind: str, identifier: int, *, markers: bool = True
+    ) -> str | None:
+        """What makes a parsed (or to-be-sent) message invalid for this dialect, or None.
+
+        ``markers=False`` skips the dialect markers, which only parsing can produce
+        (they are unknown fields of the dialect's own message types).
+        """
         if not message.IsInitialized():
             missing = ", ".join(message.FindInitializationErrors())
             return f"a message missing required fields: {missing}"
@@ -293,13 +299,13 @@ class FriCodec:
             what = f" (a {other[seen_id]} message)" if seen_id in other else ""
             return f"messageIdentifier 0x{seen_id:x}{what}, not 0x{identifier:x}"
         if kind == "monitoring":
-            markers = self._monitoring_markers(message)
+            found = self._monitoring_markers(message) if markers else None
             transformations = message.requestedTransformations
         else:
-            markers = self._command_markers(message)
+            found = self._command_markers(message) if markers else None
             transformations = message.commandData.commandedTransformations
-        if markers:
-            return markers
+        if found:
+            return found
         if self.framed and message.HasField("endOfMessageData"):
             return "endOfMessageData (field 15), which FRI 2.7 does not have (a 2.5 message?)"
         return self._limits_problem(message, kind, transformations)
