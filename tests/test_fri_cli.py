@@ -28,9 +28,11 @@ def test_emulator_and_client_commands_run_a_session(capsys):
         text=True,
     )  # fmt: skip
     try:
+        ready = client.stdout.readline()  # the client listens before the emulator sends
+        assert "FRI 2.5 client on" in ready, client.stderr.read()
         status = main(
             ["fri-emulator", "--client", f"127.0.0.1:{port}", "--send-period-ms", "5",
-             "--version", "2.5", "--duration", "4"]
+             "--version", "2.5", "--duration", "3"]
         )  # fmt: skip
         out, err = client.communicate(timeout=30)
     finally:
@@ -40,7 +42,7 @@ def test_emulator_and_client_commands_run_a_session(capsys):
     emulator_out = capsys.readouterr().out
     assert "COMMANDING_ACTIVE" in emulator_out
     assert "safety stops 0" in emulator_out
-    assert "FRI 2.5 client" in out and "COMMANDING_ACTIVE" in out, err
+    assert "COMMANDING_ACTIVE" in out, err
     assert "IDLE" in out  # the emulator ended the session
 
 

@@ -334,3 +334,25 @@ def test_core_and_cli_import_without_protobuf():
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+def test_quality_meter_thresholds_by_hand():
+    from hri_env.hardware.fri.quality import QualityMeter
+
+    meter = QualityMeter(100)
+    assert meter.quality == pb.POOR and meter.bad == 100
+    for _ in range(69):
+        meter.record(True)
+    assert meter.bad == 31 and meter.quality == pb.POOR
+    meter.record(True)
+    assert meter.bad == 30 and meter.quality == pb.FAIR
+    for _ in range(20):
+        meter.record(True)
+    assert meter.bad == 10 and meter.quality == pb.GOOD
+    for _ in range(8):
+        meter.record(True)
+    assert meter.bad == 2 and meter.quality == pb.EXCELLENT
+    meter.record(False)
+    assert meter.bad == 2 and meter.quality == pb.EXCELLENT  # a bad one in, a bad one out
+    meter.record(True)
+    assert meter.bad == 1

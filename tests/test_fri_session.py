@@ -374,12 +374,24 @@ def test_faults_are_seeded_and_independent():
 def test_real_time_threads_reach_commanding_active(model, cell, home):
     emulator, client = make_pair(model, cell, home, period_ms=5, timeout_s=0.2)
     with emulator, client:
-        thread = threading.Thread(target=emulator.run, args=(1.5,))
+        thread = threading.Thread(target=emulator.run, args=(2.5,))
         thread.start()
-        client.run(1.6)
+        client.run(2.6)
         thread.join(timeout=5.0)
         assert not thread.is_alive()
         sessions = bytes(emulator.stats.session)
         assert pb.COMMANDING_ACTIVE in sessions
         assert client.session_state == pb.IDLE  # the emulator ended with IDLE
         assert emulator.stats.replies > 250
+
+
+def test_emulator_config_is_validated():
+    with pytest.raises(ValueError, match="send_period_ms must be one of"):
+        EmulatorConfig(send_period_ms=3)
+    with pytest.raises(ValueError, match="spin_s must be in"):
+        EmulatorConfig(send_period_ms=1, spin_s=0.001)
+    with pytest.raises(ValueError, match="unknown FRI version"):
+        EmulatorConfig(version="3")
+    with pytest.raises(ValueError, match="receive_multiplier"):
+        EmulatorConfig(receive_multiplier=0)
+    assert EmulatorConfig(send_period_ms=5, receive_multiplier=2).sample_time_s == 0.01

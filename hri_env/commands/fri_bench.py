@@ -49,6 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="run both processes under SCHED_FIFO (needs root or CAP_SYS_NICE)",
     )
     parser.add_argument(
+        "--spin-us",
+        type=float,
+        default=0.0,
+        help="the emulator busy-polls this long for each reply (keeps its own wake-up out)",
+    )
+    parser.add_argument(
         "--fuzz", type=non_negative_int, default=0, metavar="N", help="fuzz N datagrams first"
     )
     parser.add_argument("--seed", type=non_negative_int, default=0, help="fuzz seed (0)")
@@ -61,6 +67,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the fuzz (if asked) and the latency runs; print and write the results."""
     if not (args.duration > 0.0 and args.duration <= 3600.0):
         print("error: --duration must be in (0, 3600] seconds", file=sys.stderr)
+        return 2
+    if not all(0.0 <= args.spin_us < 1000.0 * p for p in args.send_period_ms):
+        print("error: --spin-us must be in [0, send period)", file=sys.stderr)
         return 2
     from tqdm import tqdm
 
@@ -96,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
                 cell_path=args.cell,
                 cpu=args.cpu,
                 realtime=args.realtime,
+                spin_s=args.spin_us * 1e-6,
                 progress=lambda elapsed, bar=bar: _advance(bar, min(round(elapsed), bar.total)),
             )
         entry = result_dict(result)
@@ -131,6 +141,7 @@ def _line(result) -> str:
         f"({result.missed_active} while commanding), reply p50 {result.reply_p50_us:.0f} µs "
         f"p99 {result.reply_p99_us:.0f} µs max {result.reply_max_us:.0f} µs, send jitter p99 "
         f"{result.send_late_p99_us:.0f} µs, quality {quality}, commanding "
-        f"{result.active_fraction:.1%}{', SCHED_FIFO' if result.realtime else ''}; {verdict}"
+        f"{result.active_fraction:.1%}{', SCHED_FIFO' if result.realtime else ''}"
+        f"{f', spin {result.spin_us:.0f} µs' if result.spin_us else ''}; {verdict}"
         + (f"; client stops: {result.client_anomalies}" if result.client_anomalies else "")
     )

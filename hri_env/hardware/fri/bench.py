@@ -19,7 +19,7 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +51,7 @@ class BenchResult:
         client_anomalies: Anomalies the client latched.
         load_before, load_after: 1-minute load average before and after.
         realtime: Whether both processes ran under SCHED_FIFO.
+        spin_us: How long the emulator busy-polled for each reply.
     """
 
     send_period_ms: int
@@ -70,6 +71,7 @@ class BenchResult:
     load_before: float
     load_after: float
     realtime: bool
+    spin_us: float = 0.0
 
     @property
     def holds(self) -> bool:
@@ -109,6 +111,7 @@ def _emulator_main(
     cell_path: str | None,
     cpu: int | None,
     realtime: bool,
+    spin_s: float,
 ) -> None:
     """Child process: build the emulator, wait for the go, run, send back the figures."""
     from hri_env.cell import load_cell
@@ -119,7 +122,7 @@ def _emulator_main(
     cell = load_cell(cell_path)
     model = RobotModel(cell.robot.urdf_path)
     home = home_position(cell_path, model)
-    config = EmulatorConfig(send_period_ms=period_ms, version=version)
+    config = EmulatorConfig(send_period_ms=period_ms, version=version, spin_s=spin_s)
     with FriEmulator(client_address, config, model=model, home_q_rad=home) as emulator:
         gc.collect()
         gc.freeze()
@@ -149,6 +152,7 @@ def run_bench(
     cpu: int | None = None,
     port: int = 0,
     realtime: bool = False,
+    spin_s: float = 0.0,
     progress: Callable[[float], None] | None = None,
 ) -> tuple[BenchResult, dict[str, np.ndarray]]:
     """Run the client against the emulator for ``duration_s`` at ``period_ms``.
@@ -161,6 +165,8 @@ def run_bench(
         cpu: Pin both processes to this CPU.
         port: Client port (0: any free one).
         realtime: Run both processes under SCHED_FIFO (:func:`set_realtime`).
+        spin_s: The emulator busy-polls this long for each reply
+            (:attr:`~hri_env.hardware.fri.emulator.EmulatorConfig.spin_s`).
         progress: Called with the elapsed seconds about once a second.
 
     Returns:
@@ -179,10 +185,11 @@ def run_bench(
         motion, model=model, version=version, address=("127.0.0.1", port), receive_timeout_s=0.5
     ) as client:
         context = mp.get_context("spawn")
+        options = (cpu, realtime, spin_s)
         parent, child = context.Pipe()
         process = context.Process(
             target=_emulator_main,
-            args=(child, client.address, period_ms, version, duration_s, cell_path, cpu, realtime),
+            args=(child, client.address, period_ms, version, duration_s, cell_path, *options),
             daemon=True,
         )
         process.start()
@@ -215,7 +222,7 @@ def run_bench(
                 os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     realtime_used = bool(emulator_realtime and client_realtime)
     result = _summarise(raw, period_ms, version, duration_s, client, load_before, realtime_used)
-    return result, raw
+    return replace(result, spin_us=spin_s * 1e6), raw
 
 
 def _wait_for(connection: Any, process: Any, timeout_s: float, what: str) -> None:
@@ -273,35 +280,38 @@ def save_plot(result: BenchResult, raw: dict[str, np.ndarray], path: str | Path)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from hri_env.hardware.fri.quality import QUALITY_NAMES
+    from hri_env.hardware.fri.quality import QUALITY_NAMES, SESSION_STATE_NAMES
 
-    figure = Figure(figsize=(9, 6))
+    figure = Figure(figsize=(9, 7))
     FigureCanvasAgg(figure)
-    top, bottom = figure.subplots(2, 1, sharex=False)
+    top, middle, bottom = figure.subplots(3, 1, height_ratios=(3, 1, 1))
     replies = raw["reply_time_s"] * 1e6
     top.plot(np.arange(replies.size), replies, ".", markersize=1.5, color="#1f77b4")
-    for value, label, style in (
-        (result.reply_p99_us, "p99", "--"),
-        (300.0, "300 µs aim", ":"),
-        (result.send_period_ms * 1000.0, "send period", "-"),
+    for value, label, style, where in (
+        (result.reply_p99_us, "p99", "--", "bottom"),
+        (300.0, "300 µs aim", ":", "top"),
+        (result.send_period_ms * 1000.0, "send period", "-", "bottom"),
     ):
         top.axhline(value, linestyle=style, color="#444444", linewidth=1)
-        top.annotate(label, (0, value), fontsize=8, va="bottom")
+        top.annotate(label, (replies.size, value), fontsize=8, va=where, ha="right")
     top.set_yscale("log")
     top.set_ylabel("reply time (µs)")
     top.set_xlabel("reply")
     top.set_title(
         f"FRI {result.version} at {result.send_period_ms} ms: p50 {result.reply_p50_us:.0f} µs, "
         f"p99 {result.reply_p99_us:.0f} µs, max {result.reply_max_us:.0f} µs, "
-        f"missed {result.missed} ({result.missed_active} while commanding)",
+        f"missed {result.missed} ({result.missed_active} while commanding)"
+        + (", SCHED_FIFO" if result.realtime else ""),
         fontsize=9,
     )
     t_s = np.arange(raw["quality"].size) * result.send_period_ms / 1000.0
-    bottom.step(t_s, raw["quality"], where="post", label="quality")
-    bottom.step(t_s, raw["session"], where="post", label="session state", alpha=0.6)
-    bottom.set_yticks(list(QUALITY_NAMES), [f"{v}: {n}" for v, n in QUALITY_NAMES.items()])
+    middle.step(t_s, raw["quality"], where="post", color="#2ca02c")
+    middle.set_yticks(list(QUALITY_NAMES), list(QUALITY_NAMES.values()), fontsize=7)
+    middle.set_ylabel("quality", fontsize=8)
+    bottom.step(t_s, raw["session"], where="post", color="#ff7f0e")
+    bottom.set_yticks(list(SESSION_STATE_NAMES), list(SESSION_STATE_NAMES.values()), fontsize=7)
+    bottom.set_ylabel("session", fontsize=8)
     bottom.set_xlabel("time (s)")
-    bottom.legend(loc="lower right", fontsize=8)
     figure.tight_layout()
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110)

@@ -57,8 +57,9 @@ from hri_env.robot.model import FLANGE_FRAME, RobotModel
 SEND_PERIODS_MS: tuple[int, ...] = (1, 2, 5, 10)
 """Send periods the emulator offers (the controller's typical ones)."""
 
-DEFAULT_SEND_PERIOD_MS = 2
-"""The fastest send period the Python client holds on the project machine (docs/hardware.md)."""
+DEFAULT_SEND_PERIOD_MS = 5
+"""The fastest send period the Python client held on the shared project machine under
+default scheduling (2 ms needs SCHED_FIFO; docs/hardware.md has the figures)."""
 
 DEFAULT_CLIENT_ADDRESS: tuple[str, int] = ("127.0.0.1", 30200)
 
@@ -90,6 +91,10 @@ class EmulatorConfig:
             counts (1e-6: floating-point noise only).
         operation_mode: ``robotInfo.operationMode`` (an OperationMode value).
         faults: Fault injection on the outgoing datagrams.
+        spin_s: In :meth:`FriEmulator.run`, busy-poll this long after each send for
+            the reply instead of sleeping in ``select`` (a real controller's RTOS
+            wakes in microseconds, a Python process in tens of them; spinning keeps
+            the emulator's own wake-up out of the reply times). 0: never spin.
     """
 
     send_period_ms: int = DEFAULT_SEND_PERIOD_MS
@@ -103,6 +108,7 @@ class EmulatorConfig:
     velocity_tolerance: float = 1e-6
     operation_mode: int = pb.AUTOMATIC_MODE
     faults: FaultConfig = field(default_factory=FaultConfig)
+    spin_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.send_period_ms not in SEND_PERIODS_MS:
@@ -116,6 +122,8 @@ class EmulatorConfig:
             raise ValueError(f"echo_cycles must be an integer >= 1, got {self.echo_cycles!r}")
         if self.safety_ack_s is not None and not self.safety_ack_s >= 0.0:
             raise ValueError(f"safety_ack_s must be >= 0 or None, got {self.safety_ack_s}")
+        if not 0.0 <= self.spin_s < self.send_period_ms / 1000.0:
+            raise ValueError(f"spin_s must be in [0, send period), got {self.spin_s}")
 
     @property
     def sample_time_s(self) -> float:
@@ -606,6 +614,7 @@ class FriEmulator:
         if not (math.isfinite(duration_s) and duration_s > 0.0):
             raise ValueError(f"duration_s must be > 0, got {duration_s}")
         period_ns = self.config.send_period_ms * 1_000_000
+        spin_ns = round(self.config.spin_s * 1e9)
         cycles = round(duration_s * 1e9 / period_ns)
         start = time.perf_counter_ns()
         for k in range(cycles):
@@ -618,10 +627,17 @@ class FriEmulator:
                 start += late  # fell behind: re-base instead of a burst
             self.stats.send_late_s.append(late * 1e-9)
             self.send_cycle()
+            if spin_ns:
+                self._spin_for_reply(time.perf_counter_ns() + spin_ns)
         self._receive_until(time.perf_counter_ns() + period_ns)
         if end_with_idle:
             self.stop()
         return self.stats
+
+    def _spin_for_reply(self, end_ns: int) -> None:
+        """Busy-poll the socket until the latest message is answered or ``end_ns``."""
+        while not self._answered_latest() and time.perf_counter_ns() < end_ns:
+            self._drain()
 
     def _receive_until(self, deadline_ns: int) -> None:
         while True:
