@@ -92,6 +92,7 @@ def test_full_session_reaches_commanding_active_and_moves_the_joint(model, cell,
         assert np.all(steps <= model.velocity_limits_radps * 0.005 + 1e-12)
         assert emulator.safety_state == pb.NORMAL_OPERATION
         assert client.stats.syncs == 1 and client.anomaly is None
+        assert client.stats.decode_errors == 0 and emulator.stats.decode_errors == 0
 
 
 def receive_monitoring(sock, codec, count):

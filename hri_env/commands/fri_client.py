@@ -53,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=60.0, metavar="S", help="seconds to run (60)"
     )
     parser.add_argument(
+        "--realtime", action="store_true", help="run under SCHED_FIFO (root or CAP_SYS_NICE)"
+    )
+    parser.add_argument(
         "--receive-timeout-ms", type=float, default=100.0, help="longest wait per message (100)"
     )
 
@@ -64,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from hri_env.cell import load_cell
     from hri_env.config import ConfigError
     from hri_env.hardware.fri import messages_pb2 as pb
+    from hri_env.hardware.fri.bench import set_realtime
     from hri_env.hardware.fri.client import FriClient
     from hri_env.hardware.fri.motion import ExecutorMotion, excursion_planner
     from hri_env.robot.command import Regime
@@ -98,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
         where = f"{args.listen[0]}:{args.listen[1]}"
         print(f"error: cannot listen on {where}: {error}", file=sys.stderr)
         return 2
+    if args.realtime and not set_realtime():
+        print("warning: SCHED_FIFO refused; running with default scheduling", file=sys.stderr)
     with client:
         host, port = client.address
         what = "holding" if args.hold else f"moving joint {joint} by {args.amplitude_deg:g} deg"
@@ -108,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
             while time.monotonic() < end:
                 state = client.step().state
                 line = client.describe()
-                if line != last:
+                if line != last and client.session_state is not None:
                     print(f"  {line}", flush=True)
                     last = line
                 if state == pb.IDLE:

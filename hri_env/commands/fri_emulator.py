@@ -52,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--faults", default="", metavar="SPEC", help="e.g. drop=0.01,delay=0.02,delay_cycles=3"
     )
+    parser.add_argument(
+        "--realtime", action="store_true", help="run under SCHED_FIFO (root or CAP_SYS_NICE)"
+    )
     parser.add_argument("--seed", type=non_negative_int, default=0, help="fault seed (0)")
 
 
@@ -59,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the emulator for --duration seconds."""
     from hri_env.cell import load_cell
     from hri_env.config import ConfigError
+    from hri_env.hardware.fri.bench import set_realtime
     from hri_env.hardware.fri.emulator import (
         DEFAULT_SEND_PERIOD_MS,
         EmulatorConfig,
@@ -87,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     model = RobotModel(cell.robot.urdf_path)
     home = home_position(args.cell, model)
+    if args.realtime and not set_realtime():
+        print("warning: SCHED_FIFO refused; running with default scheduling", file=sys.stderr)
     stop = threading.Event()
     with FriEmulator(
         args.client, config, model=model, home_q_rad=home, bind_host=args.bind
