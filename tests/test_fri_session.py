@@ -6,6 +6,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("google.protobuf")
 
@@ -396,3 +398,46 @@ def test_emulator_config_is_validated():
     with pytest.raises(ValueError, match="receive_multiplier"):
         EmulatorConfig(receive_multiplier=0)
     assert EmulatorConfig(send_period_ms=5, receive_multiplier=2).sample_time_s == 0.01
+
+
+def test_an_early_restart_is_recognised_by_the_counter_back_at_zero(model, cell, home):
+    emulator, client = make_pair(model, cell, home)
+    with emulator, client:
+        exchange(emulator, client, 10)
+        emulator.restart()
+        exchange(emulator, client, 3)
+        assert client.stats.restarts == 1 and client.stats.stale == 0
+        assert client.stats.replies == 13
+
+
+def test_a_client_of_another_dialect_gets_a_clean_error_and_the_session_never_opens(
+    model, cell, home
+):
+    emulator, client = make_pair(model, cell, home, version="2.7")
+    client.codec = FriCodec("2.5")  # a 2.5 client against a 2.7 controller
+    with emulator, client:
+        emulator.send_cycle()
+        result = client.step()
+        assert result.error.startswith("expected FRI 2.5 (bare datagram) monitoring message")
+        assert "saw FRI 2.7 framing" in result.error
+        states, _ = exchange(emulator, client, 120)
+        assert set(states) == {pb.MONITORING_WAIT}
+        assert emulator.stats.replies == 0 and client.stats.decode_errors == 121
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    requested=st.lists(st.floats(-4.0, 4.0), min_size=7, max_size=7),
+    previous_fraction=st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7),
+    sample_ms=st.sampled_from([1, 2, 5]),
+)
+def test_the_guard_never_sends_beyond_the_limits(model, requested, previous_fraction, sample_ms):
+    guard = CommandGuard(model)
+    lower, upper = model.lower_limits_rad, model.upper_limits_rad
+    previous = lower + np.array(previous_fraction) * (upper - lower)
+    dt = sample_ms / 1000.0
+    sent, why = guard.check(requested, previous.tolist(), dt)
+    sent = np.array(sent)
+    assert np.all(sent >= lower) and np.all(sent <= upper)
+    assert np.all(np.abs(sent - previous) <= model.velocity_limits_radps * dt * (1 + 1e-9) + 1e-12)
+    assert (why is None) == np.array_equal(sent, requested)

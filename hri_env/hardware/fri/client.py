@@ -309,8 +309,11 @@ class FriClient:
         return self.stats
 
     def _is_stale(self, seq: int) -> bool:
-        """A duplicate or late message (skipped); a counter far behind means a restart."""
+        """A duplicate or late message (skipped); a counter back at 0 or far behind: a restart."""
         if self._last_seq is None:
+            return False
+        if seq == 0 and self._last_seq != 0:  # a new session starts counting at 0
+            self._restarted()
             return False
         behind = (self._last_seq - seq) % _U32
         if behind < _REORDER_WINDOW:  # already answered a later one
