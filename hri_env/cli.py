@@ -41,6 +41,18 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "hri_env.commands.import_motion",
         "import a motion-capture clip (BVH) as an operator recording",
     ),
+    "fri-emulator": (
+        "hri_env.commands.fri_emulator",
+        "run the KUKA controller emulator: FRI monitoring messages to a client over UDP",
+    ),
+    "fri-client": (
+        "hri_env.commands.fri_client",
+        "run the FRI client: hold the robot or move one joint through the SpeedExecutor",
+    ),
+    "fri-bench": (
+        "hri_env.commands.fri_bench",
+        "measure FRI reply times and missed cycles against the emulator; fuzz the codec",
+    ),
 }
 """Subcommand name -> (module with add_arguments/run, one-line help)."""
 
