@@ -19,8 +19,13 @@ from hri_env.human import (
     make_operator,
     save_recording,
 )
+from hri_env.cell import load_cell
+from hri_env.human.anthropometry import REFERENCE_HEIGHT_M
 from hri_env.human.replay import Recording
+from hri_env.human.scripted import REACTING_VARIANTS
 from hri_env.keypoints import COCO18_INDEX as K
+from hri_env.robot.command import Regime
+from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
 
 OBJECTS = np.array([[0.55, -0.30, 0.025], [0.55, 0.30, 0.025]])
 LAYOUT = {
@@ -34,10 +39,33 @@ RUN_S = 60.0
 
 
 def _run(variant: str, seed: int, run_s: float = RUN_S, dt_s: float = DT_S):
+    if variant in REACTING_VARIANTS:
+        op, t, kp, _ = run_beside_robot(variant, seed, run_s, dt_s)
+        return op, t, kp
     op = ScriptedOperator(variant, **LAYOUT)
     op.reset(np.random.default_rng(seed))
     t = np.arange(0.0, run_s, dt_s)
     return op, t, np.array([op.keypoints_at(x) for x in t])
+
+
+def run_beside_robot(variant: str, seed: int, run_s: float, dt_s: float):
+    """A reacting variant in the paper cell beside the robot running at full speed.
+
+    Returns the operator, the sample times, its keypoints there (asked for after the
+    frame that covers them, as the cell simulation does) and the frames.
+    """
+    sim = CellSimulation(load_cell(), SimulationConfig(cycles=40, operator=variant))
+    frames = [sim.reset(np.random.default_rng(seed))]
+    t = np.arange(0.0, run_s, dt_s)
+    kp = np.empty((len(t), 18, 3))
+    i = 0
+    while i < len(t):
+        while i < len(t) and t[i] <= frames[-1].t_s:
+            kp[i] = sim.operator.keypoints_at(t[i])
+            i += 1
+        if i < len(t):
+            frames.append(sim.step(Regime.FULL))
+    return sim.operator, t, kp, frames
 
 
 @pytest.fixture(scope="module", params=SCRIPTED_VARIANTS)
@@ -55,6 +83,8 @@ def test_walking_speed_never_exceeds_1_6(run):
     pelvis = 0.5 * (kp[:, K["r_hip"]] + kp[:, K["l_hip"]])
     assert np.linalg.norm(np.diff(pelvis, axis=0), axis=-1).max() / DT_S <= 1.6
     assert _speeds(kp[:, K["neck"]], DT_S).max() <= 1.6
+    trunk_and_head = [K[n] for n in ("nose", "neck", "r_shoulder", "l_shoulder", "r_ear", "l_ear")]
+    assert _speeds(kp[:, trunk_and_head], DT_S).max() <= 1.6
     # They did walk: somewhere close to the limit range, not creeping.
     assert _speeds(kp[:, K["neck"]], DT_S).max() > 0.8
 
@@ -63,6 +93,7 @@ def test_hand_speed_and_acceleration_stay_human(run):
     _, _, kp = run
     wrists = kp[:, [K["r_wrist"], K["l_wrist"]]]
     assert _speeds(wrists, DT_S).max() <= 2.0 + 0.01
+    assert _speeds(kp[:, [K["r_elbow"], K["l_elbow"]]], DT_S).max() <= 2.0 + 0.01
     accel = np.linalg.norm(np.diff(wrists, 2, axis=0), axis=-1) / DT_S**2
     assert accel.max() <= 50.0
 
@@ -82,6 +113,50 @@ def test_segment_lengths_match_the_drawn_height(run):
     np.testing.assert_allclose(
         np.linalg.norm(sample[:, K["r_shoulder"]] - sample[:, K["l_shoulder"]], axis=1), 0.259 * h
     )
+
+
+def test_hands_never_enter_the_table_top(run):
+    """No hand capsule (body model) is below the table surface over the table's footprint."""
+    op, _, kp = run
+    body = BodyModel(op.height_m)
+    edge_x, (y_low, y_high) = LAYOUT["table_edge_x_m"], (-0.6, 0.6)
+    hands = [body.names.index("r_hand"), body.names.index("l_hand")]
+    worst = np.inf
+    for capsules in body.capsules_many(kp[::2]):
+        for h in hands:
+            a, b = capsules.start_m[h], capsules.end_m[h]
+            points = a + (b - a) * np.linspace(0.0, 1.0, 11)[:, None]
+            over = (points[:, 0] <= edge_x) & (points[:, 1] >= y_low) & (points[:, 1] <= y_high)
+            if over.any():
+                worst = min(worst, (points[over, 2] - capsules.radius_m[h]).min())
+    assert worst >= -0.002
+    if op.name not in ("walk_past",):
+        assert worst < 0.2  # a hand did go over the table (on it, or reaching above it)
+
+
+def test_legs_step_with_planted_feet_instead_of_gliding(run):
+    op, _, kp = run
+    body = Anthropometry(op.height_m)
+    pelvis = 0.5 * (kp[:, K["r_hip"]] + kp[:, K["l_hip"]])
+    walking = np.linalg.norm(np.diff(pelvis[:, :2], axis=0), axis=-1) / DT_S > 0.3
+    assert walking.sum() * DT_S > 2.0
+    floor_ankle_z = LAYOUT["floor_z_m"] + body.ankle_height_m
+    for side in ("r", "l"):
+        ankle = kp[:, K[f"{side}_ankle"]]
+        speed = _speeds(ankle, DT_S)
+        planted = speed < 1e-9
+        # While the body walks, each foot stands still for a good share of the time ...
+        assert planted[walking].mean() > 0.35
+        # ... on the floor, and swings (faster than the body) the rest of the time.
+        np.testing.assert_allclose(ankle[1:][planted, 2], floor_ankle_z, atol=1e-9)
+        assert speed[walking].max() > 1.2 * _speeds(pelvis, DT_S)[walking].max()
+        # The legs keep their lengths: the knee bends instead.
+        thigh = np.linalg.norm(kp[:, K[f"{side}_hip"]] - kp[:, K[f"{side}_knee"]], axis=1)
+        shank = np.linalg.norm(kp[:, K[f"{side}_knee"]] - ankle, axis=1)
+        np.testing.assert_allclose(thigh, body.thigh_m, atol=1e-6)
+        np.testing.assert_allclose(shank, body.shank_m, atol=1e-6)
+    # The pelvis sinks by at most the gait's drop while walking.
+    assert pelvis[:, 2].max() - pelvis[:, 2].min() <= 0.04 * op.height_m / REFERENCE_HEIGHT_M + 1e-9
 
 
 def test_visits_are_ordered(run):
@@ -110,7 +185,7 @@ def test_operator_starts_outside_the_cell(seed):
 
 
 def test_replace_object_puts_the_hand_at_the_chosen_object():
-    op, t, kp = _run("replace_object", seed=2, run_s=90.0, dt_s=0.02)
+    op, t, kp = _run("replace_object", seed=2, run_s=150.0, dt_s=0.02)
     body = Anthropometry(op.height_m)
     hands = grasp_points(kp, body)
     assert len(op.visits) >= 3
@@ -121,7 +196,11 @@ def test_replace_object_puts_the_hand_at_the_chosen_object():
             break
         assert visit.object_index is not None
         chosen.add(visit.object_index)
-        np.testing.assert_array_equal(visit.target_m, OBJECTS[visit.object_index])
+        # The grasp target is the object, raised (by < 6 cm) where the hand would dip into
+        # the table top.
+        lift = visit.target_m - OBJECTS[visit.object_index]
+        np.testing.assert_array_equal(lift[:2], 0.0)
+        assert 0.0 <= lift[2] < 0.06
         hand = 0 if visit.arm == "right" else 1
         # The hand on the object's side: right hand (+y when facing the robot) for +y objects.
         assert (visit.arm == "right") == (visit.target_m[1] > 0)

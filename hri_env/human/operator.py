@@ -2,7 +2,9 @@
 
 Operators produce the *true* COCO-18 keypoints in the robot base frame; the sensor
 model (``perception/``) turns them into observations and the body model turns them
-into capsules for ground truth and occlusion.
+into capsules for ground truth and occlusion. An operator that reacts to the robot
+(:class:`ReactiveOperator`) is also shown the robot each frame, as a
+:class:`RobotView` (this layer defines it, so it does not import the robot's).
 """
 
 from __future__ import annotations
@@ -50,6 +52,57 @@ class Operator(Protocol):
         missing points, or nobody in the cell).
         """
         ...
+
+
+@dataclass(frozen=True, eq=False)
+class RobotView:
+    """What a person in the cell sees of the robot at one instant.
+
+    Attributes:
+        t_s: Simulated time since reset.
+        keypoints_m: (9, 3) robot keypoints in the base frame: base, joints 1-7, and
+            the end effector (the last row).
+        capsules: The robot's collision capsules.
+        ee_speed_mps: End-effector speed.
+        speed_fraction: Path speed over the full-speed profile, in [0, 1] (0: at rest).
+    """
+
+    t_s: float
+    keypoints_m: FloatArray
+    capsules: CapsuleSet
+    ee_speed_mps: float
+    speed_fraction: float
+
+    @property
+    def ee_m(self) -> FloatArray:
+        """(3,) end-effector position."""
+        return self.keypoints_m[-1]
+
+
+@runtime_checkable
+class ReactiveOperator(Operator, Protocol):
+    """An operator that may react to the robot.
+
+    The caller shows it the robot each frame (:meth:`observe_robot`, with
+    non-decreasing times) before asking for the keypoints of that frame. A reaction
+    decided at an observation changes the motion only from that observation's time
+    on, so keypoints already answered for earlier times stay valid; the keypoints are
+    a deterministic function of the seed and the robot states observed.
+    """
+
+    @property
+    def reacts_to_robot(self) -> bool:
+        """Whether this operator uses the robot's state (False: a function of time only)."""
+        ...
+
+    def observe_robot(self, view: RobotView) -> None:
+        """Show the operator the robot at ``view.t_s``."""
+        ...
+
+
+def reacts_to_robot(operator: Operator) -> bool:
+    """Whether ``operator`` must be shown the robot each frame (and evaluated frame by frame)."""
+    return bool(getattr(operator, "reacts_to_robot", False))
 
 
 def check_time(t_s: float) -> float:

@@ -38,16 +38,20 @@ import numpy as np
 
 from hri_env.geometry import FloatArray
 from hri_env.human.anthropometry import MAX_HEIGHT_M, MIN_HEIGHT_M, Anthropometry
-from hri_env.human.operator import NoOperator, Operator, check_time
+from hri_env.human.body import PART_INDEX, BodyModel, grasp_points
+from hri_env.human.gait import ANKLES, LEG_POINTS, Gait, plan_gait
+from hri_env.human.operator import NoOperator, Operator, RobotView, check_time
 from hri_env.human.replay import ReplayOperator
 from hri_env.human.skeleton import (
     ARM_SLICE,
+    FOOT_SPREAD,
     HEAD_PITCH,
     HEAD_YAW,
     PELVIS_X,
     PELVIS_Y,
     PITCH,
     SHOULDER_INDEX,
+    STRIDE,
     YAW,
     Pose,
     Side,
@@ -56,9 +60,18 @@ from hri_env.human.skeleton import (
     synthesize_skeleton,
     trunk_rotation,
 )
+from hri_env.human.table import TableTop
 from hri_env.keypoints import COCO18_INDEX
 
-SCRIPTED_VARIANTS: Final = ("replace_object", "lean_in", "reach_across", "walk_past")
+REACTING_VARIANTS: Final = ("lean_over", "reach_into_path", "handover_early")
+"""Variants that watch the robot (``observe_robot``) and time their move by it."""
+SCRIPTED_VARIANTS: Final = (
+    "replace_object",
+    "lean_in",
+    "reach_across",
+    "walk_past",
+    *REACTING_VARIANTS,
+)
 OPERATOR_NAMES: Final = (*SCRIPTED_VARIANTS, "none")
 """Names accepted by :func:`make_operator` (besides the path of a recording)."""
 
@@ -76,7 +89,9 @@ _MIN_JERK: Final = _TAU**3 * (10.0 + _TAU * (-15.0 + 6.0 * _TAU))
 _ARM_POINTS: Final = np.array(
     [COCO18_INDEX[n] for n in ("r_elbow", "r_wrist", "l_elbow", "l_wrist")]
 )
-_BODY_POINTS: Final = np.setdiff1d(np.arange(18), _ARM_POINTS)
+_BODY_POINTS: Final = np.setdiff1d(np.arange(18), np.concatenate([_ARM_POINTS, LEG_POINTS]))
+"""Trunk, head and hips: the points held to the body speed (a swinging foot is faster)."""
+_GAIT_PROGRESS: Final = np.linspace(0.0, 1.0, _SAMPLES + 1)
 _REST: Final = Pose().as_vector()
 _FACING_CELL_RAD: Final = math.pi
 _MAX_LEAN_RAD: Final = 1.3
@@ -86,6 +101,27 @@ _WORK_OFFSET_M: Final = 0.05
 """Largest sideways offset of the work position from in front of the object."""
 _TURN_MIN_S: Final = 0.6
 _REACH_MIN_S: Final = 0.4
+_SIDES: Final[tuple[Side, Side]] = ("right", "left")
+_SIDE_ROW: Final[dict[Side, int]] = {"right": 0, "left": 1}
+_TABLE_MARGIN_M: Final = 0.005
+"""Least height of a hand's surface over the table top at a target."""
+_LIFTS_M: Final = (0.12, 0.25)
+"""Heights over the table top a hand is raised to before it moves over the table."""
+_CLEAR_M: Final = 0.45
+"""Pelvis distance from the table (at 1.75 m stature) beyond which the hanging hands
+swing clear of it when the operator turns."""
+_STEP_SPEED_FRACTION: Final = 0.5
+_TRUNK_PARTS: Final = tuple(PART_INDEX[p] for p in ("shoulders", "chest", "abdomen", "pelvis"))
+_MAX_WAIT_S: Final = 10.0
+"""A reacting variant that has not seen what it waits for gives up and moves anyway."""
+_MOVING_MPS: Final = 0.1
+"""End-effector speed above which the robot counts as moving."""
+_REACTION_DELAY_S: Final = (0.0, 1.5)
+_REACH_MOMENT_S: Final = (0.0, 3.0)
+_LEAN_OVER_PITCH_RAD: Final = (0.9, 1.25)
+_LEAN_OVER_EXTRA_DWELL_S: Final = 1.5
+_HANDOVER_RADIUS_M: Final = 0.1
+_HANDOVER_HEIGHT_M: Final = 0.3
 
 
 def _min_jerk(tau: float) -> float:
@@ -109,6 +145,8 @@ class _Segment:
     start: FloatArray
     delta: FloatArray | None
     """Pose change over the segment; None for a hold."""
+    gait: Gait | None = None
+    """The steps of a walk or a turn; None when the feet stay (holds, reaches, leans)."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +162,10 @@ class Visit:
         arm: The reaching arm, or None.
         target_m: (3,) grasp target of the hand during the dwell; None when the visit
             has none or it was out of reach (the arm then stretches toward it).
-        object_index: Index of the object reached (``replace_object``), or None.
+        object_index: Index of the object reached (``replace_object``, ``handover_early``),
+            or None.
+        reacted_s: When a reacting variant saw what it waited for and began its move
+            (None: an open-loop variant, or it gave up waiting).
     """
 
     variant: str
@@ -135,6 +176,7 @@ class Visit:
     arm: Side | None
     target_m: FloatArray | None
     object_index: int | None
+    reacted_s: float | None = None
 
 
 class _Schedule:
@@ -148,9 +190,11 @@ class _Schedule:
         self.segments: list[_Segment] = []
         self.starts: list[float] = []
 
-    def _append(self, duration_s: float, target: FloatArray | None) -> None:
+    def _append(
+        self, duration_s: float, target: FloatArray | None, gait: Gait | None = None
+    ) -> None:
         delta = None if target is None else target - self.pose
-        self.segments.append(_Segment(self.end_s, duration_s, self.pose, delta))
+        self.segments.append(_Segment(self.end_s, duration_s, self.pose, delta, gait))
         self.starts.append(self.end_s)
         self.end_s += duration_s
         if target is not None:
@@ -161,20 +205,48 @@ class _Schedule:
         if duration_s > 0.0:
             self._append(duration_s, None)
 
+    def cut_last_hold(self, t_s: float) -> None:
+        """End the last segment, a hold, at ``t_s`` (within it) instead of later."""
+        last = self.segments[-1]
+        if last.delta is not None or not last.t0_s <= t_s <= self.end_s:
+            raise RuntimeError("only a running hold can be cut short")
+        self.segments[-1] = _Segment(last.t0_s, t_s - last.t0_s, last.start, None)
+        self.end_s = t_s
+
     def move(self, target: FloatArray, limits: _Limits, min_duration_s: float) -> None:
-        """Minimum-jerk motion to ``target``, as fast as the limits allow."""
+        """Minimum-jerk motion to ``target``, as fast as the limits allow (stepping if it walks)."""
         if np.array_equal(target, self.pose):
             return
-        self._append(max(min_duration_s, self.duration_s(target, limits)), target)
+        gait = self.gait_to(target)
+        self._append(max(min_duration_s, self.duration_s(target, limits, gait)), target, gait)
 
-    def duration_s(self, target: FloatArray, limits: _Limits) -> float:
-        """Shortest duration of a minimum-jerk move to ``target`` within the limits.
+    def gait_to(self, target: FloatArray) -> Gait | None:
+        """The steps of a move to ``target``, or None when the feet stay where they are."""
+        poses = self.pose + np.outer(_GAIT_PROGRESS, target - self.pose)
+        ankles = synthesize_skeleton(poses, self.body, self.floor_z_m)[:, list(ANKLES)]
+        stance = 0.5 * math.hypot(self.pose[FOOT_SPREAD], self.pose[STRIDE])
+        return plan_gait(ankles, self.body, stance)
 
-        The keypoint path does not depend on the duration T, so speeds scale as 1/T
-        and accelerations as 1/T^2 of those sampled over unit time.
-        """
+    def path(self, target: FloatArray, gait: Gait | None = None) -> FloatArray:
+        """(33, 18, 3) keypoints of a move to ``target`` at evenly spaced times."""
         poses = self.pose + np.outer(_MIN_JERK, target - self.pose)
         keypoints = synthesize_skeleton(poses, self.body, self.floor_z_m)
+        if gait is not None:
+            keypoints = np.array(
+                [
+                    gait.apply(k, float(s), float(p[YAW]))
+                    for k, s, p in zip(keypoints, _MIN_JERK, poses, strict=True)
+                ]
+            )
+        return keypoints
+
+    def duration_s(self, target: FloatArray, limits: _Limits, gait: Gait | None = None) -> float:
+        """Shortest duration of a minimum-jerk move to ``target`` within the limits.
+
+        The keypoint path (steps included) does not depend on the duration T, so
+        speeds scale as 1/T and accelerations as 1/T^2 of those sampled over unit time.
+        """
+        keypoints = self.path(target, gait)
         speed = np.linalg.norm(np.diff(keypoints, axis=0), axis=-1) * _SAMPLES
         accel = np.linalg.norm(np.diff(keypoints, 2, axis=0), axis=-1) * _SAMPLES**2
         return _MARGIN * max(
@@ -184,14 +256,14 @@ class _Schedule:
             math.sqrt(accel[:, _ARM_POINTS].max() / limits.arm_accel_mps2),
         )
 
-    def pose_at(self, t_s: float) -> tuple[int, FloatArray]:
-        """Index of the segment holding ``t_s`` and the pose vector there."""
+    def pose_at(self, t_s: float) -> tuple[int, float, FloatArray]:
+        """Index of the segment holding ``t_s``, its progress there and the pose vector."""
         i = bisect.bisect_right(self.starts, t_s) - 1
         segment = self.segments[i]
         if segment.delta is None:
-            return i, segment.start
-        tau = min((t_s - segment.t0_s) / segment.duration_s, 1.0)
-        return i, segment.start + segment.delta * _min_jerk(tau)
+            return i, 0.0, segment.start
+        s = _min_jerk(min((t_s - segment.t0_s) / segment.duration_s, 1.0))
+        return i, s, segment.start + segment.delta * s
 
 
 def _check_value(name: str, value: float, low: float, high: float) -> float:
@@ -212,6 +284,22 @@ def _check_range(
             f"{name} must be (min, max) with {low:g} <= min <= max <= {high:g}, got {value}"
         )
     return lo, hi
+
+
+@dataclass(frozen=True)
+class _Wait:
+    """A reacting variant standing still until it sees what it waits for.
+
+    Attributes:
+        since_s: Start of the wait (the schedule holds from here to the give-up time).
+        trigger: Whether a view of the robot starts the move.
+        resume: Plans the rest of the visit from the end of the schedule; called with
+            the time of the view that triggered it, or None when the wait ran out.
+    """
+
+    since_s: float
+    trigger: Callable[[RobotView], bool]
+    resume: Callable[[float | None], None]
 
 
 def _wrap(angle: float) -> float:
@@ -308,6 +396,7 @@ class ScriptedOperator:
         self._floor_z = float(floor_z_m)
         self._table_top_z = float(table_top_z_m)
         self._table_y = _check_range("table_y_range_m", table_y_range_m, -math.inf, math.inf)
+        self._table = TableTop(self._edge_x, self._table_y, self._table_top_z)
         self._heights = _check_range("height_range_m", height_range_m, MIN_HEIGHT_M, MAX_HEIGHT_M)
         self._walk_speeds = _check_range(
             "walking_speed_range_mps", walking_speed_range_mps, 0.1, MAX_WALKING_SPEED_MPS
@@ -324,18 +413,29 @@ class ScriptedOperator:
         self._first_visit = _check_range("first_visit_range_s", first_visit_range_s, 0.0, math.inf)
         self._intervals = _check_range("interval_range_s", interval_range_s, 0.0, math.inf)
         self._dwells = _check_range("dwell_range_s", dwell_range_s, 0.0, math.inf)
-        if variant == "replace_object":
+        if variant in ("replace_object", "handover_early"):
             self._check_objects_reachable()
         self._rng: np.random.Generator | None = None
         self._body: Anthropometry | None = None
         self._schedule: _Schedule | None = None
         self._visits: list[Visit] = []
         self._cache: tuple[int, FloatArray] | None = None
+        self._wait: _Wait | None = None
 
     @property
     def name(self) -> str:
         """The variant name."""
         return self._variant
+
+    @property
+    def reacts_to_robot(self) -> bool:
+        """Whether the variant watches the robot (``REACTING_VARIANTS``)."""
+        return self._variant in REACTING_VARIANTS
+
+    @property
+    def table(self) -> TableTop:
+        """The table top the hands keep out of."""
+        return self._table
 
     @property
     def height_m(self) -> float:
@@ -367,17 +467,47 @@ class ScriptedOperator:
         self._schedule.hold(self._rng.uniform(*self._first_visit))
         self._visits = []
         self._cache = None
+        self._wait = None
+
+    def observe_robot(self, view: RobotView) -> None:
+        """See the robot at ``view.t_s``; a reacting variant that waits for it may start.
+
+        The move starts at ``view.t_s``: keypoints of earlier times do not change.
+        Open-loop variants ignore the robot.
+        """
+        t = check_time(view.t_s)
+        if not self.reacts_to_robot:
+            return
+        _, schedule = self._require_reset()
+        self._extend(t)
+        wait = self._wait
+        if wait is not None and wait.since_s <= t < schedule.end_s and wait.trigger(view):
+            schedule.cut_last_hold(t)
+            self._wait = None
+            wait.resume(t)
+
+    def _extend(self, t_s: float) -> None:
+        """Plan until the schedule covers ``t_s``; a wait that runs out gives up there."""
+        _, schedule = self._require_reset()
+        while t_s >= schedule.end_s:
+            wait = self._wait
+            if wait is None:
+                self._plan_visit()
+            else:
+                self._wait = None
+                wait.resume(None)
 
     def keypoints_at(self, t_s: float) -> FloatArray:
         """(18, 3) keypoints at ``t_s`` seconds after reset (plans visits as needed)."""
         t = check_time(t_s)
         _, schedule = self._require_reset()
-        while t >= schedule.end_s:
-            self._plan_visit()
-        index, pose = schedule.pose_at(t)
-        if schedule.segments[index].delta is None:
+        self._extend(t)
+        index, s, pose = schedule.pose_at(t)
+        segment = schedule.segments[index]
+        if segment.delta is None:
             return self._held(index, pose, schedule).copy()
-        return synthesize_skeleton(pose, schedule.body, self._floor_z)
+        keypoints = synthesize_skeleton(pose, schedule.body, self._floor_z)
+        return keypoints if segment.gait is None else segment.gait.apply(keypoints, s, pose[YAW])
 
     def keypoints_at_times(self, times_s: Sequence[float]) -> FloatArray:
         """(N, 18, 3) keypoints at several times: :meth:`keypoints_at` of each, bit for bit.
@@ -388,23 +518,27 @@ class ScriptedOperator:
         """
         times = [check_time(t) for t in times_s]
         _, schedule = self._require_reset()
-        last = max(times, default=0.0)
-        while last >= schedule.end_s:
-            self._plan_visit()
+        self._extend(max(times, default=0.0))
         out = np.empty((len(times), len(COCO18_INDEX), 3))
         moving_rows: list[int] = []
         moving_poses: list[FloatArray] = []
+        stepping: list[tuple[int, Gait, float, float]] = []
         for row, t in enumerate(times):
-            index, pose = schedule.pose_at(t)
-            if schedule.segments[index].delta is None:
+            index, s, pose = schedule.pose_at(t)
+            segment = schedule.segments[index]
+            if segment.delta is None:
                 out[row] = self._held(index, pose, schedule)
             else:
                 moving_rows.append(row)
                 moving_poses.append(pose)
+                if segment.gait is not None:
+                    stepping.append((row, segment.gait, s, float(pose[YAW])))
         if moving_rows:
             out[moving_rows] = synthesize_skeleton(
                 np.array(moving_poses), schedule.body, self._floor_z
             )
+        for row, gait, s, yaw in stepping:
+            out[row] = gait.apply(out[row], s, yaw)
         return out
 
     def _held(self, index: int, pose: FloatArray, schedule: _Schedule) -> FloatArray:
@@ -482,24 +616,35 @@ class ScriptedOperator:
 
     def _with_arm(
         self, pose: FloatArray, body: Anthropometry, side: Side, target: FloatArray
-    ) -> bool:
-        """Put the grasp point of one arm of ``pose`` (in place) at ``target``."""
-        solution = solve_arm(pose, side, target, body, self._floor_z)
-        pose[ARM_SLICE[side]] = solution.angles
-        return solution.reached
+    ) -> tuple[bool, FloatArray]:
+        """Put the grasp point of one arm of ``pose`` (in place) at ``target``, over the table.
+
+        A target so low that the hand would dip into the table top is raised until the
+        hand's surface clears it. Returns whether the hand got there, and where "there" is.
+        """
+        goal = np.array(target, dtype=float)
+        for _ in range(4):
+            solution = solve_arm(pose, side, goal, body, self._floor_z)
+            pose[ARM_SLICE[side]] = solution.angles
+            keypoints = synthesize_skeleton(pose, body, self._floor_z)
+            clearance = float(self._table.hand_clearance_m(keypoints, body)[_SIDE_ROW[side]])
+            if clearance >= _TABLE_MARGIN_M:
+                break
+            goal[2] += _TABLE_MARGIN_M - clearance
+        return solution.reached, goal
 
     def _support_target(
         self, pose: FloatArray, body: Anthropometry, side: Side, rng: np.random.Generator
     ) -> FloatArray:
-        """Where a free hand rests on the table top, near the edge beside the body."""
-        outward = 1.0 if side == "right" else -1.0
-        return np.array(
-            [
-                self._edge_x - rng.uniform(0.08, 0.2),
-                pose[PELVIS_Y] + outward * rng.uniform(0.2, 0.3) * body.scale,
-                self._table_top_z + body.radius_m("hand"),
-            ]
-        )
+        """Where a free hand rests on the table top: past the edge ahead, beside the body."""
+        yaw = float(pose[YAW])
+        forward = np.array([math.cos(yaw), math.sin(yaw)])
+        left = np.array([-math.sin(yaw), math.cos(yaw)])
+        outward = -1.0 if side == "right" else 1.0
+        pelvis = pose[[PELVIS_X, PELVIS_Y]]
+        ahead = self._table.distance_to_footprint_m(pelvis) + rng.uniform(0.08, 0.2)
+        xy = pelvis + ahead * forward + outward * rng.uniform(0.2, 0.3) * body.scale * left
+        return np.array([xy[0], xy[1], self._table_top_z + body.radius_m("hand")])
 
     def _reach_pose(
         self,
@@ -508,11 +653,12 @@ class ScriptedOperator:
         side: Side,
         targets: list[FloatArray],
         rng: np.random.Generator,
-    ) -> tuple[FloatArray, bool]:
+    ) -> tuple[FloatArray, bool, FloatArray]:
         """Pose with the ``side`` hand at ``targets[0]``, leaning enough for every target.
 
         The other hand rests on the table. Also returns whether the hand got there
-        (if not, the lean is the deepest and the arm is stretched toward the target).
+        (if not, the lean is the deepest and the arm is stretched toward the target)
+        and the grasp target it was given (raised where the table top is in the way).
         """
         leans = [self._lean_for(start, body, side, t) for t in targets]
         pose = start.copy()
@@ -520,7 +666,101 @@ class ScriptedOperator:
         other: Side = "left" if side == "right" else "right"
         self._with_arm(pose, body, other, self._support_target(pose, body, other, rng))
         self._look_at(pose, body, targets[0])
-        return pose, self._with_arm(pose, body, side, targets[0])
+        reached, goal = self._with_arm(pose, body, side, targets[0])
+        return pose, reached, goal
+
+    def _hands_clear(self, schedule: _Schedule, start: FloatArray, target: FloatArray) -> bool:
+        """Whether a move from ``start`` to ``target`` keeps both hands out of the table top."""
+        poses = start + np.outer(_MIN_JERK, target - start)
+        keypoints = synthesize_skeleton(poses, schedule.body, self._floor_z)
+        return bool(self._table.hand_clearance_m(keypoints, schedule.body).min() >= 0.0)
+
+    def _lifted(self, pose: FloatArray, body: Anthropometry, lift_m: float) -> FloatArray:
+        """``pose`` with each hand lower than ``lift_m`` over the table top raised to it."""
+        out = pose.copy()
+        keypoints = synthesize_skeleton(pose, body, self._floor_z)
+        level = self._table_top_z + body.radius_m("hand") + lift_m
+        for side, point in zip(_SIDES, grasp_points(keypoints, body), strict=True):
+            if point[2] < level:
+                solution = solve_arm(
+                    out, side, np.array([point[0], point[1], level]), body, self._floor_z
+                )
+                out[ARM_SLICE[side]] = solution.angles
+        return out
+
+    def _move_clear(
+        self, schedule: _Schedule, target: FloatArray, limits: _Limits, min_duration_s: float
+    ) -> None:
+        """Move the arms (and trunk) to ``target`` without a hand passing through the table top.
+
+        When the direct move would, the hands are first raised over the table's height
+        where they are (or the move ends by lowering them from there).
+        """
+        start = schedule.pose.copy()
+        if not self._hands_clear(schedule, start, target):
+            for lift_m in _LIFTS_M:
+                for end in (start, target):
+                    via = self._lifted(end, schedule.body, lift_m)
+                    if self._hands_clear(schedule, start, via) and self._hands_clear(
+                        schedule, via, target
+                    ):
+                        schedule.move(via, limits, _REACH_MIN_S)
+                        schedule.move(target, limits, min_duration_s)
+                        return
+        schedule.move(target, limits, min_duration_s)
+
+    def _step_to(self, schedule: _Schedule, rng: np.random.Generator, xy: FloatArray) -> None:
+        """A few steps to ``xy`` without turning (forward or backward), at a slow walk."""
+        limits = self._walk_limits(_STEP_SPEED_FRACTION * rng.uniform(*self._walk_speeds))
+        target = schedule.pose.copy()
+        target[[PELVIS_X, PELVIS_Y]] = xy
+        schedule.move(target, limits, 0.0)
+
+    def _clear_distance_m(self, body: Anthropometry) -> float:
+        return _CLEAR_M * body.scale
+
+    def _approach(
+        self, schedule: _Schedule, rng: np.random.Generator, spot: FloatArray, yaw: float
+    ) -> None:
+        """Walk to in front of ``spot`` (at the table), turn to ``yaw`` there, step in.
+
+        The turn happens far enough from the table that the hanging hands swing clear of it.
+        """
+        clear = self._clear_distance_m(schedule.body)
+        distance = self._table.distance_to_footprint_m(spot)
+        before = spot + self._table.outward(spot) * max(clear - distance, 0.0)
+        self._walk_to(schedule, rng, before, yaw)
+        if np.linalg.norm(before - spot) > 1e-9:
+            self._step_to(schedule, rng, spot)
+
+    def _leave_table(self, schedule: _Schedule, rng: np.random.Generator) -> None:
+        """Step straight back from the table until turning is clear of it."""
+        pelvis = schedule.pose[[PELVIS_X, PELVIS_Y]].copy()
+        clear = self._clear_distance_m(schedule.body)
+        distance = self._table.distance_to_footprint_m(pelvis)
+        if distance < clear:
+            self._step_to(schedule, rng, pelvis + self._table.outward(pelvis) * (clear - distance))
+
+    def _trunk_clear(self, pose: FloatArray, body: Anthropometry) -> bool:
+        """Whether the trunk parts of ``pose`` stay above the table top over its footprint."""
+        parts = BodyModel(body.height_m).capsules(synthesize_skeleton(pose, body, self._floor_z))
+        for index in _TRUNK_PARTS:
+            ends = np.array([parts.start_m[index], parts.end_m[index]])
+            points = ends[0] + (ends[1] - ends[0]) * np.linspace(0.0, 1.0, 9)[:, None]
+            low = points[:, 2] - parts.radius_m[index] < self._table_top_z
+            if (low & self._table.inside(points)).any():
+                return False
+        return True
+
+    def _wait_for(
+        self,
+        schedule: _Schedule,
+        trigger: Callable[[RobotView], bool],
+        resume: Callable[[float | None], None],
+    ) -> None:
+        """Stand still until ``trigger`` holds for a view of the robot (at most ``_MAX_WAIT_S``)."""
+        self._wait = _Wait(schedule.end_s, trigger, resume)
+        schedule.hold(_MAX_WAIT_S)
 
     def _check_objects_reachable(self) -> None:
         for height in self._heights:
@@ -559,17 +799,30 @@ class ScriptedOperator:
         rng = self._rng
         if rng is None:
             raise RuntimeError("call reset(rng) before using the operator")
-        planners: dict[str, Callable[[Anthropometry, _Schedule, np.random.Generator], Visit]] = {
+        planners: dict[
+            str, Callable[[Anthropometry, _Schedule, np.random.Generator], Visit | None]
+        ] = {
             "replace_object": self._plan_replace_object,
             "lean_in": self._plan_lean_in,
             "reach_across": self._plan_reach_across,
             "walk_past": self._plan_walk_past,
+            "lean_over": self._plan_lean_over,
+            "reach_into_path": self._plan_reach_into_path,
+            "handover_early": self._plan_handover_early,
         }
         visit = planners[self._variant](body, schedule, rng)
+        if visit is not None:
+            self._finish(visit)
+
+    def _finish(self, visit: Visit) -> None:
+        """Record a visit and wait at the standby spot until the next one."""
+        rng = self._rng
+        assert rng is not None and self._schedule is not None
         self._visits.append(visit)
-        schedule.hold(rng.uniform(*self._intervals))
+        self._schedule.hold(rng.uniform(*self._intervals))
 
     def _come_back(self, schedule: _Schedule, rng: np.random.Generator) -> None:
+        self._leave_table(schedule, rng)
         self._walk_to(schedule, rng, self._standby_spot, _FACING_CELL_RAD)
 
     def _plan_replace_object(
@@ -581,16 +834,16 @@ class ScriptedOperator:
         side = self._arm_for(target, rng)
         work = self._work_position(body, side, target, rng.uniform(-_WORK_OFFSET_M, _WORK_OFFSET_M))
         limits = self._reach_limits(rng.uniform(*self._hand_speeds))
-        self._walk_to(schedule, rng, work, _FACING_CELL_RAD)
+        self._approach(schedule, rng, work, _FACING_CELL_RAD)
         schedule.hold(rng.uniform(0.2, 0.6))
         rest = schedule.pose.copy()
-        reach, reached = self._reach_pose(rest, body, side, [target], rng)
-        schedule.move(reach, limits, _REACH_MIN_S)
+        reach, reached, goal = self._reach_pose(rest, body, side, [target], rng)
+        self._move_clear(schedule, reach, limits, _REACH_MIN_S)
         dwell = (schedule.end_s, schedule.end_s + rng.uniform(*self._dwells))
         schedule.hold(dwell[1] - dwell[0])
-        schedule.move(rest, limits, _REACH_MIN_S)
+        self._move_clear(schedule, rest, limits, _REACH_MIN_S)
         self._come_back(schedule, rng)
-        grasped = target.copy() if reached else None
+        grasped = goal if reached else None
         return Visit("replace_object", start_s, *dwell, schedule.end_s, side, grasped, index)
 
     def _plan_lean_in(
@@ -600,18 +853,18 @@ class ScriptedOperator:
         centre = 0.5 * (self._table_y[0] + self._table_y[1])
         y = centre + 0.5 * (rng.uniform(*self._table_y) - centre)
         limits = self._reach_limits(rng.uniform(*self._hand_speeds))
-        self._walk_to(schedule, rng, np.array([self._work_x(body), y]), _FACING_CELL_RAD)
+        self._approach(schedule, rng, np.array([self._work_x(body), y]), _FACING_CELL_RAD)
         schedule.hold(rng.uniform(0.2, 0.6))
         rest = schedule.pose.copy()
         lean = rest.copy()
         lean[PITCH] = rng.uniform(0.5, 0.9)
-        for side in ("right", "left"):
+        for side in _SIDES:
             self._with_arm(lean, body, side, self._support_target(lean, body, side, rng))
         self._look_at(lean, body, np.array([0.0, 0.0, self._table_top_z + 0.4]))
-        schedule.move(lean, limits, _REACH_MIN_S)
+        self._move_clear(schedule, lean, limits, _REACH_MIN_S)
         dwell = (schedule.end_s, schedule.end_s + rng.uniform(*self._dwells))
         schedule.hold(dwell[1] - dwell[0])
-        schedule.move(rest, limits, _REACH_MIN_S)
+        self._move_clear(schedule, rest, limits, _REACH_MIN_S)
         self._come_back(schedule, rng)
         return Visit("lean_in", start_s, *dwell, schedule.end_s, None, None, None)
 
@@ -625,7 +878,7 @@ class ScriptedOperator:
         x_path = float(self._objects[:, 0].mean())
         limits = self._reach_limits(rng.uniform(*self._hand_speeds))
         work = np.array([self._work_x(body), y_mid + rng.uniform(-0.1, 0.1)])
-        self._walk_to(schedule, rng, work, _FACING_CELL_RAD)
+        self._approach(schedule, rng, work, _FACING_CELL_RAD)
         schedule.hold(rng.uniform(0.2, 0.6))
         rest = schedule.pose.copy()
         height = self._table_top_z + rng.uniform(0.1, 0.25, size=2)
@@ -635,15 +888,15 @@ class ScriptedOperator:
         far = np.array(
             [x_path + rng.uniform(0.0, 0.1), y_mid - outward * rng.uniform(0.0, 0.15), height[1]]
         )
-        first, _ = self._reach_pose(rest, body, side, [near, far], rng)
+        first, _, _ = self._reach_pose(rest, body, side, [near, far], rng)
         across = first.copy()
         self._look_at(across, body, far)
-        reached = self._with_arm(across, body, side, far)
-        schedule.move(first, limits, _REACH_MIN_S)
-        schedule.move(across, limits, _REACH_MIN_S)
+        reached, far = self._with_arm(across, body, side, far)
+        self._move_clear(schedule, first, limits, _REACH_MIN_S)
+        self._move_clear(schedule, across, limits, _REACH_MIN_S)
         dwell = (schedule.end_s, schedule.end_s + 0.5 * rng.uniform(*self._dwells))
         schedule.hold(dwell[1] - dwell[0])
-        schedule.move(rest, limits, _REACH_MIN_S)
+        self._move_clear(schedule, rest, limits, _REACH_MIN_S)
         self._come_back(schedule, rng)
         target = far if reached else None
         return Visit("reach_across", start_s, *dwell, schedule.end_s, side, target, None)
@@ -652,7 +905,7 @@ class ScriptedOperator:
         self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
     ) -> Visit:
         start_s = schedule.end_s
-        x = self._edge_x + rng.uniform(0.25, 0.6)
+        x = self._edge_x + self._clear_distance_m(body) + rng.uniform(0.0, 0.15)
         ends = (self._table_y[0] - rng.uniform(0.6, 1.0), self._table_y[1] + rng.uniform(0.6, 1.0))
         first, last = ends if rng.uniform() < 0.5 else ends[::-1]
         self._walk_to(schedule, rng, np.array([x, first]), None)
@@ -661,6 +914,131 @@ class ScriptedOperator:
         dwell_end = schedule.end_s
         self._come_back(schedule, rng)
         return Visit("walk_past", start_s, dwell_start, dwell_end, schedule.end_s, None, None, None)
+
+    def _plan_lean_over(
+        self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
+    ) -> None:
+        """Lean deep over a side edge of the table into the transfer path while the robot moves.
+
+        Walks round the corner to the side edge beside the path, faces the table and,
+        once the robot moves, leans the trunk and head over the table into its path.
+        """
+        start_s = schedule.end_s
+        sign = 1.0 if rng.uniform() < 0.5 else -1.0
+        edge_y = self._table_y[1] if sign > 0 else self._table_y[0]
+        clear = self._clear_distance_m(body)
+        x = float(self._objects[:, 0].mean()) + rng.uniform(-0.05, 0.1)
+        spot = np.array([x, edge_y + sign * (body.radius_m("chest") + 0.02)])
+        corner = np.array([self._edge_x + clear, edge_y + sign * clear])
+        self._walk_to(schedule, rng, corner, None)
+        self._approach(schedule, rng, spot, -sign * 0.5 * math.pi)
+        schedule.hold(rng.uniform(0.2, 0.6))
+        rest = schedule.pose.copy()
+        lean = rest.copy()
+        lean[PITCH] = rng.uniform(*_LEAN_OVER_PITCH_RAD)
+        while lean[PITCH] > 0.3 and not self._trunk_clear(lean, body):
+            lean[PITCH] -= 0.05
+        for side in _SIDES:
+            self._with_arm(lean, body, side, self._support_target(lean, body, side, rng))
+        self._look_at(lean, body, np.array([x, 0.0, self._table_top_z + 0.3]))
+        limits = self._reach_limits(rng.uniform(*self._hand_speeds))
+        dwell_s = rng.uniform(*self._dwells) + _LEAN_OVER_EXTRA_DWELL_S
+        since = schedule.end_s + rng.uniform(*_REACTION_DELAY_S)
+
+        def resume(t_s: float | None) -> None:
+            self._move_clear(schedule, lean, limits, _REACH_MIN_S)
+            dwell = (schedule.end_s, schedule.end_s + dwell_s)
+            schedule.hold(dwell_s)
+            self._move_clear(schedule, rest, limits, _REACH_MIN_S)
+            self._leave_table(schedule, rng)
+            self._walk_to(schedule, rng, corner, None)
+            self._come_back(schedule, rng)
+            self._finish(Visit("lean_over", start_s, *dwell, schedule.end_s, None, None, None, t_s))
+
+        self._wait_for(
+            schedule, lambda view: view.t_s >= since and view.ee_speed_mps > _MOVING_MPS, resume
+        )
+
+    def _plan_reach_into_path(
+        self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
+    ) -> None:
+        """Put a hand and forearm into the transfer path at a random moment of the motion.
+
+        From the +x edge; holds it there briefly, withdraws.
+        """
+        start_s = schedule.end_s
+        side: Side = "right" if rng.uniform() < 0.5 else "left"
+        y_low, y_high = float(self._objects[:, 1].min()), float(self._objects[:, 1].max())
+        margin = min(0.1, 0.5 * (y_high - y_low))
+        target = np.array(
+            [
+                float(self._objects[:, 0].mean()) + rng.uniform(-0.05, 0.1),
+                rng.uniform(y_low + margin, y_high - margin),
+                self._table_top_z + rng.uniform(0.12, 0.35),
+            ]
+        )
+        work = self._work_position(body, side, target, rng.uniform(-_WORK_OFFSET_M, _WORK_OFFSET_M))
+        limits = self._reach_limits(rng.uniform(*self._hand_speeds))
+        self._approach(schedule, rng, work, _FACING_CELL_RAD)
+        schedule.hold(rng.uniform(0.2, 0.6))
+        rest = schedule.pose.copy()
+        reach, reached, goal = self._reach_pose(rest, body, side, [target], rng)
+        dwell_s = 0.5 * rng.uniform(*self._dwells)
+        since = schedule.end_s + rng.uniform(*_REACH_MOMENT_S)
+
+        def resume(t_s: float | None) -> None:
+            self._move_clear(schedule, reach, limits, _REACH_MIN_S)
+            dwell = (schedule.end_s, schedule.end_s + dwell_s)
+            schedule.hold(dwell_s)
+            self._move_clear(schedule, rest, limits, _REACH_MIN_S)
+            self._come_back(schedule, rng)
+            grasped = goal if reached else None
+            self._finish(
+                Visit("reach_into_path", start_s, *dwell, schedule.end_s, side, grasped, None, t_s)
+            )
+
+        self._wait_for(
+            schedule, lambda view: view.t_s >= since and view.ee_speed_mps > _MOVING_MPS, resume
+        )
+
+    def _plan_handover_early(
+        self, body: Anthropometry, schedule: _Schedule, rng: np.random.Generator
+    ) -> None:
+        """Reach for an object while the robot's hand is still at it.
+
+        Stands at the +x edge in front of the object and reaches when the robot comes
+        down to it.
+        """
+        start_s = schedule.end_s
+        index = int(rng.integers(len(self._objects)))
+        target = self._objects[index]
+        side = self._arm_for(target, rng)
+        work = self._work_position(body, side, target, rng.uniform(-_WORK_OFFSET_M, _WORK_OFFSET_M))
+        limits = self._reach_limits(rng.uniform(*self._hand_speeds))
+        self._approach(schedule, rng, work, _FACING_CELL_RAD)
+        schedule.hold(rng.uniform(0.2, 0.6))
+        rest = schedule.pose.copy()
+        reach, reached, goal = self._reach_pose(rest, body, side, [target], rng)
+        dwell_s = rng.uniform(*self._dwells)
+        since = schedule.end_s
+
+        def at_the_object(view: RobotView) -> bool:
+            ee = view.ee_m
+            near = math.hypot(ee[0] - target[0], ee[1] - target[1]) <= _HANDOVER_RADIUS_M
+            return view.t_s >= since and near and ee[2] <= target[2] + _HANDOVER_HEIGHT_M
+
+        def resume(t_s: float | None) -> None:
+            self._move_clear(schedule, reach, limits, _REACH_MIN_S)
+            dwell = (schedule.end_s, schedule.end_s + dwell_s)
+            schedule.hold(dwell_s)
+            self._move_clear(schedule, rest, limits, _REACH_MIN_S)
+            self._come_back(schedule, rng)
+            grasped = goal if reached else None
+            self._finish(
+                Visit("handover_early", start_s, *dwell, schedule.end_s, side, grasped, index, t_s)
+            )
+
+        self._wait_for(schedule, at_the_object, resume)
 
 
 def make_operator(name_or_path: str | Path, **layout: object) -> Operator:

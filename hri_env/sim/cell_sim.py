@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from hri_env.cell import CellSpec
 from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
-from hri_env.human.operator import Operator
+from hri_env.human.operator import Operator, RobotView, reacts_to_robot
 from hri_env.human.scripted import OPERATOR_NAMES, make_operator
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
@@ -192,6 +192,7 @@ class CellSimulation:
         self._tracked: tuple[FloatArray, FloatArray] | None = None
         self._last: FrameResult | None = None
         self._ahead: dict[float, tuple[FloatArray, CapsuleSet]] = {}
+        self._reactive = reacts_to_robot(self.operator)
 
     @property
     def operator_names(self) -> tuple[str, ...]:
@@ -234,14 +235,16 @@ class CellSimulation:
         state = self.executor.reset()
         self._t_s = 0.0
         self._frame_index = 0
+        robot_caps = self.model.collision_capsules(state.q_rad)
+        robot_keypoints = self.model.keypoint_positions(state.q_rad)
+        self._show_robot(state, robot_keypoints, robot_caps)
         keypoints = self.operator.keypoints_at(0.0)
         human = self.body.capsules(keypoints)
-        robot_caps = self.model.collision_capsules(state.q_rad)
         sample = self.ground_truth.reset(
             0.0, state.q_rad, state.qdot_radps, human, robot_capsules=robot_caps, state=state
         )
         self._perceive(0.0, keypoints, robot_caps, human)
-        self._last = self._result(state, (state,), keypoints, (sample,))
+        self._last = self._result(state, (state,), robot_keypoints, keypoints, (sample,))
         return self._last
 
     def step(self, command: SpeedCommand) -> FrameResult:
@@ -269,8 +272,10 @@ class CellSimulation:
             states.append(self.executor.state)
         end = states[-1]
         t_frame = end.t_s
-        keypoints, human = self._human_at_frame_end(t_frame)
         robot_caps = self.model.collision_capsules(end.q_rad)
+        robot_keypoints = self.model.keypoint_positions(end.q_rad)
+        self._show_robot(end, robot_keypoints, robot_caps)
+        keypoints, human = self._human_at_frame_end(t_frame)
         samples = self.ground_truth.advance(
             [s.t_s for s in states],
             [s.q_rad for s in states],
@@ -282,8 +287,19 @@ class CellSimulation:
         )
         self._t_s = t_frame
         self._perceive(t_frame, keypoints, robot_caps, human)
-        self._last = self._result(end, tuple(states), keypoints, tuple(samples))
+        self._last = self._result(end, tuple(states), robot_keypoints, keypoints, tuple(samples))
         return self._last
+
+    def _show_robot(
+        self, state: JointState, robot_keypoints: FloatArray, robot_caps: CapsuleSet
+    ) -> None:
+        """Show a reacting operator the robot at a frame end, before its keypoints there."""
+        if self._reactive:
+            self.operator.observe_robot(  # type: ignore[attr-defined]
+                RobotView(
+                    state.t_s, robot_keypoints, robot_caps, state.ee_speed_mps, state.speed_fraction
+                )
+            )
 
     def _human_at(self, t_s: float) -> CapsuleSet:
         return self.body.capsules(self.operator.keypoints_at(t_s))
@@ -291,16 +307,17 @@ class CellSimulation:
     def _human_at_frame_end(self, t_s: float) -> tuple[FloatArray, CapsuleSet]:
         """The operator's keypoints and body parts at a frame end.
 
-        An operator is a function of time (it does not react to the robot), so a scripted
-        one is evaluated for the next frame ends in one batch (``keypoints_at_times``,
-        ``BodyModel.capsules_many``: bit for bit the single results, at a fraction of
-        the cost). A frame end that was not predicted is evaluated on its own.
+        An open-loop operator is a function of time, so a scripted one is evaluated for
+        the next frame ends in one batch (``keypoints_at_times``, ``BodyModel.capsules_many``:
+        bit for bit the single results, at a fraction of the cost). A frame end that was
+        not predicted, and every frame of an operator that reacts to the robot (its
+        future depends on robot states not seen yet), is evaluated on its own.
         """
         ahead = self._ahead.pop(t_s, None)
         if ahead is not None:
             return ahead
         batch = getattr(self.operator, "keypoints_at_times", None)
-        if batch is None:
+        if batch is None or self._reactive:
             keypoints = self.operator.keypoints_at(t_s)
             return keypoints, self.body.capsules(keypoints)
         times = self._frame_ends_from(t_s)
@@ -343,6 +360,7 @@ class CellSimulation:
         self,
         state: JointState,
         states: tuple[JointState, ...],
+        robot_keypoints: FloatArray,
         keypoints: FloatArray,
         samples: tuple[GroundTruthSample, ...],
     ) -> FrameResult:
@@ -352,7 +370,7 @@ class CellSimulation:
             t_s=state.t_s,
             robot=state,
             robot_states=states,
-            robot_keypoints_m=self.model.keypoint_positions(state.q_rad),
+            robot_keypoints_m=robot_keypoints,
             robot_keypoint_velocities_mps=self.model.keypoint_velocities(
                 state.q_rad, state.qdot_radps
             ),
