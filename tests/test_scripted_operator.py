@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from hri_env.cell import load_cell
 from hri_env.human import (
     OPERATOR_NAMES,
     SCRIPTED_VARIANTS,
@@ -19,7 +20,6 @@ from hri_env.human import (
     make_operator,
     save_recording,
 )
-from hri_env.cell import load_cell
 from hri_env.human.anthropometry import REFERENCE_HEIGHT_M
 from hri_env.human.replay import Recording
 from hri_env.human.scripted import REACTING_VARIANTS
