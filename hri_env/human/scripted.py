@@ -120,8 +120,10 @@ _REACTION_DELAY_S: Final = (0.0, 1.5)
 _REACH_MOMENT_S: Final = (0.0, 3.0)
 _LEAN_OVER_PITCH_RAD: Final = (0.9, 1.25)
 _LEAN_OVER_EXTRA_DWELL_S: Final = 1.5
-_HANDOVER_RADIUS_M: Final = 0.1
-_HANDOVER_HEIGHT_M: Final = 0.3
+_HANDOVER_RADIUS_M: Final = 0.25
+"""The robot's hand counts as coming to an object within this distance of it (horizontal) ..."""
+_HANDOVER_HEIGHT_M: Final = 0.35
+"""... and this height above it."""
 
 
 def _min_jerk(tau: float) -> float:
