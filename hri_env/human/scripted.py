@@ -21,6 +21,21 @@ Variants (``SCRIPTED_VARIANTS``):
 - ``walk_past``: walks along the table edge from one side of the cell to the other
   without reaching, then returns to the standby spot.
 
+Variants that react to the robot (``REACTING_VARIANTS``; shown the robot each frame
+through ``observe_robot``, they wait at the table holding still until they see what
+they wait for, then move from that moment on):
+
+- ``lean_over``: walks round to a side edge beside the transfer path and, once the
+  robot moves, leans trunk and head deep over the table into its path.
+- ``reach_into_path``: at the +x edge, puts a hand and forearm into the transfer path
+  at a random moment while the robot moves.
+- ``handover_early``: reaches for an object as the robot's hand comes down to it,
+  before the robot has let it go.
+
+Walks and turns step (``gait.py``); no hand goes below the table top over the
+table (``table.py``): targets are raised, hands are lifted over the table's height
+before they move over it, and the operator steps back from the table before it turns.
+
 The operator works from the +x edge of the table, facing -x (the robot base at the
 origin); the standby spot lies beyond it (larger x).
 """
@@ -677,6 +692,14 @@ class ScriptedOperator:
         keypoints = synthesize_skeleton(poses, schedule.body, self._floor_z)
         return bool(self._table.hand_clearance_m(keypoints, schedule.body).min() >= 0.0)
 
+    def _segment_clear(self, schedule: _Schedule, segment: _Segment) -> bool:
+        """Whether a planned move keeps both hands out of the table top (steps included)."""
+        if segment.delta is None:
+            return True
+        plan = _Schedule(schedule.body, self._floor_z, segment.start)
+        keypoints = plan.path(segment.start + segment.delta, segment.gait)
+        return bool(self._table.hand_clearance_m(keypoints, schedule.body).min() >= 0.0)
+
     def _lifted(self, pose: FloatArray, body: Anthropometry, lift_m: float) -> FloatArray:
         """``pose`` with each hand lower than ``lift_m`` over the table top raised to it."""
         out = pose.copy()
@@ -724,10 +747,17 @@ class ScriptedOperator:
     def _approach(
         self, schedule: _Schedule, rng: np.random.Generator, spot: FloatArray, yaw: float
     ) -> None:
-        """Walk to in front of ``spot`` (at the table), turn to ``yaw`` there, step in.
+        """Walk to ``spot`` at the table and face ``yaw`` there, the hands clear of the table.
 
-        The turn happens far enough from the table that the hanging hands swing clear of it.
+        Straight there when that keeps the hanging hands off the table top (coming at the
+        table head on); else to in front of ``spot``, far enough from the table that the
+        hands swing clear as the operator turns to ``yaw``, and a few steps in from there.
         """
+        trial = _Schedule(schedule.body, self._floor_z, schedule.pose)
+        self._walk_to(trial, np.random.default_rng(0), spot, yaw)
+        if all(self._segment_clear(trial, segment) for segment in trial.segments):
+            self._walk_to(schedule, rng, spot, yaw)
+            return
         clear = self._clear_distance_m(schedule.body)
         distance = self._table.distance_to_footprint_m(spot)
         before = spot + self._table.outward(spot) * max(clear - distance, 0.0)
