@@ -41,7 +41,7 @@ KNEES: Final = (COCO18_INDEX["r_knee"], COCO18_INDEX["l_knee"])
 HIPS: Final = (COCO18_INDEX["r_hip"], COCO18_INDEX["l_hip"])
 LEG_POINTS: Final = np.array([*KNEES, *ANKLES])
 """Keypoints a gait places itself (knees, ankles); the others only sink with the pelvis."""
-_UPPER: Final = np.setdiff1d(np.arange(len(COCO18_INDEX)), LEG_POINTS)
+_UPPER_ROWS: Final = tuple(np.setdiff1d(np.arange(len(COCO18_INDEX)), LEG_POINTS).tolist())
 
 DROP_FRACTION: Final = 0.04 / REFERENCE_HEIGHT_M
 """Pelvis drop while walking, per metre of stature (4 cm at 1.75 m)."""
@@ -81,6 +81,11 @@ class Gait:
     thigh_m: float
     shank_m: float
 
+    def __post_init__(self) -> None:
+        # Python floats for the per-call arithmetic (cheaper than numpy on 3-vectors).
+        object.__setattr__(self, "_starts", self.starts.tolist())
+        object.__setattr__(self, "_landings", self.landings.tolist())
+
     def apply(self, keypoints_m: FloatArray, s: float, yaw_rad: float) -> FloatArray:
         """The glided skeleton's keypoints at progress ``s`` with the steps put in.
 
@@ -101,34 +106,50 @@ class Gait:
             sink = self.drop_m * _smoothstep(1.0 - u)
         else:
             sink = self.drop_m
-        out = keypoints_m.copy()
-        out[_UPPER, 2] -= sink
+        out = keypoints_m.tolist()
+        for row in _UPPER_ROWS:
+            out[row][2] -= sink
         swing = j % 2
-        feet = self.starts[j].copy()
-        feet[swing] += (self.landings[j] - feet[swing]) * _min_jerk(u)
-        feet[swing, 2] += self.lift_m * 16.0 * u * u * (1.0 - u) * (1.0 - u)
-        forward = (math.cos(yaw_rad), math.sin(yaw_rad), 0.0)
+        starts, landing = self._starts[j], self._landings[j]  # type: ignore[attr-defined]
+        along = _min_jerk(u)
+        lift = self.lift_m * 16.0 * u * u * (1.0 - u) * (1.0 - u)
+        cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)
         for foot in (0, 1):
-            hip = out[HIPS[foot]]
-            out[ANKLES[foot]] = feet[foot]
-            out[KNEES[foot]] = self._knee(hip, feet[foot], forward)
-        return out
+            x, y, z = starts[foot]
+            if foot == swing:
+                x += (landing[0] - x) * along
+                y += (landing[1] - y) * along
+                z += (landing[2] - z) * along + lift
+            out[ANKLES[foot]] = [x, y, z]
+            out[KNEES[foot]] = self._knee(out[HIPS[foot]], x, y, z, cos_yaw, sin_yaw)
+        return np.array(out)
 
-    def _knee(self, hip: FloatArray, ankle: FloatArray, forward: tuple[float, ...]) -> FloatArray:
-        """Knee of a leg from hip to ankle, bending forward (straight when out of reach)."""
+    def _knee(
+        self, hip: list[float], x: float, y: float, z: float, cos_yaw: float, sin_yaw: float
+    ) -> list[float]:
+        """Knee of a leg from ``hip`` to the ankle (x, y, z), bending toward the heading.
+
+        Straight (on the hip-ankle line) when the ankle is out of the leg's reach.
+        """
         a, b = self.thigh_m, self.shank_m
-        axis = ankle - hip
-        c = math.sqrt(float(axis @ axis))
+        hx, hy, hz = hip
+        ax, ay, az = x - hx, y - hy, z - hz
+        c_sq = ax * ax + ay * ay + az * az
+        c = math.sqrt(c_sq)
         if c >= a + b:
-            return hip + axis * (a / (a + b))
-        axis = axis / c
-        cos_hip = (a * a + c * c - b * b) / (2.0 * a * c)
-        normal = np.array(forward) - (axis @ forward) * axis
-        length = math.sqrt(float(normal @ normal))
+            k = a / (a + b)
+            return [hx + k * ax, hy + k * ay, hz + k * az]
+        ux, uy, uz = ax / c, ay / c, az / c
+        cos_hip = (a * a + c_sq - b * b) / (2.0 * a * c)
+        along = cos_yaw * ux + sin_yaw * uy
+        nx, ny, nz = cos_yaw - along * ux, sin_yaw - along * uy, -along * uz
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
         if length < 1e-9:
-            return hip + axis * (a * cos_hip)
-        sin_hip = math.sqrt(max(1.0 - cos_hip * cos_hip, 0.0))
-        return hip + a * (cos_hip * axis + sin_hip * normal / length)
+            k = a * cos_hip
+            return [hx + k * ux, hy + k * uy, hz + k * uz]
+        k = a * math.sqrt(max(1.0 - cos_hip * cos_hip, 0.0)) / length
+        h = a * cos_hip
+        return [hx + h * ux + k * nx, hy + h * uy + k * ny, hz + h * uz + k * nz]
 
 
 def plan_gait(glided_ankles_m: FloatArray, body: Anthropometry, stance_m: float) -> Gait | None:
