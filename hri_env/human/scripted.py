@@ -1038,8 +1038,8 @@ class ScriptedOperator:
     ) -> None:
         """Reach for an object while the robot's hand is still at it.
 
-        Stands at the +x edge in front of the object and reaches when the robot comes
-        down to it.
+        Stands at the +x edge in front of the object, hands raised ready, and reaches
+        when the robot comes down to it.
         """
         start_s = schedule.end_s
         index = int(rng.integers(len(self._objects)))
@@ -1052,6 +1052,9 @@ class ScriptedOperator:
         rest = schedule.pose.copy()
         reach, reached, goal = self._reach_pose(rest, body, side, [target], rng)
         dwell_s = rng.uniform(*self._dwells)
+        # Waits with the hands raised over the table's height, ready to take the object.
+        ready = self._lifted(rest, body, _LIFTS_M[0])
+        self._move_clear(schedule, ready, limits, _REACH_MIN_S)
         since = schedule.end_s
 
         def at_the_object(view: RobotView) -> bool:
