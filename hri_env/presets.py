@@ -6,11 +6,15 @@ importing the operator and simulation modules that build them.
 
 from typing import Final
 
+REACTING_VARIANTS: Final[tuple[str, ...]] = ("lean_over", "reach_into_path", "handover_early")
+"""Scripted variants that watch the robot (``observe_robot``) and time their move by it."""
+
 SCRIPTED_VARIANTS: Final[tuple[str, ...]] = (
     "replace_object",
     "lean_in",
     "reach_across",
     "walk_past",
+    *REACTING_VARIANTS,
 )
 """Scripted operator variants (``hri_env.human.scripted``)."""
 
