@@ -7,7 +7,12 @@ import struct
 import numpy as np
 import pytest
 
-from hri_env.bench.plots import plot_task_time, plot_timeline, threshold_ranges
+from hri_env.bench.plots import (
+    CONTACT_MARKERS,
+    plot_task_time,
+    plot_timeline,
+    threshold_ranges,
+)
 from hri_env.bench.results import RunRecord, Timeline, summarize
 from hri_env.cell import load_cell
 from hri_env.policies import load_policy_spec, resolve
@@ -28,6 +33,13 @@ def synthetic_timeline(policy: str = "scenario4", n: int = 600) -> Timeline:
     regime = np.where(distance < 0.9, 0, np.where(distance < 1.6, 1, 2)).astype(np.int8)
     distance[100:110] = np.nan
     speed = np.choose(regime, [0.0, 0.42, 1.0])
+    violation = np.zeros(n, bool)
+    third = n // 3
+    violation[third : third + n // 20] = violation[2 * third : 2 * third + 5] = True
+    contacts = np.zeros(n, np.int16)
+    contacts[[third + 1, third + 2, 3 * n // 4]] = 2
+    unsafe = np.zeros(n, np.int16)
+    unsafe[third + 2] = 1
     return Timeline(
         policy,
         0,
@@ -39,6 +51,9 @@ def synthetic_timeline(policy: str = "scenario4", n: int = 600) -> Timeline:
         distance - 0.05,
         distance - 0.3,
         speed,
+        violation,
+        contacts,
+        unsafe,
     )
 
 
@@ -93,6 +108,37 @@ def test_timeline_plot_is_a_png(tmp_path):
     width, height = png_size(path)
     assert (width, height) == (1440, 672)
     assert path.stat().st_size > 20_000
+
+
+def _pixels(path) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
+
+
+def _has_colour(pixels: np.ndarray, hex_colour: str, tolerance: int = 6) -> int:
+    rgb = np.array([int(hex_colour[i : i + 2], 16) for i in (1, 3, 5)])
+    return int((np.abs(pixels - rgb).max(axis=2) <= tolerance).sum())
+
+
+def test_timeline_plot_marks_violations_and_contacts(tmp_path):
+    timeline = synthetic_timeline()
+    quiet = Timeline(
+        **{
+            **timeline.__dict__,
+            "violation": np.zeros(len(timeline), bool),
+            "contacts": np.zeros(len(timeline), np.int16),
+            "unsafe_contacts": np.zeros(len(timeline), np.int16),
+        }
+    )
+    marked = _pixels(plot_timeline(timeline, {}, tmp_path / "marked.png"))
+    plain = _pixels(plot_timeline(quiet, {}, tmp_path / "plain.png"))
+    # the unsafe contact's marker colour is drawn only where there is one (legend included)
+    assert _has_colour(marked, CONTACT_MARKERS["unsafe contact"][1]) > 20
+    assert _has_colour(plain, CONTACT_MARKERS["unsafe contact"][1]) == 0
+    # the violation spans change pixels over about 35 of 600 steps of the plot's width
+    changed_columns = np.flatnonzero((marked != plain).any(axis=2).sum(axis=0) > 200)
+    assert 30 <= len(changed_columns) <= 200
 
 
 def test_timeline_plot_without_thresholds_or_visible_keypoints(tmp_path):

@@ -7,11 +7,15 @@ import io
 import json
 import math
 import os
+import re
 
 import numpy as np
 import pytest
 
 from hri_env.bench.results import (
+    COUNT,
+    TABLE_COLUMNS,
+    TABLE_WIDTH,
     RunRecord,
     Stat,
     Timeline,
@@ -115,12 +119,63 @@ def test_stat_format():
 
 def test_text_table_rows_and_cells():
     lines = summary_table(summarize(records())).splitlines()
-    assert lines[0].split()[:3] == ["policy", "complete", "task"]
+    assert lines[0].split()[:3] == ["policy", "done", "task"]
     assert set(lines[1]) <= {"-", " "}
     reduced = next(line for line in lines if line.startswith("reduced"))
     assert "2/2" in reduced and "163.0 ± 18.4" in reduced and "1.55 ± 0.07" in reduced
     scenario4 = next(line for line in lines if line.startswith("scenario4"))
     assert "0/1" in scenario4 and "132.0" in scenario4 and "inf" in scenario4
+
+
+def test_count_cells_are_integers_when_the_seeds_agree():
+    assert Stat.of([0, 0, 0]).format(COUNT) == "0"
+    assert Stat.of([14, 14]).format(COUNT) == "14"
+    assert Stat.of([7]).format(COUNT) == "7"
+    # seeds that disagree: mean ± sample std with one decimal, even if the mean is whole
+    assert Stat.of([1, 3]).format(COUNT) == "2.0 ± 1.4"
+    assert Stat.of([14, 15, 15]).format(COUNT) == "14.7 ± 0.6"
+
+
+def _columns(line: str) -> list[str]:
+    return [cell for cell in re.split(r"\s{2,}", line.strip()) if cell]
+
+
+def test_default_table_fits_100_columns_with_the_safety_columns_first():
+    many = [
+        RunRecord(
+            name,
+            seed,
+            metrics(
+                1234.5 + 100 * seed,
+                violations=[14, 15, 15][seed],
+                violation_time_s=10.4 + seed,
+                unsafe_contacts=2,
+                min_separation_m=0.012 * (seed + 1),
+            ),
+        )
+        for name in ("full", "reduced", "scenario5", "a_policy_with_a_rather_long_file_name")
+        for seed in range(3)
+    ]
+    lines = summary_table(summarize(many)).splitlines()
+    assert max(len(line) for line in lines) <= TABLE_WIDTH == 100
+    assert _columns(lines[0]) == [
+        "policy",
+        "done",
+        "task time s",
+        "x full",
+        "viol time s",
+        "viol events",
+        "unsafe",
+        "min sep m",
+    ]
+    for line in lines[2:]:
+        cells = _columns(line)
+        assert len(cells) == 8
+        assert cells[5] == "14.7 ± 0.6" and cells[6] == "2"  # counts: mean ± std, or the integer
+    assert lines[-1].startswith("a_policy") and "…" in lines[-1]
+    wide = summary_table(summarize(many), wide=True).splitlines()
+    assert len(_columns(wide[0])) == 2 + len(TABLE_COLUMNS)
+    assert "a_policy_with_a_rather_long_file_name" in wide[-1]
 
 
 def test_markdown_report():
@@ -132,6 +187,11 @@ def test_markdown_report():
     assert table[1].replace("|", "").replace("-", "") == ""
     cells = [c.strip() for c in table[2].strip("|").split("|")]
     assert cells[:4] == ["full", "2/2", "105.0 ± 7.1", "1.00 ± 0.00"]
+    # results.md keeps every column; counts as integers where the seeds agree
+    header = [c.strip() for c in table[0].strip("|").split("|")]
+    assert len(header) == 2 + len(TABLE_COLUMNS)
+    assert cells[header.index("unsafe")] == "0"
+    assert cells[header.index("viol events")] == "3.0 ± 1.4"
 
 
 def test_csv_has_one_row_per_run_and_blank_non_finite_cells():
@@ -216,13 +276,49 @@ def test_timeline_as_dict_names_pairs_and_regimes():
         np.array([1.1, np.nan]),
         np.array([0.9, 0.8]),
         np.array([1.0, 0.5]),
+        np.array([False, True]),
+        np.array([0, 3], np.int16),
+        np.array([0, 1], np.int16),
     )
     data = jsonable(timeline.as_dict())
     assert data["time_s"] == [0.0, 0.1]
     assert data["regime"] == ["full", "stop"]
     assert data["closest_watched_pair"] == [["r_wrist", "ee"], None]
     assert data["closest_watched_distance_m"] == [1.2346, None]
+    assert data["violation"] == [False, True]
+    assert (data["contacts"], data["unsafe_contacts"]) == ([0, 3], [0, 1])
     assert len(timeline) == 2
+
+
+def flagged_timeline(time_s, violation) -> Timeline:
+    n = len(time_s)
+    zeros = np.zeros(n)
+    return Timeline(
+        "p",
+        0,
+        np.asarray(time_s, float),
+        np.zeros(n, np.int8),
+        zeros,
+        np.zeros(n, np.int8),
+        np.zeros(n, np.int8),
+        zeros,
+        zeros,
+        zeros,
+        np.asarray(violation, bool),
+        np.zeros(n, np.int16),
+        np.zeros(n, np.int16),
+    )
+
+
+def test_violation_spans_by_hand():
+    # entry i carries the time at the end of step i; a span starts where the step before ends
+    t = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
+    assert flagged_timeline(t, [0, 0, 1, 1, 0, 1]).violation_spans_s() == [
+        (0.2, 0.4),
+        (0.5, 0.6),
+    ]
+    assert flagged_timeline(t, [1, 0, 0, 0, 0, 0]).violation_spans_s() == [(0.1, 0.1)]
+    assert flagged_timeline(t, [0] * 6).violation_spans_s() == []
 
 
 def test_decimate_keeps_everything_when_short():
@@ -242,6 +338,25 @@ def test_decimate_keeps_minima_and_regime_changes():
     assert len(keep) <= 600 + 4
     assert {1234, 4321, 4999, 5000, 5006, 5007, 0, n - 1} <= set(keep.tolist())
     assert np.all(np.diff(keep) > 0)
+
+
+def test_decimate_keeps_violation_edges_and_every_contact_step():
+    n = 9000
+    regime = np.full(n, 2)
+    distance = np.linspace(2.0, 1.0, n)
+    violation = np.zeros(n, bool)
+    violation[3001:3050] = violation[7777] = True
+    contact = np.zeros(n, bool)
+    contact[[17, 5000, 5001, 5002, 8998]] = True
+    keep = set(decimate(regime, [distance], 300, violation=violation, contact=contact).tolist())
+    assert {3000, 3001, 3049, 3050, 7776, 7777, 7778} <= keep
+    assert {17, 5000, 5001, 5002, 8998} <= keep
+    assert len(keep) <= 300 + 7 + 5 + 2
+    # the spans of the decimated flags are those of the full series
+    full = flagged_timeline(np.arange(1, n + 1) / 30.0, violation).violation_spans_s()
+    index = np.array(sorted(keep))
+    kept = flagged_timeline(index / 30.0 + 1 / 30.0, violation[index]).violation_spans_s()
+    assert np.allclose(kept, full) and len(kept) == 2
 
 
 def test_watched_pairs_follow_the_policy_rules():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 
 import pytest
 
@@ -115,31 +116,46 @@ def test_tiny_real_benchmark(tmp_path, capsys):
         "--policies",
         "full,scenario4",
         "--seeds",
-        "1",
+        "2",
         "--cycles",
         "1",
         "--jobs",
         "1",
         "--out",
         str(out),
+        "--videos",
+        "--video-size",
+        "64x48",
+        "--video-stride",
+        "40",
     ]
     assert benchmark.run(parse(*argv)) == 0
-    table = capsys.readouterr().out
-    assert table.splitlines()[0].startswith("policy") and "scenario4" in table
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("policy") and len(lines) == 4
+    assert max(len(line) for line in lines) <= 100
+    header = re.split(r"\s{2,}", lines[0])
+    for line in lines[2:]:
+        cells = dict(zip(header, re.split(r"\s{2,}", line), strict=True))
+        for count in ("viol events", "unsafe"):  # an integer, or mean ± std of integers
+            assert re.fullmatch(r"\d+|\d+\.\d ± \d+\.\d", cells[count]), cells[count]
     names = sorted(p.name for p in out.iterdir())
     assert names == [
         "results.csv",
         "results.json",
         "results.md",
         "task_time.png",
-        "timeline_full.png",
-        "timeline_scenario4.png",
+        "timeline_full_seed0.png",
+        "timeline_full_seed1.png",
+        "timeline_scenario4_seed0.png",
+        "timeline_scenario4_seed1.png",
         "timelines.json",
+        "worst_full.gif",
+        "worst_scenario4.gif",
     ]
     data = json.loads((out / "results.json").read_text())
-    assert data["config"]["cycles"] == 1 and data["config"]["seeds"] == [0]
+    assert data["config"]["cycles"] == 1 and data["config"]["seeds"] == [0, 1]
     assert data["config"]["machine"]["cpu_count"] >= 1
-    runs = {r["policy"]: r for r in data["results"]}
+    runs = {r["policy"]: r for r in data["results"] if r["seed"] == 0}
     assert set(runs) == {"full", "scenario4"}
     for run in runs.values():
         assert run["cycles"] == 1 and run["completed"] and run["task_time_s"] > 0
@@ -149,7 +165,36 @@ def test_tiny_real_benchmark(tmp_path, capsys):
     # the full-speed baseline never slows down, so no rule policy is faster
     assert runs["scenario4"]["task_time_s"] >= runs["full"]["task_time_s"] - 1e-9
     assert data["summary"]["scenario4"]["task_time_ratio"]["mean"] >= 1.0 - 1e-9
-    assert len(list(csv.DictReader((out / "results.csv").open()))) == 2
+    assert len(list(csv.DictReader((out / "results.csv").open()))) == 4
     timelines = json.loads((out / "timelines.json").read_text())
-    assert [t["policy"] for t in timelines] == ["full", "scenario4"]
+    assert [(t["policy"], t["seed"]) for t in timelines] == [
+        ("full", 0),
+        ("full", 1),
+        ("scenario4", 0),
+        ("scenario4", 1),
+    ]
     assert set(timelines[0]["regime"]) == {"full"}
+    assert len(timelines[0]["violation"]) == len(timelines[0]["time_s"])
+
+
+def test_timeline_seeds_option():
+    assert parse().timeline_seeds is None  # all
+    assert parse("--timeline-seeds", "2,0,2").timeline_seeds == (2, 0)
+    assert benchmark._timeline_seeds(None, (0, 1, 2)) == {0, 1, 2}
+    assert benchmark._timeline_seeds((1,), (0, 1, 2)) == {1}
+
+
+@pytest.mark.parametrize("text", ["", "one", "1,,2", "-1", "1.5"])
+def test_bad_timeline_seeds_exit_2(text, capsys):
+    with pytest.raises(SystemExit) as exc:
+        parse("--timeline-seeds", text)
+    assert exc.value.code == 2
+    assert "--timeline-seeds: must be 'all' or a comma-separated list" in capsys.readouterr().err
+
+
+def test_timeline_seeds_that_do_not_run_exit_2_before_running(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["--seeds", "2", "--timeline-seeds", "1,5", "--out", str(out)]
+    assert benchmark.run(parse(*argv)) == 2
+    assert "--timeline-seeds 5: not among the seeds run (0..1)" in capsys.readouterr().err
+    assert not out.exists()

@@ -28,6 +28,15 @@ OUTCOME_COLORS: Mapping[str, str] = {
 }
 """Bar colour by the worst safety outcome of any seed."""
 
+VIOLATION_COLOR = "#7b1fa2"
+"""Shading of the judge's violation spans on the timeline (apart from the stop red)."""
+
+CONTACT_MARKERS: Mapping[str, tuple[str, str]] = {
+    "admissible contact": ("o", "#2ca02c"),
+    "unsafe contact": ("X", "#b00020"),
+}
+"""Timeline contact markers: label -> (matplotlib marker, colour)."""
+
 
 def threshold_ranges(policy: ResolvedPolicy) -> dict[str, tuple[float, float]]:
     """Per regime a rule triggers, the smallest and largest pair threshold h_i + S + r_j in m.
@@ -126,8 +135,10 @@ def plot_timeline(
 
     Top: the observed distance of the closest pair the policy watches, the ground-truth
     minimum body separation, and per triggerable regime its pair-threshold range (lines
-    at the smallest and largest h_i + S + r_j, shaded between). Bottom: the regime as a
-    coloured band with the executor's speed fraction on top.
+    at the smallest and largest h_i + S + r_j, shaded between); the judge's violation
+    spans shaded over the full height (:meth:`Timeline.violation_spans_s`) and a marker
+    at every step with a contact (admissible or unsafe) on the time axis. Bottom: the
+    regime as a coloured band with the executor's speed fraction on top.
 
     Args:
         timeline: One run's timeline.
@@ -170,11 +181,45 @@ def plot_timeline(
     if finite.size:
         ceiling = max(ceiling, float(np.percentile(finite, 99)))
     top.set_ylim(0.0, 1.15 * ceiling)
+    spans = timeline.violation_spans_s()
+    for index, (start, end) in enumerate(spans):
+        top.axvspan(
+            start,
+            end,
+            color=VIOLATION_COLOR,
+            alpha=0.25,
+            lw=0,
+            label="violation (judge: SSM and PFL fail)" if index == 0 else None,
+        )
+    unsafe = timeline.unsafe_contacts > 0
+    for label, where in (
+        ("admissible contact", (timeline.contacts > 0) & ~unsafe),
+        ("unsafe contact", unsafe),
+    ):
+        if where.any():
+            marker, color = CONTACT_MARKERS[label]
+            top.scatter(
+                t[where],
+                np.full(int(where.sum()), 0.03 * ceiling),
+                marker=marker,
+                color=color,
+                s=36,
+                zorder=5,
+                clip_on=False,
+                label=f"{label} ({int(where.sum())} steps)",
+            )
     top.set_ylabel("distance (m)")
     top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     top.grid(alpha=0.3)
     title = f"{timeline.policy} (seed {timeline.seed})"
-    top.set_title(f"{title}: {description}" if description else title)
+    title = f"{title}: {description}" if description else title
+    violated_s = sum(end - start for start, end in spans)
+    top.set_title(
+        f"{title}\nviolated steps: {violated_s:.2f} s in {len(spans)} span(s); "
+        f"contact steps: {int((timeline.contacts > 0).sum())}, "
+        f"unsafe: {int(unsafe.sum())}",
+        fontsize=10,
+    )
     for index, regime in enumerate(REGIME_NAMES):
         bottom.fill_between(
             t,

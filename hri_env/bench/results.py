@@ -38,6 +38,9 @@ RECORD_KEYS: tuple[str, ...] = ("policy", "seed", "completed", "steps", "wall_ti
 REGIME_NAMES: tuple[str, ...] = ("stop", "reduced", "full")
 """Regime names by action index (``Regime`` order)."""
 
+COUNT = "count"
+"""Number format of a column of counts: see :meth:`Stat.format`."""
+
 TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("task_time_s", "task time s", ".1f"),
     ("task_time_ratio", "x full", ".2f"),
@@ -46,11 +49,30 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("time_full_s", "full s", ".1f"),
     ("min_separation_m", "min sep m", ".3f"),
     ("violation_time_s", "viol time s", ".2f"),
-    ("violations", "viol events", ".1f"),
-    ("unsafe_contacts", "unsafe", ".1f"),
-    ("head_contacts", "head", ".1f"),
+    ("violations", "viol events", COUNT),
+    ("unsafe_contacts", "unsafe", COUNT),
+    ("head_contacts", "head", COUNT),
+    ("contacts", "contacts", COUNT),
+    ("admissible_contacts", "admissible", COUNT),
+    ("max_contact_speed_ratio", "max v/v_PFL", ".2f"),
+    ("cycles", "cycles", COUNT),
 )
-"""Summary table columns: (statistic key, header, number format)."""
+"""Every summary table column (``--wide`` and ``results.md``): (statistic key, header,
+number format or :data:`COUNT`)."""
+
+DEFAULT_TABLE_KEYS: tuple[str, ...] = (
+    "task_time_s",
+    "task_time_ratio",
+    "violation_time_s",
+    "violations",
+    "unsafe_contacts",
+    "min_separation_m",
+)
+"""The columns of the printed table by default, in this order, after ``policy`` and
+``done``: what a safety engineer reads first. It fits :data:`TABLE_WIDTH` columns."""
+
+TABLE_WIDTH = 100
+"""Width the default printed table keeps to (policy names are shortened to fit)."""
 
 TIMELINE_DECIMALS = 4
 """Decimals kept in ``timelines.json`` (0.1 ms, 0.1 mm)."""
@@ -110,6 +132,11 @@ class Timeline:
             ``min_observed_pair_distance_m``; NaN when nothing is visible).
         true_separation_m: Ground-truth minimum separation between robot and human bodies.
         speed_fraction: Executor path speed as a fraction of the full-speed path speed.
+        violation: Whether the judge found a violation in any ground-truth sample of the
+            step (the env's ``info["violation"]``).
+        contacts: Contact samples in the step, admissible or not (``info["contacts"]``).
+        unsafe_contacts: Unsafe (not admissible) contact samples in the step
+            (``info["unsafe_contacts"]``).
     """
 
     policy: str
@@ -122,6 +149,9 @@ class Timeline:
     observed_min_m: NDArray[np.float64]
     true_separation_m: NDArray[np.float64]
     speed_fraction: NDArray[np.float64]
+    violation: NDArray[np.bool_]
+    contacts: NDArray[np.int16]
+    unsafe_contacts: NDArray[np.int16]
 
     def __len__(self) -> int:
         return len(self.time_s)
@@ -148,7 +178,27 @@ class Timeline:
             "min_observed_pair_distance_m": rounded(self.observed_min_m),
             "min_true_separation_m": rounded(self.true_separation_m),
             "speed_fraction": rounded(self.speed_fraction),
+            "violation": self.violation.tolist(),
+            "contacts": self.contacts.tolist(),
+            "unsafe_contacts": self.unsafe_contacts.tolist(),
         }
+
+    def violation_spans_s(self) -> list[tuple[float, float]]:
+        """(start, end) in s of every run of violated steps.
+
+        A step's entry carries the time at its end, so a span starts at the end of the
+        step before its first violated one (both sides of every change are kept by the
+        runner's decimation, so that entry is the step just before) and ends at its last
+        violated step's end. A span open at the first entry starts there.
+        """
+        flags = np.asarray(self.violation, dtype=bool)
+        if not flags.any():
+            return []
+        padded = np.concatenate([[False], flags, [False]])
+        starts = np.flatnonzero(~padded[:-1] & padded[1:])
+        ends = np.flatnonzero(padded[:-1] & ~padded[1:]) - 1
+        t = self.time_s
+        return [(float(t[max(s - 1, 0)]), float(t[e])) for s, e in zip(starts, ends, strict=True)]
 
 
 @dataclass(frozen=True)
@@ -188,9 +238,18 @@ class Stat:
         return {"mean": self.mean, "std": self.std, "min": self.min, "max": self.max, "n": self.n}
 
     def format(self, spec: str) -> str:
-        """``mean ± std`` in format ``spec``; just the mean for one run; ``-`` if not finite."""
+        """The cell of a table: ``mean ± std`` in format ``spec``.
+
+        Just the mean for one run, ``-`` (``inf``) if it is not finite. With ``spec``
+        :data:`COUNT` (a quantity that is an integer per run): the integer when every run
+        gave the same one (``min == max``), else ``mean ± std`` with one decimal.
+        """
         if not math.isfinite(self.mean):
             return "inf" if self.mean == math.inf else "-"
+        if spec == COUNT:
+            if self.min == self.max and float(self.min).is_integer():
+                return str(int(self.min))
+            spec = ".1f"
         if self.n < 2 or not math.isfinite(self.std):
             return format(self.mean, spec)
         return f"{self.mean:{spec}} ± {self.std:{spec}}"
@@ -271,17 +330,27 @@ def summarize(
     return summaries
 
 
-def summary_table(summaries: Mapping[str, PolicySummary], *, markdown: bool = False) -> str:
+def summary_table(
+    summaries: Mapping[str, PolicySummary], *, markdown: bool = False, wide: bool = False
+) -> str:
     """The summary as an aligned text table (or a markdown table), one row per policy.
 
-    Cells are ``mean ± std`` over seeds (just the mean for one seed); ``complete`` counts
-    the runs that finished all cycles.
+    Cells are ``mean ± std`` over seeds (just the mean for one seed; counts as in
+    :meth:`Stat.format`); ``done`` counts the runs that finished all cycles. The text
+    table has the :data:`DEFAULT_TABLE_KEYS` columns and keeps to :data:`TABLE_WIDTH`
+    characters, shortening long policy names with ``…``; ``wide`` (and ``markdown``)
+    give every column of :data:`TABLE_COLUMNS` and full names.
     """
-    header = ["policy", "complete", *(title for _, title, _ in TABLE_COLUMNS)]
+    if wide or markdown:
+        columns = TABLE_COLUMNS
+    else:
+        by_key = {key: (key, title, spec) for key, title, spec in TABLE_COLUMNS}
+        columns = tuple(by_key[key] for key in DEFAULT_TABLE_KEYS)
+    header = ["policy", "done", *(title for _, title, _ in columns)]
     rows = []
     for name, summary in summaries.items():
         cells = [name, f"{summary.completed}/{summary.runs}"]
-        for key, _, spec in TABLE_COLUMNS:
+        for key, _, spec in columns:
             stat = summary.stats.get(key)
             cells.append(stat.format(spec) if stat is not None else "-")
         rows.append(cells)
@@ -292,15 +361,21 @@ def summary_table(summaries: Mapping[str, PolicySummary], *, markdown: bool = Fa
             for r in [header, *rows]
         ]
         lines.insert(1, "|" + "|".join("-" * (w + 2) for w in widths) + "|")
-    else:
-        lines = [
-            "  ".join(
-                c.ljust(w) if i == 0 else c.rjust(w)
-                for i, (c, w) in enumerate(zip(r, widths, strict=True))
-            ).rstrip()
-            for r in [header, *rows]
-        ]
-        lines.insert(1, "  ".join("-" * w for w in widths))
+        return "\n".join(lines) + "\n"
+    excess = sum(widths) + 2 * (len(widths) - 1) - TABLE_WIDTH
+    if not wide and excess > 0:
+        widths[0] = max(len(header[0]), widths[0] - excess)
+        for row in rows:
+            if len(row[0]) > widths[0]:
+                row[0] = row[0][: widths[0] - 1] + "…"
+    lines = [
+        "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(r, widths, strict=True))
+        ).rstrip()
+        for r in [header, *rows]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines) + "\n"
 
 
@@ -371,6 +446,8 @@ def markdown_report(summaries: Mapping[str, PolicySummary], config: Mapping[str,
         f"Benchmark: {config.get('cycles')} cycles, operator `{config.get('operator')}`, "
         f"sensor `{config.get('sensor')}`, {len(seeds)} seed(s), cell `{config.get('cell')}`. "
         "Cells are mean ± sample std over seeds; `x full` is the task time over the full-speed "
-        "baseline's on the same seed; `complete` counts runs that finished every cycle."
+        "baseline's on the same seed; `done` counts runs that finished every cycle. Counts "
+        "(events, contacts, cycles) are an integer where every seed gave the same one, "
+        "else mean ± std with one decimal."
     )
     return f"# Benchmark results\n\n{intro}\n\n{summary_table(summaries, markdown=True)}"

@@ -196,12 +196,19 @@ def _episode_metrics(info: dict[str, Any]) -> dict[str, Any]:
 
 
 def decimate(
-    regime: NDArray, distances: Sequence[NDArray[np.float64]], max_points: int
+    regime: NDArray,
+    distances: Sequence[NDArray[np.float64]],
+    max_points: int,
+    *,
+    violation: NDArray[np.bool_] | None = None,
+    contact: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.intp]:
     """Indices of the steps a timeline keeps: about ``max_points`` of ``len(regime)``.
 
     Keeps evenly spaced steps, each block's minimum of every series in ``distances`` (so
-    closest approaches survive), and both sides of every regime change.
+    closest approaches survive), both sides of every regime change and of every change
+    of ``violation``, and every step where ``contact`` is true (these two can add to
+    ``max_points``).
     """
     n = len(regime)
     if n <= max_points:
@@ -213,8 +220,12 @@ def decimate(
         padded = np.full(blocks * stride, np.inf)
         padded[:n] = np.where(np.isnan(series), np.inf, series)
         keep.append(np.argmin(padded.reshape(blocks, stride), axis=1) + np.arange(blocks) * stride)
-    change = np.flatnonzero(np.diff(regime) != 0)
-    keep += [change, change + 1]
+    for flags in (regime, violation):
+        if flags is not None:
+            change = np.flatnonzero(np.diff(np.asarray(flags, dtype=np.int8)) != 0)
+            keep += [change, change + 1]
+    if contact is not None:
+        keep.append(np.flatnonzero(contact))
     return np.unique(np.concatenate(keep))
 
 
@@ -247,6 +258,7 @@ def run_episode(
     obs, info = env.reset(seed=seed)
     distances, visible = [], []
     time_s, regime, observed, true_sep, speed = [], [], [], [], []
+    flags: dict[str, list] = {"violation": [], "contacts": [], "unsafe_contacts": []}
     done = terminated = truncated = False
     while not done:
         distances.append(pair_matrix(obs["distances_m"]).astype(np.float32))
@@ -258,6 +270,8 @@ def run_episode(
         observed.append(info["min_observed_pair_distance_m"])
         true_sep.append(info["min_true_separation_m"])
         speed.append(info["speed_fraction"])
+        for key, values in flags.items():
+            values.append(info[key])
     wall_time_s = time.perf_counter() - start
     metrics = _episode_metrics(info)
     completed = bool(terminated and not truncated and metrics.get("cycles", 0) >= cycles)
@@ -273,6 +287,7 @@ def run_episode(
         observed,
         true_sep,
         speed,
+        flags,
         timeline_points,
     )
 
@@ -288,6 +303,7 @@ def _timeline(
     observed: list,
     true_sep: list,
     speed: list,
+    flags: dict[str, list],
     max_points: int,
 ) -> Timeline:
     n_robot = distances.shape[2]
@@ -302,7 +318,16 @@ def _timeline(
     observed_m = np.array(observed, dtype=np.float64)
     observed_m[~np.isfinite(observed_m)] = np.nan
     true_m = np.array(true_sep, dtype=np.float64)
-    keep = decimate(regimes, [closest, true_m], max_points)
+    violation = np.array(flags["violation"], dtype=bool)
+    contacts = np.array(flags["contacts"], dtype=np.int16)
+    unsafe = np.array(flags["unsafe_contacts"], dtype=np.int16)
+    keep = decimate(
+        regimes,
+        [closest, true_m],
+        max_points,
+        violation=violation,
+        contact=(contacts > 0) | (unsafe > 0),
+    )
     return Timeline(
         policy=policy,
         seed=seed,
@@ -314,6 +339,9 @@ def _timeline(
         observed_min_m=observed_m[keep],
         true_separation_m=true_m[keep],
         speed_fraction=np.array(speed, dtype=np.float64)[keep],
+        violation=violation[keep],
+        contacts=contacts[keep],
+        unsafe_contacts=unsafe[keep],
     )
 
 

@@ -124,3 +124,38 @@ def display_path(path: Path) -> str:
         return str(absolute.relative_to(Path.cwd()))
     except ValueError:
         return str(absolute)
+
+
+def video_size(text: str) -> tuple[int, int]:
+    """An argparse ``type`` for ``WIDTHxHEIGHT`` in pixels (even, 16 to 1280 each)."""
+    from hri_env.sim.video import MAX_SIDE_PX
+
+    parts = text.lower().split("x")
+    sizes = [int(p) for p in parts if p.isdigit()] if len(parts) == 2 else []
+    if len(sizes) != 2 or not all(16 <= v <= MAX_SIDE_PX and v % 2 == 0 for v in sizes):
+        raise argparse.ArgumentTypeError(
+            f"must be WIDTHxHEIGHT with even sizes in [16, {MAX_SIDE_PX}], got '{text}'"
+        )
+    return sizes[0], sizes[1]
+
+
+def add_video_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register ``--video-stride`` and ``--video-size`` (how a video is rendered)."""
+    from hri_env.sim.video import DEFAULT_MAX_FRAMES, DEFAULT_SIZE, DEFAULT_STRIDE
+
+    parser.add_argument(
+        "--video-stride",
+        type=positive_int,
+        default=DEFAULT_STRIDE,
+        metavar="K",
+        help="render every K-th 30 Hz frame; a video keeps at most "
+        f"{DEFAULT_MAX_FRAMES} frames (the stride doubles when more would come) "
+        "(default: %(default)s)",
+    )
+    parser.add_argument(
+        "--video-size",
+        type=video_size,
+        default=f"{DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}",
+        metavar="WxH",
+        help="video frame size in pixels (default: %(default)s)",
+    )

@@ -2,8 +2,10 @@
 
 Runs every policy once per seed (seed i gives every policy the same operator), in
 parallel over worker processes, prints a summary table per policy (mean ± std over
-seeds) and writes into --out: results.json, results.csv, results.md, timelines.json,
-task_time.png and timeline_<policy>.png. docs/benchmark.md explains every file and key.
+seeds; the columns a safety engineer reads first, all of them with --wide) and writes
+into --out: results.json, results.csv, results.md, timelines.json, task_time.png,
+timeline_<policy>_seed<N>.png and, with --videos, worst_<policy>.gif (the policy's
+worst episode run again and rendered). docs/benchmark.md explains every file and key.
 Exit status: 0 when every run finished, 1 when a run failed, 2 for bad arguments.
 """
 
@@ -14,6 +16,7 @@ import os
 import platform
 import re
 import sys
+import traceback
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -37,7 +40,7 @@ from hri_env.bench.runner import (
     run_benchmark,
 )
 from hri_env.cell import CellSpec, load_cell
-from hri_env.commands.arguments import add_scene_arguments, positive_int
+from hri_env.commands.arguments import add_scene_arguments, add_video_arguments, positive_int
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
 from hri_env.policies import load, load_policy_spec, resolve
@@ -74,6 +77,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help=f"output folder (default: {DEFAULT_OUT})",
     )
+    parser.add_argument(
+        "--wide",
+        action="store_true",
+        help="print every column of the summary (results.md always has them all)",
+    )
+    parser.add_argument(
+        "--timeline-seeds",
+        type=seed_selection,
+        default="all",
+        metavar="all|N,M",
+        help="the seeds whose timeline_<policy>_seed<N>.png are drawn (default: all)",
+    )
+    parser.add_argument(
+        "--videos",
+        action="store_true",
+        help="also run each policy's worst episode (most violation time, then unsafe "
+        "contacts) again and write it as worst_<policy>.gif (rendering costs: about "
+        "0.1 s per video frame)",
+    )
+    add_video_arguments(parser)
+
+
+def seed_selection(text: str) -> tuple[int, ...] | None:
+    """``--timeline-seeds``: None for ``all``, else the distinct seeds of a comma list."""
+    if text.strip().lower() == "all":
+        return None
+    parts = [p.strip() for p in text.split(",")]
+    if not parts or not all(p.isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(
+            f"must be 'all' or a comma-separated list of seeds >= 0, got '{text}'"
+        )
+    return tuple(dict.fromkeys(int(p) for p in parts))
 
 
 def _policy_list(text: str) -> tuple[str, ...]:
@@ -99,7 +134,7 @@ def _file_stem(name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the benchmark; 0 when every run finished, 1 if any failed, 2 for bad arguments."""
+    """Run the benchmark; 0 when every run and video finished, 1 if any failed, 2 for bad args."""
     from hri_env.sim.cell_sim import CellSimulation, SimulationConfig  # loaded only to run
 
     try:
@@ -114,6 +149,13 @@ def run(args: argparse.Namespace) -> int:
             cell=str(cell.path),
             jobs=args.jobs,
         )
+        timeline_seeds = _timeline_seeds(args.timeline_seeds, config.seeds)
+        if args.videos:
+            from hri_env.sim.video import missing_video_support
+
+            problem = missing_video_support(args.out / "worst.gif")
+            if problem:
+                raise ValueError(problem)
         # Build the scene once here, so a bad cell, URDF or operator fails before any run.
         CellSimulation(cell, SimulationConfig(cycles=1, operator=args.operator, sensor=args.sensor))
         args.out.mkdir(parents=True, exist_ok=True)
@@ -132,20 +174,88 @@ def run(args: argparse.Namespace) -> int:
     summaries = summarize(outcome.records)
     meta = _config_document(config, labels, outcome, started)
     if summaries:
-        print(summary_table(summaries), end="")
+        print(summary_table(summaries, wide=args.wide), end="")
     write_json(args.out / "results.json", _with_failures(outcome, summaries, meta))
     atomic_write(args.out / "results.csv", csv_text(outcome.records))
     atomic_write(args.out / "results.md", markdown_report(summaries, meta))
     write_json(args.out / "timelines.json", [t.as_dict() for t in outcome.timelines], indent=None)
-    _plots(args.out, outcome, summaries, labels, cell)
+    _plots(args.out, outcome, summaries, labels, cell, timeline_seeds)
     print(f"wrote {args.out}/results.json, results.csv, results.md and plots", file=sys.stderr)
+    videos_ok = _videos(args, config, outcome, labels) if args.videos else True
     for failure in outcome.failures:
         print(
             f"hri-env benchmark: run failed: policy '{failure.policy}' seed {failure.seed}:\n"
             f"{failure.error.rstrip()}",
             file=sys.stderr,
         )
-    return 1 if outcome.failures else 0
+    return 1 if outcome.failures or not videos_ok else 0
+
+
+def _timeline_seeds(chosen: tuple[int, ...] | None, seeds: tuple[int, ...]) -> set[int]:
+    if chosen is None:
+        return set(seeds)
+    unknown = [seed for seed in chosen if seed not in seeds]
+    if unknown:
+        raise ValueError(
+            f"--timeline-seeds {','.join(map(str, unknown))}: not among the seeds run "
+            f"({seeds[0]}..{seeds[-1]})"
+        )
+    return set(chosen)
+
+
+def _videos(
+    args: argparse.Namespace,
+    config: BenchmarkConfig,
+    outcome: BenchmarkOutcome,
+    labels: dict[str, str],
+) -> bool:
+    """Run each policy's worst episode again and write it as ``worst_<policy>.gif``.
+
+    Returns:
+        False when a video failed (the error is on stderr; the other videos are written).
+    """
+    from tqdm import tqdm
+
+    from hri_env.bench.video import badness, record_episode, replay_differs, worst_runs
+
+    failed = False
+    worst = worst_runs(outcome.records)
+    arg_of = {label: arg for arg, label in labels.items()}
+    for policy, record in tqdm(
+        worst.items(), desc="videos", unit="video", file=sys.stderr, leave=False
+    ):
+        path = args.out / f"worst_{_file_stem(policy)}.gif"
+        try:
+            replay = record_episode(
+                config,
+                arg_of[policy],
+                record.seed,
+                path,
+                size=args.video_size,
+                stride=args.video_stride,
+            )
+        except Exception:
+            failed = True
+            tqdm.write(
+                f"hri-env benchmark: video of '{policy}' seed {record.seed} failed:\n"
+                f"{traceback.format_exc().rstrip()}",
+                file=sys.stderr,
+            )
+            continue
+        violation_s, unsafe = badness(record)
+        tqdm.write(
+            f"wrote {path} (seed {record.seed}: {violation_s:.2f} s violation, "
+            f"{unsafe:.0f} unsafe contacts)",
+            file=sys.stderr,
+        )
+        differ = replay_differs(record, replay)
+        if differ:
+            tqdm.write(
+                f"hri-env benchmark: warning: the replay of '{policy}' seed {record.seed} "
+                f"differs from its run: {'; '.join(differ)}",
+                file=sys.stderr,
+            )
+    return not failed
 
 
 def _write_partial(
@@ -211,25 +321,26 @@ def _plots(
     summaries: dict,
     labels: dict[str, str],
     cell: CellSpec,
+    timeline_seeds: set[int],
 ) -> None:
     from hri_env.bench.plots import plot_task_time, plot_timeline, threshold_ranges  # matplotlib
 
     if summaries and all("task_time_s" in s.stats for s in summaries.values()):
         plot_task_time(summaries, out / "task_time.png")
-    plotted: set[str] = set()
+    policies: dict[str, tuple[dict[str, tuple[float, float]], str]] = {}
     for timeline in outcome.timelines:
-        if timeline.policy in plotted or not len(timeline):
+        if timeline.seed not in timeline_seeds or not len(timeline):
             continue
-        plotted.add(timeline.policy)
-        arg = next(a for a, label in labels.items() if label == timeline.policy)
-        thresholds: dict[str, tuple[float, float]] = {}
-        description = ""
-        if Path(arg).suffix != ".zip":
-            policy = resolve(load_policy_spec(arg), cell)
-            thresholds, description = threshold_ranges(policy), policy.description
+        if timeline.policy not in policies:
+            arg = next(a for a, label in labels.items() if label == timeline.policy)
+            policies[timeline.policy] = ({}, "")
+            if Path(arg).suffix != ".zip":
+                policy = resolve(load_policy_spec(arg), cell)
+                policies[timeline.policy] = (threshold_ranges(policy), policy.description)
+        thresholds, description = policies[timeline.policy]
         plot_timeline(
             timeline,
             thresholds,
-            out / f"timeline_{_file_stem(timeline.policy)}.png",
+            out / f"timeline_{_file_stem(timeline.policy)}_seed{timeline.seed}.png",
             description=description,
         )

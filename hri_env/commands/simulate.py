@@ -21,16 +21,22 @@ import numpy as np
 from tqdm import tqdm
 
 from hri_env.cell import CellSpec, load_cell, stage_distances
-from hri_env.commands.arguments import add_scene_arguments, non_negative_int, positive_int
+from hri_env.commands.arguments import (
+    add_scene_arguments,
+    add_video_arguments,
+    non_negative_int,
+    positive_int,
+)
 from hri_env.config import ConfigError
 from hri_env.human.replay import KeypointRecorder
 from hri_env.presets import OPERATOR_NAMES
 from hri_env.robot.command import Regime
 
 if TYPE_CHECKING:
-    from hri_env.envs.judging import FrameJudge
-    from hri_env.sim.cell_sim import SimulationConfig
+    from hri_env.envs.judging import FrameJudge, FrameJudgement
+    from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
     from hri_env.sim.report import RunSummary, RunTrace
+    from hri_env.sim.video import EpisodeVideo
 
 SPEEDS: dict[str, Regime] = {"full": Regime.FULL, "reduced": Regime.REDUCED}
 """``--speed`` value -> the regime commanded every frame."""
@@ -49,6 +55,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--record", metavar="FILE.npz", help="write the operator's true keypoints per frame"
     )
+    parser.add_argument(
+        "--video",
+        metavar="FILE.gif|mp4",
+        help="write the run as a video from the overview camera, with the closest observed "
+        "pair, the regime and the judge's violations drawn on it (needs the video extra)",
+    )
+    add_video_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -61,6 +74,7 @@ def simulate(
     recorder: KeypointRecorder | None = None,
     progress: bool = False,
     judge: list[FrameJudge] | None = None,
+    video: EpisodeVideo | None = None,
 ) -> RunTrace:
     """Run ``config`` with ``regime`` commanded every frame until every cycle is done.
 
@@ -73,6 +87,7 @@ def simulate(
         progress: Show a tqdm bar over cycles on stderr.
         judge: When given (an empty list), receives the run's frame judge, which scored
             every frame as the env does (its ``metrics`` hold the judge's episode metrics).
+        video: When given, is offered every frame with the judge's findings on it.
 
     Returns:
         The run's trace.
@@ -95,6 +110,8 @@ def simulate(
         judge.append(frame_judge)
     regime_name = regime.name.lower()
     limit_s = MAX_TIME_PER_CYCLE_S * config.cycles
+    if video is not None:
+        _add_to_video(video, sim, frame, regime_name, None)
     with tqdm(
         total=config.cycles, unit="cycle", disable=not progress, file=sys.stderr, leave=False
     ) as bar:
@@ -106,7 +123,28 @@ def simulate(
             if frame.finished or frame.t_s >= limit_s:
                 return trace
             frame = sim.step(regime)
-            frame_judge.judge(frame, regime_name)
+            judgement = frame_judge.judge(frame, regime_name)
+            if video is not None:
+                _add_to_video(video, sim, frame, regime_name, judgement)
+
+
+def _add_to_video(
+    video: EpisodeVideo,
+    sim: CellSimulation,
+    frame: FrameResult,
+    regime: str,
+    judgement: FrameJudgement | None,
+) -> None:
+    from hri_env.sim.video import FrameOverlay
+
+    overlay = FrameOverlay.of(
+        frame,
+        regime,
+        violation=judgement is not None and judgement.violation,
+        contacts=sum(len(v.contacts) for v in judgement.verdicts) if judgement else 0,
+        unsafe_contacts=judgement.unsafe_contacts if judgement else 0,
+    )
+    video.add(frame, sim.body.capsules(frame.true_keypoints_m), overlay)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -127,15 +165,35 @@ def run(args: argparse.Namespace) -> int:
             )
         )
         judges: list[FrameJudge] = []
-        trace = simulate(
-            cell,
-            config,
-            regime,
-            args.seed,
-            recorder=recorder,
-            progress=sys.stderr.isatty(),
-            judge=judges,
-        )
+        video = None
+        if args.video:
+            from hri_env.sim.video import EpisodeVideo, missing_video_support
+
+            problem = missing_video_support(args.video)
+            if problem:
+                raise ValueError(problem)
+            video = EpisodeVideo(
+                cell,
+                size=args.video_size,
+                stride=args.video_stride,
+                frame_rate_hz=config.frame_rate_hz,
+            )
+        try:
+            trace = simulate(
+                cell,
+                config,
+                regime,
+                args.seed,
+                recorder=recorder,
+                progress=sys.stderr.isatty(),
+                judge=judges,
+                video=video,
+            )
+            if video is not None:
+                video.save(args.video)
+        finally:
+            if video is not None:
+                video.close()
         if recorder is not None:
             recorder.save(args.record)
         summary = trace.summary(stage_distances(cell).stop_from_full.total_m)
@@ -180,6 +238,7 @@ def document(summary: RunSummary, args: argparse.Namespace, judge: FrameJudge) -
         "judge_reaction_time_s": judge.follow_time_s - judge.sim.executor.planning_time_s,
         "plot": args.plot,
         "record": args.record,
+        "video": args.video,
     }
 
 
@@ -202,5 +261,5 @@ def render(data: dict[str, Any]) -> str:
         f"events; {data['unsafe_contacts']} unsafe of {data['contacts']} contacts "
         f"(reaction {data['judge_reaction_time_s']:.3f} s)",
     ]
-    lines += [f"wrote {data[k]}" for k in ("plot", "record") if data[k]]
+    lines += [f"wrote {data[k]}" for k in ("plot", "record", "video") if data[k]]
     return "\n".join(lines) + "\n"

@@ -208,6 +208,7 @@ class IiwaCellEnv(gym.Env[Observation, Any]):
             "cost_contact": cost_contact,
             "violation": judgement.violation if judgement else False,
             "unsafe_contacts": judgement.unsafe_contacts if judgement else 0,
+            "contacts": sum(len(v.contacts) for v in judgement.verdicts) if judgement else 0,
             "regime": regime,
             "speed_fraction": frame.robot.speed_fraction,
             "ee_speed_mps": frame.robot.ee_speed_mps,

@@ -33,7 +33,12 @@ _MAX_PIXELS: Final = 4096
 
 
 def render_rgb(
-    world: BulletWorld, camera: str = "sensor", width: int = 320, height: int = 240
+    world: BulletWorld,
+    camera: str = "sensor",
+    width: int = 320,
+    height: int = 240,
+    *,
+    shadow: bool = True,
 ) -> NDArray[np.uint8]:
     """Render the world's current pose.
 
@@ -42,6 +47,7 @@ def render_rgb(
         camera: ``"sensor"`` or ``"overview"``.
         width: Image width in pixels (1 to 4096).
         height: Image height in pixels (1 to 4096).
+        shadow: Cast shadows (about 3x the rendering time of an image without).
 
     Returns:
         (height, width, 3) RGB image.
@@ -69,7 +75,7 @@ def render_rgb(
         viewMatrix=view,
         projectionMatrix=projection,
         renderer=pybullet.ER_TINY_RENDERER,
-        shadow=1,
+        shadow=int(shadow),
         lightDirection=(1.0, 1.5, 3.0),
     )
     image = np.asarray(rgba, dtype=np.uint8).reshape(int(height), int(width), 4)
