@@ -5,6 +5,7 @@
 - :mod:`~hri_env.bench.results`: per-run records, timelines, aggregation over seeds and
   the atomic ``results.json`` / ``results.csv`` / ``results.md`` writers.
 - :mod:`~hri_env.bench.plots`: the task-time and timeline figures.
+- :mod:`~hri_env.bench.video`: each policy's worst run, run again and written as a video.
 """
 
 from hri_env.bench.results import PolicySummary, RunRecord, Stat, Timeline, summarize

@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from hri_env.bench.results import REGIME_NAMES, PolicySummary, Timeline, atomic_write
+from hri_env.bench.results import COUNT, REGIME_NAMES, PolicySummary, Timeline, atomic_write
 from hri_env.policies.spec import ResolvedPolicy
 
 REGIME_COLORS: Mapping[str, str] = {"stop": "#d62728", "reduced": "#ff7f0e", "full": "#2ca02c"}
@@ -71,8 +71,9 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     """Bar chart of mean task time per policy, error bars min to max over seeds.
 
     Bars are coloured by the worst outcome over seeds (any unsafe or head contact, else
-    any violation, i.e. SSM and PFL both failing, else safe) and annotated with mean
-    violation events, unsafe contacts and the ratio to the full-speed baseline.
+    any violation, i.e. SSM and PFL both failing, else safe) and annotated with the
+    violation events and unsafe contacts (counts as in the table: the integer when the
+    seeds agree, else mean ± std) and the ratio to the full-speed baseline.
 
     Returns:
         The PNG written.
@@ -92,10 +93,9 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     for xi, name in zip(x, names, strict=True):
         summary = summaries[name]
         lines = [
-            f"viol {summary.stats['violations'].mean:.1f}" if "violations" in summary.stats else "",
-            f"unsafe {summary.stats['unsafe_contacts'].mean:.1f}"
-            if "unsafe_contacts" in summary.stats
-            else "",
+            f"{label} {summary.stats[key].format(COUNT)}"
+            for key, label in (("violations", "viol"), ("unsafe_contacts", "unsafe"))
+            if key in summary.stats
         ]
         if "task_time_ratio" in summary.stats:
             lines.append(f"x{summary.stats['task_time_ratio'].mean:.2f}")

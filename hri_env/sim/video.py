@@ -9,7 +9,9 @@ or an MP4 (ffmpeg) through imageio, atomically.
 
 The cost stays bounded: at most ``max_frames`` frames are kept. When one more would be
 kept, every other kept frame is dropped and the stride doubles, so the video still spans
-the whole episode and at most about ``2 * max_frames`` frames are ever rendered.
+the whole episode; each doubling renders ``max_frames / 2`` more, so the rendering grows
+with the logarithm of the episode's length (725 renders for the 6585 frames of a
+20-cycle scenario-5 run at stride 3).
 
 Needs the ``video`` extra (``imageio``, ``imageio-ffmpeg`` for MP4, ``pillow``).
 """
