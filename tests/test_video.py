@@ -166,3 +166,34 @@ def test_simulate_refuses_a_video_it_cannot_write(tmp_path, capsys):
     assert simulate.run(args) == 2
     assert "must end in .gif or .mp4" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
+
+
+NO_VIDEO_EXTRA = """
+import sys
+
+class BlockVideo:  # imageio and Pillow unimportable, as without the [video] extra
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('imageio', 'imageio_ffmpeg', 'PIL'):
+            raise ImportError(f'{name} is blocked for this test')
+        return None
+
+sys.meta_path.insert(0, BlockVideo())
+from hri_env.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_without_the_video_extra_the_commands_say_what_to_install(tmp_path):
+    for argv in (
+        ["simulate", "--cycles", "1", "--video", str(tmp_path / "run.gif")],
+        ["benchmark", "--policies", "full", "--seeds", "1", "--cycles", "1", "--videos",
+         "--out", str(tmp_path / "out")],
+    ):  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-c", NO_VIDEO_EXTRA, *argv],
+            capture_output=True, text=True, timeout=120, check=False,
+        )  # fmt: skip
+        assert out.returncode == 2, out.stderr
+        assert "needs the package 'imageio': pip install 'hri_env[video]'" in out.stderr
+        assert "Traceback" not in out.stderr
+    assert not list(tmp_path.iterdir())
