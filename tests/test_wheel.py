@@ -128,5 +128,5 @@ def test_benchmark_runs_from_the_installed_wheel(installed):
     assert sorted(r["policy"] for r in rows) == ["full", "scenario4"]
     assert json.loads((out / "timelines.json").read_text(encoding="utf-8"))
     assert "scenario4" in (out / "results.md").read_text(encoding="utf-8")
-    for png in ("task_time.png", "timeline_full.png", "timeline_scenario4.png"):
+    for png in ("task_time.png", "timeline_full_seed0.png", "timeline_scenario4_seed0.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -6,7 +6,8 @@ seeds; the columns a safety engineer reads first, all of them with --wide) and w
 into --out: results.json, results.csv, results.md, timelines.json, task_time.png,
 timeline_<policy>_seed<N>.png and, with --videos, worst_<policy>.gif (the policy's
 worst episode run again and rendered). docs/benchmark.md explains every file and key.
-Exit status: 0 when every run finished, 1 when a run failed, 2 for bad arguments.
+Exit status: 0 when every run (and video) finished, 1 when one failed, 2 for bad
+arguments.
 """
 
 from __future__ import annotations
@@ -93,8 +94,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--videos",
         action="store_true",
         help="also run each policy's worst episode (most violation time, then unsafe "
-        "contacts) again and write it as worst_<policy>.gif (rendering costs: about "
-        "0.1 s per video frame)",
+        "contacts) again and write it as worst_<policy>.gif (rendering costs: about a "
+        "minute per policy for 20 cycles)",
     )
     add_video_arguments(parser)
 
