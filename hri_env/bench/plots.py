@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from hri_env.bench.results import REGIME_NAMES, PolicySummary, Timeline, atomic_write
+from hri_env.bench.results import COUNT, REGIME_NAMES, PolicySummary, Timeline, atomic_write
 from hri_env.policies.spec import ResolvedPolicy
 
 REGIME_COLORS: Mapping[str, str] = {"stop": "#d62728", "reduced": "#ff7f0e", "full": "#2ca02c"}
@@ -27,6 +27,15 @@ OUTCOME_COLORS: Mapping[str, str] = {
     "unsafe contacts": "#c0392b",
 }
 """Bar colour by the worst safety outcome of any seed."""
+
+VIOLATION_COLOR = "#7b1fa2"
+"""Shading of the judge's violation spans on the timeline (apart from the stop red)."""
+
+CONTACT_MARKERS: Mapping[str, tuple[str, str]] = {
+    "admissible contact": ("o", "#2ca02c"),
+    "unsafe contact": ("X", "#b00020"),
+}
+"""Timeline contact markers: label -> (matplotlib marker, colour)."""
 
 
 def threshold_ranges(policy: ResolvedPolicy) -> dict[str, tuple[float, float]]:
@@ -62,8 +71,9 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     """Bar chart of mean task time per policy, error bars min to max over seeds.
 
     Bars are coloured by the worst outcome over seeds (any unsafe or head contact, else
-    any violation, i.e. SSM and PFL both failing, else safe) and annotated with mean
-    violation events, unsafe contacts and the ratio to the full-speed baseline.
+    any violation, i.e. SSM and PFL both failing, else safe) and annotated with the
+    violation events and unsafe contacts (counts as in the table: the integer when the
+    seeds agree, else mean ± std) and the ratio to the full-speed baseline.
 
     Returns:
         The PNG written.
@@ -83,10 +93,9 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     for xi, name in zip(x, names, strict=True):
         summary = summaries[name]
         lines = [
-            f"viol {summary.stats['violations'].mean:.1f}" if "violations" in summary.stats else "",
-            f"unsafe {summary.stats['unsafe_contacts'].mean:.1f}"
-            if "unsafe_contacts" in summary.stats
-            else "",
+            f"{label} {summary.stats[key].format(COUNT)}"
+            for key, label in (("violations", "viol"), ("unsafe_contacts", "unsafe"))
+            if key in summary.stats
         ]
         if "task_time_ratio" in summary.stats:
             lines.append(f"x{summary.stats['task_time_ratio'].mean:.2f}")
@@ -126,8 +135,10 @@ def plot_timeline(
 
     Top: the observed distance of the closest pair the policy watches, the ground-truth
     minimum body separation, and per triggerable regime its pair-threshold range (lines
-    at the smallest and largest h_i + S + r_j, shaded between). Bottom: the regime as a
-    coloured band with the executor's speed fraction on top.
+    at the smallest and largest h_i + S + r_j, shaded between); the judge's violation
+    spans shaded over the full height (:meth:`Timeline.violation_spans_s`) and a marker
+    at every step with a contact (admissible or unsafe) on the time axis. Bottom: the
+    regime as a coloured band with the executor's speed fraction on top.
 
     Args:
         timeline: One run's timeline.
@@ -170,11 +181,45 @@ def plot_timeline(
     if finite.size:
         ceiling = max(ceiling, float(np.percentile(finite, 99)))
     top.set_ylim(0.0, 1.15 * ceiling)
+    spans = timeline.violation_spans_s()
+    for index, (start, end) in enumerate(spans):
+        top.axvspan(
+            start,
+            end,
+            color=VIOLATION_COLOR,
+            alpha=0.25,
+            lw=0,
+            label="violation (judge: SSM and PFL fail)" if index == 0 else None,
+        )
+    unsafe = timeline.unsafe_contacts > 0
+    for label, where in (
+        ("admissible contact", (timeline.contacts > 0) & ~unsafe),
+        ("unsafe contact", unsafe),
+    ):
+        if where.any():
+            marker, color = CONTACT_MARKERS[label]
+            top.scatter(
+                t[where],
+                np.full(int(where.sum()), 0.03 * ceiling),
+                marker=marker,
+                color=color,
+                s=36,
+                zorder=5,
+                clip_on=False,
+                label=f"{label} ({int(where.sum())} steps)",
+            )
     top.set_ylabel("distance (m)")
     top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     top.grid(alpha=0.3)
     title = f"{timeline.policy} (seed {timeline.seed})"
-    top.set_title(f"{title}: {description}" if description else title)
+    title = f"{title}: {description}" if description else title
+    violated_s = sum(end - start for start, end in spans)
+    top.set_title(
+        f"{title}\nviolated steps: {violated_s:.2f} s in {len(spans)} span(s); "
+        f"contact steps: {int((timeline.contacts > 0).sum())}, "
+        f"unsafe: {int(unsafe.sum())}",
+        fontsize=10,
+    )
     for index, regime in enumerate(REGIME_NAMES):
         bottom.fill_between(
             t,
