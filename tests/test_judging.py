@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hri_env.cell import load_cell
-from hri_env.envs.judging import FrameJudge, part_speeds_mps
+from hri_env.envs.judging import PART_SPEED_WINDOW_S, FrameJudge, part_speeds_mps
 from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
 from hri_env.human.skeleton import Pose, synthesize_skeleton
@@ -136,3 +136,23 @@ def test_frame_judge_scores_a_run_and_counts_cycles(sim):
         metrics["violation_time_with_untracked_s"],
     )
     assert 0.0 <= untracked <= with_untracked <= metrics["violation_time_s"]
+
+
+def test_part_speeds_are_measured_over_a_quarter_second(sim):
+    # A swinging foot peaks at several m/s for ~0.1 s; the approach that matters lasts the
+    # stop time, so a part's speed is its displacement over at least PART_SPEED_WINDOW_S.
+    judge = FrameJudge(sim)
+    frame = sim.reset(np.random.default_rng(1))
+    judge.reset(frame)
+    for _ in range(40):
+        frame = sim.step(Regime.FULL)
+        judge.judge(frame, "full")
+    t_ref, body_ref = judge._reference()
+    sample = frame.ground_truth[-1]
+    assert sample.t_s - PART_SPEED_WINDOW_S - 1 / 30 <= t_ref <= sample.t_s - PART_SPEED_WINDOW_S
+    speeds = judge.judge_input(sample, 0.0, (t_ref, body_ref)).human_speed_mps
+    shift = np.maximum(
+        np.linalg.norm(sample.human.start_m - body_ref.start_m, axis=1),
+        np.linalg.norm(sample.human.end_m - body_ref.end_m, axis=1),
+    )
+    np.testing.assert_allclose(speeds, shift / (sample.t_s - t_ref), rtol=1e-12)

@@ -9,6 +9,7 @@ link, and adds the verdicts to the episode's metrics.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,12 @@ from hri_env.safety.metrics import EpisodeMetrics
 from hri_env.sim.cell_sim import CellSimulation, FrameResult
 from hri_env.sim.ground_truth import GroundTruthSample, human_normal_speeds
 from hri_env.type_aliases import BoolArray, FloatArray
+
+PART_SPEED_WINDOW_S = 0.25
+"""The window over which a part's measured speed is taken (its displacement over at least
+this long). The approach that matters lasts the stop time (0.5-1.1 s); a swinging foot
+peaks at 2-6 m/s for about 0.1 s while the person walks at 1-1.6 m/s, and a reaching
+hand (0.3-0.5 s) still shows its speed over a quarter second."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +89,7 @@ class FrameJudge:
         self._model: RobotModel = sim.model
         self._last_t_s = 0.0
         self._cycles = 0
+        self._history: deque[tuple[float, CapsuleSet]] = deque()
 
     def reset(self, frame: FrameResult) -> None:
         """Start an episode at the simulation's first frame (not judged: it spans no time)."""
@@ -89,6 +97,7 @@ class FrameJudge:
         self.metrics.reset()
         self._last_t_s = frame.t_s
         self._cycles = frame.cycles_completed
+        self._history = deque((s.t_s, s.human) for s in frame.ground_truth)
 
     def judge(self, frame: FrameResult, regime: str) -> FrameJudgement:
         """Judge every ground-truth sample of ``frame`` and add them to the metrics.
@@ -102,8 +111,9 @@ class FrameJudge:
         unsafe = 0
         for sample in frame.ground_truth:
             dt_s = sample.t_s - self._last_t_s
-            verdict = self.safety_judge.assess(self.judge_input(sample, dt_s))
+            verdict = self.safety_judge.assess(self.judge_input(sample, dt_s, self._reference()))
             self._last_t_s = sample.t_s
+            self._remember(sample)
             self.metrics.record(verdict, regime)
             verdicts.append(verdict)
             cost_violation += verdict.violation_cost
@@ -120,8 +130,29 @@ class FrameJudge:
             unsafe_contacts=unsafe,
         )
 
-    def judge_input(self, sample: GroundTruthSample, dt_s: float) -> JudgeInput:
+    def _reference(self) -> tuple[float, CapsuleSet] | None:
+        """The oldest body kept: at least :data:`PART_SPEED_WINDOW_S` back once there is one."""
+        return self._history[0] if self._history else None
+
+    def _remember(self, sample: GroundTruthSample) -> None:
+        history = self._history
+        history.append((sample.t_s, sample.human))
+        while len(history) > 1 and history[1][0] <= sample.t_s - PART_SPEED_WINDOW_S:
+            history.popleft()
+
+    def judge_input(
+        self,
+        sample: GroundTruthSample,
+        dt_s: float,
+        reference: tuple[float, CapsuleSet] | None = None,
+    ) -> JudgeInput:
         """The judge's view of one sample: pair distances, the stop bound, measured speeds.
+
+        Args:
+            sample: The ground-truth sample (carrying its joint state).
+            dt_s: The time span it stands for.
+            reference: ``(t_s, body)`` the part speeds are measured from; None uses the
+                sample before (``sample.previous_human``).
 
         Raises:
             ValueError: If the sample carries no joint state.
@@ -139,7 +170,7 @@ class FrameJudge:
             robot_travel_m=travel.link_travel_m,
             stop_time_s=travel.time_s,
             robot_max_point_speed_mps=_max_point_speed(sample, state) if moving else 0.0,
-            human_speed_mps=part_speeds_mps(sample) if present else None,
+            human_speed_mps=part_speeds_mps(sample, reference) if present else None,
             pair_speeds=SamplePairSpeeds(self._model, sample, state)
             if moving and present
             else None,
@@ -162,14 +193,23 @@ def _max_point_speed(sample: GroundTruthSample, state: JointState) -> float:
     return max(math.sqrt(fastest_sq) if fastest_sq == fastest_sq else 0.0, state.ee_speed_mps)
 
 
-def part_speeds_mps(sample: GroundTruthSample) -> FloatArray:
-    """(P,) measured speed of each part: its faster end's displacement since the last sample.
+def part_speeds_mps(
+    sample: GroundTruthSample, reference: tuple[float, CapsuleSet] | None = None
+) -> FloatArray:
+    """(P,) measured speed of each part: its faster end's displacement since ``reference``.
 
-    NaN on the first sample, and where the part is absent now or was before.
+    Args:
+        sample: The ground-truth sample.
+        reference: ``(t_s, body)`` to measure from; None: the sample before.
+
+    Returns:
+        NaN without a reference, and where the part is absent now or was then.
     """
-    if sample.previous_human is None:
+    if reference is None:
+        reference = sample.previous_human
+    if reference is None:
         return np.full(len(sample.human.names), np.nan)
-    before_t_s, before = sample.previous_human
+    before_t_s, before = reference
     dt_s = sample.t_s - before_t_s
     if dt_s <= 0.0:
         return np.full(len(sample.human.names), np.nan)
