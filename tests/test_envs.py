@@ -112,7 +112,8 @@ def test_full_episode_rewards_sum_to_cycles_and_reports_metrics():
     assert total == pytest.approx(1.0, abs=1e-9)
     metrics = info["episode_metrics"]
     assert metrics["cycles"] == 1
-    assert metrics["violations"] == 0 and metrics["unsafe_contacts"] == 0
+    # nobody in the cell: the judge must find nothing (no false positive without a person)
+    assert metrics["violations"] == 0 and metrics["contacts"] == 0
     assert metrics["task_time_s"] == pytest.approx(info["time_s"], abs=1e-9)
     assert metrics["time_full_s"] == pytest.approx(metrics["task_time_s"], abs=1e-9)
 

@@ -49,7 +49,6 @@ def test_pairwise_scenarios_nearly_keep_the_criterion_under_perfect_sensing(
     # violations while the robot brakes (docs/results.md), a small share of full speed's.
     metrics, finished = _episode(policy, MEASURED_CELL, "perfect", cycles=3)
     assert finished
-    assert metrics["unsafe_contacts"] == 0
     assert metrics["violations"] <= 2
     assert metrics["violation_time_s"] < 0.1 * full_speed_measured["violation_time_s"]
 
@@ -67,5 +66,35 @@ def test_full_speed_violates_the_criterion_when_the_operator_comes_close(full_sp
 def test_pairwise_scenarios_nearly_keep_the_criterion_over_twenty_cycles(policy, seed):
     metrics, _ = _episode(policy, MEASURED_CELL, "perfect", cycles=20, seed=seed)
     full, _ = _episode("full", MEASURED_CELL, "perfect", cycles=20, seed=seed)
-    assert metrics["unsafe_contacts"] == 0
     assert metrics["violation_time_s"] < 0.1 * full["violation_time_s"]
+
+
+def _lean_over(policy_name: str, cell: str | None, seed: int):
+    """An operator who leans head and chest into the transfer: unsafe contacts are possible."""
+    env = gym.make(
+        "hri_env/IiwaCell-v1",
+        cell=cell,
+        operator="lean_over",
+        sensor="perfect",
+        cycles=10,
+        max_episode_time_s=26.0,
+    )
+    policy = load(policy_name, cell=cell)
+    obs, _ = env.reset(seed=seed)
+    policy.reset(seed)
+    while True:
+        obs, _, terminated, truncated, info = env.step(int(policy.act(obs)))
+        if terminated or truncated:
+            env.close()
+            return info["episode_metrics"]
+
+
+@pytest.mark.expensive
+@pytest.mark.parametrize("cell", [None, MEASURED_CELL])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pairwise_scenarios_give_no_unsafe_contact_where_full_speed_does(cell, seed):
+    full = _lean_over("full", cell, seed)
+    for policy in ("scenario3", "scenario4", "scenario5"):
+        assert _lean_over(policy, cell, seed)["unsafe_contacts"] == 0, policy
+    if seed == 0:
+        assert full["unsafe_contacts"] > 0  # the same schedule can hurt at full speed
