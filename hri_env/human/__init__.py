@@ -6,7 +6,8 @@
   regions and masses.
 - :mod:`~hri_env.human.operator`: the :class:`Operator` protocol, :class:`NoOperator`,
   :class:`HumanState`.
-- :mod:`~hri_env.human.scripted`: scripted operators and :func:`make_operator`.
+- :mod:`~hri_env.human.scripted`: the scripted operator (motion primitives, schedule) and
+  :func:`make_operator`; :mod:`~hri_env.human.variants`: one visit planner per variant.
 - :mod:`~hri_env.human.replay`: the recording format, :class:`KeypointRecorder`,
   :class:`ReplayOperator`.
 - :mod:`~hri_env.human.motion_import`: motion capture (BVH) -> COCO-18 keypoints in the cell.
