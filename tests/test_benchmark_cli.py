@@ -198,3 +198,13 @@ def test_timeline_seeds_that_do_not_run_exit_2_before_running(tmp_path, capsys):
     assert benchmark.run(parse(*argv)) == 2
     assert "--timeline-seeds 5: not among the seeds run (0..1)" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_results_record_the_judges_reaction_time_of_the_sensor(tmp_path):
+    from hri_env.commands import benchmark
+
+    out = tmp_path / "out"
+    args = ["--policies", "full", "--seeds", "1", "--cycles", "1", "--sensor", "perfect"]
+    assert benchmark.run(parse(*args, "--out", str(out))) == 0
+    config = json.loads((out / "results.json").read_text())["config"]
+    assert config["judge_reaction_time_s"] == pytest.approx(1 / 30)  # no latency, one frame

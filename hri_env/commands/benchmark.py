@@ -289,6 +289,8 @@ def _with_failures(
 def _config_document(
     config: BenchmarkConfig, labels: dict[str, str], outcome: BenchmarkOutcome, started: str
 ) -> dict[str, Any]:
+    from hri_env.sim.cell_sim import SimulationConfig  # loaded only to run
+
     sim_s = sum(float(r.metrics.get("task_time_s", 0.0)) for r in outcome.records)
     run_wall_s = sum(r.wall_time_s for r in outcome.records)
     return {
@@ -300,6 +302,7 @@ def _config_document(
         "sensor": config.sensor,
         "cell": config.cell,
         "env_ids": {"discrete": DISCRETE_ENV_ID, "continuous": CONTINUOUS_ENV_ID},
+        "judge_reaction_time_s": SimulationConfig(sensor=config.sensor).reaction_time_s,
         "jobs": config.jobs,
         "hri_env_version": __version__,
         "started_utc": started,

@@ -82,6 +82,16 @@ class SimulationConfig:
         """Time between perception frames."""
         return 1.0 / self.frame_rate_hz
 
+    @property
+    def reaction_time_s(self) -> float:
+        """Hazard to command: the sensor's latency plus one frame period.
+
+        A hazard shows in the first frame captured after it (up to one frame period
+        later), which reaches the policy after the sensor's latency; the policy's command
+        then waits the executor's planning time (not included here).
+        """
+        return self.sensor_config().latency_s + self.frame_period_s
+
     def sensor_config(self) -> SensorConfig:
         """The sensor settings, at this configuration's frame rate."""
         base = self.sensor
@@ -207,13 +217,8 @@ class CellSimulation:
 
     @property
     def reaction_time_s(self) -> float:
-        """Hazard to command: the sensor's latency plus one frame period.
-
-        A hazard shows in the first frame captured after it (up to one frame period
-        later), which reaches the policy after the sensor's latency; the policy's command
-        then waits the executor's planning time (not included here).
-        """
-        return self.sensor.config.latency_s + self.config.frame_period_s
+        """Hazard to command (:attr:`SimulationConfig.reaction_time_s`)."""
+        return self.config.reaction_time_s
 
     @property
     def follow_time_s(self) -> float:
