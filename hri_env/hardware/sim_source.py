@@ -1,0 +1,145 @@
+"""A simulated camera + pose estimator that streams keypoint datagrams in real time.
+
+The scripted operator (or a recording) through the body model and the cell's
+:class:`~hri_env.perception.sensor.KeypointSensor` (latency, noise, occlusion
+by the robot's links and the person's own body), sent over UDP exactly as a
+RealSense + pose-estimator process would: each frame when it becomes available
+(capture + latency), stamped with its capture time on the wall clock.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from hri_env.cell import CellSpec
+from hri_env.geometry import CapsuleSet
+from hri_env.hardware.keypoint_stream import KeypointSender, read_recording, replay_datagrams
+from hri_env.human.body import BodyModel
+from hri_env.human.scripted import make_operator
+from hri_env.perception.sensor import KeypointSensor, SensorConfig
+from hri_env.robot.model import RobotModel
+from hri_env.sim.cell_sim import operator_layout, sensor_camera
+from hri_env.type_aliases import FloatArray
+
+_POLL_S = 0.005
+"""Longest a frame waits past its availability time before it is sent."""
+
+RobotPosition = Callable[[], FloatArray | None]
+"""The robot's current joint positions (for occlusion by its links), None if unknown."""
+
+
+class SimulatedOperator:
+    """The operator, its body and the sensor on one clock (seconds since ``start``).
+
+    Args:
+        cell: The cell (layout, camera pose).
+        operator: An operator name, ``motions:DIR`` or a recording file.
+        seed: Seeds the operator and the sensor as ``np.random.default_rng(seed)``.
+        sensor: ``"nominal"`` or ``"perfect"``.
+        frame_rate_hz: Capture rate.
+    """
+
+    def __init__(
+        self,
+        cell: CellSpec,
+        operator: str = "replace_object",
+        *,
+        seed: int = 0,
+        sensor: str = "nominal",
+        frame_rate_hz: float = 30.0,
+    ) -> None:
+        base = SensorConfig.perfect() if sensor == "perfect" else SensorConfig.nominal()
+        config = replace(base, frame_rate_hz=frame_rate_hz)
+        self.camera = sensor_camera(cell)
+        self.sensor = KeypointSensor(config, self.camera)
+        self.operator = make_operator(operator, **operator_layout(cell))
+        rng = np.random.default_rng(seed)
+        self.operator.reset(rng)
+        self.sensor.reset(rng)
+        self.body = BodyModel(self.operator.height_m)
+
+    def keypoints_at(self, t_s: float) -> FloatArray:
+        """(18, 3) true COCO-18 keypoints at ``t_s``."""
+        return self.operator.keypoints_at(t_s)
+
+    def human_at(self, t_s: float) -> CapsuleSet:
+        """The true body parts at ``t_s`` (what the judge measures against)."""
+        return self.body.capsules(self.operator.keypoints_at(t_s))
+
+
+def stream_simulated(
+    source: SimulatedOperator,
+    sender: KeypointSender,
+    start_s: float,
+    duration_s: float,
+    *,
+    stop: threading.Event,
+    robot_q: RobotPosition | None = None,
+    model: RobotModel | None = None,
+    frame_filter: Callable[[int, bytes], list[bytes]] | None = None,
+) -> int:
+    """Capture and send frames in real time until ``duration_s`` or ``stop``; frames sent.
+
+    Args:
+        source: The simulated operator and sensor; its clock starts at ``start_s``.
+        sender: Where the datagrams go.
+        start_s: Wall time (``time.time()``) of the source's t = 0.
+        duration_s: Seconds to stream.
+        stop: Set to end early.
+        robot_q: Robot joint positions for occlusion by its links (with ``model``).
+        model: The robot model (its collision capsules).
+        frame_filter: Fault injection: frame index and datagram -> the datagrams to
+            send instead (none, one, several).
+    """
+    sensor = source.sensor
+    index = 0
+    end_s = start_s + duration_s
+    while not stop.is_set():
+        now = time.time()
+        if now >= end_s:
+            break
+        t = now - start_s
+        if sensor.due(t):
+            keypoints = source.keypoints_at(t)
+            human = source.body.capsules(keypoints)
+            q = robot_q() if robot_q is not None else None
+            if q is not None and model is not None:
+                occluders = (model.collision_capsules(q), human)
+                sensor.capture(t, keypoints, occluders, (None, source.body.keypoint_parts))
+            else:
+                sensor.capture(t, keypoints, (human,), (source.body.keypoint_parts,))
+        for frame in sensor.pop_available(t):
+            data = sender.datagram(frame, start_s + frame.t_capture_s)
+            for out in frame_filter(index, data) if frame_filter else (data,):
+                sender.send_bytes(out)
+            index += 1
+        wake = min(sensor.next_capture_s, t + _POLL_S)  # availability: within _POLL_S
+        stop.wait(max(start_s + wake - time.time(), 0.0005))
+    return index
+
+
+def stream_recording(
+    path: str,
+    sender: KeypointSender,
+    start_s: float,
+    duration_s: float,
+    *,
+    stop: threading.Event,
+) -> int:
+    """Replay a keypoint recording (JSON lines) in real time, looping; frames sent."""
+    recording = read_recording(path)
+    sent = 0
+    for t_send, data in replay_datagrams(recording, start_s, loop=True):
+        if t_send >= start_s + duration_s or stop.is_set():
+            break
+        delay = t_send - time.time()
+        if delay > 0 and stop.wait(delay):
+            break
+        sender.send_bytes(data)
+        sent += 1
+    return sent
