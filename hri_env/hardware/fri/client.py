@@ -200,6 +200,10 @@ class FriClient:
         self._last_command: list[float] | None = None
         self._anomaly: str | None = None
         self._sample_time_s: float | None = None
+        self.measured_rad: list[float] | None = None
+        """The measured joint positions of the latest monitoring message."""
+        self.controller_time_s: float | None = None
+        """Its ``monitorData.timestamp`` (the controller's clock, seconds since the epoch)."""
 
     # ------------------------------------------------------------ properties
 
@@ -218,6 +222,11 @@ class FriClient:
     def quality(self) -> int | None:
         """The FRIConnectionQuality of the latest monitoring message."""
         return self._quality
+
+    @property
+    def sample_time_s(self) -> float | None:
+        """Send period x receive multiplier of the latest monitoring message."""
+        return self._sample_time_s
 
     @property
     def anomaly(self) -> str | None:
@@ -334,6 +343,9 @@ class FriClient:
         if len(measured) != nq or not math.isfinite(sum(measured)):
             self._latch(f"measured position {measured}: expected {nq} finite values")
             return StepResult(received=True, state=state, quality=quality)
+        self.measured_rad = measured
+        stamp = message.monitorData.timestamp
+        self.controller_time_s = stamp.sec + stamp.nanosec * 1e-9
         if previous == pb.COMMANDING_ACTIVE and state != pb.COMMANDING_ACTIVE:
             self.motion.invalidate()  # the controller has the robot now
             self._last_command = None

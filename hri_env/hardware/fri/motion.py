@@ -76,6 +76,7 @@ class ExecutorMotion:
         command: The speed command to follow (``Regime.STOP`` holds the start).
         planning_time_s: The executor's t_calc.
         passes: Passes over the (closed) path.
+        dwell_s: Rest at each rest point of the path (the task's grasp dwell).
     """
 
     def __init__(
@@ -85,11 +86,13 @@ class ExecutorMotion:
         command: SpeedCommand | str = Regime.FULL,
         planning_time_s: float = 0.02,
         passes: int = EXCURSION_PASSES,
+        dwell_s: float = 0.0,
     ) -> None:
         self._planner = planner
         self._command = parse_command(command)
         self._planning_time_s = planning_time_s
         self._passes = passes
+        self._dwell_s = dwell_s
         self._executor: SpeedExecutor | None = None
         self._stopping = False
         self.start_rad: np.ndarray | None = None
@@ -108,6 +111,7 @@ class ExecutorMotion:
             control_period_s=sample_time_s,
             planning_time_s=self._planning_time_s,
             passes=self._passes,
+            dwell_s=self._dwell_s,
         )
         self._stopping = stopped
         self._executor.reset(command=Regime.STOP if stopped else self._command)

@@ -1,0 +1,338 @@
+"""The deploy loop: keypoint datagrams in, a policy's speed command out through FRI.
+
+Two loops, apart:
+
+- the *decision* thread, per keypoint frame: datagram -> the cell's camera
+  extrinsics (camera to base) -> the tracker of the simulation -> the observation
+  (robot keypoints from the measured joints, pinocchio) -> the policy, in a worker
+  thread with a deadline (:class:`~hri_env.hardware.policy_worker.PolicyWorker`)
+  -> the command handed to the FRI loop;
+- the *FRI* loop (the caller's thread), per monitoring message: the latest
+  command to the executor behind the :class:`~hri_env.hardware.fri.client.FriClient`,
+  the watchdogs, one step of the client, one log record.
+
+Watchdogs (each latches the client's category-2 stop, which then holds):
+
+- no accepted keypoint frame for more than ``missing_frames`` frame periods (armed
+  by the first frame; before it the robot holds);
+- a frame older than ``max_age_s`` on arrival (the receiver drops it; the stop follows);
+- the policy raised, answered an invalid command or missed its deadline;
+- a stop request (Ctrl-C, SIGTERM): category-2 stop, then the loop ends once the
+  robot is at rest (or after ``stop_grace_s``).
+
+Malformed datagrams and NaN keypoints are missing keypoints (the tracker predicts,
+then loses them; the policy's ``on_missing`` decides); FRI anomalies are the
+client's own (quality, safety state, decode errors, timeouts, the guard).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hri_env.hardware.fri import messages_pb2 as pb
+from hri_env.hardware.fri.client import FriClient
+from hri_env.hardware.keypoint_stream import KeypointReceiver, Received
+from hri_env.hardware.log import CycleLog, command_value
+from hri_env.hardware.policy_worker import PolicyFailure, PolicyWorker
+from hri_env.hardware.task_motion import TaskMotion
+from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
+from hri_env.observation import closest_pair, make_observation
+from hri_env.perception.camera import PinholeCamera
+from hri_env.perception.tracker import KeypointTracker, TrackerConfig
+from hri_env.policies.base import Policy
+from hri_env.robot.command import SpeedCommand
+from hri_env.robot.model import RobotModel
+
+_OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    """Limits of the deploy loop's watchdogs.
+
+    Attributes:
+        frame_period_s: The keypoint stream's frame period.
+        missing_frames: Stop after this many frame periods without an accepted frame
+            (3 at 30 Hz: 100 ms, the cell's reaction time t_r).
+        max_age_s: Stop on a frame captured longer ago than this on arrival (the
+            nominal pipeline latency is 67 ms).
+        policy_deadline_s: Longest a decision may take.
+        stop_grace_s: After a stop request, longest the loop waits for the robot to rest.
+    """
+
+    frame_period_s: float = 1.0 / 30.0
+    missing_frames: int = 3
+    max_age_s: float = 0.15
+    policy_deadline_s: float = 0.02
+    stop_grace_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("frame_period_s", "max_age_s", "policy_deadline_s", "stop_grace_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"WatchdogConfig.{name} must be a number > 0, got {value!r}")
+        if not (isinstance(self.missing_frames, int) and self.missing_frames >= 1):
+            raise ValueError(f"missing_frames must be an integer >= 1, got {self.missing_frames}")
+
+    @property
+    def missing_timeout_s(self) -> float:
+        """Longest time without an accepted frame."""
+        return self.missing_frames * self.frame_period_s
+
+
+@dataclass
+class DeployOutcome:
+    """What a deploy run did.
+
+    Attributes:
+        cycles: FRI cycles stepped.
+        decisions: Policy decisions made.
+        stop_reason: The latched anomaly, if any (a watchdog, the client, a stop request).
+        finished: Whether every task cycle was done.
+        latencies_us: Datagram in to command handed over, per decision.
+        events: Watchdog and session events, in order.
+    """
+
+    cycles: int = 0
+    decisions: int = 0
+    stop_reason: str | None = None
+    finished: bool = False
+    latencies_us: list[float] = field(default_factory=list)
+    events: list[str] = field(default_factory=list)
+
+
+class DeployRunner:
+    """Runs a policy on a robot behind an FRI client, fed by a keypoint receiver.
+
+    Args:
+        client: The FRI client (its motion a :class:`TaskMotion`).
+        receiver: The keypoint receiver.
+        policy: The policy (reset here).
+        camera: The cell's camera (its extrinsics map keypoints into the base frame).
+        model: The robot (keypoints from the measured joints).
+        config: The watchdog limits.
+        log: Where every cycle, decision and event goes (None: nowhere).
+        on_active: Called once with the wall time when commanding first becomes active.
+    """
+
+    def __init__(
+        self,
+        client: FriClient,
+        receiver: KeypointReceiver,
+        policy: Policy,
+        camera: PinholeCamera,
+        model: RobotModel,
+        config: WatchdogConfig | None = None,
+        *,
+        log: CycleLog | None = None,
+        on_active: Callable[[float], None] | None = None,
+    ) -> None:
+        if not isinstance(client.motion, TaskMotion):
+            raise TypeError("the client's motion must be a TaskMotion")
+        self.client = client
+        self.motion: TaskMotion = client.motion
+        self.receiver = receiver
+        self.config = config = WatchdogConfig() if config is None else config
+        self.camera = camera
+        self.model = model
+        self.log = log
+        self.on_active = on_active
+        policy.reset()
+        self.worker = PolicyWorker(policy, config.policy_deadline_s)
+        self.tracker = KeypointTracker(TrackerConfig())
+        self.outcome = DeployOutcome()
+        self.stop_requested = threading.Event()
+        self._done = threading.Event()
+        self._lock = threading.Lock()
+        self._pending: tuple[SpeedCommand, int] | None = None
+        self._robot: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._t0_s = time.time()
+        self._last_frame_s: float | None = None
+        self._stale_seen = 0
+        self._failure: str | None = None
+        self._active_seen = False
+
+    # ------------------------------------------------------------ decisions
+
+    def _decisions(self) -> None:
+        """The decision thread: one decision per accepted keypoint frame."""
+        while not self._done.is_set():
+            got = self.receiver.receive(0.02)
+            if got is None or self._failure is not None:
+                continue
+            self._last_frame_s = got.t_received_s
+            try:
+                self._decide(got)
+            except PolicyFailure as error:
+                self._failure = str(error)
+
+    def _decide(self, got: Received) -> None:
+        robot = self._robot
+        if robot is None:
+            return  # no measured position yet: nothing to relate the person to
+        t0 = self._t0_s
+        frame = got.datagram.to_base(self.camera, got.datagram.t_capture_s - t0)
+        tracker = self.tracker
+        if tracker.time_s is not None and frame.t_capture_s < tracker.time_s:
+            return  # a capture time that went back (a new sender clock): missing
+        tracker.ingest(frame)
+        now = time.time() - t0
+        human_p, human_v = tracker.positions_at(max(now, frame.t_capture_s), _OBSERVED)
+        q, qdot, fraction = robot
+        observation = make_observation(
+            human_p,
+            human_v,
+            self.model.keypoint_positions(q),
+            self.model.keypoint_velocities(q, qdot),
+            fraction,
+            max(now, 0.0),
+        )
+        policy_ns = time.perf_counter_ns()
+        command = self.worker.decide(observation)
+        handed_ns = time.perf_counter_ns()
+        with self._lock:
+            self._pending = (command, handed_ns)
+        latency_us = (handed_ns - got.received_ns) / 1000.0
+        self.outcome.decisions += 1
+        self.outcome.latencies_us.append(latency_us)
+        if self.log is not None:
+            distance, _, _ = closest_pair(observation["distances_m"], observation["visible"])
+            self.log.write(
+                {
+                    "k": "d",
+                    "f": got.datagram.frame,
+                    "t": got.t_received_s,
+                    "cmd": command_value(command),
+                    "dmin": float(distance),
+                    "vis": int(observation["visible"].sum()),
+                    "lat_us": round(latency_us, 1),
+                    "pol_us": round((handed_ns - policy_ns) / 1000.0, 1),
+                }
+            )
+
+    # ------------------------------------------------------------ the FRI loop
+
+    def _event(self, what: str) -> None:
+        self.outcome.events.append(what)
+        if self.log is not None:
+            self.log.write({"k": "e", "t": time.time(), "what": what})
+
+    def _stop(self, reason: str) -> None:
+        if self.client.anomaly is None:
+            self._event(f"stop: {reason}")
+        self.client.report_anomaly(reason)
+
+    def _watch(self, now_s: float) -> None:
+        if self.client.anomaly is not None:
+            return
+        if self._failure is not None:
+            self._stop(self._failure)
+            return
+        stale = self.receiver.stats.stale
+        if stale > self._stale_seen:
+            self._stale_seen = stale
+            self._stop(f"keypoint frame older than {self.config.max_age_s * 1000:g} ms")
+            return
+        last = self._last_frame_s
+        if last is not None and now_s - last > self.config.missing_timeout_s:
+            self._stop(f"no keypoint frame for {(now_s - last) * 1000:.0f} ms")
+
+    def _apply_pending(self) -> None:
+        with self._lock:
+            pending, self._pending = self._pending, None
+        if pending is not None:
+            self.client.set_command(pending[0])
+
+    def run(self, duration_s: float) -> DeployOutcome:
+        """Run for ``duration_s`` (or until the task is done, the session ends, or a stop).
+
+        A bounded loop: every client step waits at most its receive timeout.
+        """
+        if not (math.isfinite(duration_s) and duration_s > 0.0):
+            raise ValueError(f"duration_s must be > 0, got {duration_s}")
+        thread = threading.Thread(target=self._decisions, name="decisions", daemon=True)
+        thread.start()
+        client, motion, outcome = self.client, self.motion, self.outcome
+        end = time.monotonic() + duration_s
+        stopping_until: float | None = None
+        previous_state: int | None = None
+        try:
+            while time.monotonic() < end:
+                now = time.monotonic()
+                if self.stop_requested.is_set() and stopping_until is None:
+                    self._stop("stop requested (signal)")
+                    stopping_until = now + self.config.stop_grace_s
+                self._apply_pending()
+                self._watch(time.time())
+                before = motion.state if client.session_state == pb.COMMANDING_ACTIVE else None
+                result = client.step()
+                outcome.cycles += 1
+                state = result.state
+                if state is not None and state != previous_state:
+                    self._event(f"session {pb.FRISessionState.Name(state)}")
+                    previous_state = state
+                if state == pb.COMMANDING_ACTIVE and not self._active_seen:
+                    self._active_seen = True
+                    if self.on_active is not None:
+                        self.on_active(time.time())
+                self._record(result.received, before)
+                if state == pb.IDLE:
+                    break
+                if motion.finished and before is not None and before.sdot_radps == 0.0:
+                    outcome.finished = True
+                    self._event("task finished")
+                    break
+                if stopping_until is not None:
+                    at_rest = motion.state is None or motion.state.sdot_radps == 0.0
+                    if at_rest or time.monotonic() > stopping_until:
+                        break
+        finally:
+            self._done.set()
+            thread.join(timeout=1.0)
+            self.worker.close()
+        outcome.stop_reason = client.anomaly
+        return outcome
+
+    def _record(self, received: bool, before: object) -> None:
+        client = self.client
+        measured = client.measured_rad
+        if not received or measured is None:
+            return
+        q = np.array(measured)
+        sample_s = client.sample_time_s or 0.005
+        previous = self._robot
+        qdot = (q - previous[0]) / sample_s if previous is not None else np.zeros_like(q)
+        state = self.motion.state
+        fraction = state.speed_fraction if state is not None else 0.0
+        self._robot = (q, qdot, fraction)
+        if self.log is None:
+            return
+        record: dict[str, object] = {
+            "k": "c",
+            "t": client.controller_time_s,
+            "st": client.session_state,
+            "q": [round(v, 9) for v in measured],
+        }
+        if before is not None:
+            record.update(
+                s=before.s_rad,
+                sd=before.sdot_radps,
+                pi=before.pass_index,
+                qd=[round(float(v), 9) for v in before.qdot_radps],
+                ee=before.ee_speed_mps,
+                sf=before.speed_fraction,
+                cmd=command_value(before.command),
+                pend=[command_value(c) for c in before.pending],
+            )
+        self.log.write(record)
+
+
+def percentile_us(values: list[float], q: float) -> float:
+    """The q-th percentile of ``values`` (NaN when empty)."""
+    return float(np.percentile(values, q)) if values else math.nan
