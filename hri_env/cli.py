@@ -53,6 +53,14 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "hri_env.commands.fri_bench",
         "measure FRI reply times and missed cycles against the emulator; fuzz the codec",
     ),
+    "deploy": (
+        "hri_env.commands.deploy",
+        "deploy a policy: live keypoints in, FRI out, watchdogs; --dry-run against the emulator",
+    ),
+    "report": (
+        "hri_env.commands.report",
+        "report a deploy log: the benchmark's metrics for the deployed chain, a timeline PNG",
+    ),
 }
 """Subcommand name -> (module with add_arguments/run, one-line help)."""
 

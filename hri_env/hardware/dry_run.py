@@ -1,10 +1,14 @@
-"""The deployed chain against the controller emulator and a simulated operator, judged.
+"""A deploy session: the runner between an FRI controller and a keypoint source.
 
-Hardware in the loop without hardware: the FRI emulator (in a child process
-of its own, or a thread for tests), a simulated camera + pose estimator
-streaming keypoint datagrams over UDP, and the deploy runner between them,
-all on 127.0.0.1. The log is then judged on the emulator's clock
-(:func:`~hri_env.hardware.judge_log.judge_log`).
+- The dry run (``emulator=True``): hardware in the loop without hardware. The FRI
+  emulator (in a child process of its own, or a thread for tests), a simulated
+  camera + pose estimator streaming keypoint datagrams over UDP, and the deploy
+  runner between them, all on 127.0.0.1; the log is judged afterwards on the
+  emulator's clock (:func:`~hri_env.hardware.judge_log.judge_log`).
+- Otherwise the client listens for a controller (a robot, or ``hri-env
+  fri-emulator`` in another shell) and the keypoints come from a pose estimator
+  (``udp://HOST:PORT``), a recording (``replay:FILE``) or the simulated operator
+  (``sim[:OPERATOR]``, judged as the dry run).
 """
 
 from __future__ import annotations
@@ -23,10 +27,10 @@ from hri_env.cell import load_cell
 from hri_env.hardware.fri.client import FriClient
 from hri_env.hardware.fri.emulator import EmulatorConfig, FriEmulator
 from hri_env.hardware.fri.faults import FaultConfig
-from hri_env.hardware.keypoint_stream import KeypointReceiver, KeypointSender
+from hri_env.hardware.keypoint_stream import KeypointReceiver, KeypointSender, read_recording
 from hri_env.hardware.log import RUN_FILE, CycleLog, write_document
 from hri_env.hardware.runner import DeployOutcome, DeployRunner, WatchdogConfig
-from hri_env.hardware.sim_source import SimulatedOperator, stream_simulated
+from hri_env.hardware.sim_source import SimulatedOperator, stream_recording, stream_simulated
 from hri_env.hardware.task_motion import TaskMotion
 from hri_env.policies import load
 from hri_env.robot.model import RobotModel
@@ -57,6 +61,10 @@ class DryRunConfig:
         watchdogs: The runner's limits.
         emulator_in_thread: Run the emulator in a thread of this process (tests)
             instead of a child process.
+        emulator: Start the emulator (the dry run); else wait for a controller.
+        keypoints: ``sim[:OPERATOR]``, ``udp://HOST:PORT`` or ``replay:FILE``.
+        fri_port: Port the client listens on (0: any free one; the dry run).
+        controller_host: Accept FRI datagrams from this host only.
     """
 
     policy: str = "scenario5"
@@ -72,6 +80,32 @@ class DryRunConfig:
     encoding: str = "binary"
     watchdogs: WatchdogConfig = field(default_factory=WatchdogConfig)
     emulator_in_thread: bool = False
+    emulator: bool = True
+    keypoints: str = "sim"
+    fri_port: int = 0
+    controller_host: str | None = None
+
+    @property
+    def keypoints_kind(self) -> str:
+        """``sim``, ``udp`` or ``replay``."""
+        return parse_keypoints(self.keypoints)[0]
+
+
+def parse_keypoints(text: str) -> tuple[str, str]:
+    """``sim[:OPERATOR]`` / ``udp://HOST:PORT`` / ``replay:FILE`` -> (kind, argument).
+
+    Raises:
+        ValueError: for anything else.
+    """
+    if text == "sim" or text.startswith("sim:"):
+        return "sim", text[4:]
+    if text.startswith("udp://") and text[6:].rpartition(":")[2].isdigit():
+        return "udp", text[6:]
+    if text.startswith("replay:") and len(text) > 7:
+        return "replay", text[7:]
+    raise ValueError(
+        f"--keypoints must be sim[:OPERATOR], udp://HOST:PORT or replay:FILE, got {text!r}"
+    )
 
 
 def _emulator_child(
@@ -164,70 +198,91 @@ def dry_run(
     during: Callable[[DeployRunner, FriEmulator | None], None] | None = None,
     stop_requested: threading.Event | None = None,
 ) -> DryRun:
-    """Run the chain against the emulator and a simulated operator; log to ``log_folder``.
+    """Run a session (the dry run by default); log to ``log_folder``.
 
     Args:
         config: The settings.
         log_folder: Where ``run.json`` and ``cycles.jsonl`` go.
-        frame_filter: Fault injection on the keypoint stream (frame index, datagram ->
-            the datagrams to send).
+        frame_filter: Fault injection on a simulated keypoint stream (frame index,
+            datagram -> the datagrams to send).
         policy: A policy object instead of ``config.policy`` (tests: a hanging one).
         during: Called from a helper thread once commanding is active (fault injection).
         stop_requested: Set it to ask for the category-2 stop and exit (a signal).
+
+    Raises:
+        ValueError: for invalid keypoint sources.
+        OSError: when a socket cannot be bound.
     """
+    kind, argument = parse_keypoints(config.keypoints)
     cell = load_cell(config.cell)
     model = RobotModel(cell.robot.urdf_path)
     task = PickPlaceTask.from_cell(cell, model, cycles=config.cycles)
     chosen = load(config.policy, cell) if policy is None else policy
-    source = SimulatedOperator(cell, config.operator, seed=config.seed, sensor=config.sensor)
+    operator = argument or config.operator
+    source = SimulatedOperator(cell, operator, seed=config.seed, sensor=config.sensor)
     folder = Path(log_folder)
-    log = CycleLog(folder)
     motion = TaskMotion(task, model, cell, planning_time_s=cell.timing.planning_time_s)
     sample_s = config.send_period_ms / 1000.0
     stop_source = threading.Event()
     run_doc: dict[str, Any] = {
         "policy": getattr(chosen, "name", config.policy),
         "cell": str(cell.path),
-        "operator": config.operator,
+        "operator": operator if kind == "sim" else None,
         "seed": config.seed,
         "sensor": config.sensor,
         "cycles": config.cycles,
-        "keypoints": f"sim:{config.operator}",
-        "keypoints_kind": "sim",
+        "keypoints": config.keypoints,
+        "keypoints_kind": kind,
         "fri_version": config.version,
         "send_period_ms": config.send_period_ms,
         "sample_time_s": sample_s,
         "faults": asdict(config.faults),
         "watchdogs": asdict(config.watchdogs),
-        "dry_run": True,
+        "dry_run": config.emulator,
         "source_start_s": None,
     }
+    if kind == "udp":
+        host, _, port = argument.rpartition(":")
+        receiver = KeypointReceiver(
+            (host or "127.0.0.1", int(port)), max_age_s=config.watchdogs.max_age_s
+        )
+    else:
+        receiver = KeypointReceiver(max_age_s=config.watchdogs.max_age_s)
+    recording = read_recording(argument) if kind == "replay" else None
+    try:
+        client = FriClient(
+            motion,
+            model=model,
+            version=config.version,
+            address=("127.0.0.1", config.fri_port),
+            controller_host=config.controller_host,
+            receive_timeout_s=0.1,
+        )
+    except OSError:
+        receiver.close()
+        raise
+    log = CycleLog(folder)
     write_document(folder, RUN_FILE, run_doc)
-    receiver = KeypointReceiver(max_age_s=config.watchdogs.max_age_s)
-    client = FriClient(
-        motion,
-        model=model,
-        version=config.version,
-        address=("127.0.0.1", 0),
-        receive_timeout_s=0.1,
-    )
     sender = KeypointSender(receiver.address, source.camera, encoding=config.encoding)
     threads: list[threading.Thread] = []
     sent = [0]
     runner = DeployRunner(client, receiver, chosen, source.camera, model, config.watchdogs, log=log)
     if stop_requested is not None:
         runner.stop_requested = stop_requested
-    emulator = _Emulator(client.address, config, config.duration_s + 5.0)
+    emulator = (
+        _Emulator(client.address, config, config.duration_s + 5.0) if config.emulator else None
+    )
 
     def robot_q() -> np.ndarray | None:
         measured = client.measured_rad
         return None if measured is None else np.array(measured)
 
-    def on_active(start_s: float) -> None:
-        run_doc["source_start_s"] = start_s
-        write_document(folder, RUN_FILE, run_doc)
-
-        def stream() -> None:
+    def stream(start_s: float) -> None:
+        if recording is not None:
+            sent[0] = stream_recording(
+                recording, sender, start_s, config.duration_s, stop=stop_source
+            )
+        else:
             sent[0] = stream_simulated(
                 source,
                 sender,
@@ -239,11 +294,15 @@ def dry_run(
                 frame_filter=frame_filter,
             )
 
-        threads.append(threading.Thread(target=stream, name="keypoints", daemon=True))
+    def on_active(start_s: float) -> None:
+        run_doc["source_start_s"] = start_s
+        write_document(folder, RUN_FILE, run_doc)
+        runner.end_monotonic_s = time.monotonic() + config.duration_s
+        if kind != "udp":
+            threads.append(threading.Thread(target=stream, args=(start_s,), daemon=True))
         if during is not None:
-            threads.append(
-                threading.Thread(target=during, args=(runner, emulator.emulator), daemon=True)
-            )
+            held = emulator.emulator if emulator is not None else None
+            threads.append(threading.Thread(target=during, args=(runner, held), daemon=True))
         for thread in threads:
             thread.start()
 
@@ -254,9 +313,10 @@ def dry_run(
         stop_source.set()
         for thread in threads:
             thread.join(timeout=2.0)
-        emulator.close()
+        if emulator is not None:
+            emulator.close()
         client.close()
         receiver.close()
         sender.close()
         log.close()
-    return DryRun(outcome, folder, sent[0], emulator.emulator)
+    return DryRun(outcome, folder, sent[0], emulator.emulator if emulator is not None else None)

@@ -157,6 +157,8 @@ class DeployRunner:
         self._stale_seen = 0
         self._failure: str | None = None
         self._active_seen = False
+        self.end_monotonic_s: float | None = None
+        """An earlier end (``time.monotonic()``), e.g. when a simulated source ends."""
 
     # ------------------------------------------------------------ decisions
 
@@ -263,7 +265,7 @@ class DeployRunner:
         stopping_until: float | None = None
         previous_state: int | None = None
         try:
-            while time.monotonic() < end:
+            while time.monotonic() < min(end, self.end_monotonic_s or end):
                 now = time.monotonic()
                 if self.stop_requested.is_set() and stopping_until is None:
                     self._stop("stop requested (signal)")

@@ -18,7 +18,7 @@ import numpy as np
 
 from hri_env.cell import CellSpec
 from hri_env.geometry import CapsuleSet
-from hri_env.hardware.keypoint_stream import KeypointSender, read_recording, replay_datagrams
+from hri_env.hardware.keypoint_stream import KeypointSender, replay_datagrams
 from hri_env.human.body import BodyModel
 from hri_env.human.scripted import make_operator
 from hri_env.perception.sensor import KeypointSensor, SensorConfig
@@ -124,15 +124,14 @@ def stream_simulated(
 
 
 def stream_recording(
-    path: str,
+    recording: list[tuple[float, bytes]],
     sender: KeypointSender,
     start_s: float,
     duration_s: float,
     *,
     stop: threading.Event,
 ) -> int:
-    """Replay a keypoint recording (JSON lines) in real time, looping; frames sent."""
-    recording = read_recording(path)
+    """Replay a keypoint recording (:func:`read_recording`) in real time, looping; frames sent."""
     sent = 0
     for t_send, data in replay_datagrams(recording, start_s, loop=True):
         if t_send >= start_s + duration_s or stop.is_set():

@@ -166,6 +166,8 @@ class FriClient:
         address: (host, port) to listen on (the controller sends there).
         controller: When given, connect to this (host, port): datagrams from
             elsewhere are ignored, as KUKA's client does given a hostname.
+        controller_host: When given (and ``controller`` is not), datagrams from
+            other hosts are ignored (the controller's port is its own choice).
         receive_timeout_s: Longest a :meth:`step` waits for a message.
     """
 
@@ -177,6 +179,7 @@ class FriClient:
         version: str = "2.7",
         address: tuple[str, int] = ("127.0.0.1", DEFAULT_PORT),
         controller: tuple[str, int] | None = None,
+        controller_host: str | None = None,
         receive_timeout_s: float = 0.1,
     ) -> None:
         if not (math.isfinite(receive_timeout_s) and receive_timeout_s > 0.0):
@@ -192,6 +195,7 @@ class FriClient:
         if controller is not None:
             self._socket.connect(controller)
         self.receive_timeout_s = receive_timeout_s
+        self._controller_host = controller_host
         self._state: int | None = None
         self._quality: int | None = None
         self._last_seq: int | None = None
@@ -295,6 +299,8 @@ class FriClient:
                     data, sender = self._socket.recv(MAX_DATAGRAM_BYTES + 1), None
                 else:
                     data, sender = self._socket.recvfrom(MAX_DATAGRAM_BYTES + 1)
+                    if self._controller_host is not None and sender[0] != self._controller_host:
+                        continue
             except TimeoutError:
                 self.stats.timeouts += 1
                 self._latch(f"no monitoring message for {self.receive_timeout_s:g} s")
