@@ -291,7 +291,7 @@ class DeployRunner:
                     self._event("task finished")
                     break
                 if stopping_until is not None:
-                    at_rest = motion.state is None or motion.state.sdot_radps == 0.0
+                    at_rest = before is None or before.sdot_radps == 0.0  # as logged
                     if at_rest or time.monotonic() > stopping_until:
                         break
         finally:
