@@ -107,14 +107,27 @@ def test_policy_worker_deadline_and_failures(paper_cell):
     observation = observation_space().sample()
     worker = PolicyWorker(load("scenario5", paper_cell), deadline_s=0.5)
     assert worker.decide(observation) in tuple(Regime)
+    assert worker.overdue() is None
     hung = _Hangs(2)
     slow = PolicyWorker(hung, deadline_s=0.05)
     assert slow.decide(observation) is Regime.FULL
-    start = time.monotonic()
-    with pytest.raises(PolicyFailure, match="missed its 50 ms deadline"):
-        slow.decide(observation)
-    assert time.monotonic() - start < 0.5
+    failures: list[str] = []
+
+    def decide() -> None:
+        try:
+            slow.decide(observation)
+        except PolicyFailure as error:
+            failures.append(str(error))
+
+    thread = threading.Thread(target=decide)
+    thread.start()
+    time.sleep(0.02)
+    assert slow.overdue() is None  # still within its deadline
+    time.sleep(0.06)
+    assert slow.overdue() == "policy missed its 50 ms deadline"  # while it still hangs
     hung.release.set()
+    thread.join(2.0)
+    assert failures == ["policy missed its 50 ms deadline"]  # the late answer never acts
     with pytest.raises(PolicyFailure, match="deadline"):  # failed for good
         slow.decide(observation)
     with pytest.raises(PolicyFailure, match="raised RuntimeError: boom"):

@@ -4,9 +4,9 @@ Two loops, apart:
 
 - the *decision* thread, per keypoint frame: datagram -> the cell's camera
   extrinsics (camera to base) -> the tracker of the simulation -> the observation
-  (robot keypoints from the measured joints, pinocchio) -> the policy, in a worker
-  thread with a deadline (:class:`~hri_env.hardware.policy_worker.PolicyWorker`)
-  -> the command handed to the FRI loop;
+  (robot keypoints from the measured joints, pinocchio) -> the policy under a
+  deadline (:class:`~hri_env.hardware.policy_worker.PolicyWorker`, watched by the
+  FRI loop every cycle) -> the command handed to the FRI loop;
 - the *FRI* loop (the caller's thread), per monitoring message: the latest
   command to the executor behind the :class:`~hri_env.hardware.fri.client.FriClient`,
   the watchdogs, one step of the client, one log record.
@@ -233,8 +233,9 @@ class DeployRunner:
     def _watch(self, now_s: float) -> None:
         if self.client.anomaly is not None:
             return
-        if self._failure is not None:
-            self._stop(self._failure)
+        failure = self._failure or self.worker.overdue()
+        if failure is not None:
+            self._stop(failure)
             return
         stale = self.receiver.stats.stale
         if stale > self._stale_seen:
@@ -297,7 +298,6 @@ class DeployRunner:
         finally:
             self._done.set()
             thread.join(timeout=1.0)
-            self.worker.close()
         outcome.stop_reason = client.anomaly
         return outcome
 
