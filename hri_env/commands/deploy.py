@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         keypoints=args.keypoints,
         fri_port=0 if args.dry_run else port,
         controller_host=host,
+        source_in_process=True,
     )
     stop = threading.Event()
     previous = {

@@ -30,7 +30,12 @@ from hri_env.hardware.fri.faults import FaultConfig
 from hri_env.hardware.keypoint_stream import KeypointReceiver, KeypointSender, read_recording
 from hri_env.hardware.log import RUN_FILE, CycleLog, write_document
 from hri_env.hardware.runner import DeployOutcome, DeployRunner, WatchdogConfig
-from hri_env.hardware.sim_source import SimulatedOperator, stream_recording, stream_simulated
+from hri_env.hardware.sim_source import (
+    SimulatedOperator,
+    SourceProcess,
+    stream_recording,
+    stream_simulated,
+)
 from hri_env.hardware.task_motion import TaskMotion
 from hri_env.policies import load
 from hri_env.robot.model import RobotModel
@@ -65,6 +70,9 @@ class DryRunConfig:
         keypoints: ``sim[:OPERATOR]``, ``udp://HOST:PORT`` or ``replay:FILE``.
         fri_port: Port the client listens on (0: any free one; the dry run).
         controller_host: Accept FRI datagrams from this host only.
+        source_in_process: Run a simulated keypoint source in a process of its own
+            (as a camera pipeline runs; keeps its work off this interpreter's GIL);
+            else a thread (tests that filter its frames).
     """
 
     policy: str = "scenario5"
@@ -84,6 +92,7 @@ class DryRunConfig:
     keypoints: str = "sim"
     fri_port: int = 0
     controller_host: str | None = None
+    source_in_process: bool = False
 
     @property
     def keypoints_kind(self) -> str:
@@ -218,7 +227,7 @@ def dry_run(
     model = RobotModel(cell.robot.urdf_path)
     task = PickPlaceTask.from_cell(cell, model, cycles=config.cycles)
     chosen = load(config.policy, cell) if policy is None else policy
-    operator = argument or config.operator
+    operator = (argument or config.operator) if kind == "sim" else config.operator
     source = SimulatedOperator(cell, operator, seed=config.seed, sensor=config.sensor)
     folder = Path(log_folder)
     motion = TaskMotion(task, model, cell, planning_time_s=cell.timing.planning_time_s)
@@ -298,7 +307,9 @@ def dry_run(
         run_doc["source_start_s"] = start_s
         write_document(folder, RUN_FILE, run_doc)
         runner.end_monotonic_s = time.monotonic() + config.duration_s
-        if kind != "udp":
+        if process is not None:
+            process.start(start_s)
+        elif kind != "udp":
             threads.append(threading.Thread(target=stream, args=(start_s,), daemon=True))
         if during is not None:
             held = emulator.emulator if emulator is not None else None
@@ -306,6 +317,18 @@ def dry_run(
         for thread in threads:
             thread.start()
 
+    process: SourceProcess | None = None
+    if kind == "sim" and config.source_in_process and frame_filter is None:
+        process = SourceProcess(
+            receiver.address,
+            str(cell.path),
+            operator,
+            seed=config.seed,
+            sensor=config.sensor,
+            encoding=config.encoding,
+            duration_s=config.duration_s,
+        )
+        runner.robot_q_sink = process.set_robot_q
     runner.on_active = on_active
     try:
         outcome = runner.run(config.duration_s + 1.0)
@@ -315,6 +338,9 @@ def dry_run(
             thread.join(timeout=2.0)
         if emulator is not None:
             emulator.close()
+        if process is not None:
+            process.close()
+            sent[0] = process.sent
         client.close()
         receiver.close()
         sender.close()

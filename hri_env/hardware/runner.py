@@ -28,6 +28,7 @@ client's own (quality, safety state, decode errors, timeouts, the guard).
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -50,6 +51,9 @@ from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
 
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
+SWITCH_INTERVAL_S = 0.0002
+"""The interpreter's thread switch interval while the loop runs (default 5 ms: a whole FRI
+period that the FRI loop could wait for the GIL after its datagram arrived)."""
 
 
 @dataclass(frozen=True)
@@ -157,6 +161,8 @@ class DeployRunner:
         self._stale_seen = 0
         self._failure: str | None = None
         self._active_seen = False
+        self.robot_q_sink: Callable[[np.ndarray], None] | None = None
+        """Called with every measured position (a simulated camera's occlusion)."""
         self.end_monotonic_s: float | None = None
         """An earlier end (``time.monotonic()``), e.g. when a simulated source ends."""
 
@@ -227,7 +233,7 @@ class DeployRunner:
 
     def _stop(self, reason: str) -> None:
         if self.client.anomaly is None:
-            self._event(f"stop: {reason}")
+            self._event(f"stop: upstream: {reason}")
         self.client.report_anomaly(reason)
 
     def _watch(self, now_s: float) -> None:
@@ -260,6 +266,8 @@ class DeployRunner:
         if not (math.isfinite(duration_s) and duration_s > 0.0):
             raise ValueError(f"duration_s must be > 0, got {duration_s}")
         thread = threading.Thread(target=self._decisions, name="decisions", daemon=True)
+        switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         thread.start()
         client, motion, outcome = self.client, self.motion, self.outcome
         end = time.monotonic() + duration_s
@@ -274,8 +282,11 @@ class DeployRunner:
                 self._apply_pending()
                 self._watch(time.time())
                 before = motion.state if client.session_state == pb.COMMANDING_ACTIVE else None
+                latched = client.anomaly
                 result = client.step()
                 outcome.cycles += 1
+                if latched is None and client.anomaly is not None:  # the client's own
+                    self._event(f"stop: {client.anomaly}")
                 state = result.state
                 if state is not None and state != previous_state:
                     self._event(f"session {pb.FRISessionState.Name(state)}")
@@ -298,6 +309,7 @@ class DeployRunner:
         finally:
             self._done.set()
             thread.join(timeout=1.0)
+            sys.setswitchinterval(switch_interval)
         outcome.stop_reason = client.anomaly
         return outcome
 
@@ -313,6 +325,8 @@ class DeployRunner:
         state = self.motion.state
         fraction = state.speed_fraction if state is not None else 0.0
         self._robot = (q, qdot, fraction)
+        if self.robot_q_sink is not None:
+            self.robot_q_sink(q)
         if self.log is None:
             return
         record: dict[str, object] = {

@@ -9,10 +9,12 @@ RealSense + pose-estimator process would: each frame when it becomes available
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -142,3 +144,97 @@ def stream_recording(
         sender.send_bytes(data)
         sent += 1
     return sent
+
+
+def _source_child(
+    connection: Any,
+    target: tuple[str, int],
+    cell_path: str,
+    operator: str,
+    seed: int,
+    sensor: str,
+    encoding: str,
+    shared_q: Any,
+    duration_s: float,
+) -> None:
+    """Child process: the simulated camera + pose estimator, started by a go with t = 0."""
+    from hri_env.cell import load_cell
+
+    cell = load_cell(cell_path)
+    model = RobotModel(cell.robot.urdf_path)
+    source = SimulatedOperator(cell, operator, seed=seed, sensor=sensor)
+
+    def robot_q() -> FloatArray | None:
+        q = np.frombuffer(shared_q.get_obj(), dtype=np.float64).copy()
+        return None if np.isnan(q).any() else q
+
+    with KeypointSender(target, source.camera, encoding=encoding) as sender:
+        connection.send("ready")
+        start_s = connection.recv()
+        stop = threading.Event()
+        sent = stream_simulated(
+            source, sender, start_s, duration_s, stop=stop, robot_q=robot_q, model=model
+        )
+        connection.send(sent)
+
+
+class SourceProcess:
+    """The simulated camera + pose estimator in a process of its own, as a real one runs.
+
+    The robot's joint positions (for occlusion by its links) reach it through shared
+    memory (:meth:`set_robot_q`). :meth:`start` gives its clock's t = 0.
+
+    Args:
+        target: The receiver's (host, port).
+        cell_path: The cell file.
+        operator: Operator name.
+        seed: Seeds the operator and the sensor.
+        sensor: Sensor preset.
+        encoding: Datagram encoding.
+        duration_s: Seconds to stream once started.
+    """
+
+    def __init__(
+        self,
+        target: tuple[str, int],
+        cell_path: str,
+        operator: str,
+        *,
+        seed: int,
+        sensor: str,
+        encoding: str,
+        duration_s: float,
+    ) -> None:
+        context = mp.get_context("spawn")
+        self._q = context.Array("d", [float("nan")] * 7)
+        self._view = np.frombuffer(self._q.get_obj(), dtype=np.float64)
+        self._parent, child = context.Pipe()
+        self._process = context.Process(
+            target=_source_child,
+            args=(child, target, cell_path, operator, seed, sensor, encoding, self._q, duration_s),
+            daemon=True,
+        )
+        self._process.start()
+        end = time.monotonic() + 60.0
+        while not self._parent.poll(0.2):
+            if not self._process.is_alive() or time.monotonic() > end:
+                raise RuntimeError("the simulated keypoint source did not start")
+        self._parent.recv()
+        self.sent = 0
+
+    def set_robot_q(self, q_rad: FloatArray) -> None:
+        """The robot's measured joint positions (one write, no lock: occlusion only)."""
+        self._view[:] = q_rad
+
+    def start(self, start_s: float) -> None:
+        """Start streaming; ``start_s`` (``time.time()``) is the source's t = 0."""
+        self._parent.send(start_s)
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Wait for the end (or end it)."""
+        if self._parent.poll(timeout_s):
+            self.sent = self._parent.recv()
+        self._process.join(timeout=1.0)
+        if self._process.is_alive():
+            self._process.terminate()
+            self._process.join(timeout=1.0)

@@ -1,0 +1,118 @@
+"""hri-env deploy against hri-env fri-emulator in another process, replay sources, and report."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("google.protobuf")
+
+from hri_env.cli import main
+from hri_env.hardware.keypoint_stream import encode_json
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _emulator(port: int, duration_s: float) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "hri_env.cli", "fri-emulator", "--client", f"127.0.0.1:{port}",
+         "--send-period-ms", "10", "--duration", str(duration_s)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
+
+
+def test_deploy_against_the_emulator_command_then_report(tmp_path, capsys):
+    port = free_port()
+    emulator = _emulator(port, 9.0)
+    try:
+        status = main(
+            ["deploy", "--fri", f"127.0.0.1:{port}", "--keypoints", "sim", "--policy",
+             "scenario5", "--cycles", "1", "--duration", "7", "--sensor", "perfect",
+             "--log", str(tmp_path)]
+        )  # fmt: skip
+    finally:
+        emulator.kill()
+        emulator.wait(5)
+    out = capsys.readouterr().out
+    assert status == 0, out
+    assert "decisions" in out and "judged: task_time_s" in out
+    assert main(["report", str(tmp_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    row = summary["row"]
+    assert row["policy"] == "scenario5" and row["seed"] == 0
+    for key in ("task_time_s", "cycles", "violation_time_s", "unsafe_contacts", "completed"):
+        assert key in row
+    assert summary["decisions"] > 30 and summary["latency_p50_us"] > 0
+    assert (tmp_path / "timeline.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "summary.json").read_text())["row"] == row
+
+
+def test_deploy_from_a_replayed_recording_is_not_judged(tmp_path, capsys, paper_cell):
+    from hri_env.hardware.sim_source import SimulatedOperator
+
+    source = SimulatedOperator(paper_cell, "replace_object", seed=0, sensor="perfect")
+    lines = []
+    for k in range(30):
+        t = k / 30
+        camera_points = source.camera.to_camera(source.keypoints_at(t))
+        lines.append(encode_json(k, 1000.0 + t, camera_points, np.full(18, 0.9)).decode())
+    recording = tmp_path / "rec.jsonl"
+    recording.write_text("\n".join(lines) + "\n")
+    port = free_port()
+    emulator = _emulator(port, 8.0)
+    try:
+        status = main(
+            ["deploy", "--fri", f":{port}", "--keypoints", f"replay:{recording}", "--cycles",
+             "1", "--duration", "5", "--log", str(tmp_path / "log")]
+        )  # fmt: skip
+    finally:
+        emulator.kill()
+        emulator.wait(5)
+    captured = capsys.readouterr()
+    assert status == 0, captured.out + captured.err
+    assert main(["report", str(tmp_path / "log")]) == 0
+    out = capsys.readouterr().out
+    assert "not judged" in out and "decision latency" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["deploy", "--keypoints", "tcp://x"], "--keypoints must be"),
+        (["deploy", "--duration", "0"], "--duration"),
+        (["deploy", "--keypoints", "replay:/nonexistent.jsonl", "--dry-run"], "error"),
+    ],
+)
+def test_deploy_bad_arguments(argv, message, capsys, tmp_path):
+    assert main([*argv, "--log", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_report_of_a_folder_that_is_no_log(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "not a deploy log" in capsys.readouterr().err
+
+
+def test_torn_last_line_of_a_crashed_log_is_skipped(tmp_path):
+    from hri_env.hardware.log import CycleLog, read_log, write_document
+
+    log = CycleLog(tmp_path)
+    log.write({"k": "e", "t": time.time(), "what": "session MONITORING_WAIT"})
+    log.close()
+    write_document(tmp_path, "run.json", {"policy": "x", "keypoints": "udp://127.0.0.1:1"})
+    with (tmp_path / "cycles.jsonl").open("a") as f:
+        f.write('{"k":"c","t":1.0,"q":[0.1')  # the crash
+    run, records = read_log(tmp_path)
+    assert run["policy"] == "x" and len(records) == 1
