@@ -73,6 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--faults", default="", metavar="SPEC", help="FRI faults of the dry run's emulator"
     )
     parser.add_argument("--encoding", choices=("binary", "json"), default="binary")
+    parser.add_argument(
+        "--realtime", action="store_true", help="SCHED_FIFO for the FRI side (root or CAP_SYS_NICE)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
     from hri_env.config import ConfigError
     from hri_env.hardware.dry_run import DryRunConfig, dry_run, parse_keypoints
+    from hri_env.hardware.fri.bench import set_realtime
     from hri_env.hardware.fri.faults import FaultConfig
     from hri_env.hardware.runner import WatchdogConfig
     from hri_env.hardware.summary import summarize_log
@@ -118,7 +122,10 @@ def run(args: argparse.Namespace) -> int:
         fri_port=0 if args.dry_run else port,
         controller_host=host,
         source_in_process=True,
+        realtime=args.realtime,
     )
+    if args.realtime and not set_realtime():
+        print("warning: SCHED_FIFO refused; running with default scheduling", file=sys.stderr)
     stop = threading.Event()
     previous = {
         sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from hri_env.cell import load_cell
+from hri_env.hardware.fri.bench import set_realtime
 from hri_env.hardware.fri.client import FriClient
 from hri_env.hardware.fri.emulator import EmulatorConfig, FriEmulator
 from hri_env.hardware.fri.faults import FaultConfig
@@ -70,6 +71,8 @@ class DryRunConfig:
         keypoints: ``sim[:OPERATOR]``, ``udp://HOST:PORT`` or ``replay:FILE``.
         fri_port: Port the client listens on (0: any free one; the dry run).
         controller_host: Accept FRI datagrams from this host only.
+        realtime: Run the emulator's child process under SCHED_FIFO (the caller sets
+            its own scheduling).
         source_in_process: Run a simulated keypoint source in a process of its own
             (as a camera pipeline runs; keeps its work off this interpreter's GIL);
             else a thread (tests that filter its frames).
@@ -93,6 +96,7 @@ class DryRunConfig:
     fri_port: int = 0
     controller_host: str | None = None
     source_in_process: bool = False
+    realtime: bool = False
 
     @property
     def keypoints_kind(self) -> str:
@@ -123,8 +127,11 @@ def _emulator_child(
     config: EmulatorConfig,
     cell: str | None,
     duration_s: float,
+    realtime: bool,
 ) -> None:
     """Child process: the emulator at the task's home pose, for ``duration_s``."""
+    if realtime:
+        set_realtime()
     emulator = _make_emulator(client_address, config, cell)
     with emulator:
         connection.send("ready")
@@ -165,7 +172,7 @@ class _Emulator:
         self._parent, child = context.Pipe()
         self._process = context.Process(
             target=_emulator_child,
-            args=(child, client_address, emulator_config, config.cell, run_s),
+            args=(child, client_address, emulator_config, config.cell, run_s, config.realtime),
             daemon=True,
         )
         self._process.start()
