@@ -116,3 +116,38 @@ def test_torn_last_line_of_a_crashed_log_is_skipped(tmp_path):
         f.write('{"k":"c","t":1.0,"q":[0.1')  # the crash
     run, records = read_log(tmp_path)
     assert run["policy"] == "x" and len(records) == 1
+
+
+@pytest.mark.expensive
+def test_sigterm_stops_the_dry_run_then_exits(tmp_path):
+    import signal
+
+    from hri_env.hardware.log import read_log
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "hri_env.cli", "deploy", "--dry-run", "--cycles", "1",
+         "--duration", "60", "--log", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
+    try:
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end:  # until commanding is active and the robot moves
+            if (tmp_path / "cycles.jsonl").exists():
+                _, records = read_log(tmp_path)
+                if any(r["k"] == "c" and r.get("sd", 0.0) > 0.0 for r in records):
+                    break
+            time.sleep(0.2)
+        sent = time.time()
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130, out + err
+    _, records = read_log(tmp_path)
+    stop = next(r for r in records if r["k"] == "e" and r["what"].startswith("stop"))
+    assert "stop requested" in stop["what"] and stop["t"] - sent < 0.1
+    cycles = [r for r in records if r["k"] == "c" and "sd" in r]
+    assert cycles[-1]["sd"] == 0.0 and cycles[-1]["t"] - sent < 3.5
