@@ -52,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="[HOST]:PORT",
         help="port the FRI client listens on, and the controller host to accept (:30200)",
     )
+    parser.add_argument(
+        "--listen", default="127.0.0.1", metavar="HOST", help="address the FRI client binds"
+    )
     parser.add_argument("--fri-version", choices=("1", "2.5", "2.7"), default="2.7")
     parser.add_argument(
         "--keypoints",
@@ -120,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
         emulator=args.dry_run,
         keypoints=args.keypoints,
         fri_port=0 if args.dry_run else port,
+        fri_host="127.0.0.1" if args.dry_run else args.listen,
         controller_host=host,
         source_in_process=True,
         realtime=args.realtime,

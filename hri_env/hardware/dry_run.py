@@ -70,6 +70,7 @@ class DryRunConfig:
         emulator: Start the emulator (the dry run); else wait for a controller.
         keypoints: ``sim[:OPERATOR]``, ``udp://HOST:PORT`` or ``replay:FILE``.
         fri_port: Port the client listens on (0: any free one; the dry run).
+        fri_host: Address the client listens on (a robot network's interface on hardware).
         controller_host: Accept FRI datagrams from this host only.
         realtime: Run the emulator's child process under SCHED_FIFO (the caller sets
             its own scheduling).
@@ -94,6 +95,7 @@ class DryRunConfig:
     emulator: bool = True
     keypoints: str = "sim"
     fri_port: int = 0
+    fri_host: str = "127.0.0.1"
     controller_host: str | None = None
     source_in_process: bool = False
     realtime: bool = False
@@ -270,7 +272,7 @@ def dry_run(
             motion,
             model=model,
             version=config.version,
-            address=("127.0.0.1", config.fri_port),
+            address=(config.fri_host, config.fri_port),
             controller_host=config.controller_host,
             receive_timeout_s=0.1,
         )

@@ -249,7 +249,6 @@ class KeypointReceiver:
     Args:
         address: (host, port) to listen on (port 0: any free one).
         max_age_s: Oldest capture accepted (arrival minus capture time).
-        sender: When given, datagrams from elsewhere are ignored.
     """
 
     def __init__(
@@ -257,7 +256,6 @@ class KeypointReceiver:
         address: tuple[str, int] = ("127.0.0.1", 0),
         *,
         max_age_s: float = 0.2,
-        sender: tuple[str, int] | None = None,
     ) -> None:
         if not (math.isfinite(max_age_s) and max_age_s > 0.0):
             raise ValueError(f"max_age_s must be > 0, got {max_age_s}")
@@ -265,7 +263,6 @@ class KeypointReceiver:
         self.stats = ReceiverStats()
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._socket.bind(address)
-        self._sender = sender
         self._last_frame: int | None = None
 
     @property
@@ -283,20 +280,16 @@ class KeypointReceiver:
         deadline = time.monotonic() + timeout_s
         while True:
             remaining = deadline - time.monotonic()
-            self._socket.settimeout(max(remaining, 0.0) if remaining > 0.0 else 0.0)
+            self._socket.settimeout(max(remaining, 0.0))  # 0: what is queued, no wait
             try:
-                data, sender = self._socket.recvfrom(MAX_DATAGRAM_BYTES)
+                data = self._socket.recv(MAX_DATAGRAM_BYTES)
             except (TimeoutError, BlockingIOError):
                 return None
             received_ns = time.perf_counter_ns()
             now = time.time()
-            if self._sender is not None and sender[:2] != self._sender:
-                continue
             accepted = self.accept(data, now, received_ns)
             if accepted is not None:
                 return accepted
-            if remaining <= 0.0:
-                continue  # drain what is queued without waiting
 
     def accept(self, data: bytes, t_received_s: float, received_ns: int = 0) -> Received | None:
         """Decode and filter one datagram (what :meth:`receive` does per datagram)."""
