@@ -69,9 +69,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=non_negative_int, default=0, help="operator seed (0)")
     parser.add_argument("--operator", default="replace_object", help="simulated operator")
     parser.add_argument("--sensor", choices=("nominal", "perfect"), default="nominal")
-    parser.add_argument("--missing-frames", type=positive_int, default=3, help="(3)")
-    parser.add_argument("--max-frame-age-ms", type=float, default=150.0, help="(150)")
-    parser.add_argument("--policy-deadline-ms", type=float, default=20.0, help="(20)")
+    parser.add_argument(
+        "--missing-frames",
+        type=positive_int,
+        default=3,
+        metavar="N",
+        help="stop after N frame periods without a keypoint frame (3)",
+    )
+    parser.add_argument(
+        "--max-frame-age-ms",
+        type=float,
+        default=150.0,
+        metavar="MS",
+        help="stop on a frame captured longer ago on arrival (150)",
+    )
+    parser.add_argument(
+        "--policy-deadline-ms",
+        type=float,
+        default=20.0,
+        metavar="MS",
+        help="stop when a decision takes longer (20)",
+    )
     parser.add_argument(
         "--faults", default="", metavar="SPEC", help="FRI faults of the dry run's emulator"
     )
