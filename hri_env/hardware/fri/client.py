@@ -166,6 +166,8 @@ class FriClient:
         address: (host, port) to listen on (the controller sends there).
         controller: When given, connect to this (host, port): datagrams from
             elsewhere are ignored, as KUKA's client does given a hostname.
+        controller_host: When given (and ``controller`` is not), datagrams from
+            other hosts are ignored (the controller's port is its own choice).
         receive_timeout_s: Longest a :meth:`step` waits for a message.
     """
 
@@ -177,6 +179,7 @@ class FriClient:
         version: str = "2.7",
         address: tuple[str, int] = ("127.0.0.1", DEFAULT_PORT),
         controller: tuple[str, int] | None = None,
+        controller_host: str | None = None,
         receive_timeout_s: float = 0.1,
     ) -> None:
         if not (math.isfinite(receive_timeout_s) and receive_timeout_s > 0.0):
@@ -192,6 +195,7 @@ class FriClient:
         if controller is not None:
             self._socket.connect(controller)
         self.receive_timeout_s = receive_timeout_s
+        self._controller_host = controller_host
         self._state: int | None = None
         self._quality: int | None = None
         self._last_seq: int | None = None
@@ -200,6 +204,10 @@ class FriClient:
         self._last_command: list[float] | None = None
         self._anomaly: str | None = None
         self._sample_time_s: float | None = None
+        self.measured_rad: list[float] | None = None
+        """The measured joint positions of the latest monitoring message."""
+        self.controller_time_s: float | None = None
+        """Its ``monitorData.timestamp`` (the controller's clock, seconds since the epoch)."""
 
     # ------------------------------------------------------------ properties
 
@@ -218,6 +226,11 @@ class FriClient:
     def quality(self) -> int | None:
         """The FRIConnectionQuality of the latest monitoring message."""
         return self._quality
+
+    @property
+    def sample_time_s(self) -> float | None:
+        """Send period x receive multiplier of the latest monitoring message."""
+        return self._sample_time_s
 
     @property
     def anomaly(self) -> str | None:
@@ -286,6 +299,8 @@ class FriClient:
                     data, sender = self._socket.recv(MAX_DATAGRAM_BYTES + 1), None
                 else:
                     data, sender = self._socket.recvfrom(MAX_DATAGRAM_BYTES + 1)
+                    if self._controller_host is not None and sender[0] != self._controller_host:
+                        continue
             except TimeoutError:
                 self.stats.timeouts += 1
                 self._latch(f"no monitoring message for {self.receive_timeout_s:g} s")
@@ -334,6 +349,9 @@ class FriClient:
         if len(measured) != nq or not math.isfinite(sum(measured)):
             self._latch(f"measured position {measured}: expected {nq} finite values")
             return StepResult(received=True, state=state, quality=quality)
+        self.measured_rad = measured
+        stamp = message.monitorData.timestamp
+        self.controller_time_s = stamp.sec + stamp.nanosec * 1e-9
         if previous == pb.COMMANDING_ACTIVE and state != pb.COMMANDING_ACTIVE:
             self.motion.invalidate()  # the controller has the robot now
             self._last_command = None

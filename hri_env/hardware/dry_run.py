@@ -1,0 +1,357 @@
+"""A deploy session: the runner between an FRI controller and a keypoint source.
+
+- The dry run (``emulator=True``): hardware in the loop without hardware. The FRI
+  emulator (in a child process of its own, or a thread for tests), a simulated
+  camera + pose estimator streaming keypoint datagrams over UDP, and the deploy
+  runner between them, all on 127.0.0.1; the log is judged afterwards on the
+  emulator's clock (:func:`~hri_env.hardware.judge_log.judge_log`).
+- Otherwise the client listens for a controller (a robot, or ``hri-env
+  fri-emulator`` in another shell) and the keypoints come from a pose estimator
+  (``udp://HOST:PORT``), a recording (``replay:FILE``) or the simulated operator
+  (``sim[:OPERATOR]``, judged as the dry run).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hri_env.cell import load_cell
+from hri_env.hardware.fri.bench import set_realtime
+from hri_env.hardware.fri.client import FriClient
+from hri_env.hardware.fri.emulator import EmulatorConfig, FriEmulator
+from hri_env.hardware.fri.faults import FaultConfig
+from hri_env.hardware.keypoint_stream import KeypointReceiver, KeypointSender, read_recording
+from hri_env.hardware.log import RUN_FILE, CycleLog, write_document
+from hri_env.hardware.runner import DeployOutcome, DeployRunner, WatchdogConfig
+from hri_env.hardware.sim_source import (
+    SimulatedOperator,
+    SourceProcess,
+    stream_recording,
+    stream_simulated,
+)
+from hri_env.hardware.task_motion import TaskMotion
+from hri_env.policies import load
+from hri_env.robot.model import RobotModel
+from hri_env.robot.task import PickPlaceTask
+
+DRY_RUN_SEND_PERIOD_MS = 5
+"""The FRI work's default: the fastest period Python held under default scheduling here."""
+
+FrameFilter = Callable[[int, bytes], list[bytes]]
+
+
+@dataclass(frozen=True)
+class DryRunConfig:
+    """Settings of a dry run.
+
+    Attributes:
+        policy: Policy name or path.
+        cell: Cell file (None: the paper cell).
+        operator: Operator of the simulated source.
+        seed: Seeds the operator and the sensor (as the benchmark's episode seed).
+        sensor: ``"nominal"`` or ``"perfect"``.
+        cycles: Task cycles.
+        duration_s: Longest run.
+        version: FRI dialect.
+        send_period_ms: The emulator's send period.
+        faults: FRI fault injection on the emulator's datagrams.
+        encoding: Keypoint datagram encoding.
+        watchdogs: The runner's limits.
+        emulator_in_thread: Run the emulator in a thread of this process (tests)
+            instead of a child process.
+        emulator: Start the emulator (the dry run); else wait for a controller.
+        keypoints: ``sim[:OPERATOR]``, ``udp://HOST:PORT`` or ``replay:FILE``.
+        fri_port: Port the client listens on (0: any free one; the dry run).
+        fri_host: Address the client listens on (a robot network's interface on hardware).
+        controller_host: Accept FRI datagrams from this host only.
+        realtime: Run the emulator's child process under SCHED_FIFO (the caller sets
+            its own scheduling).
+        source_in_process: Run a simulated keypoint source in a process of its own
+            (as a camera pipeline runs; keeps its work off this interpreter's GIL);
+            else a thread (tests that filter its frames).
+    """
+
+    policy: str = "scenario5"
+    cell: str | None = None
+    operator: str = "replace_object"
+    seed: int = 0
+    sensor: str = "nominal"
+    cycles: int = 20
+    duration_s: float = 60.0
+    version: str = "2.7"
+    send_period_ms: int = DRY_RUN_SEND_PERIOD_MS
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    encoding: str = "binary"
+    watchdogs: WatchdogConfig = field(default_factory=WatchdogConfig)
+    emulator_in_thread: bool = False
+    emulator: bool = True
+    keypoints: str = "sim"
+    fri_port: int = 0
+    fri_host: str = "127.0.0.1"
+    controller_host: str | None = None
+    source_in_process: bool = False
+    realtime: bool = False
+
+    @property
+    def keypoints_kind(self) -> str:
+        """``sim``, ``udp`` or ``replay``."""
+        return parse_keypoints(self.keypoints)[0]
+
+
+def parse_keypoints(text: str) -> tuple[str, str]:
+    """``sim[:OPERATOR]`` / ``udp://HOST:PORT`` / ``replay:FILE`` -> (kind, argument).
+
+    Raises:
+        ValueError: for anything else.
+    """
+    if text == "sim" or text.startswith("sim:"):
+        return "sim", text[4:]
+    if text.startswith("udp://") and text[6:].rpartition(":")[2].isdigit():
+        return "udp", text[6:]
+    if text.startswith("replay:") and len(text) > 7:
+        return "replay", text[7:]
+    raise ValueError(
+        f"--keypoints must be sim[:OPERATOR], udp://HOST:PORT or replay:FILE, got {text!r}"
+    )
+
+
+def _emulator_child(
+    connection: Any,
+    client_address: tuple[str, int],
+    config: EmulatorConfig,
+    cell: str | None,
+    duration_s: float,
+    realtime: bool,
+) -> None:
+    """Child process: the emulator at the task's home pose, for ``duration_s``."""
+    if realtime:
+        set_realtime()
+    emulator = _make_emulator(client_address, config, cell)
+    with emulator:
+        connection.send("ready")
+        emulator.run(duration_s)
+        connection.send(emulator.stats.sent)
+
+
+def _make_emulator(
+    client_address: tuple[str, int], config: EmulatorConfig, cell_path: str | None
+) -> FriEmulator:
+    cell = load_cell(cell_path)
+    model = RobotModel(cell.robot.urdf_path)
+    home = PickPlaceTask.from_cell(cell, model, cycles=1).path.positions(0.0)
+    return FriEmulator(client_address, config, model=model, home_q_rad=home)
+
+
+class _Emulator:
+    """The emulator in a child process or a thread, for a bounded time."""
+
+    def __init__(self, client_address: tuple[str, int], config: DryRunConfig, run_s: float):
+        emulator_config = EmulatorConfig(
+            send_period_ms=config.send_period_ms, version=config.version, faults=config.faults
+        )
+        self.in_thread = config.emulator_in_thread
+        self.emulator: FriEmulator | None = None
+        if self.in_thread:
+            self.emulator = _make_emulator(client_address, emulator_config, config.cell)
+            self._stop = threading.Event()
+            self._thread = threading.Thread(
+                target=self.emulator.run,
+                args=(run_s,),
+                kwargs={"stop_event": self._stop},
+                daemon=True,
+            )
+            self._thread.start()
+            return
+        context = mp.get_context("spawn")
+        self._parent, child = context.Pipe()
+        self._process = context.Process(
+            target=_emulator_child,
+            args=(child, client_address, emulator_config, config.cell, run_s, config.realtime),
+            daemon=True,
+        )
+        self._process.start()
+        end = time.monotonic() + 60.0
+        while not self._parent.poll(0.2):
+            if not self._process.is_alive() or time.monotonic() > end:
+                raise RuntimeError("the FRI emulator process did not start")
+        self._parent.recv()
+
+    def close(self) -> None:
+        if self.in_thread:
+            self._stop.set()
+            self._thread.join(timeout=2.0)
+            assert self.emulator is not None
+            self.emulator.close()
+            return
+        self._process.join(timeout=2.0)
+        if self._process.is_alive():
+            self._process.terminate()
+            self._process.join(timeout=2.0)
+
+
+@dataclass
+class DryRun:
+    """A dry run's parts, for tests that reach into them (the emulator in a thread)."""
+
+    outcome: DeployOutcome
+    log_folder: Path
+    frames_sent: int
+    emulator: FriEmulator | None
+
+
+def dry_run(
+    config: DryRunConfig,
+    log_folder: str | Path,
+    *,
+    frame_filter: FrameFilter | None = None,
+    policy: Any = None,
+    during: Callable[[DeployRunner, FriEmulator | None], None] | None = None,
+    stop_requested: threading.Event | None = None,
+) -> DryRun:
+    """Run a session (the dry run by default); log to ``log_folder``.
+
+    Args:
+        config: The settings.
+        log_folder: Where ``run.json`` and ``cycles.jsonl`` go.
+        frame_filter: Fault injection on a simulated keypoint stream (frame index,
+            datagram -> the datagrams to send).
+        policy: A policy object instead of ``config.policy`` (tests: a hanging one).
+        during: Called from a helper thread once commanding is active (fault injection).
+        stop_requested: Set it to ask for the category-2 stop and exit (a signal).
+
+    Raises:
+        ValueError: for invalid keypoint sources.
+        OSError: when a socket cannot be bound.
+    """
+    kind, argument = parse_keypoints(config.keypoints)
+    cell = load_cell(config.cell)
+    model = RobotModel(cell.robot.urdf_path)
+    task = PickPlaceTask.from_cell(cell, model, cycles=config.cycles)
+    chosen = load(config.policy, cell) if policy is None else policy
+    operator = (argument or config.operator) if kind == "sim" else config.operator
+    source = SimulatedOperator(cell, operator, seed=config.seed, sensor=config.sensor)
+    folder = Path(log_folder)
+    motion = TaskMotion(task, model, cell, planning_time_s=cell.timing.planning_time_s)
+    sample_s = config.send_period_ms / 1000.0
+    stop_source = threading.Event()
+    run_doc: dict[str, Any] = {
+        "policy": getattr(chosen, "name", config.policy),
+        "cell": str(cell.path),
+        "operator": operator if kind == "sim" else None,
+        "seed": config.seed,
+        "sensor": config.sensor,
+        "cycles": config.cycles,
+        "keypoints": config.keypoints,
+        "keypoints_kind": kind,
+        "fri_version": config.version,
+        "send_period_ms": config.send_period_ms,
+        "sample_time_s": sample_s,
+        "faults": asdict(config.faults),
+        "watchdogs": asdict(config.watchdogs),
+        "dry_run": config.emulator,
+        "source_start_s": None,
+    }
+    if kind == "udp":
+        host, _, port = argument.rpartition(":")
+        receiver = KeypointReceiver(
+            (host or "127.0.0.1", int(port)), max_age_s=config.watchdogs.max_age_s
+        )
+    else:
+        receiver = KeypointReceiver(max_age_s=config.watchdogs.max_age_s)
+    recording = read_recording(argument) if kind == "replay" else None
+    try:
+        client = FriClient(
+            motion,
+            model=model,
+            version=config.version,
+            address=(config.fri_host, config.fri_port),
+            controller_host=config.controller_host,
+            receive_timeout_s=0.1,
+        )
+    except OSError:
+        receiver.close()
+        raise
+    log = CycleLog(folder)
+    write_document(folder, RUN_FILE, run_doc)
+    sender = KeypointSender(receiver.address, source.camera, encoding=config.encoding)
+    threads: list[threading.Thread] = []
+    sent = [0]
+    runner = DeployRunner(client, receiver, chosen, source.camera, model, config.watchdogs, log=log)
+    if stop_requested is not None:
+        runner.stop_requested = stop_requested
+    emulator = (
+        _Emulator(client.address, config, config.duration_s + 5.0) if config.emulator else None
+    )
+
+    def robot_q() -> np.ndarray | None:
+        measured = client.measured_rad
+        return None if measured is None else np.array(measured)
+
+    def stream(start_s: float) -> None:
+        if recording is not None:
+            sent[0] = stream_recording(
+                recording, sender, start_s, config.duration_s, stop=stop_source
+            )
+        else:
+            sent[0] = stream_simulated(
+                source,
+                sender,
+                start_s,
+                config.duration_s,
+                stop=stop_source,
+                robot_q=robot_q,
+                model=model,
+                frame_filter=frame_filter,
+            )
+
+    def on_active(start_s: float) -> None:
+        run_doc["source_start_s"] = start_s
+        write_document(folder, RUN_FILE, run_doc)
+        runner.end_monotonic_s = time.monotonic() + config.duration_s
+        if process is not None:
+            process.start(start_s)
+        elif kind != "udp":
+            threads.append(threading.Thread(target=stream, args=(start_s,), daemon=True))
+        if during is not None:
+            held = emulator.emulator if emulator is not None else None
+            threads.append(threading.Thread(target=during, args=(runner, held), daemon=True))
+        for thread in threads:
+            thread.start()
+
+    process: SourceProcess | None = None
+    if kind == "sim" and config.source_in_process and frame_filter is None:
+        process = SourceProcess(
+            receiver.address,
+            str(cell.path),
+            operator,
+            seed=config.seed,
+            sensor=config.sensor,
+            encoding=config.encoding,
+            duration_s=config.duration_s,
+        )
+        runner.robot_q_sink = process.set_robot_q
+    runner.on_active = on_active
+    try:
+        outcome = runner.run(config.duration_s + 1.0)
+    finally:
+        stop_source.set()
+        for thread in threads:
+            thread.join(timeout=2.0)
+        if emulator is not None:
+            emulator.close()
+        if process is not None:
+            process.close()
+            sent[0] = process.sent
+        client.close()
+        receiver.close()
+        sender.close()
+        log.close()
+    return DryRun(outcome, folder, sent[0], emulator.emulator if emulator is not None else None)
