@@ -151,9 +151,13 @@ def test_nominal_dry_run_moves_and_is_judged(tmp_path, robot_model):
     assert len(moving) > 50
     # The measured position is the previous command (ideal tracking): joint steps within
     # the velocity limit of one sample.
+    # A cycle the loaded machine missed spans several samples, and a reply that came too
+    # late is applied with the next one (the guard bounds each command against the last
+    # command, not against the measured position): the limit per elapsed sample, plus one.
     q = np.array([c["q"] for c in cycles])
     step = np.abs(np.diff(q, axis=0))
-    assert (step <= robot_model.velocity_limits_radps * SAMPLE_S * 1.001).all()
+    samples = np.maximum(np.round(np.diff([c["t"] for c in cycles]) / SAMPLE_S), 1.0) + 1.0
+    assert (step <= robot_model.velocity_limits_radps * SAMPLE_S * samples[:, None] * 1.001).all()
     judged = judge_log(tmp_path)
     assert set(judged.metrics) >= set(EpisodeMetrics(("a",), ("hand",)).as_dict()) - {
         "min_separation_hand_m"

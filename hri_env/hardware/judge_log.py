@@ -146,6 +146,9 @@ def judge_log(folder: str | Path) -> JudgedRun:
     judge.reset(_frame(sim, first, [sample], 0))
     per_frame = max(1, round(config.frame_period_s / sample_s))
     times, regimes, separation, speed = [], [], [], []
+    violation: list[bool] = []
+    contacts: list[int] = []
+    unsafe: list[int] = []
     task_time_s, cycles = math.nan, 0
     start = 1
     while start < len(states):
@@ -168,7 +171,10 @@ def judge_log(folder: str | Path) -> JudgedRun:
             states=chunk,
         )
         done = sim.task.cycles_completed(end)
-        judge.judge(_frame(sim, end, samples, done), regime)
+        judgement = judge.judge(_frame(sim, end, samples, done), regime)
+        violation.append(judgement.violation)
+        contacts.append(sum(len(v.contacts) for v in judgement.verdicts))
+        unsafe.append(judgement.unsafe_contacts)
         if done > cycles:
             cycles = done
             task_time_s = judge.metrics.task_time_s
@@ -194,6 +200,9 @@ def judge_log(folder: str | Path) -> JudgedRun:
         observed_min_m=_observed_at(decisions, times),
         true_separation_m=np.where(np.isfinite(separation), separation, np.nan),
         speed_fraction=np.array(speed),
+        violation=np.array(violation, dtype=bool),
+        contacts=np.array(contacts, dtype=np.int16),
+        unsafe_contacts=np.array(unsafe, dtype=np.int16),
     )
     return JudgedRun(metrics, timeline, judged)
 
