@@ -16,8 +16,10 @@ from hri_env.policies import load
 MEASURED_CELL = "assets/cells/paper_measured.toml"
 
 
-def _episode(policy_name: str, cell: str | None, sensor: str, cycles: int, seed: int = 0):
-    env = gym.make("hri_env/IiwaCell-v1", cell=cell, cycles=cycles, sensor=sensor)
+def _episode(
+    policy_name: str, cell: str | None, sensor: str, cycles: int, seed: int = 0, **env_kwargs
+):
+    env = gym.make("hri_env/IiwaCell-v1", cell=cell, cycles=cycles, sensor=sensor, **env_kwargs)
     policy = load(policy_name, cell=cell)
     obs, _ = env.reset(seed=seed)
     policy.reset(seed)
@@ -71,22 +73,9 @@ def test_pairwise_scenarios_nearly_keep_the_criterion_over_twenty_cycles(policy,
 
 def _lean_over(policy_name: str, cell: str | None, seed: int):
     """An operator who leans head and chest into the transfer: unsafe contacts are possible."""
-    env = gym.make(
-        "hri_env/IiwaCell-v1",
-        cell=cell,
-        operator="lean_over",
-        sensor="perfect",
-        cycles=10,
-        max_episode_time_s=26.0,
-    )
-    policy = load(policy_name, cell=cell)
-    obs, _ = env.reset(seed=seed)
-    policy.reset(seed)
-    while True:
-        obs, _, terminated, truncated, info = env.step(int(policy.act(obs)))
-        if terminated or truncated:
-            env.close()
-            return info["episode_metrics"]
+    return _episode(
+        policy_name, cell, "perfect", 10, seed, operator="lean_over", max_episode_time_s=26.0
+    )[0]
 
 
 @pytest.mark.expensive
