@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -211,6 +212,7 @@ def discrete_zip(sb3, tmp_path_factory) -> Path:
 
 def test_discrete_model_round_trip_gives_deterministic_regimes(discrete_zip):
     assert discrete_zip.name == "tiny.zip"
+    assert not metadata_path(discrete_zip).exists()  # the metadata travels inside the zip
     saved = read_metadata(discrete_zip)
     assert saved == metadata("discrete", created=saved.created)
 
@@ -275,9 +277,10 @@ def test_saving_checks_metadata_against_the_model(discrete_zip, tmp_path):
 
 
 def test_loading_checks_metadata_against_the_model(discrete_zip, tmp_path):
+    # The older layout: a bare model.save zip and its side-car JSON.
     zip_path = tmp_path / "m.zip"
-    zip_path.write_bytes(discrete_zip.read_bytes())
-    data = json.loads(metadata_path(discrete_zip).read_text())
+    load(discrete_zip).model.save(zip_path)
+    data = json.loads(metadata().to_json())
     data["observation_keys"] = ["distances_m", "visible"]
     metadata_path(zip_path).write_text(json.dumps(data))
     with pytest.raises(ConfigError, match=r"m\.json: key 'observation_keys'.*do not match"):
@@ -299,23 +302,29 @@ def test_loading_checks_metadata_against_the_model(discrete_zip, tmp_path):
     ],
 )
 def test_invalid_metadata_names_file_and_key(tmp_path, change, key, message):
-    zip_path = tmp_path / "m.zip"
-    data = json.loads(metadata().to_json()) | change
-    metadata_path(zip_path).write_text(json.dumps(data))
-    with pytest.raises(ConfigError, match=rf"m\.json: key '{key}': {message}"):
-        read_metadata(zip_path)
-
-
-def test_missing_metadata_is_a_clear_error(tmp_path):
+    data = json.dumps(json.loads(metadata().to_json()) | change)
+    inside, beside = tmp_path / "in.zip", tmp_path / "m.zip"
+    with zipfile.ZipFile(inside, "w") as archive:
+        archive.writestr("hri_env_metadata.json", data)
+    zipfile.ZipFile(beside, "w").close()
+    metadata_path(beside).write_text(data)
     with pytest.raises(
-        ConfigError, match=r"m\.json: key '<file>': metadata of model m\.zip not found"
+        ConfigError, match=rf"in\.zip:hri_env_metadata\.json: key '{key}': {message}"
     ):
+        read_metadata(inside)
+    with pytest.raises(ConfigError, match=rf"m\.json: key '{key}': {message}"):
+        read_metadata(beside)
+
+
+def test_missing_model_names_the_zip_not_the_json(tmp_path):
+    metadata_path(tmp_path / "m.zip").write_text(metadata().to_json())
+    with pytest.raises(ConfigError, match=r"m\.zip: key '<file>': model file not found"):
         load(tmp_path / "m.zip")
 
 
 def test_missing_stable_baselines3_asks_for_the_rl_extra(tmp_path):
-    metadata_path(tmp_path / "m.zip").write_text(metadata().to_json())
-    (tmp_path / "m.zip").write_bytes(b"")
+    with zipfile.ZipFile(tmp_path / "m.zip", "w") as archive:
+        archive.writestr("hri_env_metadata.json", metadata().to_json())
     code = (
         "import sys\n"
         "sys.modules['stable_baselines3'] = None\n"

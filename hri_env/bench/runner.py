@@ -34,6 +34,7 @@ from hri_env.human.motions import clip_files, is_motions
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 from hri_env.observation import closest_pair, pair_matrix
 from hri_env.policies import Policy, load, load_policy_spec, resolve
+from hri_env.policies.loading import is_model_path
 from hri_env.robot.command import ActionKind, Regime, encode_action
 
 DISCRETE_ENV_ID = "hri_env/IiwaCell-v1"
@@ -159,10 +160,10 @@ class BenchmarkOutcome:
 def watched_pairs(name_or_path: str, cell: CellSpec) -> NDArray[np.bool_]:
     """(12, 9) mask of the pairs a policy's rules look at; all pairs for a policy without rules.
 
-    Trained models (``.zip``) see every pair, so they get the full mask too.
+    Trained models (``.zip``, rl-zoo3 folders) see every pair, so they get the full mask too.
     """
     everything = np.ones((len(HUMAN_KEYPOINTS), len(ROBOT_KEYPOINTS)), dtype=bool)
-    if Path(name_or_path).suffix == ".zip":
+    if is_model_path(name_or_path):
         return everything
     thresholds = resolve(load_policy_spec(name_or_path), cell).thresholds_m
     if not thresholds:
@@ -175,6 +176,20 @@ ENV_ID_OF: dict[ActionKind, str] = {
     ActionKind.CONTINUOUS: CONTINUOUS_ENV_ID,
 }
 """The env each kind of policy runs in."""
+
+
+def model_metadata(policy: Policy) -> dict[str, Any] | None:
+    """The metadata of a trained model as JSON-ready data (None for other policies).
+
+    ``results.json`` records it per model; the normalization statistics are left out.
+    """
+    metadata = getattr(policy, "metadata", None)
+    if metadata is None or not hasattr(metadata, "as_dict"):
+        return None
+    data = metadata.as_dict()
+    data["normalization"] = data["normalization"] is not None
+    data["source"] = metadata.source
+    return data
 
 
 def env_id_for(policy: Policy) -> str:

@@ -34,6 +34,7 @@ from hri_env.bench.runner import (
     DISCRETE_ENV_ID,
     BenchmarkConfig,
     BenchmarkOutcome,
+    model_metadata,
     run_benchmark,
 )
 from hri_env.cell import CellSpec, load_cell
@@ -41,6 +42,7 @@ from hri_env.commands.arguments import add_scene_arguments, positive_int
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
 from hri_env.policies import load, load_policy_spec, resolve
+from hri_env.policies.loading import is_model_path
 
 DEFAULT_OUT = Path("results/benchmark")
 
@@ -83,14 +85,23 @@ def _policy_list(text: str) -> tuple[str, ...]:
     return names
 
 
-def _check_policies(names: tuple[str, ...], cell: CellSpec) -> dict[str, str]:
-    """Policy argument -> the name its runs are recorded under; loads each once."""
+def _check_policies(
+    names: tuple[str, ...], cell: CellSpec, models: dict[str, Any] | None = None
+) -> dict[str, str]:
+    """Policy argument -> the name its runs are recorded under; loads each once.
+
+    Trained models' metadata goes into ``models`` (label -> metadata) when given.
+    """
     labels: dict[str, str] = {}
     for name in names:
-        label = load(name, cell).name
+        policy = load(name, cell)
+        label = policy.name
         if label in labels.values() or name in labels:
             raise ValueError(f"policy '{label}' is given twice in --policies")
         labels[name] = label
+        metadata = model_metadata(policy)
+        if models is not None and metadata is not None:
+            models[label] = metadata
     return labels
 
 
@@ -104,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         cell = load_cell(args.cell)
-        labels = _check_policies(_policy_list(args.policies), cell)
+        models: dict[str, Any] = {}
+        labels = _check_policies(_policy_list(args.policies), cell, models)
         config = BenchmarkConfig(
             policies=tuple(labels),
             seeds=tuple(range(args.seeds)),
@@ -130,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         _write_partial(args.out, finished, config, labels, started)
         return 130
     summaries = summarize(outcome.records)
-    meta = _config_document(config, labels, outcome, started)
+    meta = {**_config_document(config, labels, outcome, started), "models": models}
     if summaries:
         print(summary_table(summaries), end="")
     write_json(args.out / "results.json", _with_failures(outcome, summaries, meta))
@@ -224,7 +236,7 @@ def _plots(
         arg = next(a for a, label in labels.items() if label == timeline.policy)
         thresholds: dict[str, tuple[float, float]] = {}
         description = ""
-        if Path(arg).suffix != ".zip":
+        if not is_model_path(arg):
             policy = resolve(load_policy_spec(arg), cell)
             thresholds, description = threshold_ranges(policy), policy.description
         plot_timeline(

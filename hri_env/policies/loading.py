@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 from hri_env.cell import CellSpec, load_cell
@@ -12,6 +13,26 @@ from hri_env.policies.sb3 import SB3Policy
 from hri_env.policies.spec import load_policy_spec, resolve
 
 
+class CellMismatchWarning(UserWarning):
+    """A trained model is evaluated on another cell than the one it was trained on."""
+
+
+def is_model_path(name_or_path: str | Path) -> bool:
+    """Whether ``name_or_path`` names a trained model: a ``.zip`` or an rl-zoo3 run folder."""
+    path = Path(name_or_path)
+    return path.suffix == ".zip" or path.is_dir()
+
+
+def same_cell_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two cell paths name the same cell: the same file, or files of equal content."""
+    first, second = Path(a), Path(b)
+    if first.resolve() == second.resolve():
+        return True
+    if first.is_file() and second.is_file():
+        return first.read_bytes() == second.read_bytes()
+    return first.name == second.name
+
+
 def load(
     name_or_path: str | Path,
     cell: CellSpec | str | Path | None = None,
@@ -20,7 +41,10 @@ def load(
 ) -> Policy:
     """Load a policy by name or path.
 
-    - a trained model (``*.zip`` with its ``.json`` metadata beside it) -> :class:`SB3Policy`;
+    - a trained model (``*.zip``, its metadata inside or a ``.json`` beside it; a bare
+      ``model.save`` zip or an rl-zoo3 run folder with inferred metadata and a warning)
+      -> :class:`SB3Policy`; a :class:`CellMismatchWarning` when ``cell`` is another cell
+      than the model trained on;
     - a policy file without rules ("full", "reduced") -> :class:`ConstantPolicy` of its
       default regime;
     - any other policy file ("scenario1".."scenario5", or a path to a ``.toml``) ->
@@ -40,8 +64,19 @@ def load(
         ValueError: For an unknown name (the message lists the available policies).
         ConfigError: For an invalid policy, cell or metadata file.
     """
-    if Path(name_or_path).suffix == ".zip":
-        return SB3Policy(name_or_path)
+    if is_model_path(name_or_path):
+        model = SB3Policy(name_or_path)
+        trained_on = model.metadata.cell_file
+        if trained_on:
+            cell_path = cell.path if isinstance(cell, CellSpec) else load_cell(cell).path
+            if not same_cell_file(trained_on, cell_path):
+                warnings.warn(
+                    f"model {model.name} was trained on cell {trained_on} but is evaluated on "
+                    f"{cell_path}: its behaviour there is untested",
+                    CellMismatchWarning,
+                    stacklevel=2,
+                )
+        return model
     spec = load_policy_spec(name_or_path)
     if not spec.rules:
         return ConstantPolicy(spec.default_regime, name=spec.name)

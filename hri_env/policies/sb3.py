@@ -1,24 +1,36 @@
 """Adapter that runs a trained stable-baselines3 model as a :class:`~hri_env.policies.Policy`.
 
-A trained model is two files side by side: ``NAME.zip`` (what ``model.save`` writes) and
-``NAME.json``, its metadata (:class:`ModelMetadata`). stable-baselines3 (and torch) are
-imported only when a model is loaded or saved, so the core package works without the
-``[rl]`` extra.
+A trained model is one file: ``NAME.zip`` as ``model.save`` writes it, with its metadata
+(:class:`ModelMetadata`: env, cell, observation keys and normalization, action type,
+training config) as one more member, ``hri_env_metadata.json``. Also loaded:
+
+- the older layout, a side-car ``NAME.json`` beside the zip;
+- a bare ``model.save`` zip: the metadata is inferred from the model (a
+  :class:`ModelMetadataWarning` says so);
+- an rl-zoo3 run folder (its model zip, and its ``vecnormalize.pkl`` for the observation
+  normalization), likewise inferred.
+
+stable-baselines3 (and torch) are imported only when a model is loaded or saved, so the
+core package works without the ``[rl]`` extra.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+import pickle
+import warnings
+import zipfile
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from hri_env import __version__
+from hri_env import ENV_IDS, __version__
 from hri_env.config import ConfigError, Table
-from hri_env.fileio import atomic_write
+from hri_env.fileio import atomic_path
 from hri_env.observation import Observation, observation_space
 from hri_env.robot.command import ActionKind, Regime, SpeedCommand
 
@@ -26,6 +38,95 @@ ActionType = Literal["discrete", "continuous"]
 ACTION_TYPES: tuple[str, ...] = ("discrete", "continuous")
 ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "DQN", "PPO", "SAC", "TD3")
 """stable-baselines3 algorithm classes a model file may name."""
+
+METADATA_MEMBER = "hri_env_metadata.json"
+"""The zip member that holds a model's :class:`ModelMetadata`."""
+
+ENV_ID_OF_ACTION_TYPE: dict[str, str] = {"discrete": ENV_IDS[0], "continuous": ENV_IDS[1]}
+"""The env a model of each action type is assumed to have trained on when no metadata says."""
+
+
+class ModelMetadataWarning(UserWarning):
+    """A model's metadata was inferred (a bare SB3 zip, an rl-zoo3 folder)."""
+
+
+@dataclass(frozen=True)
+class ObservationNormalization:
+    """``VecNormalize``'s observation statistics: ``clip((x - mean) / sqrt(var + eps))``.
+
+    Attributes:
+        mean: Per normalized observation key, the running mean.
+        var: Per normalized key, the running variance.
+        clip_obs: Normalized values are clipped to ``[-clip_obs, clip_obs]``.
+        epsilon: Added to the variance.
+
+    Example:
+        >>> norm = ObservationNormalization({"a": [1.0]}, {"a": [4.0]}, clip_obs=1.0, epsilon=0.0)
+        >>> norm.apply({"a": np.array([2.0]), "b": np.array([7.0])})
+        {'a': array([0.5]), 'b': array([7.])}
+        >>> norm.apply({"a": np.array([9.0])})["a"]  # (9 - 1) / 2 = 4, clipped
+        array([1.])
+    """
+
+    mean: Mapping[str, Any]
+    var: Mapping[str, Any]
+    clip_obs: float = 10.0
+    epsilon: float = 1e-8
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "mean", {k: np.asarray(v, np.float64) for k, v in self.mean.items()}
+        )
+        object.__setattr__(self, "var", {k: np.asarray(v, np.float64) for k, v in self.var.items()})
+        if set(self.mean) != set(self.var):
+            raise ValueError("mean and var must have the same keys")
+
+    @classmethod
+    def from_vec_normalize(cls, vec_normalize: Any) -> ObservationNormalization | None:
+        """The statistics of a ``VecNormalize`` (None when it does not normalize observations)."""
+        if not vec_normalize.norm_obs:
+            return None
+        rms = vec_normalize.obs_rms
+        keys = vec_normalize.norm_obs_keys if isinstance(rms, dict) else None
+        if keys is None:
+            raise ValueError("only Dict observations are supported (the cell env's)")
+        return cls(
+            mean={k: rms[k].mean for k in keys},
+            var={k: rms[k].var for k in keys},
+            clip_obs=float(vec_normalize.clip_obs),
+            epsilon=float(vec_normalize.epsilon),
+        )
+
+    def apply(self, observation: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The observation with its normalized keys normalized (the others as they are)."""
+        out = dict(observation)
+        for key, mean in self.mean.items():
+            if key in out:
+                scaled = (out[key] - mean) / np.sqrt(self.var[key] + self.epsilon)
+                out[key] = np.clip(scaled, -self.clip_obs, self.clip_obs)
+        return out
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "mean": {k: v.tolist() for k, v in self.mean.items()},
+            "var": {k: v.tolist() for k, v in self.var.items()},
+            "clip_obs": self.clip_obs,
+            "epsilon": self.epsilon,
+        }
+
+    @classmethod
+    def from_table(cls, table: Table) -> ObservationNormalization:
+        """Validate the JSON form."""
+        mean, var = table.raw("mean"), table.raw("var")
+        if not isinstance(mean, dict) or not isinstance(var, dict) or set(mean) != set(var):
+            raise table.error("mean", "mean and var must be objects with the same keys")
+        return cls(
+            mean=mean,
+            var=var,
+            clip_obs=table.number("clip_obs", min_value=0.0, min_exclusive=True),
+            epsilon=table.number("epsilon", min_value=0.0),
+        )
 
 
 @dataclass(frozen=True)
@@ -40,9 +141,13 @@ class ModelMetadata:
             "continuous" (a speed override in [0, 1]).
         training_seed: Seed of the training run (None if unseeded).
         timesteps: Environment steps trained.
-        cell_file: The cell file the env was built from.
+        cell_file: The cell file the env was built from ("" when unknown).
         created: ISO 8601 time of saving (UTC); filled in when omitted.
         hri_env_version: Package version that trained it; filled in when omitted.
+        normalization: The observation normalization the model expects, or None.
+        training_config: The training configuration (``hri-env train``), or None.
+        source: Where the metadata came from: ``zip``, ``sidecar`` or ``inferred``
+            (not stored).
     """
 
     algorithm: str
@@ -54,12 +159,22 @@ class ModelMetadata:
     cell_file: str
     created: str = field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
     hri_env_version: str = __version__
+    normalization: ObservationNormalization | None = None
+    training_config: Mapping[str, Any] | None = None
+    source: str = field(default="zip", compare=False)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form (what the zip member holds)."""
+        data = asdict(self)
+        del data["source"]
+        data["observation_keys"] = list(self.observation_keys)
+        data["normalization"] = self.normalization.as_dict() if self.normalization else None
+        data["training_config"] = dict(self.training_config) if self.training_config else None
+        return data
 
     def to_json(self) -> str:
         """The metadata as a JSON document."""
-        data = asdict(self)
-        data["observation_keys"] = list(self.observation_keys)
-        return json.dumps(data, indent=2) + "\n"
+        return json.dumps(self.as_dict(), indent=2) + "\n"
 
     @classmethod
     def from_mapping(cls, data: Any, path: str | Path = "<memory>") -> ModelMetadata:
@@ -89,12 +204,29 @@ class ModelMetadata:
             cell_file=table.string("cell_file"),
             created=table.string("created"),
             hri_env_version=table.string("hri_env_version"),
+            normalization=_normalization(table),
+            training_config=_training_config(table),
         )
         table.reject_unknown()
         return metadata
 
 
 _ABSENT = object()
+
+
+def _normalization(table: Table) -> ObservationNormalization | None:
+    if table.raw("normalization", _ABSENT) in (None, _ABSENT):
+        return None
+    return ObservationNormalization.from_table(table.table("normalization"))
+
+
+def _training_config(table: Table) -> dict[str, Any] | None:
+    value = table.raw("training_config", _ABSENT)
+    if value in (None, _ABSENT):
+        return None
+    if not isinstance(value, dict):
+        raise table.error("training_config", f"must be an object or null, got {value!r}")
+    return value
 
 
 def _integer(table: Table, name: str, *, optional: bool = False) -> int | None:
@@ -107,26 +239,43 @@ def _integer(table: Table, name: str, *, optional: bool = False) -> int | None:
 
 
 def metadata_path(model_path: str | Path) -> Path:
-    """The metadata file of a model: ``NAME.zip`` -> ``NAME.json``."""
+    """The side-car metadata file of a model (the older layout): ``NAME.zip`` -> ``NAME.json``."""
     return Path(model_path).with_suffix(".json")
 
 
-def read_metadata(model_path: str | Path) -> ModelMetadata:
-    """Read and validate the metadata beside ``model_path``.
+def read_metadata(model_path: str | Path) -> ModelMetadata | None:
+    """The metadata stored with a model: its zip member, else the side-car JSON, else None.
 
     Raises:
-        ConfigError: If the file is missing, is not JSON, or holds an invalid value.
+        ConfigError: If the model file is missing or not a zip, or the metadata is not
+            valid JSON or holds an invalid value (naming the file and key).
     """
-    path = metadata_path(model_path)
+    path = Path(model_path)
+    if not path.is_file():
+        raise ConfigError(path, "<file>", "model file not found")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+        with zipfile.ZipFile(path) as archive:
+            text = (
+                archive.read(METADATA_MEMBER).decode("utf-8")
+                if METADATA_MEMBER in archive.namelist()
+                else None
+            )
+    except zipfile.BadZipFile:
         raise ConfigError(
-            path, "<file>", f"metadata of model {Path(model_path).name} not found"
+            path, "<file>", "not a stable-baselines3 model (not a zip file)"
         ) from None
+    source, where = "zip", Path(f"{path}:{METADATA_MEMBER}")
+    if text is None:
+        where = metadata_path(path)
+        if not where.is_file():
+            return None
+        source, text = "sidecar", where.read_text(encoding="utf-8")
+    try:
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ConfigError(path, "<file>", f"invalid JSON: {exc}") from None
-    return ModelMetadata.from_mapping(data, path)
+        raise ConfigError(where, "<file>", f"invalid JSON: {exc}") from None
+    metadata = ModelMetadata.from_mapping(data, where)
+    return replace(metadata, source=source)
 
 
 def _import_sb3() -> Any:
@@ -151,7 +300,7 @@ def _action_type(action_space: Any) -> ActionType | None:
 
 
 def save_with_metadata(model: Any, path: str | Path, metadata: ModelMetadata) -> Path:
-    """Save a stable-baselines3 model and its metadata side by side.
+    """Save a stable-baselines3 model with its metadata inside the zip (atomically).
 
     Args:
         model: A stable-baselines3 algorithm instance.
@@ -178,44 +327,176 @@ def save_with_metadata(model: Any, path: str | Path, metadata: ModelMetadata) ->
             f"metadata.action_type is {metadata.action_type!r} but the model's action space "
             f"{model.action_space} is {found or 'unsupported'}"
         )
-    model.save(zip_path)
-    target = metadata_path(zip_path)
-    atomic_write(target, metadata.to_json())
+    with atomic_path(zip_path) as temp:
+        with temp.open("wb") as f:
+            model.save(f)
+        with zipfile.ZipFile(temp, "a") as archive:
+            archive.writestr(METADATA_MEMBER, metadata.to_json())
     return zip_path
+
+
+def _zip_data(path: Path) -> dict[str, Any]:
+    """The ``data`` member of an SB3 zip (its constructor arguments and spaces, JSON)."""
+    with zipfile.ZipFile(path) as archive:
+        return json.loads(archive.read("data"))
+
+
+def infer_algorithm(path: Path) -> str:
+    """The SB3 class of a bare model zip, from its policy class and saved attributes.
+
+    PPO and A2C share their policy class; a zip with PPO's ``clip_range`` is PPO, else A2C
+    (either loads the network the same). DDPG uses TD3's policies and is read as TD3.
+    """
+    data = _zip_data(path)
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    for name in ("dqn", "sac", "td3"):
+        if f".{name}." in module:
+            return name.upper()
+    return "PPO" if "clip_range" in data else "A2C"
+
+
+def find_rl_zoo_model(folder: Path) -> tuple[Path, Path | None]:
+    """The model zip and ``vecnormalize.pkl`` of an rl-zoo3 run folder.
+
+    rl-zoo3 writes ``<run>/<env>.zip`` (the final model), ``<run>/best_model.zip`` and
+    ``<run>/<env>/vecnormalize.pkl``; the final model is preferred.
+
+    Raises:
+        ConfigError: If the folder holds no model zip.
+    """
+    zips = sorted(folder.glob("*.zip"))
+    final = [z for z in zips if z.stem not in ("best_model",) and not z.stem.startswith("rl_model")]
+    chosen = final or [z for z in zips if z.stem == "best_model"] or zips
+    if not chosen:
+        raise ConfigError(folder, "<file>", "no model .zip in this folder (an rl-zoo3 run folder)")
+    return chosen[0], find_vecnormalize(chosen[0])
+
+
+def find_vecnormalize(zip_path: Path) -> Path | None:
+    """rl-zoo3's ``vecnormalize.pkl`` for a model: beside it or in a sub-folder beside it."""
+    candidates = [
+        zip_path.parent / "vecnormalize.pkl",
+        *sorted(zip_path.parent.glob("*/vecnormalize.pkl")),
+    ]
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def _read_vecnormalize(path: Path) -> ObservationNormalization | None:
+    """The observation statistics of a pickled ``VecNormalize`` (needs stable-baselines3)."""
+    _import_sb3()
+    try:
+        with path.open("rb") as f:
+            vec_normalize = pickle.load(f)  # a file the user asked to load, as SB3 does
+    except (OSError, pickle.UnpicklingError, EOFError) as exc:
+        raise ConfigError(path, "<file>", f"cannot read VecNormalize statistics: {exc}") from None
+    return ObservationNormalization.from_vec_normalize(vec_normalize)
+
+
+def infer_metadata(
+    model: Any, zip_path: Path, normalization: ObservationNormalization | None
+) -> ModelMetadata:
+    """Metadata of a model without any: what its spaces and saved attributes tell."""
+    action_type = _action_type(model.action_space)
+    if action_type is None:
+        raise ConfigError(
+            zip_path,
+            "<file>",
+            f"the model's action space {model.action_space} is neither Discrete(3) nor a "
+            "Box of shape (1,): not a speed-modulation policy of this env",
+        )
+    keys = tuple(getattr(model.observation_space, "spaces", {}))
+    known = tuple(observation_space().keys())
+    if not keys or any(k not in known for k in keys):
+        raise ConfigError(
+            zip_path,
+            "<file>",
+            f"the model's observation space {model.observation_space} is not a Dict of the "
+            f"env's keys ({', '.join(known)})",
+        )
+    seed = getattr(model, "seed", None)
+    return ModelMetadata(
+        algorithm=type(model).__name__ if type(model).__name__ in ALGORITHMS else "PPO",
+        env_id=ENV_ID_OF_ACTION_TYPE[action_type],
+        observation_keys=keys,
+        action_type=action_type,
+        training_seed=seed if isinstance(seed, int) else None,
+        timesteps=int(getattr(model, "num_timesteps", 0)),
+        cell_file="",
+        normalization=normalization,
+        source="inferred",
+    )
 
 
 class SB3Policy:
     """A trained stable-baselines3 model behind the :class:`~hri_env.policies.Policy` protocol.
 
     Discrete models (``Discrete(3)``) return a :class:`Regime`; continuous models return a
-    speed override clipped to [0, 1]. Fail safe: an observation with a non-finite value,
-    or a non-finite action, gives a stop (``Regime.STOP`` or ``0.0``).
+    speed override clipped to [0, 1]. Observations are normalized as in training (the
+    metadata's ``normalization``). Fail safe: an observation with a non-finite value, or a
+    non-finite action, gives a stop (``Regime.STOP`` or ``0.0``).
 
     Args:
-        model_path: The model's ``.zip``; its metadata ``.json`` must lie beside it.
+        model_path: The model's ``.zip`` or an rl-zoo3 run folder.
         deterministic: Use the policy's mode instead of sampling.
-        name: Identifier; defaults to the model file's stem.
+        name: Identifier; defaults to the model file's stem (the folder's name for a folder).
 
     Raises:
         ImportError: If stable-baselines3 is not installed (the ``[rl]`` extra).
-        ConfigError: If the metadata is missing, invalid, or disagrees with the model.
+        ConfigError: If the model file is missing (the message names it), or the metadata
+            is invalid or disagrees with the model.
     """
 
     def __init__(
         self, model_path: str | Path, deterministic: bool = True, name: str | None = None
     ) -> None:
-        self.model_path = Path(model_path)
-        self.metadata = read_metadata(self.model_path)
-        if not self.model_path.is_file():
-            raise ConfigError(self.model_path, "<file>", "model file not found")
+        path = Path(model_path)
+        vecnormalize: Path | None = None
+        if path.is_dir():
+            zip_path, vecnormalize = find_rl_zoo_model(path)
+            default_name = path.name
+        else:
+            zip_path, default_name = path, path.stem
+            if path.suffix == ".zip" and path.is_file():
+                vecnormalize = find_vecnormalize(path)
+        self.model_path = zip_path
+        metadata = read_metadata(zip_path)
         sb3 = _import_sb3()
-        algorithm = getattr(sb3, self.metadata.algorithm)
-        self.model = algorithm.load(self.model_path, device="cpu")
+        algorithm_name = infer_algorithm(zip_path) if metadata is None else metadata.algorithm
+        model = getattr(sb3, algorithm_name).load(zip_path, device="cpu")
+        if metadata is None:
+            normalization = _read_vecnormalize(vecnormalize) if vecnormalize else None
+            metadata = infer_metadata(model, zip_path, normalization)
+            found = f" and {vecnormalize.name}" if vecnormalize else ""
+            warnings.warn(
+                f"{zip_path}: no hri_env metadata (a bare model.save zip or an rl-zoo3 run); "
+                f"inferred {metadata.algorithm}, {metadata.action_type} actions, env "
+                f"{metadata.env_id}, observation keys from the model{found}; the cell it "
+                "trained on is unknown. Save with hri_env.policies.sb3.save_with_metadata "
+                "or hri-env train to keep them",
+                ModelMetadataWarning,
+                stacklevel=2,
+            )
+        self._setup(model, metadata, deterministic, name if name is not None else default_name)
+
+    @classmethod
+    def from_model(
+        cls, model: Any, metadata: ModelMetadata, name: str, deterministic: bool = True
+    ) -> SB3Policy:
+        """A policy of a model in memory (evaluation during training)."""
+        policy = cls.__new__(cls)
+        policy.model_path = Path(f"<{name}>")
+        policy._setup(model, metadata, deterministic, name)
+        return policy
+
+    def _setup(self, model: Any, metadata: ModelMetadata, deterministic: bool, name: str) -> None:
+        self.model = model
+        self.metadata = metadata
         self._check_model()
         self.deterministic = deterministic
-        self.name = name if name is not None else self.model_path.stem
+        self.name = name
         self.action_kind = ActionKind(self.metadata.action_type)
         self._discrete = self.action_kind is ActionKind.DISCRETE
+        self._normalization = metadata.normalization
         # act() calls the network directly: model.predict() walks every module to set eval
         # mode and re-validates the observation each call (about 2/3 of its ~450 us).
         import torch
@@ -226,9 +507,14 @@ class SB3Policy:
         self._network.set_training_mode(False)
         spaces = self.model.observation_space.spaces
         self._shapes = {k: spaces[k].shape for k in self.metadata.observation_keys}
+        self._dtypes = {k: spaces[k].dtype for k in self.metadata.observation_keys}
 
     def _check_model(self) -> None:
-        meta_file = metadata_path(self.model_path)
+        meta_file = (
+            metadata_path(self.model_path)
+            if self.metadata.source == "sidecar"
+            else Path(f"{self.model_path}:{METADATA_MEMBER}")
+        )
         found = _action_type(self.model.action_space)
         if found != self.metadata.action_type:
             raise ConfigError(
@@ -257,7 +543,8 @@ class SB3Policy:
     def act(self, observation: Observation) -> SpeedCommand:
         """Run the model on the observation keys it was trained on.
 
-        Gives the action ``model.predict`` gives, without DQN's epsilon-greedy exploration.
+        Gives the action ``model.predict`` gives on the ``VecNormalize``-d observation,
+        without DQN's epsilon-greedy exploration.
 
         Raises:
             ValueError: If the observation lacks one of the model's keys or has a wrong shape.
@@ -273,6 +560,9 @@ class SB3Policy:
         stop: SpeedCommand = Regime.STOP if self._discrete else 0.0
         if not all(np.isfinite(v).all() for v in inputs.values()):
             return stop
+        if self._normalization is not None:
+            inputs = self._normalization.apply(inputs)
+            inputs = {k: v.astype(self._dtypes[k], copy=False) for k, v in inputs.items()}
         with self._no_grad():
             batch = {k: self._as_tensor(v[None]) for k, v in inputs.items()}
             action = float(self._network._predict(batch, deterministic=self.deterministic)[0])

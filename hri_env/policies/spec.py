@@ -169,7 +169,8 @@ def policy_path(name_or_path: str | Path) -> Path:
     if not path.is_file():
         raise ValueError(
             f"unknown policy '{text}'; available: {', '.join(available_policies())} "
-            "(or give the path of a .toml policy file)"
+            "(or give the path of a .toml policy file, of a trained model .zip, or of an "
+            "rl-zoo3 run folder)"
         )
     return path
 

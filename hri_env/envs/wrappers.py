@@ -1,0 +1,175 @@
+"""Training wrappers around the cell env, one concern each (as Gymnasium's ``TransformReward``).
+
+- :class:`CostShaping`: a fixed penalty, ``reward - weight * info["cost"]``.
+- :class:`LagrangianPenalty`: ``reward - multiplier * info["cost"]``, with a multiplier that
+  a training callback sets (dual ascent toward a cost budget, :func:`dual_ascent`).
+- :class:`OperatorMix`: each episode draws its operator from a list.
+
+The env's own ``info["cost"]`` (the judge's cost: violation time plus 10 per unsafe
+contact) is left as it is, so evaluation and logging see the true cost.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+
+
+def dual_ascent(multiplier: float, episode_cost: float, budget: float, lr: float) -> float:
+    """One dual ascent step on the Lagrange multiplier, projected onto ``>= 0``.
+
+    ``lambda <- max(0, lambda + lr * (J_c - d))`` with ``J_c`` the mean episode cost and
+    ``d`` the budget (PPO-Lagrangian's update).
+
+    Example:
+        >>> dual_ascent(0.5, episode_cost=3.0, budget=1.0, lr=0.1)  # over budget: rises
+        0.7
+        >>> dual_ascent(0.05, episode_cost=0.0, budget=1.0, lr=0.1)  # under: falls, clips at 0
+        0.0
+    """
+    return max(0.0, multiplier + lr * (episode_cost - budget))
+
+
+class CostShaping(gym.Wrapper):
+    """Reward minus a fixed multiple of the step's cost.
+
+    Example:
+        >>> env = CostShaping(_CostlyEnv(cost=0.5), weight=2.0)
+        >>> _ = env.reset(seed=0)
+        >>> reward, info = env.step(0)[1], env.step(0)[4]
+        >>> reward, info["cost"]  # 1.0 - 2.0 * 0.5; the cost itself is untouched
+        (0.0, 0.5)
+    """
+
+    def __init__(self, env: gym.Env, weight: float) -> None:
+        if not weight >= 0.0:
+            raise ValueError(f"weight must be >= 0, got {weight!r}")
+        super().__init__(env)
+        self.weight = float(weight)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Step the env and subtract ``weight * info["cost"]`` from the reward."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, float(reward) - self.weight * float(info["cost"]), terminated, truncated, info
+
+
+class LagrangianPenalty(gym.Wrapper):
+    """Reward minus the current Lagrange multiplier times the step's cost.
+
+    The multiplier is set from outside (``set_multiplier``; through a vectorized env:
+    ``env_method("set_multiplier", value)``), by the trainer's Lagrangian callback.
+
+    Example:
+        >>> env = LagrangianPenalty(_CostlyEnv(cost=0.5), multiplier=0.0)
+        >>> _ = env.reset(seed=0)
+        >>> env.step(0)[1]
+        1.0
+        >>> env.set_multiplier(3.0)
+        >>> env.step(0)[1]  # 1.0 - 3.0 * 0.5
+        -0.5
+    """
+
+    def __init__(self, env: gym.Env, multiplier: float = 0.0) -> None:
+        super().__init__(env)
+        self.multiplier = 0.0
+        self.set_multiplier(multiplier)
+
+    def set_multiplier(self, value: float) -> None:
+        """Use ``value`` (>= 0) from the next step on."""
+        if not value >= 0.0:
+            raise ValueError(f"the multiplier must be >= 0, got {value!r}")
+        self.multiplier = float(value)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Step the env and subtract ``multiplier * info["cost"]`` from the reward."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        penalty = self.multiplier * float(info["cost"])
+        return obs, float(reward) - penalty, terminated, truncated, info
+
+
+class OperatorMix(gym.Env):
+    """An env whose every episode draws its operator from a list (uniformly).
+
+    One inner env per operator, built on first use by ``make(operator)``; all must share
+    the observation and action spaces. The draw uses this env's ``np_random``, so a seeded
+    reset draws the same operator and episode again.
+
+    Args:
+        make: Builds the env for an operator name (e.g. ``gym.make`` with ``operator=``).
+        operators: The operator names.
+
+    Example:
+        >>> import hri_env
+        >>> mix = OperatorMix(
+        ...     lambda op: gym.make("hri_env/IiwaCell-v1", operator=op, cycles=1),
+        ...     ["lean_in", "walk_past"],
+        ... )
+        >>> _ = mix.reset(seed=3)
+        >>> first = mix.operator
+        >>> _ = mix.reset(seed=3)
+        >>> mix.operator == first and first in ("lean_in", "walk_past")
+        True
+    """
+
+    def __init__(self, make: Callable[[str], gym.Env], operators: Sequence[str]) -> None:
+        if not operators:
+            raise ValueError("operators must name at least one operator")
+        self._make = make
+        self.operators = tuple(operators)
+        self._envs: dict[str, gym.Env] = {}
+        self.operator = self.operators[0]
+        first = self._env(self.operator)
+        self.observation_space = first.observation_space
+        self.action_space = first.action_space
+        self.metadata = first.metadata
+
+    def _env(self, operator: str) -> gym.Env:
+        if operator not in self._envs:
+            self._envs[operator] = self._make(operator)
+        return self._envs[operator]
+
+    @property
+    def unwrapped(self) -> gym.Env:
+        """The env of the current episode's operator."""
+        return self._env(self.operator).unwrapped
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Draw an operator, then reset its env with a seed drawn from this env's generator."""
+        super().reset(seed=seed)
+        self.operator = self.operators[int(self.np_random.integers(len(self.operators)))]
+        inner_seed = int(self.np_random.integers(2**31))
+        obs, info = self._env(self.operator).reset(seed=inner_seed, options=options)
+        return obs, {**info, "operator": self.operator}
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Step the current operator's env."""
+        return self._env(self.operator).step(action)
+
+    def close(self) -> None:
+        """Close every inner env."""
+        for env in self._envs.values():
+            env.close()
+        self._envs.clear()
+
+
+class _CostlyEnv(gym.Env):
+    """Reward 1 and a constant cost every step (for the doctests)."""
+
+    observation_space = gym.spaces.Discrete(1)
+    action_space = gym.spaces.Discrete(1)
+
+    def __init__(self, cost: float) -> None:
+        self.cost = cost
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode."""
+        super().reset(seed=seed)
+        return 0, {}
+
+    def step(self, action: Any):
+        """Reward 1.0, cost ``self.cost``."""
+        return 0, 1.0, False, False, {"cost": self.cost}
