@@ -35,6 +35,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "report the body surface beyond the tracked keypoints' spheres",
     ),
     "benchmark": ("hri_env.commands.benchmark", "benchmark policies on seeded operator runs"),
+    "train": (
+        "hri_env.commands.train",
+        "train a speed-modulation policy with stable-baselines3 from a config file",
+    ),
     "simulate": ("hri_env.commands.simulate", "run the cell at a fixed speed and report safety"),
     "speed": ("hri_env.commands.speed", "measure the simulation's real-time factor and step rate"),
     "import-motion": (

@@ -535,9 +535,10 @@ class SB3Policy:
     def reset(self, seed: int | None = None) -> None:
         """Seed the model's random generators (only matters when not deterministic).
 
-        stable-baselines3 seeds Python's, numpy's and torch's global generators.
+        stable-baselines3 seeds Python's, numpy's and torch's global generators (and the
+        model's env, if it has one), so a deterministic policy leaves them alone.
         """
-        if seed is not None:
+        if seed is not None and not self.deterministic:
             self.model.set_random_seed(seed)
 
     def act(self, observation: Observation) -> SpeedCommand:

@@ -1,0 +1,230 @@
+"""Training callbacks: the Lagrange multiplier, evaluation with the benchmark's runner, checkpoints.
+
+Each is a stable-baselines3 ``BaseCallback``; this module imports stable-baselines3, so
+only :mod:`hri_env.training.trainer` imports it (inside ``hri-env train``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from hri_env.bench.runner import run_episode
+from hri_env.envs.wrappers import dual_ascent
+from hri_env.fileio import atomic_write
+from hri_env.policies.base import Policy
+from hri_env.policies.constant import ConstantPolicy
+from hri_env.robot.command import Regime
+
+
+class LagrangianCallback(BaseCallback):
+    """Dual ascent on the multiplier of :class:`~hri_env.envs.wrappers.LagrangianPenalty`.
+
+    Sums ``info["cost"]`` per env over each episode; at the end of each rollout in which
+    episodes finished, ``lambda <- max(0, lambda + lr * (mean episode cost - budget))``
+    and the new value goes to every env (``env_method("set_multiplier")``).
+
+    Args:
+        budget: The cost per episode to steer toward.
+        lr: Dual ascent step.
+        multiplier: The starting value.
+    """
+
+    def __init__(self, budget: float, lr: float, multiplier: float = 0.0) -> None:
+        super().__init__()
+        self.budget = budget
+        self.lr = lr
+        self.multiplier = multiplier
+        self._running: np.ndarray | None = None
+        self._finished: list[float] = []
+
+    def _on_training_start(self) -> None:
+        self._running = np.zeros(self.training_env.num_envs)
+        self.training_env.env_method("set_multiplier", self.multiplier)
+
+    def _on_step(self) -> bool:
+        assert self._running is not None
+        for i, (info, done) in enumerate(
+            zip(self.locals["infos"], self.locals["dones"], strict=True)
+        ):
+            self._running[i] += float(info.get("cost", 0.0))
+            if done:
+                self._finished.append(float(self._running[i]))
+                self._running[i] = 0.0
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if not self._finished:
+            return
+        episode_cost = float(np.mean(self._finished))
+        self.multiplier = dual_ascent(self.multiplier, episode_cost, self.budget, self.lr)
+        self._finished.clear()
+        self.training_env.env_method("set_multiplier", self.multiplier)
+        self.logger.record("cost/episode_cost", episode_cost)
+        self.logger.record("cost/multiplier", self.multiplier)
+
+
+def safety_key(summary: dict[str, float]) -> tuple[float, float, float]:
+    """Safety-first order of evaluations: fewest unsafe contacts, least violation, fastest.
+
+    Example:
+        >>> runs = [
+        ...     {"unsafe_contacts": 0, "violation_time_s": 2.0, "task_time_over_full": 1.1},
+        ...     {"unsafe_contacts": 1, "violation_time_s": 0.0, "task_time_over_full": 1.0},
+        ...     {"unsafe_contacts": 0, "violation_time_s": 0.5, "task_time_over_full": 1.9},
+        ... ]
+        >>> [runs.index(r) for r in sorted(runs, key=safety_key)]
+        [2, 0, 1]
+    """
+    return (
+        summary["unsafe_contacts"],
+        summary["violation_time_s"],
+        summary["task_time_over_full"],
+    )
+
+
+def evaluate(
+    env: Any, policy: Policy, seeds: tuple[int, ...], cycles: int, full_time_s: dict[int, float]
+) -> dict[str, float]:
+    """Run ``policy`` on each seed with the benchmark's episode runner; the judge's means.
+
+    Args:
+        env: The evaluation env (of the policy's action kind).
+        policy: The policy.
+        seeds: Held-out seeds.
+        cycles: Task cycles the env was built with.
+        full_time_s: Per seed, the full-speed task time (for ``task_time_over_full``).
+    """
+    watched = np.ones((12, 9), dtype=bool)
+    rows = []
+    for seed in seeds:
+        record, _ = run_episode(env, policy, seed, watched, cycles, timeline_points=10)
+        m = record.metrics
+        rows.append(
+            (
+                m["task_time_s"],
+                m["task_time_s"] / full_time_s[seed],
+                m["violation_time_s"],
+                m["unsafe_contacts"],
+                m["cost"],
+                float(record.completed),
+            )
+        )
+    means = np.mean(np.array(rows, dtype=np.float64), axis=0)
+    keys = (
+        "task_time_s",
+        "task_time_over_full",
+        "violation_time_s",
+        "unsafe_contacts",
+        "cost",
+        "completed",
+    )
+    return dict(zip(keys, (float(v) for v in means), strict=True))
+
+
+def full_speed_times(env: Any, seeds: tuple[int, ...], cycles: int) -> dict[int, float]:
+    """The full-speed task time of each seed in ``env`` (the ``x full`` baseline)."""
+    full = ConstantPolicy(Regime.FULL, name="full")
+    watched = np.ones((12, 9), dtype=bool)
+    return {
+        seed: run_episode(env, full, seed, watched, cycles, timeline_points=10)[0].metrics[
+            "task_time_s"
+        ]
+        for seed in seeds
+    }
+
+
+class EvaluationCallback(BaseCallback):
+    """Every N steps: evaluate on held-out seeds, log, and keep the best model safety-first.
+
+    Args:
+        every_steps: Steps between evaluations (0: only :meth:`evaluate_now` calls).
+        make_env: Builds the evaluation env.
+        make_policy: Turns the model in training into a :class:`Policy`.
+        seeds: Held-out seeds.
+        cycles: Task cycles of an evaluation episode.
+        save_best: Called with the new best evaluation to save the model.
+        history_path: ``evaluations.json``, rewritten after each evaluation.
+        history: Earlier evaluations (a resumed run).
+    """
+
+    def __init__(
+        self,
+        every_steps: int,
+        make_env: Callable[[], Any],
+        make_policy: Callable[[], Policy],
+        seeds: tuple[int, ...],
+        cycles: int,
+        save_best: Callable[[dict[str, float]], None],
+        history_path: Path,
+        history: list[dict[str, Any]] | None = None,
+    ) -> None:
+        super().__init__()
+        self.every_steps = every_steps
+        self._make_env = make_env
+        self._make_policy = make_policy
+        self.seeds = seeds
+        self.cycles = cycles
+        self._save_best = save_best
+        self.history_path = history_path
+        self.history = list(history or [])
+        best = [h for h in self.history if h.get("best")]
+        self.best: dict[str, Any] | None = best[-1] if best else None
+        self._env: Any = None
+        self._full: dict[int, float] = {}
+        self._last = self.history[-1]["timesteps"] if self.history else 0
+
+    def _on_step(self) -> bool:
+        if self.every_steps and self.num_timesteps - self._last >= self.every_steps:
+            self.evaluate_now()
+        return True
+
+    def evaluate_now(self) -> dict[str, Any]:
+        """Evaluate the current model, record it, save it when it is the best so far."""
+        if self._env is None:
+            self._env = self._make_env()
+            self._full = full_speed_times(self._env, self.seeds, self.cycles)
+        self._last = self.num_timesteps
+        summary: dict[str, Any] = {
+            "timesteps": int(self.num_timesteps),
+            **evaluate(self._env, self._make_policy(), self.seeds, self.cycles, self._full),
+        }
+        is_best = self.best is None or safety_key(summary) < safety_key(self.best)
+        summary["best"] = is_best
+        if is_best:
+            self.best = summary
+            self._save_best(summary)
+        self.history.append(summary)
+        for key in ("task_time_over_full", "violation_time_s", "unsafe_contacts", "cost"):
+            self.logger.record(f"eval/{key}", summary[key])
+        atomic_write(self.history_path, json.dumps(self.history, indent=2) + "\n")
+        return summary
+
+    def _on_training_end(self) -> None:
+        if self._env is not None:
+            self._env.close()
+            self._env = None
+
+
+class CheckpointCallback(BaseCallback):
+    """Every N steps, save a checkpoint through ``save(timesteps)``."""
+
+    def __init__(self, every_steps: int, save: Callable[[int], None]) -> None:
+        super().__init__()
+        self.every_steps = every_steps
+        self._save = save
+        self._last = 0
+
+    def _on_training_start(self) -> None:
+        self._last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.every_steps and self.num_timesteps - self._last >= self.every_steps:
+            self._last = self.num_timesteps
+            self._save(self.num_timesteps)
+        return True

@@ -1,0 +1,307 @@
+"""Train a speed-modulation policy with stable-baselines3 from a :class:`TrainConfig`.
+
+What a run writes into its folder (``docs/training.md``):
+
+- ``model.zip``: the final model, its metadata inside (``hri_env_metadata.json``: env,
+  cell, observation keys and ``VecNormalize`` statistics, action type, the config);
+- ``best_model.zip``: the best evaluation so far in safety-first order;
+- ``evaluations.json``: every evaluation (the judge's metrics on the held-out seeds);
+- ``checkpoints/step_N.zip`` (+ ``_vecnormalize.pkl``) and ``checkpoints/latest.json``
+  (what ``--resume`` continues from: steps, Lagrange multiplier);
+- ``tb/``: TensorBoard logs; ``config.json``: the configuration as run.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import stable_baselines3 as sb3
+from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
+
+from hri_env.cell import load_cell
+from hri_env.config import ConfigError
+from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, OperatorMix
+from hri_env.fileio import atomic_write
+from hri_env.policies.sb3 import (
+    ModelMetadata,
+    ObservationNormalization,
+    SB3Policy,
+    save_with_metadata,
+)
+from hri_env.training.callbacks import CheckpointCallback, EvaluationCallback, LagrangianCallback
+from hri_env.training.config import TrainConfig
+
+POLICY = "MultiInputPolicy"
+"""The SB3 policy class: the observation is a Dict."""
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training run produced.
+
+    Attributes:
+        model_path: The final model.
+        best_path: The best model by the safety-first order (None without evaluations).
+        evaluations: Every evaluation, in order.
+        timesteps: Environment steps trained in all (a resumed run counts the earlier ones).
+        steps_per_s: Environment steps per wall-clock second of this run's ``learn``.
+    """
+
+    model_path: Path
+    best_path: Path | None
+    evaluations: list[dict[str, Any]]
+    timesteps: int
+    steps_per_s: float
+
+
+def build_env(config: TrainConfig, operator: str | None = None) -> gym.Env:
+    """One training env: the operator mix and the cost handling of ``config``.
+
+    Args:
+        config: The training config.
+        operator: A single operator instead of the config's mix (evaluation).
+    """
+
+    def make(name: str) -> gym.Env:
+        return gym.make(config.env_id, disable_env_checker=True, **config.env_kwargs(name))
+
+    operators = (operator,) if operator else config.operators
+    env: gym.Env = make(operators[0]) if len(operators) == 1 else OperatorMix(make, operators)
+    if operator is None and config.cost.mode == "shaping":
+        env = CostShaping(env, config.cost.weight)
+    elif operator is None and config.cost.mode == "lagrangian":
+        env = LagrangianPenalty(env, config.cost.initial_multiplier)
+    return env
+
+
+def build_vec_env(config: TrainConfig) -> Any:
+    """``n_envs`` training envs (subprocesses when asked or ``auto`` with n_envs > 1)."""
+    factories = [functools.partial(build_env, config) for _ in range(config.n_envs)]
+    subproc = config.vec_env == "subproc" or (config.vec_env == "auto" and config.n_envs > 1)
+    vec_env = SubprocVecEnv(factories) if subproc else DummyVecEnv(factories)
+    return VecMonitor(vec_env)
+
+
+def normalized_keys(observation_space: gym.spaces.Dict) -> list[str]:
+    """The observation keys ``VecNormalize`` normalizes: the Box ones (not ``visible``)."""
+    return [k for k, space in observation_space.spaces.items() if isinstance(space, gym.spaces.Box)]
+
+
+def check_hyperparameters(config: TrainConfig) -> None:
+    """Fail on a hyperparameter the algorithm does not take, listing those it does.
+
+    Raises:
+        ConfigError: Naming the config file and ``hyperparameters.<name>``.
+    """
+    parameters = inspect.signature(getattr(sb3, config.algorithm).__init__).parameters
+    allowed = [p for p in parameters if p not in ("self", "policy", "env", "_init_setup_model")]
+    for name in config.hyperparameters:
+        if name not in allowed:
+            raise ConfigError(
+                config.source,
+                f"hyperparameters.{name}",
+                f"not a parameter of {config.algorithm}; allowed: {', '.join(allowed)}",
+            )
+
+
+class Trainer:
+    """One training run into ``out`` (see the module docstring for the files).
+
+    Args:
+        config: The training config.
+        out: The run's folder.
+        progress: Show SB3's progress bar.
+        verbose: SB3's verbosity.
+    """
+
+    def __init__(
+        self, config: TrainConfig, out: Path, *, progress: bool = True, verbose: int = 0
+    ) -> None:
+        check_hyperparameters(config)
+        self.config = config
+        self.out = Path(out)
+        self.progress = progress
+        self.verbose = verbose
+        self.cell_file = str(load_cell(config.cell).path)
+        self.checkpoints = self.out / "checkpoints"
+        self.model: Any = None
+        self.vec_env: Any = None
+        self.lagrangian: LagrangianCallback | None = None
+
+    # ----------------------------------------------------------------- saving
+
+    def metadata(self) -> ModelMetadata:
+        """The metadata of the model as it is now."""
+        vec_env = self.model.get_vec_normalize_env()
+        normalization = (
+            ObservationNormalization.from_vec_normalize(vec_env) if vec_env is not None else None
+        )
+        return ModelMetadata(
+            algorithm=self.config.algorithm,
+            env_id=self.config.env_id,
+            observation_keys=tuple(self.model.observation_space.spaces),
+            action_type=self.config.action_type,  # type: ignore[arg-type]
+            training_seed=self.config.seed,
+            timesteps=int(self.model.num_timesteps),
+            cell_file=self.cell_file,
+            normalization=normalization,
+            training_config=self.config.as_dict(),
+        )
+
+    def save(self, path: Path) -> Path:
+        """Save the model with its metadata."""
+        return save_with_metadata(self.model, path, self.metadata())
+
+    def _checkpoint(self, timesteps: int) -> None:
+        name = f"step_{timesteps}"
+        self.save(self.checkpoints / f"{name}.zip")
+        vec_env = self.model.get_vec_normalize_env()
+        if vec_env is not None:
+            vec_env.save(str(self.checkpoints / f"{name}_vecnormalize.pkl"))
+        state = {
+            "timesteps": timesteps,
+            "model": f"{name}.zip",
+            "vecnormalize": f"{name}_vecnormalize.pkl" if vec_env is not None else None,
+            "multiplier": self.lagrangian.multiplier if self.lagrangian else None,
+        }
+        atomic_write(self.checkpoints / "latest.json", json.dumps(state, indent=2) + "\n")
+
+    # --------------------------------------------------------------- building
+
+    def _new_model(self, vec_env: Any) -> Any:
+        algorithm = getattr(sb3, self.config.algorithm)
+        return algorithm(
+            POLICY,
+            vec_env,
+            seed=self.config.seed,
+            tensorboard_log=str(self.out / "tb"),
+            device="cpu",
+            verbose=self.verbose,
+            **self.config.hyperparameters,
+        )
+
+    def _resumed_model(self, vec_env: Any) -> tuple[Any, Any, dict[str, Any]]:
+        latest = self.checkpoints / "latest.json"
+        if not latest.is_file():
+            raise FileNotFoundError(f"--resume: no checkpoint in {self.checkpoints} ({latest})")
+        state = json.loads(latest.read_text(encoding="utf-8"))
+        if state["vecnormalize"]:
+            vec_env = VecNormalize.load(str(self.checkpoints / state["vecnormalize"]), vec_env)
+        algorithm = getattr(sb3, self.config.algorithm)
+        model = algorithm.load(
+            self.checkpoints / state["model"],
+            env=vec_env,
+            device="cpu",
+            tensorboard_log=str(self.out / "tb"),
+        )
+        return model, vec_env, state
+
+    def _eval_env(self) -> gym.Env:
+        evaluation = self.config.evaluation
+        config = TrainConfig(
+            **{
+                **vars(self.config),
+                "env": {**self.config.env, "cycles": evaluation.cycles},
+            }
+        )
+        return build_env(config, operator=evaluation.operator)
+
+    def _eval_policy(self) -> SB3Policy:
+        return SB3Policy.from_model(
+            self.model,
+            self.metadata(),
+            name="evaluation",
+            deterministic=self.config.evaluation.deterministic,
+        )
+
+    # ---------------------------------------------------------------- running
+
+    def run(self, timesteps: int | None = None, *, resume: bool = False) -> TrainResult:
+        """Train to ``timesteps`` in all (the config's when None) and save the models.
+
+        Raises:
+            FileNotFoundError: On ``resume`` without a checkpoint.
+        """
+        total = self.config.timesteps if timesteps is None else timesteps
+        self.out.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.out / "config.json", json.dumps(self.config.as_dict(), indent=2) + "\n")
+        vec_env = build_vec_env(self.config)
+        state: dict[str, Any] = {}
+        history: list[dict[str, Any]] = []
+        try:
+            if resume:
+                self.model, vec_env, state = self._resumed_model(vec_env)
+                history_file = self.out / "evaluations.json"
+                if history_file.is_file():
+                    history = json.loads(history_file.read_text(encoding="utf-8"))
+            else:
+                if self.config.normalize_observations:
+                    vec_env = VecNormalize(
+                        vec_env,
+                        norm_obs=True,
+                        norm_reward=False,
+                        norm_obs_keys=normalized_keys(vec_env.observation_space),
+                    )
+                self.model = self._new_model(vec_env)
+            self.vec_env = vec_env
+            return self._learn(total, resume, state, history)
+        finally:
+            vec_env.close()
+
+    def _learn(
+        self, total: int, resume: bool, state: dict[str, Any], history: list[dict[str, Any]]
+    ) -> TrainResult:
+        callbacks: list[Any] = []
+        cost = self.config.cost
+        if cost.mode == "lagrangian":
+            multiplier = state.get("multiplier")
+            self.lagrangian = LagrangianCallback(
+                cost.budget,
+                cost.lr,
+                cost.initial_multiplier if multiplier is None else multiplier,
+            )
+            callbacks.append(self.lagrangian)
+        best_path = self.out / "best_model.zip"
+        evaluation = EvaluationCallback(
+            self.config.evaluation.every_steps,
+            self._eval_env,
+            self._eval_policy,
+            self.config.evaluation.seeds,
+            self.config.evaluation.cycles,
+            lambda _summary: self.save(best_path),
+            self.out / "evaluations.json",
+            history,
+        )
+        callbacks.append(evaluation)
+        callbacks.append(CheckpointCallback(self.config.checkpoint_every_steps, self._checkpoint))
+        remaining = max(0, total - int(self.model.num_timesteps))
+        start = time.perf_counter()
+        learned_from = int(self.model.num_timesteps)
+        self.model.learn(
+            total_timesteps=remaining,
+            callback=CallbackList(callbacks),
+            progress_bar=self.progress,
+            reset_num_timesteps=not resume,
+            tb_log_name="run",
+        )
+        wall_s = time.perf_counter() - start
+        steps = int(self.model.num_timesteps) - learned_from
+        # Always: an evaluation inside learn() ran before the rollout's own update.
+        evaluation.evaluate_now()
+        evaluation._on_training_end()
+        model_path = self.save(self.out / "model.zip")
+        return TrainResult(
+            model_path=model_path,
+            best_path=best_path if best_path.is_file() else None,
+            evaluations=evaluation.history,
+            timesteps=int(self.model.num_timesteps),
+            steps_per_s=steps / wall_s if wall_s > 0 else float("nan"),
+        )

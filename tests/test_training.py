@@ -1,0 +1,220 @@
+"""Training: the config file, the cost wrappers and the Lagrangian, a smoke run with resume."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from hri_env.cli import main
+from hri_env.config import ConfigError
+from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, _CostlyEnv, dual_ascent
+from hri_env.training.config import load_train_config, parse_train_config
+
+CONFIG = Path(__file__).parent.parent / "configs" / "ppo_discrete.toml"
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "t.toml"
+    path.write_text(text)
+    return path
+
+
+# --- the config file ------------------------------------------------------------------------
+
+
+def test_shipped_configs_load():
+    config = load_train_config(CONFIG)
+    assert (config.algorithm, config.action_type, config.cost.mode) == (
+        "PPO",
+        "discrete",
+        "lagrangian",
+    )
+    sac = load_train_config(CONFIG.parent / "sac_continuous.toml")
+    assert (sac.algorithm, sac.action_type, sac.cost.weight) == ("SAC", "continuous", 2.0)
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "message"),
+    [
+        ("algoritm = 'PPO'", "algoritm", "unknown key; allowed: algorithm, env_id"),
+        ("algorithm = 'SAC'", "algorithm", "SAC does not train on hri_env/IiwaCell-v1"),
+        (
+            "algorithm = 'DQN'\nenv_id = 'hri_env/IiwaCellContinuous-v1'",
+            "algorithm",
+            "allowed there: A2C, DDPG, PPO, SAC, TD3",
+        ),
+        ("[cost]\nmode = 'penalty'", "cost.mode", "must be one of none, shaping, lagrangian"),
+        ("[cost]\nbudget = -1", "cost.budget", "must be >= 0"),
+        ("operators = ['dancer']", "operators", "unknown operator 'dancer'"),
+        ("shield = 'cbf'", "shield", "must be one of none"),
+        ("n_envs = 0", "n_envs", "must be an integer >= 1"),
+        ("[evaluation]\nseeds = [1, 1]", "evaluation.seeds", "distinct integers"),
+        ("[hyperparameters]\nseed = 3", "hyperparameters.seed", "is set by the trainer"),
+        ("[env]\ncycle = 2", "env.cycle", "unknown key; allowed: cycles"),
+    ],
+)
+def test_bad_values_name_file_key_and_allowed_values(tmp_path, text, key, message):
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError, match=rf"t\.toml: key '{key}': .*{message}"):
+        load_train_config(path)
+
+
+def test_set_overrides_dotted_keys_with_toml_values(tmp_path):
+    config = load_train_config(
+        CONFIG,
+        [
+            "cost.mode=shaping",
+            "cost.weight=0.5",
+            "operators=['lean_in']",
+            "hyperparameters.policy_kwargs.net_arch=[8]",
+            "evaluation.seeds=[3, 4]",
+        ],
+    )
+    assert config.cost.mode == "shaping" and config.cost.weight == 0.5
+    assert config.operators == ("lean_in",)
+    assert config.hyperparameters["policy_kwargs"] == {"net_arch": [8]}
+    assert config.evaluation.seeds == (3, 4)
+    with pytest.raises(ConfigError, match="key '--set': expected KEY=VALUE"):
+        load_train_config(CONFIG, ["cost.mode"])
+    with pytest.raises(ConfigError, match="key 'cost.mode': must be one of"):
+        load_train_config(CONFIG, ["cost.mode=lagrange"])
+
+
+def test_cli_reports_a_bad_config_with_exit_status_2(tmp_path, capsys):
+    path = write(tmp_path, "timesteps = 'many'")
+    assert main(["train", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "t.toml: key 'timesteps': must be an integer >= 1" in capsys.readouterr().err
+
+
+def test_unknown_hyperparameter_lists_the_algorithms_own():
+    pytest.importorskip("stable_baselines3")
+    from hri_env.training.trainer import check_hyperparameters
+
+    config = parse_train_config({"hyperparameters": {"n_step": 8}}, "x.toml")
+    with pytest.raises(
+        ConfigError, match=r"hyperparameters.n_step': not a parameter of PPO.*n_steps"
+    ):
+        check_hyperparameters(config)
+
+
+# --- cost as a signal -----------------------------------------------------------------------
+
+
+def test_dual_ascent_by_hand():
+    assert dual_ascent(0.0, 2.0, 1.0, 0.1) == pytest.approx(0.1)  # 0 + 0.1 (2 - 1)
+    assert dual_ascent(0.1, 2.0, 1.0, 0.1) == pytest.approx(0.2)
+    assert dual_ascent(0.2, 0.5, 1.0, 0.2) == pytest.approx(0.1)  # 0.2 + 0.2 (0.5 - 1)
+    assert dual_ascent(0.05, 0.0, 1.0, 0.1) == 0.0  # clipped at 0
+
+
+def test_wrappers_penalize_the_cost_and_keep_it_in_info():
+    shaped = CostShaping(_CostlyEnv(cost=0.25), weight=4.0)
+    shaped.reset(seed=0)
+    _, reward, *_, info = shaped.step(0)
+    assert (reward, info["cost"]) == (0.0, 0.25)
+    lagrangian = LagrangianPenalty(_CostlyEnv(cost=0.25), multiplier=2.0)
+    lagrangian.reset(seed=0)
+    assert lagrangian.step(0)[1] == 0.5
+    with pytest.raises(ValueError, match="multiplier must be >= 0"):
+        lagrangian.set_multiplier(-1.0)
+    with pytest.raises(ValueError, match="weight must be >= 0"):
+        CostShaping(_CostlyEnv(cost=0.0), weight=float("nan"))
+
+
+@pytest.mark.parametrize(
+    ("budget", "start", "expected"),
+    [
+        # Episodes of 4 steps at cost 0.5: episode cost 2.0; lr 0.1; two rollouts.
+        (1.0, 0.0, [0.1, 0.2]),  # over budget: rises by 0.1 (2 - 1) each rollout
+        (3.0, 0.15, [0.05, 0.0]),  # under: falls by 0.1, then clips at 0
+    ],
+)
+def test_lagrangian_callback_follows_dual_ascent(budget, start, expected):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from hri_env.training.callbacks import LagrangianCallback
+
+    def make():
+        return LagrangianPenalty(gym.wrappers.TimeLimit(_CostlyEnv(cost=0.5), 4))
+
+    vec_env = DummyVecEnv([make])
+    seen: list[float] = []
+
+    class Record(LagrangianCallback):
+        def _on_rollout_end(self) -> None:
+            super()._on_rollout_end()
+            seen.append(self.multiplier)
+
+    model = sb3.PPO("MlpPolicy", vec_env, n_steps=8, batch_size=8, n_epochs=1, seed=0)
+    model.learn(16, callback=Record(budget, 0.1, start))
+    assert seen == pytest.approx(expected)
+    assert vec_env.envs[0].multiplier == pytest.approx(expected[-1])  # the env got it
+
+
+# --- a training run ---------------------------------------------------------------------------
+
+
+def test_training_smoke_then_resume_then_benchmark(tmp_path):
+    """A few hundred steps on the real env, resumed from its checkpoint, then benchmarked."""
+    pytest.importorskip("stable_baselines3")
+    from hri_env.bench.runner import BenchmarkConfig, run_benchmark
+    from hri_env.policies import load
+    from hri_env.training.trainer import Trainer
+
+    overrides = [
+        "n_envs=1",
+        "operators=['replace_object', 'walk_past']",
+        "env.cycles=1",
+        "hyperparameters.n_steps=128",
+        "hyperparameters.batch_size=64",
+        "hyperparameters.n_epochs=2",
+        "hyperparameters.policy_kwargs.net_arch=[16]",
+        "checkpoint_every_steps=128",
+        "evaluation.every_steps=0",
+        "evaluation.seeds=[7]",
+        "evaluation.cycles=1",
+        "cost.budget=0.0",
+        "cost.lr=0.5",
+    ]
+    config = load_train_config(CONFIG, overrides)
+    out = tmp_path / "run"
+    first = Trainer(config, out, progress=False).run(256)
+    assert first.timesteps == 256 and first.steps_per_s > 0
+    state = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert state["timesteps"] == 256 and state["multiplier"] >= 1.0  # cost > budget 0
+    evaluation = first.evaluations[-1]
+    assert evaluation["timesteps"] == 256 and evaluation["completed"] == 1.0
+    assert evaluation["task_time_over_full"] >= 1.0 - 1e-9
+
+    resumed = Trainer(config, out, progress=False).run(384, resume=True)
+    assert resumed.timesteps == 384
+    assert [e["timesteps"] for e in resumed.evaluations] == [256, 384]
+
+    model = load(resumed.model_path)
+    assert model.metadata.timesteps == 384
+    assert model.metadata.training_config["operators"] == ["replace_object", "walk_past"]
+    assert model.metadata.normalization is not None
+    assert set(model.metadata.normalization.mean) == {
+        "closing_speed_mps",
+        "distances_m",
+        "robot_speed_fraction",
+        "time_s",
+    }
+    outcome = run_benchmark(
+        BenchmarkConfig(policies=("full", str(resumed.model_path)), seeds=(7,), cycles=1),
+        progress=False,
+    )
+    assert not outcome.failures
+    full, trained = outcome.records
+    assert trained.completed
+    # The benchmark's runner and the training's evaluation agree on the same seed.
+    assert trained.metrics["task_time_s"] == pytest.approx(resumed.evaluations[-1]["task_time_s"])
+    assert trained.metrics["task_time_s"] / full.metrics["task_time_s"] == pytest.approx(
+        resumed.evaluations[-1]["task_time_over_full"]
+    )
+    assert np.isfinite(trained.metrics["violation_time_s"])
