@@ -80,7 +80,7 @@ def test_set_overrides_dotted_keys_with_toml_values(tmp_path):
     assert config.evaluation.seeds == (3, 4)
     with pytest.raises(ConfigError, match="key '--set': expected KEY=VALUE"):
         load_train_config(CONFIG, ["cost.mode"])
-    with pytest.raises(ConfigError, match="key 'cost.mode': must be one of"):
+    with pytest.raises(ConfigError, match=r"key 'cost\.mode': must be one of"):
         load_train_config(CONFIG, ["cost.mode=lagrange"])
 
 
