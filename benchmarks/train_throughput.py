@@ -66,7 +66,8 @@ def main() -> None:
     base = statistics.median(rates["bare env"])
     for name, values in rates.items():
         median = statistics.median(values)
-        print(f"{name:22s} {median:7.0f} steps/s  x{median / base:.2f}  {[round(v) for v in values]}")
+        runs = [round(v) for v in values]
+        print(f"{name:22s} {median:7.0f} steps/s  x{median / base:.2f}  {runs}")
 
 
 if __name__ == "__main__":

@@ -218,3 +218,38 @@ def test_training_smoke_then_resume_then_benchmark(tmp_path):
         resumed.evaluations[-1]["task_time_over_full"]
     )
     assert np.isfinite(trained.metrics["violation_time_s"])
+
+
+@pytest.mark.expensive
+@pytest.mark.parametrize(
+    ("config_name", "overrides"),
+    [
+        ("sac_continuous.toml", ["hyperparameters.learning_starts=200"]),
+        ("ppo_discrete.toml", ["algorithm='DQN'", "hyperparameters={learning_starts=200}"]),
+        ("ppo_discrete.toml", ["n_envs=2", "hyperparameters.n_steps=512"]),
+    ],
+)
+def test_longer_runs_of_each_algorithm_train_save_and_benchmark(tmp_path, config_name, overrides):
+    """2048 steps of SAC (continuous), DQN and PPO over 2 subprocess envs, then benchmarked."""
+    pytest.importorskip("stable_baselines3")
+    from hri_env.bench.runner import BenchmarkConfig, run_benchmark
+    from hri_env.training.trainer import Trainer
+
+    config = load_train_config(
+        CONFIG.parent / config_name,
+        [
+            "env.cycles=1",
+            "evaluation.every_steps=1024",
+            "evaluation.seeds=[3]",
+            "evaluation.cycles=1",
+            *overrides,
+        ],
+    )
+    result = Trainer(config, tmp_path / "run", progress=False).run(2048)
+    assert result.timesteps >= 2048 and result.best_path is not None
+    assert [e["timesteps"] for e in result.evaluations][-1] == result.timesteps
+    outcome = run_benchmark(
+        BenchmarkConfig(policies=(str(result.best_path),), seeds=(3,), cycles=1),
+        progress=False,
+    )
+    assert not outcome.failures and outcome.records[0].completed
