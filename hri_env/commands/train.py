@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         metavar="KEY=VALUE",
         dest="overrides",
-        help="override a config key (dotted, e.g. hyperparameters.learning_rate=1e-4); repeatable",
+        help="override a config key (dotted, e.g. hyperparameters.learning_rate=1e-4); "
+        "repeatable (default: none)",
     )
     parser.add_argument(
         "--timesteps", type=positive_int, metavar="N", help="steps to train (default: the config's)"
