@@ -12,6 +12,7 @@ import pytest
 from hri_env.cli import main
 from hri_env.config import ConfigError
 from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, _CostlyEnv, dual_ascent
+from hri_env.policies import load as load_policy
 from hri_env.training.config import load_train_config, parse_train_config
 
 CONFIG = Path(__file__).parent.parent / "configs" / "ppo_discrete.toml"
@@ -218,6 +219,28 @@ def test_training_smoke_then_resume_then_benchmark(tmp_path):
         resumed.evaluations[-1]["task_time_over_full"]
     )
     assert np.isfinite(trained.metrics["violation_time_s"])
+
+
+def test_continuous_training_evaluates_against_the_discrete_full_speed_run(tmp_path):
+    """SAC on the override env: the x-full baseline is the benchmark's full (discrete env)."""
+    pytest.importorskip("stable_baselines3")
+    from hri_env.training.trainer import Trainer
+
+    overrides = [
+        "n_envs=1",
+        "env.cycles=1",
+        "hyperparameters={learning_starts=32, buffer_size=256, batch_size=16}",
+        "hyperparameters.policy_kwargs.net_arch=[8]",
+        "evaluation.every_steps=0",
+        "evaluation.seeds=[2]",
+        "evaluation.cycles=1",
+        "checkpoint_every_steps=0",
+    ]
+    config = load_train_config(CONFIG.parent / "sac_continuous.toml", overrides)
+    result = Trainer(config, tmp_path / "sac", progress=False).run(64)
+    (evaluation,) = result.evaluations
+    assert evaluation["task_time_over_full"] >= 1.0 - 1e-9
+    assert load_policy(result.model_path).action_kind == "continuous"
 
 
 @pytest.mark.expensive

@@ -145,6 +145,7 @@ class EvaluationCallback(BaseCallback):
     Args:
         every_steps: Steps between evaluations (0: only :meth:`evaluate_now` calls).
         make_env: Builds the evaluation env.
+        make_full_env: Builds the env of the full-speed baseline (the discrete env).
         make_policy: Turns the model in training into a :class:`Policy`.
         seeds: Held-out seeds.
         cycles: Task cycles of an evaluation episode.
@@ -157,6 +158,7 @@ class EvaluationCallback(BaseCallback):
         self,
         every_steps: int,
         make_env: Callable[[], Any],
+        make_full_env: Callable[[], Any],
         make_policy: Callable[[], Policy],
         seeds: tuple[int, ...],
         cycles: int,
@@ -167,6 +169,7 @@ class EvaluationCallback(BaseCallback):
         super().__init__()
         self.every_steps = every_steps
         self._make_env = make_env
+        self._make_full_env = make_full_env
         self._make_policy = make_policy
         self.seeds = seeds
         self.cycles = cycles
@@ -188,7 +191,11 @@ class EvaluationCallback(BaseCallback):
         """Evaluate the current model, record it, save it when it is the best so far."""
         if self._env is None:
             self._env = self._make_env()
-            self._full = full_speed_times(self._env, self.seeds, self.cycles)
+            full_env = self._make_full_env()
+            try:
+                self._full = full_speed_times(full_env, self.seeds, self.cycles)
+            finally:
+                full_env.close()
         self._last = self.num_timesteps
         summary: dict[str, Any] = {
             "timesteps": int(self.num_timesteps),

@@ -17,7 +17,7 @@ import functools
 import inspect
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ import stable_baselines3 as sb3
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
+from hri_env import ENV_IDS
 from hri_env.cell import load_cell
 from hri_env.config import ConfigError
 from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, OperatorMix
@@ -204,15 +205,19 @@ class Trainer:
         )
         return model, vec_env, state
 
-    def _eval_env(self) -> gym.Env:
+    def _eval_env(self, env_id: str | None = None) -> gym.Env:
+        """The evaluation env (of ``env_id``, the config's when None)."""
         evaluation = self.config.evaluation
-        config = TrainConfig(
-            **{
-                **vars(self.config),
-                "env": {**self.config.env, "cycles": evaluation.cycles},
-            }
+        config = replace(
+            self.config,
+            env_id=env_id or self.config.env_id,
+            env={**self.config.env, "cycles": evaluation.cycles},
         )
         return build_env(config, operator=evaluation.operator)
+
+    def _full_speed_env(self) -> gym.Env:
+        """The env the full-speed baseline runs in: the discrete one, as in the benchmark."""
+        return self._eval_env(ENV_IDS[0])
 
     def _eval_policy(self) -> SB3Policy:
         return SB3Policy.from_model(
@@ -273,6 +278,7 @@ class Trainer:
         evaluation = EvaluationCallback(
             self.config.evaluation.every_steps,
             self._eval_env,
+            self._full_speed_env,
             self._eval_policy,
             self.config.evaluation.seeds,
             self.config.evaluation.cycles,
