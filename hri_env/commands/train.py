@@ -26,11 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--set",
         action="append",
-        default=[],
         metavar="KEY=VALUE",
         dest="overrides",
-        help="override a config key (dotted, e.g. hyperparameters.learning_rate=1e-4); "
-        "repeatable (default: none)",
+        help="override a config key (dotted, e.g. hyperparameters.learning_rate=1e-4); repeatable",
     )
     parser.add_argument(
         "--timesteps", type=positive_int, metavar="N", help="steps to train (default: the config's)"
@@ -53,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from hri_env.training.config import load_train_config
 
     try:
-        config = load_train_config(args.config, args.overrides)
+        config = load_train_config(args.config, args.overrides or ())
     except ConfigError as exc:
         print(f"hri-env train: error: {exc}", file=sys.stderr)
         return 2
