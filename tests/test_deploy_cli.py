@@ -40,7 +40,11 @@ def test_deploy_against_the_emulator_command_then_report(tmp_path, capsys):
         status = main(
             ["deploy", "--fri", f"127.0.0.1:{port}", "--keypoints", "sim", "--policy",
              "scenario5", "--cycles", "1", "--duration", "7", "--sensor", "perfect",
-             "--log", str(tmp_path)]
+             "--log", str(tmp_path),
+             # the plumbing is under test here, not the watchdogs (test_deploy_runner):
+             # generous limits, so that a loaded machine does not stop the run
+             "--missing-frames", "30", "--max-frame-age-ms", "1000",
+             "--policy-deadline-ms", "500"]
         )  # fmt: skip
     finally:
         emulator.kill()

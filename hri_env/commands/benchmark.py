@@ -38,6 +38,7 @@ from hri_env.bench.runner import (
     DISCRETE_ENV_ID,
     BenchmarkConfig,
     BenchmarkOutcome,
+    model_metadata,
     run_benchmark,
 )
 from hri_env.cell import CellSpec, load_cell
@@ -45,6 +46,7 @@ from hri_env.commands.arguments import add_scene_arguments, add_video_arguments,
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
 from hri_env.policies import load, load_policy_spec, resolve
+from hri_env.policies.loading import is_model_path
 
 DEFAULT_OUT = Path("results/benchmark")
 
@@ -119,14 +121,23 @@ def _policy_list(text: str) -> tuple[str, ...]:
     return names
 
 
-def _check_policies(names: tuple[str, ...], cell: CellSpec) -> dict[str, str]:
-    """Policy argument -> the name its runs are recorded under; loads each once."""
+def _check_policies(
+    names: tuple[str, ...], cell: CellSpec, models: dict[str, Any] | None = None
+) -> dict[str, str]:
+    """Policy argument -> the name its runs are recorded under; loads each once.
+
+    Trained models' metadata goes into ``models`` (label -> metadata) when given.
+    """
     labels: dict[str, str] = {}
     for name in names:
-        label = load(name, cell).name
+        policy = load(name, cell)
+        label = policy.name
         if label in labels.values() or name in labels:
             raise ValueError(f"policy '{label}' is given twice in --policies")
         labels[name] = label
+        metadata = model_metadata(policy)
+        if models is not None and metadata is not None:
+            models[label] = metadata
     return labels
 
 
@@ -140,7 +151,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         cell = load_cell(args.cell)
-        labels = _check_policies(_policy_list(args.policies), cell)
+        models: dict[str, Any] = {}
+        labels = _check_policies(_policy_list(args.policies), cell, models)
         config = BenchmarkConfig(
             policies=tuple(labels),
             seeds=tuple(range(args.seeds)),
@@ -173,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
         _write_partial(args.out, finished, config, labels, started)
         return 130
     summaries = summarize(outcome.records)
-    meta = _config_document(config, labels, outcome, started)
+    meta = {**_config_document(config, labels, outcome, started), "models": models}
     if summaries:
         print(summary_table(summaries, wide=args.wide), end="")
     write_json(args.out / "results.json", _with_failures(outcome, summaries, meta))
@@ -338,7 +350,7 @@ def _plots(
         if timeline.policy not in policies:
             arg = next(a for a, label in labels.items() if label == timeline.policy)
             policies[timeline.policy] = ({}, "")
-            if Path(arg).suffix != ".zip":
+            if not is_model_path(arg):
                 policy = resolve(load_policy_spec(arg), cell)
                 policies[timeline.policy] = (threshold_ranges(policy), policy.description)
         thresholds, description = policies[timeline.policy]
