@@ -172,3 +172,14 @@ def add_video_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="WxH",
         help="video frame size in pixels (default: %(default)s)",
     )
+
+
+def add_out_argument(parser: argparse.ArgumentParser, default: Path) -> None:
+    """Register ``--out DIR``, the output folder of a command."""
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=default,
+        metavar="DIR",
+        help=f"output folder (default: {default})",
+    )

@@ -42,7 +42,12 @@ from hri_env.bench.runner import (
     run_benchmark,
 )
 from hri_env.cell import CellSpec, load_cell
-from hri_env.commands.arguments import add_scene_arguments, add_video_arguments, positive_int
+from hri_env.commands.arguments import (
+    add_out_argument,
+    add_scene_arguments,
+    add_video_arguments,
+    positive_int,
+)
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
 from hri_env.policies import load, load_policy_spec, resolve
@@ -73,13 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="worker processes (default: the number of CPUs)",
     )
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=DEFAULT_OUT,
-        metavar="DIR",
-        help=f"output folder (default: {DEFAULT_OUT})",
-    )
+    add_out_argument(parser, DEFAULT_OUT)
     parser.add_argument(
         "--wide",
         action="store_true",

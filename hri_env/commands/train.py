@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hri_env.commands.arguments import positive_int
+from hri_env.commands.arguments import add_out_argument, positive_int
 from hri_env.config import ConfigError
 
 DEFAULT_OUT = Path("results/train")
@@ -33,13 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--timesteps", type=positive_int, metavar="N", help="steps to train (default: the config's)"
     )
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=DEFAULT_OUT,
-        metavar="DIR",
-        help=f"output folder (default: {DEFAULT_OUT})",
-    )
+    add_out_argument(parser, DEFAULT_OUT)
     parser.add_argument(
         "--resume", action="store_true", help="continue from the latest checkpoint in --out"
     )
