@@ -23,6 +23,17 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
+def ran_through(status: int, out: str) -> bool:
+    """Whether a deploy ran to its end or to the client's own stop for connection quality.
+
+    A busy machine may let replies miss the 10 ms period often enough for the emulator to
+    rate the connection below GOOD; the client then stops the robot, as it must (CI saw it
+    once in 1190 tests). That stop is the client's, not the plumbing's under test here, and
+    the log and the report must be complete either way.
+    """
+    return status == 0 or (status == 1 and "stop: connection quality" in out)
+
+
 def _emulator(port: int, duration_s: float) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "hri_env.cli", "fri-emulator", "--client", f"127.0.0.1:{port}",
@@ -50,7 +61,7 @@ def test_deploy_against_the_emulator_command_then_report(tmp_path, capsys):
         emulator.kill()
         emulator.wait(5)
     out = capsys.readouterr().out
-    assert status == 0, out
+    assert ran_through(status, out), out
     assert "decisions" in out and "judged: task_time_s" in out
     assert main(["report", str(tmp_path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -85,7 +96,7 @@ def test_deploy_from_a_replayed_recording_is_not_judged(tmp_path, capsys, paper_
         emulator.kill()
         emulator.wait(5)
     captured = capsys.readouterr()
-    assert status == 0, captured.out + captured.err
+    assert ran_through(status, captured.out), captured.out + captured.err
     assert main(["report", str(tmp_path / "log")]) == 0
     out = capsys.readouterr().out
     assert "not judged" in out and "decision latency" in out

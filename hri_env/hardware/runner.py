@@ -27,6 +27,7 @@ client's own (quality, safety state, decode errors, timeouts, the guard).
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import threading
@@ -268,6 +269,11 @@ class DeployRunner:
         thread = threading.Thread(target=self._decisions, name="decisions", daemon=True)
         switch_interval = sys.getswitchinterval()
         sys.setswitchinterval(SWITCH_INTERVAL_S)
+        # Move every object alive now out of the collector's reach: a full collection of a
+        # large heap (a long-lived process, a test session) stalls every thread for tens of
+        # milliseconds, several FRI periods. Young objects are still collected.
+        gc.collect()
+        gc.freeze()
         thread.start()
         client, motion, outcome = self.client, self.motion, self.outcome
         end = time.monotonic() + duration_s
@@ -309,6 +315,7 @@ class DeployRunner:
         finally:
             self._done.set()
             thread.join(timeout=1.0)
+            gc.unfreeze()
             sys.setswitchinterval(switch_interval)
         outcome.stop_reason = client.anomaly
         return outcome
