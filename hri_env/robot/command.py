@@ -128,3 +128,32 @@ def encode_action(kind: ActionKind, command: SpeedCommand) -> int | np.ndarray:
     if isinstance(command, Regime) or not isinstance(command, float | np.floating):
         raise TypeError(f"policy returned {command!r} but the continuous env needs a float")
     return np.array([command], dtype=np.float32)
+
+
+def command_fraction(command: SpeedCommand, reduced_fraction: float) -> float:
+    """The fraction of the full-speed path speed a command asks for.
+
+    Args:
+        command: A :class:`Regime` or an override in [0, 1].
+        reduced_fraction: The reduced regime's fraction (the cell's reduced over full
+            speed; ``PathTiming.reduced_fraction``).
+
+    Example:
+        >>> command_fraction(Regime.REDUCED, 0.42), command_fraction(0.7, 0.42)
+        (0.42, 0.7)
+    """
+    if isinstance(command, Regime):
+        return (0.0, reduced_fraction, 1.0)[command]
+    return float(command)
+
+
+def regime_within(fraction: float, reduced_fraction: float) -> Regime:
+    """The fastest regime whose speed is not above ``fraction`` of full speed.
+
+    Example:
+        >>> [regime_within(f, 0.42).name for f in (1.0, 0.99, 0.42, 0.41)]
+        ['FULL', 'REDUCED', 'REDUCED', 'STOP']
+    """
+    if fraction >= 1.0:
+        return Regime.FULL
+    return Regime.REDUCED if fraction >= reduced_fraction else Regime.STOP
