@@ -24,7 +24,7 @@ CONFIG = Path(__file__).parent.parent / "configs" / "ppo_discrete.toml"
 
 
 def bare_env(steps: int) -> float:
-    env = gym.make("hri_env/IiwaCell-v1", cycles=2, disable_env_checker=True)
+    env = gym.make("hri_env/IiwaCell-v2", cycles=2, disable_env_checker=True)
     env.reset(seed=0)
     env.action_space.seed(0)
     start = time.perf_counter()

@@ -1,10 +1,10 @@
 # rl-zoo3 hyperparameters for the cell env (docs/training.md#rl-zoo3):
-#   python -m rl_zoo3.train --algo ppo --env hri_env/IiwaCell-v1 --gym-packages hri_env \
+#   python -m rl_zoo3.train --algo ppo --env hri_env/IiwaCell-v2 --gym-packages hri_env \
 #       --conf-file configs/rl_zoo3_ppo.yml
 # MultiInputPolicy: the observation is a Dict (rl-zoo3's default MlpPolicy crashes on it).
 # VecNormalize only on the Box keys ('visible' is MultiBinary); rewards stay raw.
 # The reward is task progress only: for cost-aware training use hri-env train.
-hri_env/IiwaCell-v1: &cell
+hri_env/IiwaCell-v2: &cell
   policy: 'MultiInputPolicy'
   n_timesteps: !!float 2e5
   n_envs: 2
@@ -17,5 +17,5 @@ hri_env/IiwaCell-v1: &cell
   ent_coef: 0.01
   policy_kwargs: "dict(net_arch=[128, 128])"
 
-hri_env/IiwaCellContinuous-v1:
+hri_env/IiwaCellContinuous-v2:
   <<: *cell

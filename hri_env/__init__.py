@@ -9,8 +9,8 @@ import gymnasium as gym
 __version__ = "0.1.0"
 
 _ENVS: dict[str, str] = {
-    "IiwaCell-v1": "hri_env.envs.cell_env:IiwaCellEnv",
-    "IiwaCellContinuous-v1": "hri_env.envs.cell_env:IiwaCellContinuousEnv",
+    "IiwaCell-v2": "hri_env.envs.cell_env:IiwaCellEnv",
+    "IiwaCellContinuous-v2": "hri_env.envs.cell_env:IiwaCellContinuousEnv",
 }
 """Env name -> entry point; bump vN on any change that can change results."""
 

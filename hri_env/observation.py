@@ -13,14 +13,27 @@ An observation is a dict of numpy arrays (the Gymnasium ``Dict`` space below):
 
 The pair matrices are flat because stable-baselines3's policies (and its env
 checker) expect 1-D vectors; the layout is fixed and named in the env metadata.
+- ``robot_closing_speed_mps`` (108,) float32: the robot's share of each
+  pair's closing speed (its keypoint's velocity toward the human keypoint);
+  ``closing_speed_mps - robot_closing_speed_mps`` is the human's share.
 - ``robot_speed_fraction`` (1,) float32: the executor's path speed as a
   fraction of the full-speed path speed at the current path point.
+- ``stop_time_s`` (11,) float32: for each override of :data:`OVERRIDE_LEVELS`,
+  a bound on the time until the robot is at rest if a stop is triggered now and
+  the robot follows that override until the stop begins (reaction, planning and
+  the executor's category-2 stop: :class:`~hri_env.robot.stop_bound.StopBound`).
+- ``stop_travel_m`` (99,) float32: (11, 9) row-major, the matching bound on the
+  path of the robot's surface near each robot keypoint until then.
 - ``time_s`` (1,) float32: seconds since reset (policies use it for hold times).
+
+Where the stop data is unknown (:meth:`StopData.unknown`), both hold the
+largest values of their boxes: a policy reading them assumes the worst.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
@@ -37,6 +50,15 @@ MAX_CLOSING_SPEED_MPS = 20.0
 MAX_TIME_S = 1.0e6
 """Bound of the time box (about 11.5 days)."""
 
+MAX_STOP_TIME_S = 10.0
+"""Bound of the stop-time box; also the value of an unknown stop time."""
+
+MAX_STOP_TRAVEL_M = 10.0
+"""Bound of the stop-travel box; also the value of an unknown travel."""
+
+OVERRIDE_LEVELS: tuple[float, ...] = tuple(round(0.1 * k, 1) for k in range(11))
+"""The speed overrides the stop data is given for: 0.0, 0.1, ..., 1.0."""
+
 _TINY_M = 1e-300
 
 ROWS: tuple[str, ...] = HUMAN_KEYPOINTS
@@ -45,6 +67,40 @@ COLUMNS: tuple[str, ...] = ROBOT_KEYPOINTS
 Observation = dict[str, NDArray]
 
 PAIR_SHAPE: tuple[int, int] = (len(ROWS), len(COLUMNS))
+
+STOP_SHAPE: tuple[int, int] = (len(OVERRIDE_LEVELS), len(COLUMNS))
+
+
+@dataclass(frozen=True)
+class StopData:
+    """What the robot still does if a stop is triggered now, per override it follows until then.
+
+    Attributes:
+        time_s: (11,) bound on the time until rest, per :data:`OVERRIDE_LEVELS` entry.
+        travel_m: (11, 9) bound on the path of the robot's surface near each robot
+            keypoint (``COLUMNS``) until rest.
+    """
+
+    time_s: NDArray
+    travel_m: NDArray
+
+    def __post_init__(self) -> None:
+        time = np.asarray(self.time_s, dtype=np.float64)
+        travel = np.asarray(self.travel_m, dtype=np.float64)
+        if time.shape != STOP_SHAPE[:1] or travel.shape != STOP_SHAPE:
+            raise ValueError(
+                f"StopData needs time_s {STOP_SHAPE[:1]} and travel_m {STOP_SHAPE}, "
+                f"got {time.shape} and {travel.shape}"
+            )
+        if not (np.isfinite(time).all() and np.isfinite(travel).all()):
+            raise ValueError("StopData must be finite")
+        object.__setattr__(self, "time_s", np.clip(time, 0.0, MAX_STOP_TIME_S))
+        object.__setattr__(self, "travel_m", np.clip(travel, 0.0, MAX_STOP_TRAVEL_M))
+
+    @classmethod
+    def unknown(cls) -> StopData:
+        """The worst case the boxes hold: the policy must assume the robot cannot stop."""
+        return cls(np.full(STOP_SHAPE[0], MAX_STOP_TIME_S), np.full(STOP_SHAPE, MAX_STOP_TRAVEL_M))
 
 
 def pair_matrix(values: NDArray) -> NDArray:
@@ -100,7 +156,14 @@ def observation_space() -> gym.spaces.Dict:
             "closing_speed_mps": gym.spaces.Box(
                 -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS, (n_h * n_r,), np.float32
             ),
+            "robot_closing_speed_mps": gym.spaces.Box(
+                -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS, (n_h * n_r,), np.float32
+            ),
             "robot_speed_fraction": gym.spaces.Box(0.0, 1.0, (1,), np.float32),
+            "stop_time_s": gym.spaces.Box(0.0, MAX_STOP_TIME_S, STOP_SHAPE[:1], np.float32),
+            "stop_travel_m": gym.spaces.Box(
+                0.0, MAX_STOP_TRAVEL_M, (STOP_SHAPE[0] * STOP_SHAPE[1],), np.float32
+            ),
             "time_s": gym.spaces.Box(0.0, MAX_TIME_S, (1,), np.float32),
         }
     )
@@ -113,6 +176,7 @@ def make_observation(
     robot_velocities_mps: NDArray,
     robot_speed_fraction: float,
     time_s: float,
+    stop: StopData | None = None,
 ) -> Observation:
     """Build an observation from keypoints in the robot base frame.
 
@@ -125,6 +189,7 @@ def make_observation(
         robot_velocities_mps: (9, 3) their velocities.
         robot_speed_fraction: Current path speed over the full-speed path speed.
         time_s: Seconds since reset.
+        stop: The robot's stop data now; None: unknown (:meth:`StopData.unknown`).
 
     Returns:
         The observation dict, every value inside :func:`observation_space`.
@@ -150,37 +215,50 @@ def make_observation(
 
     visible = np.isfinite(human_p).all(axis=1)
     fraction = min(max(float(robot_speed_fraction), 0.0), 1.0)
+    stop = _UNKNOWN_STOP if stop is None else stop
     if not visible.any():  # nobody tracked: every pair at the sentinel, no closing speed
-        return _observation(_FAR, visible, _STILL, fraction, time_s)
+        return _observation(_FAR, visible, _STILL, _STILL, fraction, stop, time_s)
     offset = human_p[:, None, :] - robot_p[None, :, :]
     distance = np.sqrt(np.einsum("hrk,hrk->hr", offset, offset))
     if not math.isfinite(human_v.sum()):  # a keypoint without a finite velocity moves at 0
         human_v = np.where(np.isfinite(human_v), human_v, 0.0)
-    rel_velocity = human_v[:, None, :] - robot_v[None, :, :]
     # The floor only replaces distances of 0 (no warning), which the mask below zeroes.
-    closing = np.einsum("hrk,hrk->hr", offset, rel_velocity)
-    closing /= np.maximum(distance, _TINY_M)
-    np.negative(closing, out=closing)
-    closing = np.where(visible[:, None] & (distance > 0.0), closing, 0.0)
+    inverse = 1.0 / np.maximum(distance, _TINY_M)
+    counted = visible[:, None] & (distance > 0.0)
+    # Closing = -(offset . (v_h - v_r)) / d; the robot's share is (offset . v_r) / d.
+    human_share = -np.einsum("hrk,hk->hr", offset, human_v) * inverse
+    robot_share = np.einsum("hrk,rk->hr", offset, robot_v) * inverse
+    robot_share = np.where(counted, robot_share, 0.0)
+    closing = np.where(counted, human_share + robot_share, 0.0)
     # fmin skips NaN: rows that are not visible (NaN offsets) take the sentinel.
     distance = np.fmin(distance, DISTANCE_SENTINEL_M, out=distance)
-    np.maximum(closing, -MAX_CLOSING_SPEED_MPS, out=closing)
-    np.minimum(closing, MAX_CLOSING_SPEED_MPS, out=closing)
-    return _observation(distance, visible, closing, fraction, time_s)
+    for speed in (closing, robot_share):
+        np.clip(speed, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS, out=speed)
+    return _observation(distance, visible, closing, robot_share, fraction, stop, time_s)
 
 
 _FAR = np.full(PAIR_SHAPE, DISTANCE_SENTINEL_M)
 _STILL = np.zeros(PAIR_SHAPE)
+_UNKNOWN_STOP = StopData.unknown()
 
 
 def _observation(
-    distance_m: NDArray, visible: NDArray, closing_mps: NDArray, fraction: float, time_s: float
+    distance_m: NDArray,
+    visible: NDArray,
+    closing_mps: NDArray,
+    robot_closing_mps: NDArray,
+    fraction: float,
+    stop: StopData,
+    time_s: float,
 ) -> Observation:
     """The observation dict from the (12, 9) pair matrices (new arrays, float32 / int8)."""
     return {
         "distances_m": distance_m.astype(np.float32).reshape(-1),
         "visible": visible.astype(np.int8),
         "closing_speed_mps": closing_mps.astype(np.float32).reshape(-1),
+        "robot_closing_speed_mps": robot_closing_mps.astype(np.float32).reshape(-1),
         "robot_speed_fraction": np.array([fraction], dtype=np.float32),
+        "stop_time_s": stop.time_s.astype(np.float32),
+        "stop_travel_m": stop.travel_m.astype(np.float32).reshape(-1),
         "time_s": np.array([min(max(time_s, 0.0), MAX_TIME_S)], dtype=np.float32),
     }

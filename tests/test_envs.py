@@ -20,7 +20,7 @@ def _action(env_id: str, k: int):
 
 
 def test_env_ids_are_registered():
-    assert hri_env.ENV_IDS == ("hri_env/IiwaCell-v1", "hri_env/IiwaCellContinuous-v1")
+    assert hri_env.ENV_IDS == ("hri_env/IiwaCell-v2", "hri_env/IiwaCellContinuous-v2")
     for env_id in hri_env.ENV_IDS:
         assert env_id in gym.registry
 
@@ -74,8 +74,8 @@ def test_same_seed_same_rollout_bit_for_bit(env_id):
 
 
 def test_different_seeds_give_different_operators():
-    _, infos_a = _rollout("hri_env/IiwaCell-v1", seed=1, steps=60)
-    _, infos_b = _rollout("hri_env/IiwaCell-v1", seed=2, steps=60)
+    _, infos_a = _rollout("hri_env/IiwaCell-v2", seed=1, steps=60)
+    _, infos_b = _rollout("hri_env/IiwaCell-v2", seed=2, steps=60)
     separations_a = [info[2] for info in infos_a]
     separations_b = [info[2] for info in infos_b]
     assert separations_a != separations_b
@@ -94,13 +94,13 @@ def test_env_pickles_and_reproduces_after_reset(env_id):
 
 
 def test_metadata_names_rows_and_columns():
-    env = gym.make("hri_env/IiwaCell-v1", **FAST)
+    env = gym.make("hri_env/IiwaCell-v2", **FAST)
     assert env.unwrapped.metadata["observation_rows"] == HUMAN_KEYPOINTS
     assert env.unwrapped.metadata["observation_columns"] == ROBOT_KEYPOINTS
 
 
 def test_full_episode_rewards_sum_to_cycles_and_reports_metrics():
-    env = gym.make("hri_env/IiwaCell-v1", cycles=1, operator="none", sensor="perfect")
+    env = gym.make("hri_env/IiwaCell-v2", cycles=1, operator="none", sensor="perfect")
     env.reset(seed=0)
     total = 0.0
     while True:
@@ -119,7 +119,7 @@ def test_full_episode_rewards_sum_to_cycles_and_reports_metrics():
 
 
 def test_stop_forever_truncates_at_the_time_limit():
-    env = gym.make("hri_env/IiwaCell-v1", cycles=1, operator="none", max_episode_time_s=1.0)
+    env = gym.make("hri_env/IiwaCell-v2", cycles=1, operator="none", max_episode_time_s=1.0)
     env.reset(seed=0)
     for _ in range(100):
         _, reward, terminated, truncated, info = env.step(0)
@@ -133,16 +133,16 @@ def test_stop_forever_truncates_at_the_time_limit():
 @pytest.mark.parametrize(
     ("env_id", "action"),
     [
-        ("hri_env/IiwaCell-v1", 3),
-        ("hri_env/IiwaCell-v1", -1),
-        ("hri_env/IiwaCell-v1", 1.5),
-        ("hri_env/IiwaCell-v1", 2.9),
-        ("hri_env/IiwaCell-v1", True),
-        ("hri_env/IiwaCell-v1", "2"),
-        ("hri_env/IiwaCell-v1", float("nan")),
-        ("hri_env/IiwaCell-v1", np.float32(0.7)),
-        ("hri_env/IiwaCellContinuous-v1", np.array([np.nan], dtype=np.float32)),
-        ("hri_env/IiwaCellContinuous-v1", np.array([1.5], dtype=np.float32)),
+        ("hri_env/IiwaCell-v2", 3),
+        ("hri_env/IiwaCell-v2", -1),
+        ("hri_env/IiwaCell-v2", 1.5),
+        ("hri_env/IiwaCell-v2", 2.9),
+        ("hri_env/IiwaCell-v2", True),
+        ("hri_env/IiwaCell-v2", "2"),
+        ("hri_env/IiwaCell-v2", float("nan")),
+        ("hri_env/IiwaCell-v2", np.float32(0.7)),
+        ("hri_env/IiwaCellContinuous-v2", np.array([np.nan], dtype=np.float32)),
+        ("hri_env/IiwaCellContinuous-v2", np.array([1.5], dtype=np.float32)),
     ],
 )
 def test_invalid_actions_raise_and_do_not_move_the_robot(env_id, action):
@@ -158,15 +158,15 @@ def test_invalid_keyword_arguments_are_rejected():
     with pytest.raises(ValueError, match="render_mode"):
         IiwaCellEnv(render_mode="human")
     with pytest.raises(ValueError, match="max_episode_time_s"):
-        gym.make("hri_env/IiwaCell-v1", max_episode_time_s=-1.0)
+        gym.make("hri_env/IiwaCell-v2", max_episode_time_s=-1.0)
     with pytest.raises(ValueError, match="cycles"):
-        gym.make("hri_env/IiwaCell-v1", cycles=0)
+        gym.make("hri_env/IiwaCell-v2", cycles=0)
     with pytest.raises(ValueError, match="sensor"):
-        gym.make("hri_env/IiwaCell-v1", sensor="blurry")
+        gym.make("hri_env/IiwaCell-v2", sensor="blurry")
 
 
 def test_rgb_array_render():
-    env = gym.make("hri_env/IiwaCell-v1", render_mode="rgb_array", **FAST)
+    env = gym.make("hri_env/IiwaCell-v2", render_mode="rgb_array", **FAST)
     env.reset(seed=0)
     image = env.render()
     assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3

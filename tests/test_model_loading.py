@@ -73,10 +73,10 @@ def rl_zoo_run(tmp_path):
         batch["distances_m"] = batch["distances_m"] * rng.uniform(0.5, 2.0)
         venv.obs_rms["distances_m"].update(batch["distances_m"])
     model = sb3.PPO("MultiInputPolicy", venv, n_steps=8, batch_size=8, seed=1)
-    run = tmp_path / "logs" / "ppo" / "hri_env-IiwaCell-v1_1"
-    (run / "hri_env-IiwaCell-v1").mkdir(parents=True)
-    model.save(run / "hri_env-IiwaCell-v1.zip")
-    venv.save(str(run / "hri_env-IiwaCell-v1" / "vecnormalize.pkl"))
+    run = tmp_path / "logs" / "ppo" / "hri_env-IiwaCell-v2_1"
+    (run / "hri_env-IiwaCell-v2").mkdir(parents=True)
+    model.save(run / "hri_env-IiwaCell-v2.zip")
+    venv.save(str(run / "hri_env-IiwaCell-v2" / "vecnormalize.pkl"))
     return run, model, venv
 
 
@@ -84,8 +84,8 @@ def test_rl_zoo3_folder_loads_with_its_vecnormalize_statistics(tmp_path):
     run, model, venv = rl_zoo_run(tmp_path)
     with pytest.warns(ModelMetadataWarning, match="vecnormalize.pkl"):
         policy = load(run)
-    assert policy.name == "hri_env-IiwaCell-v1_1"
-    assert policy.model_path.name == "hri_env-IiwaCell-v1.zip"
+    assert policy.name == "hri_env-IiwaCell-v2_1"
+    assert policy.model_path.name == "hri_env-IiwaCell-v2.zip"
     assert policy.metadata.normalization is not None
     venv.training = False
     for i in range(15):
@@ -95,14 +95,14 @@ def test_rl_zoo3_folder_loads_with_its_vecnormalize_statistics(tmp_path):
         assert policy.act(o) is Regime(int(expected))
     # The zip alone finds the statistics in the folder beside it, too.
     with pytest.warns(ModelMetadataWarning):
-        alone = load(run / "hri_env-IiwaCell-v1.zip")
+        alone = load(run / "hri_env-IiwaCell-v2.zip")
     assert alone.metadata.normalization is not None
 
 
 def metadata(cell_file: str) -> ModelMetadata:
     return ModelMetadata(
         algorithm="PPO",
-        env_id="hri_env/IiwaCell-v1",
+        env_id="hri_env/IiwaCell-v2",
         observation_keys=tuple(TinyEnv(gym.spaces.Discrete(3)).observation_space.spaces),
         action_type="discrete",
         training_seed=0,

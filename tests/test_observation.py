@@ -8,6 +8,10 @@ import pytest
 from hri_env.observation import (
     DISTANCE_SENTINEL_M,
     MAX_CLOSING_SPEED_MPS,
+    MAX_STOP_TIME_S,
+    MAX_STOP_TRAVEL_M,
+    OVERRIDE_LEVELS,
+    StopData,
     make_observation,
     observation_space,
     pair_matrix,
@@ -82,3 +86,55 @@ def test_infinite_velocity_of_a_visible_keypoint_stays_inside_the_space():
     obs = make_observation(human, velocity, np.zeros((9, 3)), np.zeros((9, 3)), 0.5, 1.0)
     assert observation_space().contains(obs)
     assert np.isfinite(obs["closing_speed_mps"]).all()
+
+
+def test_the_closing_speed_splits_into_the_robots_share_and_the_humans():
+    human = np.zeros((12, 3))
+    human[:, 0] = 2.0  # every keypoint 2 m along +x from the origin
+    velocity = np.zeros((12, 3))
+    velocity[:, 0] = -0.3  # the human approaches at 0.3 m/s
+    robot_v = np.zeros((9, 3))
+    robot_v[:, 0] = 0.5  # the robot's keypoints move toward it at 0.5 m/s
+    obs = make_observation(human, velocity, np.zeros((9, 3)), robot_v, 1.0, 0.0)
+    assert np.allclose(obs["closing_speed_mps"], 0.8)
+    assert np.allclose(obs["robot_closing_speed_mps"], 0.5)
+    hidden = human.copy()
+    hidden[3] = np.nan
+    obs = make_observation(hidden, velocity, np.zeros((9, 3)), robot_v, 1.0, 0.0)
+    assert (obs["robot_closing_speed_mps"].reshape(12, 9)[3] == 0.0).all()
+    assert observation_space().contains(obs)
+
+
+def test_stop_data_is_checked_and_unknown_is_the_worst_case():
+    unknown = make_observation(np.zeros((12, 3)), np.zeros((12, 3)), ROBOT, ROBOT, 1.0, 0.0)
+    assert (unknown["stop_time_s"] == MAX_STOP_TIME_S).all()
+    assert (unknown["stop_travel_m"] == MAX_STOP_TRAVEL_M).all()
+    with pytest.raises(ValueError, match="time_s"):
+        StopData(np.zeros(3), np.zeros((11, 9)))
+    with pytest.raises(ValueError, match="finite"):
+        StopData(np.full(11, np.nan), np.zeros((11, 9)))
+    clipped = StopData(np.full(11, 99.0), np.full((11, 9), -1.0))
+    assert clipped.time_s.max() == MAX_STOP_TIME_S and clipped.travel_m.min() == 0.0
+
+
+def test_the_envs_stop_data_is_the_stop_bound_per_override(paper_cell):
+    import gymnasium as gym
+
+    from hri_env.robot.command import Regime
+
+    env = gym.make("hri_env/IiwaCell-v2", cell=paper_cell, cycles=1, sensor="perfect")
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    for action in [int(Regime.FULL)] * 25 + [int(Regime.STOP)] * 3:
+        obs = env.step(action)[0]
+    state = env.unwrapped._frame.robot
+    assert state.sdot_radps > 0.0  # braking: its own speed bounds the low levels
+    times = obs["stop_time_s"]
+    travel = obs["stop_travel_m"].reshape(11, 9)
+    for k, level in enumerate(OVERRIDE_LEVELS):
+        bound = sim.stop_bound.travel(state, (level,), sim.follow_time_s)
+        assert times[k] == pytest.approx(bound.time_s, rel=1e-6)
+        by_link = np.where(sim.keypoint_links, bound.link_travel_m, 0.0).max(axis=1)
+        assert np.allclose(travel[k], by_link, rtol=1e-6)
+    assert (np.diff(times) >= 0.0).all() and (np.diff(travel, axis=0) >= -1e-7).all()
+    assert (travel[:, 0] <= travel[:, -1]).all()  # the base keypoint (links 0, 1) moves least

@@ -42,9 +42,9 @@ def test_shipped_configs_load():
     ("text", "key", "message"),
     [
         ("algoritm = 'PPO'", "algoritm", "unknown key; allowed: algorithm, env_id"),
-        ("algorithm = 'SAC'", "algorithm", "SAC does not train on hri_env/IiwaCell-v1"),
+        ("algorithm = 'SAC'", "algorithm", "SAC does not train on hri_env/IiwaCell-v2"),
         (
-            "algorithm = 'DQN'\nenv_id = 'hri_env/IiwaCellContinuous-v1'",
+            "algorithm = 'DQN'\nenv_id = 'hri_env/IiwaCellContinuous-v2'",
             "algorithm",
             "allowed there: A2C, DDPG, PPO, SAC, TD3",
         ),

@@ -33,14 +33,14 @@ from hri_env.human.motions import PREFIX as MOTIONS_PREFIX
 from hri_env.human.motions import clip_files, is_motions
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 from hri_env.observation import closest_pair, pair_matrix
-from hri_env.policies import Policy, load, load_policy_spec, resolve
+from hri_env.policies import Policy, load, load_policy_spec, policy_kind, resolve
 from hri_env.policies.loading import is_model_path
 from hri_env.robot.command import ActionKind, Regime, encode_action
 
-DISCRETE_ENV_ID = "hri_env/IiwaCell-v1"
+DISCRETE_ENV_ID = "hri_env/IiwaCell-v2"
 """Env for policies that command a regime (``Discrete(3)``)."""
 
-CONTINUOUS_ENV_ID = "hri_env/IiwaCellContinuous-v1"
+CONTINUOUS_ENV_ID = "hri_env/IiwaCellContinuous-v2"
 """Env for policies that command a speed override in [0, 1]."""
 
 DEFAULT_POLICIES: tuple[str, ...] = (
@@ -163,7 +163,7 @@ def watched_pairs(name_or_path: str, cell: CellSpec) -> NDArray[np.bool_]:
     Trained models (``.zip``, rl-zoo3 folders) see every pair, so they get the full mask too.
     """
     everything = np.ones((len(HUMAN_KEYPOINTS), len(ROBOT_KEYPOINTS)), dtype=bool)
-    if is_model_path(name_or_path):
+    if is_model_path(name_or_path) or policy_kind(name_or_path) != "rules":
         return everything
     thresholds = resolve(load_policy_spec(name_or_path), cell).thresholds_m
     if not thresholds:

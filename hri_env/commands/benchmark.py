@@ -50,7 +50,7 @@ from hri_env.commands.arguments import (
 )
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
-from hri_env.policies import load, load_policy_spec, resolve
+from hri_env.policies import load, load_policy_spec, policy_kind, resolve
 from hri_env.policies.loading import is_model_path
 
 DEFAULT_OUT = Path("results/benchmark")
@@ -349,7 +349,7 @@ def _plots(
         if timeline.policy not in policies:
             arg = next(a for a, label in labels.items() if label == timeline.policy)
             policies[timeline.policy] = ({}, "")
-            if not is_model_path(arg):
+            if not is_model_path(arg) and policy_kind(arg) == "rules":
                 policy = resolve(load_policy_spec(arg), cell)
                 policies[timeline.policy] = (threshold_ranges(policy), policy.description)
         thresholds, description = policies[timeline.policy]

@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Print the derivation; 2 with a message on stderr for a bad cell or policy."""
     try:
-        data = derivation(load_cell(args.cell), args.policy or available_policies())
+        data = derivation(load_cell(args.cell), args.policy or available_policies("rules"))
     except (ConfigError, ValueError, OSError) as exc:
         print(f"hri-env thresholds: error: {exc}", file=sys.stderr)
         return 2

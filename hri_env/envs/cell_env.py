@@ -14,7 +14,7 @@ step (violation time plus a penalty per unsafe contact), with its terms beside i
 Example:
     >>> import gymnasium as gym
     >>> import hri_env
-    >>> env = gym.make("hri_env/IiwaCell-v1", cycles=1, sensor="perfect")
+    >>> env = gym.make("hri_env/IiwaCell-v2", cycles=1, sensor="perfect")
     >>> obs, info = env.reset(seed=0)
     >>> obs["distances_m"].shape  # 12 human x 9 robot keypoints, row-major
     (108,)
@@ -187,6 +187,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             frame.robot_keypoint_velocities_mps,
             full,
             frame.t_s,
+            stop=self.sim.stop_data(frame.robot),
         )
 
     def _info(

@@ -103,7 +103,7 @@ class OperatorMix(gym.Env):
     Example:
         >>> import hri_env
         >>> mix = OperatorMix(
-        ...     lambda op: gym.make("hri_env/IiwaCell-v1", operator=op, cycles=1),
+        ...     lambda op: gym.make("hri_env/IiwaCell-v2", operator=op, cycles=1),
         ...     ["lean_in", "walk_past"],
         ... )
         >>> _ = mix.reset(seed=3)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from hri_env.cell import load_cell
+from hri_env.cell import CellSpec, load_cell
 from hri_env.hardware.fri.bench import set_realtime
 from hri_env.hardware.fri.client import FriClient
 from hri_env.hardware.fri.emulator import EmulatorConfig, FriEmulator
@@ -38,9 +38,15 @@ from hri_env.hardware.sim_source import (
     stream_simulated,
 )
 from hri_env.hardware.task_motion import TaskMotion
+from hri_env.observation import StopData
 from hri_env.policies import load
 from hri_env.robot.model import RobotModel
+from hri_env.robot.motion import JointState
+from hri_env.robot.stop_bound import StopBound, keypoint_links
 from hri_env.robot.task import PickPlaceTask
+
+DEPLOY_FRAME_RATE_HZ = 30.0
+"""The keypoint sensor's frame rate the deployed stop data assumes (the method's camera)."""
 
 DRY_RUN_SEND_PERIOD_MS = 5
 """The FRI work's default: the fastest period Python held under default scheduling here."""
@@ -104,6 +110,20 @@ class DryRunConfig:
     def keypoints_kind(self) -> str:
         """``sim``, ``udp`` or ``replay``."""
         return parse_keypoints(self.keypoints)[0]
+
+
+def task_stop_data(
+    task: PickPlaceTask, model: RobotModel, cell: CellSpec, max_age_s: float, period_s: float
+) -> Callable[[JointState], StopData]:
+    """The observation's stop data on the task path, for a deployed robot.
+
+    The hazard reaches the stop command within the oldest frame the receiver accepts
+    (``max_age_s``), one frame period of the sensor (30 Hz) and the planning time.
+    """
+    bound = StopBound(task.timing, model, control_period_s=period_s)
+    links = keypoint_links(model, cell.robot.radii_m)
+    follow_s = max_age_s + 1.0 / DEPLOY_FRAME_RATE_HZ + cell.timing.planning_time_s
+    return lambda state: bound.stop_data(state, follow_s, links)
 
 
 def parse_keypoints(text: str) -> tuple[str, str]:
@@ -284,7 +304,16 @@ def dry_run(
     sender = KeypointSender(receiver.address, source.camera, encoding=config.encoding)
     threads: list[threading.Thread] = []
     sent = [0]
-    runner = DeployRunner(client, receiver, chosen, source.camera, model, config.watchdogs, log=log)
+    runner = DeployRunner(
+        client,
+        receiver,
+        chosen,
+        source.camera,
+        model,
+        config.watchdogs,
+        log=log,
+        stop_data=task_stop_data(task, model, cell, config.watchdogs.max_age_s, sample_s),
+    )
     if stop_requested is not None:
         runner.stop_requested = stop_requested
     emulator = (

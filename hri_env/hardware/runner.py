@@ -44,12 +44,13 @@ from hri_env.hardware.log import CycleLog, command_value
 from hri_env.hardware.policy_worker import PolicyFailure, PolicyWorker
 from hri_env.hardware.task_motion import TaskMotion
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
-from hri_env.observation import closest_pair, make_observation
+from hri_env.observation import StopData, closest_pair, make_observation
 from hri_env.perception.camera import PinholeCamera
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.policies.base import Policy
 from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
+from hri_env.robot.motion import JointState
 
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
 SWITCH_INTERVAL_S = 0.0002
@@ -124,6 +125,9 @@ class DeployRunner:
         config: The watchdog limits.
         log: Where every cycle, decision and event goes (None: nowhere).
         on_active: Called once with the wall time when commanding first becomes active.
+        stop_data: The observation's stop data of an executor state on the task path
+            (:meth:`~hri_env.robot.stop_bound.StopBound.stop_data`); None, or a robot off
+            the task path: unknown, the worst case (:meth:`StopData.unknown`).
     """
 
     def __init__(
@@ -137,6 +141,7 @@ class DeployRunner:
         *,
         log: CycleLog | None = None,
         on_active: Callable[[float], None] | None = None,
+        stop_data: Callable[[JointState], StopData] | None = None,
     ) -> None:
         if not isinstance(client.motion, TaskMotion):
             raise TypeError("the client's motion must be a TaskMotion")
@@ -148,6 +153,7 @@ class DeployRunner:
         self.model = model
         self.log = log
         self.on_active = on_active
+        self.stop_data = stop_data
         policy.reset()
         self.worker = PolicyWorker(policy, config.policy_deadline_s)
         self.tracker = KeypointTracker(TrackerConfig())
@@ -156,7 +162,7 @@ class DeployRunner:
         self._done = threading.Event()
         self._lock = threading.Lock()
         self._pending: tuple[SpeedCommand, int] | None = None
-        self._robot: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._robot: tuple[np.ndarray, np.ndarray, JointState | None] | None = None
         self._t0_s = time.time()
         self._last_frame_s: float | None = None
         self._stale_seen = 0
@@ -193,14 +199,16 @@ class DeployRunner:
         tracker.ingest(frame)
         now = time.time() - t0
         human_p, human_v = tracker.positions_at(max(now, frame.t_capture_s), _OBSERVED)
-        q, qdot, fraction = robot
+        q, qdot, state = robot
+        known = state is not None and self.stop_data is not None and not self.motion.off_task
         observation = make_observation(
             human_p,
             human_v,
             self.model.keypoint_positions(q),
             self.model.keypoint_velocities(q, qdot),
-            fraction,
+            state.speed_fraction if state is not None else 0.0,
             max(now, 0.0),
+            stop=self.stop_data(state) if known else None,
         )
         policy_ns = time.perf_counter_ns()
         command = self.worker.decide(observation)
@@ -329,9 +337,7 @@ class DeployRunner:
         sample_s = client.sample_time_s or 0.005
         previous = self._robot
         qdot = (q - previous[0]) / sample_s if previous is not None else np.zeros_like(q)
-        state = self.motion.state
-        fraction = state.speed_fraction if state is not None else 0.0
-        self._robot = (q, qdot, fraction)
+        self._robot = (q, qdot, self.motion.state)
         if self.robot_q_sink is not None:
             self.robot_q_sink(q)
         if self.log is None:

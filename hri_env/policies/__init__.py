@@ -11,6 +11,7 @@ from hri_env.policies.spec import (
     RuleSpec,
     available_policies,
     load_policy_spec,
+    policy_kind,
     resolve,
 )
 
@@ -21,6 +22,7 @@ __all__ = [
     "RuleSpec",
     "available_policies",
     "load_policy_spec",
+    "policy_kind",
     "resolve",
 ]
 
@@ -29,5 +31,6 @@ from hri_env.policies.constant import ConstantPolicy
 from hri_env.policies.loading import load
 from hri_env.policies.rules import RulePolicy
 from hri_env.policies.sb3 import SB3Policy
+from hri_env.policies.ssm_dynamic import DynamicSSMPolicy
 
-__all__ += ["ConstantPolicy", "Policy", "RulePolicy", "SB3Policy", "load"]
+__all__ += ["ConstantPolicy", "DynamicSSMPolicy", "Policy", "RulePolicy", "SB3Policy", "load"]

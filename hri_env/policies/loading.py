@@ -10,7 +10,8 @@ from hri_env.policies.base import Policy
 from hri_env.policies.constant import ConstantPolicy
 from hri_env.policies.rules import OnMissing, RulePolicy
 from hri_env.policies.sb3 import SB3Policy
-from hri_env.policies.spec import load_policy_spec, resolve
+from hri_env.policies.spec import load_policy_spec, policy_kind, resolve
+from hri_env.policies.ssm_dynamic import DynamicSSMPolicy, load_dynamic_spec
 
 
 class CellMismatchWarning(UserWarning):
@@ -47,6 +48,7 @@ def load(
       than the model trained on;
     - a policy file without rules ("full", "reduced") -> :class:`ConstantPolicy` of its
       default regime;
+    - a ``kind = "ssm_dynamic"`` file ("ssm_dynamic") -> :class:`DynamicSSMPolicy`;
     - any other policy file ("scenario1".."scenario5", or a path to a ``.toml``) ->
       :class:`RulePolicy`, its thresholds resolved against ``cell``.
 
@@ -77,9 +79,13 @@ def load(
                     stacklevel=2,
                 )
         return model
+    if policy_kind(name_or_path) == "ssm_dynamic":
+        return DynamicSSMPolicy(load_dynamic_spec(name_or_path), _cell(cell))
     spec = load_policy_spec(name_or_path)
     if not spec.rules:
         return ConstantPolicy(spec.default_regime, name=spec.name)
-    if not isinstance(cell, CellSpec):
-        cell = load_cell(cell)
-    return RulePolicy(resolve(spec, cell), on_missing=on_missing)
+    return RulePolicy(resolve(spec, _cell(cell)), on_missing=on_missing)
+
+
+def _cell(cell: CellSpec | str | Path | None) -> CellSpec:
+    return cell if isinstance(cell, CellSpec) else load_cell(cell)

@@ -35,7 +35,11 @@ from hri_env.standard.thresholds import pair_thresholds_m
 REGIME_NAMES: tuple[str, ...] = tuple(r.name.lower() for r in Regime)
 """Regime names as written in policy files, most restrictive first."""
 
-_ROOT_KEYS = ("name", "description", "default_regime", "hold_time_s", "rules")
+_ROOT_KEYS = ("name", "kind", "description", "default_regime", "hold_time_s", "rules")
+
+POLICY_KINDS: tuple[str, ...] = ("rules", "ssm_dynamic")
+"""What a policy file describes (its ``kind`` key; ``rules`` when absent): threshold rules
+(this module), or the dynamic SSM policy (:mod:`hri_env.policies.ssm_dynamic`)."""
 _RULE_KEYS = ("regime", "human", "robot", "stage", "add_reach")
 
 KeypointSelection = str | tuple[str, ...]
@@ -151,9 +155,21 @@ class ResolvedPolicy:
         raise ValueError(f"policy '{self.name}' has no rule for regime '{wanted.name.lower()}'")
 
 
-def available_policies() -> tuple[str, ...]:
-    """Names of the policy files in :data:`POLICY_DIR`, sorted."""
-    return tuple(sorted(p.stem for p in POLICY_DIR.glob("*.toml")))
+def available_policies(kind: str | None = None) -> tuple[str, ...]:
+    """Names of the policy files in :data:`POLICY_DIR` (of one ``kind`` if given), sorted."""
+    names = sorted(p.stem for p in POLICY_DIR.glob("*.toml"))
+    return tuple(n for n in names if kind is None or policy_kind(n) == kind)
+
+
+def policy_kind(name_or_path: str | Path) -> str:
+    """The ``kind`` of a policy file (:data:`POLICY_KINDS`).
+
+    Raises:
+        ValueError: for an unknown bare name.
+        ConfigError: for an unreadable file or an unknown kind.
+    """
+    path = policy_path(name_or_path)
+    return Table(read_toml(path), path).string("kind", "rules", choices=POLICY_KINDS)
 
 
 def policy_path(name_or_path: str | Path) -> Path:
@@ -234,7 +250,12 @@ def load_policy_spec(name_or_path: str | Path) -> PolicySpec:
         ConfigError: for an invalid file (names the file, the key and what is allowed).
     """
     path = policy_path(name_or_path)
-    root = root_table(read_toml(path), path, _ROOT_KEYS)
+    data = read_toml(path)
+    kind = Table(data, path).string("kind", "rules", choices=POLICY_KINDS)
+    if kind != "rules":
+        raise ConfigError(path, "kind", f"is {kind!r}: the file holds no threshold rules")
+    root = root_table(data, path, _ROOT_KEYS)
+    root.string("kind", "rules")
     name = root.string("name", default=path.stem)
     if not name.strip():
         raise root.error("name", "must be a non-empty string")

@@ -36,12 +36,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hri_env.geometry import point_segment_distance
+from hri_env.observation import OVERRIDE_LEVELS, StopData
 from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.path import PathTiming, acceleration_bounds
 from hri_env.robot.sweep import axis_distances, link_sweep_radii
-from hri_env.type_aliases import FloatArray
+from hri_env.type_aliases import BoolArray, FloatArray
 
 TRAVEL_GRID_STEP_RAD = 0.01
 """Spacing of the link-travel table along the path (rad of s)."""
@@ -110,6 +112,8 @@ class StopBound:
         self._last_cell = len(self._grid_list) - 2
         self._full_sq = np.concatenate((full_sq, full_sq[1:]))
         self._reduced_sq = np.concatenate((reduced_sq, reduced_sq[1:]))
+        self._full_max = RangeExtremum(self._full_sq, np.maximum)
+        self._reduced_max = RangeExtremum(self._reduced_sq, np.maximum)
         speed = np.sqrt(full_sq)
         pair = speed[:-1] + speed[1:]
         cell_time = np.where(pair > 0.0, 2.0 * np.diff(grid) / np.where(pair > 0, pair, 1.0), 0.0)
@@ -123,6 +127,7 @@ class StopBound:
         decel = _stop_deceleration(timing)
         cell_decel = np.minimum(decel[:-1], decel[1:])
         self._cell_decel = np.concatenate((cell_decel, cell_decel))
+        self._decel_min = RangeExtremum(self._cell_decel, np.minimum)
         self._min_decel = float(cell_decel.min())
         travel_grid, travel = _link_travel_table(timing, model, travel_grid_step_rad)
         self._travel_grid_list: list[float] = travel_grid.tolist()
@@ -158,13 +163,13 @@ class StopBound:
         accel = (speed[i + 1] ** 2 - speed[i] ** 2) / (2.0 * width)
         return min(grid[i] + speed[i] * dt + 0.5 * accel * dt * dt, grid[i + 1])
 
-    def _window_max(self, values: FloatArray, s_from: float, s_to: float) -> float:
+    def _window_max(self, values: RangeExtremum, s_from: float, s_to: float) -> float:
         """Largest grid value over the cells covering [s_from, s_to] (linear in between)."""
-        return float(values[self._index(s_from) : self._index(s_to) + 2].max())
+        return values.over(self._index(s_from), self._index(s_to) + 2)
 
     def _decel_over(self, s_from: float, s_to: float) -> float:
         """Smallest stop deceleration over the cells covering [s_from, s_to], one cell beyond."""
-        return float(self._cell_decel[self._index(s_from) : self._index(s_to) + 2].min())
+        return self._decel_min.over(self._index(s_from), self._index(s_to) + 2)
 
     def travel(
         self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
@@ -181,22 +186,37 @@ class StopBound:
         Raises:
             ValueError: On a negative follow time or a state off the path.
         """
+        s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
+        v0 = state.sdot_radps
+        cap_sq = v0 * v0
+        for command in commands:
+            cap_sq = max(cap_sq, self._command_max_sq(command, s0, s1_profile))
+        return self._capped_travel(s0, follow, s1_profile, cap_sq)
+
+    def _follow_phase(self, state: JointState, follow_time_s: float) -> tuple[float, float, float]:
+        """The follow phase: ``(s0, follow, s1_profile)``.
+
+        The start, the follow time with the control period, and the farthest point
+        riding the full profile from ``s0`` for that long.
+        """
         if not (math.isfinite(follow_time_s) and follow_time_s >= 0.0):
             raise ValueError(f"follow_time_s must be finite and >= 0, got {follow_time_s!r}")
-        s0, v0 = state.s_rad, state.sdot_radps
+        s0 = state.s_rad
         if not 0.0 <= s0 <= self.length_rad * (1.0 + 1e-12):
             raise ValueError(f"state.s_rad must be in [0, {self.length_rad:.6g}], got {s0!r}")
         follow = follow_time_s + self.control_period_s
         # Phase 1: no farther than riding the full profile from s0 for the follow time.
         tau_end = min(self.full_profile_time_s(s0) + follow, self._tau_list[-1])
-        s1_profile = self._s_at_time(tau_end)
-        cap_sq = v0 * v0
-        for command in commands:
-            cap_sq = max(cap_sq, self._command_max_sq(command, s0, s1_profile))
+        return s0, follow, self._s_at_time(tau_end)
+
+    def _capped_travel(
+        self, s0: float, follow: float, s1_profile: float, cap_sq: float
+    ) -> StopTravel:
+        """Both phases from ``s0`` for a speed cap (squared) over the follow phase."""
         cap_sq *= 1.0 + _PROFILE_SLACK
         s1 = min(s1_profile, s0 + math.sqrt(cap_sq) * follow)
         # The robot is somewhere in [s0, s1] then, never above the full profile there.
-        full_max_sq = self._window_max(self._full_sq, s0, s1) * (1.0 + _PROFILE_SLACK)
+        full_max_sq = self._window_max(self._full_max, s0, s1) * (1.0 + _PROFILE_SLACK)
         v1 = math.sqrt(min(cap_sq, full_max_sq))
         # Phase 2: decelerate at least at the smallest rate over the reachable stretch.
         reach = s1 + v1 * v1 / (2.0 * self._min_decel)
@@ -210,14 +230,44 @@ class StopBound:
             link_travel_m=self.link_travel_m(s0, end),
         )
 
+    def stop_data(
+        self, state: JointState, follow_time_s: float, keypoint_links: BoolArray
+    ) -> StopData:
+        """The observation's stop data: :meth:`travel` per override of ``OVERRIDE_LEVELS``.
+
+        Each level is the command the robot follows until the stop begins (besides its own
+        speed now, which it cannot shed at once), so a policy reads off what the judge will
+        hold against it once that override is in force.
+
+        Args:
+            state: The executor's state now.
+            follow_time_s: Hazard to the stop command (as for :meth:`travel`).
+            keypoint_links: (9, L) which capsules' travel counts for each robot keypoint
+                (:func:`keypoint_links`).
+        """
+        s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
+        full_sq = self._window_max(self._full_max, s0, s1_profile)
+        v0_sq = state.sdot_radps**2
+        times = np.empty(len(OVERRIDE_LEVELS))
+        link_travel = np.empty((len(OVERRIDE_LEVELS), keypoint_links.shape[1]))
+        previous: tuple[float, StopTravel] | None = None
+        for k, level in enumerate(OVERRIDE_LEVELS):
+            cap_sq = max(v0_sq, level * level * full_sq)  # as travel(state, (level,), ...)
+            if previous is None or previous[0] != cap_sq:
+                previous = (cap_sq, self._capped_travel(s0, follow, s1_profile, cap_sq))
+            times[k] = previous[1].time_s
+            link_travel[k] = previous[1].link_travel_m
+        travel = np.where(keypoint_links[None], link_travel[:, None, :], 0.0).max(axis=2)
+        return StopData(times, travel)
+
     def _command_max_sq(self, command: SpeedCommand, s_from: float, s_to: float) -> float:
         """Largest sdot^2 of a command's target profile over [s_from, s_to]."""
         if isinstance(command, Regime):
             if command is Regime.STOP:
                 return 0.0
-            profile = self._full_sq if command is Regime.FULL else self._reduced_sq
+            profile = self._full_max if command is Regime.FULL else self._reduced_max
             return self._window_max(profile, s_from, s_to)
-        return command * command * self._window_max(self._full_sq, s_from, s_to)
+        return command * command * self._window_max(self._full_max, s_from, s_to)
 
     def link_travel_m(self, s_from: float, s_to: float) -> FloatArray:
         """(L,) bound on each capsule surface's path while the path runs from s_from to s_to.
@@ -230,6 +280,61 @@ class StopBound:
         low = min(max(bisect_right(grid, s_from) - 1, 0), last)
         high = min(max(bisect_left(grid, s_to), low), last)
         return self._travel_columns[high] - self._travel_columns[low]
+
+
+class RangeExtremum:
+    """The max (or min) of any slice of a fixed array in O(1): a sparse table.
+
+    ``table[k][i]`` is the extremum of ``values[i : i + 2**k]``; a slice is covered by two
+    overlapping power-of-two windows.
+
+    Example:
+        >>> table = RangeExtremum(np.array([3.0, 1.0, 4.0, 1.0, 5.0]), np.maximum)
+        >>> table.over(1, 4), table.over(0, 1), table.over(3, 99)
+        (4.0, 3.0, 5.0)
+    """
+
+    def __init__(self, values: FloatArray, pick: np.ufunc) -> None:
+        level = np.asarray(values, dtype=np.float64)
+        self._levels: list[list[float]] = [level.tolist()]
+        width = 1
+        while 2 * width <= len(level):
+            level = pick(level[:-width], level[width:])
+            self._levels.append(level.tolist())
+            width *= 2
+        self._pick = max if pick is np.maximum else min
+        self._size = len(values)
+
+    def over(self, start: int, stop: int) -> float:
+        """Extremum of ``values[start:stop]`` (``stop`` clipped to the length; non-empty)."""
+        stop = min(stop, self._size)
+        k = (stop - start).bit_length() - 1
+        row = self._levels[k]
+        return self._pick(row[start], row[stop - (1 << k)])
+
+
+def keypoint_links(model: RobotModel, keypoint_radius_m: FloatArray) -> BoolArray:
+    """(9, L) the collision capsules whose surface a robot keypoint's sphere reaches.
+
+    A keypoint's sphere (``keypoint_radius_m``, the cell's compensation radius) stands
+    for the robot's surface near it; the capsules it overlaps in the home pose are those
+    the keypoint sits on (a joint's origin is the end of one link and the start of the
+    next, in every pose) and near neighbours.
+
+    Example:
+        >>> from hri_env.cell import load_cell
+        >>> cell = load_cell()
+        >>> links = keypoint_links(RobotModel(cell.robot.urdf_path), cell.robot.radii_m)
+        >>> links.shape, bool(links[-1, -1]), bool(links[-1, 0])  # the flange: link 7 only
+        ((9, 8), True, False)
+    """
+    capsules = model.collision_capsules(np.zeros(model.nq))
+    points = model.keypoint_positions(np.zeros(model.nq))
+    distance, _ = point_segment_distance(
+        points[:, None, :], capsules.start_m[None, :, :], capsules.end_m[None, :, :]
+    )
+    reach = np.asarray(keypoint_radius_m, dtype=np.float64)[:, None] + capsules.radius_m[None, :]
+    return distance <= reach + 1e-9
 
 
 def _stop_deceleration(timing: PathTiming) -> FloatArray:

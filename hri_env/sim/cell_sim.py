@@ -25,6 +25,7 @@ from hri_env.human.body import BodyModel
 from hri_env.human.operator import Operator, RobotView, reacts_to_robot
 from hri_env.human.scripted import make_operator
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
+from hri_env.observation import StopData
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
 from hri_env.perception.sensor import KeypointSensor, SensorConfig
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
@@ -32,7 +33,7 @@ from hri_env.presets import OPERATOR_NAMES, SENSOR_PRESETS
 from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
-from hri_env.robot.stop_bound import StopBound
+from hri_env.robot.stop_bound import StopBound, keypoint_links
 from hri_env.robot.task import PickPlaceTask
 from hri_env.sim.ground_truth import GroundTruth, GroundTruthSample
 from hri_env.type_aliases import FloatArray
@@ -196,6 +197,9 @@ class CellSimulation:
         self.stop_bound = StopBound(
             self.task.timing, self.model, control_period_s=config.control_period_s
         )
+        self._follow_time_s = config.reaction_time_s + self.executor.planning_time_s
+        self.keypoint_links = keypoint_links(self.model, cell.robot.radii_m)
+        """(9, L) the capsules each robot keypoint's stop travel is taken over."""
         self._t_s = 0.0
         self._frame_index = 0
         self._tracked: tuple[FloatArray, FloatArray] | None = None
@@ -223,7 +227,11 @@ class CellSimulation:
     @property
     def follow_time_s(self) -> float:
         """Hazard to the start of the stop: reaction time plus the planning time t_calc."""
-        return self.reaction_time_s + self.executor.planning_time_s
+        return self._follow_time_s
+
+    def stop_data(self, state: JointState) -> StopData:
+        """The observation's stop data at ``state`` (hazard seen now: :attr:`follow_time_s`)."""
+        return self.stop_bound.stop_data(state, self.follow_time_s, self.keypoint_links)
 
     def reset(self, rng: np.random.Generator) -> FrameResult:
         """Start an episode; ``rng`` drives the operator and the sensor.

@@ -9,7 +9,7 @@ Example:
     >>> apply_overrides(data, ["cost.mode='shaping'", "cost.weight=2"], "x.toml")
     >>> config = parse_train_config(data, "x.toml")
     >>> config.cost.mode, config.cost.weight, config.env_id
-    ('shaping', 2.0, 'hri_env/IiwaCell-v1')
+    ('shaping', 2.0, 'hri_env/IiwaCell-v2')
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ class TrainConfig:
 
     Attributes:
         algorithm: stable-baselines3 class name.
-        env_id: ``hri_env/IiwaCell-v1`` or ``hri_env/IiwaCellContinuous-v1``.
+        env_id: ``hri_env/IiwaCell-v2`` or ``hri_env/IiwaCellContinuous-v2``.
         env: Further keyword arguments of the env (cycles, frame_rate_hz, ...).
         cell: Cell file; None is the paper cell.
         sensor: Sensor preset.
