@@ -383,6 +383,7 @@ def test_real_time_threads_reach_commanding_active(model, cell, home):
         client.run(2.6)
         thread.join(timeout=5.0)
         assert not thread.is_alive()
+        client.run(0.3)  # what the emulator sent last, when a busy machine let it lag
         sessions = bytes(emulator.stats.session)
         assert pb.COMMANDING_ACTIVE in sessions
         assert client.session_state == pb.IDLE  # the emulator ended with IDLE

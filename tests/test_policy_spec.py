@@ -44,7 +44,10 @@ def test_available_policies() -> None:
         "scenario3",
         "scenario4",
         "scenario5",
+        "ssm_dynamic",
     )
+    assert "ssm_dynamic" not in available_policies("rules")
+    assert available_policies("ssm_dynamic") == ("ssm_dynamic",)
 
 
 @pytest.mark.parametrize(("name", "regime"), [("full", Regime.FULL), ("reduced", Regime.REDUCED)])
@@ -277,7 +280,7 @@ ERRORS = [
         "typo at the root",
         HEAD.replace("hold_time_s", "hold_s"),
         "hold_s",
-        "unknown key; allowed: name, description, default_regime, hold_time_s, rules",
+        "unknown key; allowed: name, kind, description, default_regime, hold_time_s, rules",
     ),
     ("wrong type", HEAD + RULE + "add_reach = 1\n", "rules[0].add_reach", "must be true or false"),
     ("rules not tables", HEAD + "rules = [1]\n", "rules", "must be an array of tables"),

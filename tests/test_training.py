@@ -203,7 +203,10 @@ def test_training_smoke_then_resume_then_benchmark(tmp_path):
     assert set(model.metadata.normalization.mean) == {
         "closing_speed_mps",
         "distances_m",
+        "robot_closing_speed_mps",
         "robot_speed_fraction",
+        "stop_time_s",
+        "stop_travel_m",
         "time_s",
     }
     outcome = run_benchmark(
