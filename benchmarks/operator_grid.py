@@ -1,0 +1,134 @@
+"""Every policy against every operator variant: one ``hri-env benchmark`` per operator, one table.
+
+    python benchmarks/operator_grid.py --policies full,scenario5,ssm_dynamic --seeds 5 \
+        --cycles 3 --out results/operator_grid
+    python benchmarks/operator_grid.py --out results/operator_grid --tabulate-only
+
+Writes OUT/<operator>/ (the benchmark's own files), OUT/grid.md (per operator and policy:
+task time, x full, violation time and unsafe contacts, mean +- std over the seeds) and
+OUT/grid.png. A finished operator (its
+results.json exists) is not run again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from hri_env.fileio import atomic_write
+from hri_env.presets import SCRIPTED_VARIANTS
+
+COLUMNS = (
+    ("task_time_s", "task time s", 1),
+    ("violation_time_s", "viol time s", 2),
+    ("unsafe_contacts", "unsafe", 1),
+)
+
+
+def run_operator(args: argparse.Namespace, operator: str) -> None:
+    """One benchmark of every policy against ``operator`` (skipped when already done)."""
+    from hri_env.cli import main
+
+    out = args.out / operator
+    if (out / "results.json").is_file():
+        return
+    status = main(
+        ["benchmark", "--policies", args.policies, "--seeds", str(args.seeds), "--cycles",
+         str(args.cycles), "--operator", operator, "--sensor", args.sensor, "--jobs",
+         str(args.jobs), "--timeline-seeds", "0", "--out", str(out)]
+    )  # fmt: skip
+    if status != 0:
+        raise SystemExit(f"benchmark of {operator} failed with status {status}")
+
+
+def _cell(stats: dict | None, digits: int) -> str:
+    if not stats or stats.get("mean") is None:
+        return "-"
+    mean, std = stats["mean"], stats.get("std")
+    return f"{mean:.{digits}f}" if not std else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def tabulate(out: Path, operators: tuple[str, ...]) -> tuple[str, dict]:
+    """The markdown table over every finished operator, and the per-operator summaries."""
+    summaries = {}
+    for operator in operators:
+        path = out / operator / "results.json"
+        if path.is_file():
+            summaries[operator] = json.loads(path.read_text())["summary"]
+    lines = [
+        "| operator | policy | task time s | x full | viol time s | unsafe |",
+        "|---|---|---|---|---|---|",
+    ]
+    for operator, summary in summaries.items():
+        full = summary.get("full", {}).get("task_time_s", {}).get("mean")
+        for policy, stats in summary.items():
+            task = stats["task_time_s"]["mean"]
+            ratio = f"{task / full:.2f}" if full and task is not None else "-"
+            cells = [_cell(stats.get(key), digits) for key, _, digits in COLUMNS]
+            lines.append(
+                f"| {operator} | {policy} | {cells[0]} | {ratio} | {cells[1]} | {cells[2]} |"
+            )
+    return "\n".join(lines) + "\n", summaries
+
+
+def plot(summaries: dict, path: Path) -> None:
+    """Task time over full speed against violation time, one panel per operator."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    count = len(summaries)
+    columns = min(4, count)
+    rows = math.ceil(count / columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4 * columns, 3.4 * rows), squeeze=False)
+    for axis, (operator, summary) in zip(axes.flat, summaries.items(), strict=False):
+        full = summary.get("full", {}).get("task_time_s", {}).get("mean") or 1.0
+        for policy, stats in summary.items():
+            x = stats["task_time_s"]["mean"] / full
+            y = stats["violation_time_s"]["mean"]
+            axis.scatter(x, y, s=30)
+            axis.annotate(policy, (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        axis.set_title(operator, fontsize=9)
+        axis.set_xlabel("task time / full")
+        axis.set_ylabel("violation time s")
+        axis.grid(alpha=0.3)
+    for axis in list(axes.flat)[count:]:
+        axis.axis("off")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the grid (unless ``--tabulate-only``) and write the table and the plot."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policies", default="full,scenario4,scenario5,ssm_dynamic")
+    parser.add_argument("--operators", default=",".join(SCRIPTED_VARIANTS))
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--cycles", type=int, default=3)
+    parser.add_argument("--sensor", default="nominal")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("results/operator_grid"))
+    parser.add_argument("--tabulate-only", action="store_true")
+    args = parser.parse_args(argv)
+    operators = tuple(args.operators.split(","))
+    if not args.tabulate_only:
+        for operator in operators:
+            run_operator(args, operator)
+    table, summaries = tabulate(args.out, operators)
+    if not summaries:
+        print("no finished operator under", args.out, file=sys.stderr)
+        return 1
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write(args.out / "grid.md", table)
+    plot(summaries, args.out / "grid.png")
+    print(table, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
