@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 EXTRAS := dev,rl,hardware,video
 PIP_QUIET := --quiet --disable-pip-version-check
 
-.PHONY: bench test test-all test-wheel lint format thresholds lock proto clean
+.PHONY: bench train test test-all test-wheel lint format thresholds lock proto clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,13 @@ $(STAMP): pyproject.toml constraints.txt
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/hri-env benchmark --out results/benchmark
+
+# The shipped learned policy: PPO under the ssm_dynamic shield (about 30 min on 2 cores),
+# its best evaluation copied to policies/ppo_shielded.zip (card: policies/ppo_shielded.md).
+TRAIN_OUT := results/train/ppo_shielded
+train: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/hri-env train configs/ppo_shielded.toml --out $(TRAIN_OUT)
+	cp $(TRAIN_OUT)/best_model.zip policies/ppo_shielded.zip
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
