@@ -4,6 +4,8 @@
 - :class:`LagrangianPenalty`: ``reward - multiplier * info["cost"]``, with a multiplier that
   a training callback sets (dual ascent toward a cost budget, :func:`dual_ascent`).
 - :class:`OperatorMix`: each episode draws its operator from a list.
+- :class:`ShieldAction`: the agent's action made no faster than a shield policy's command
+  before the env steps (the agent learns under the shield).
 
 The env's own ``info["cost"]`` (the judge's cost: violation time plus 10 per unsafe
 contact) is left as it is, so evaluation and logging see the true cost.
@@ -15,6 +17,22 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
+
+from hri_env.observation import Observation
+from hri_env.policies.base import Policy
+from hri_env.policies.shield import (
+    ask_command,
+    reduced_fraction_of,
+    shield_command,
+    shield_metrics,
+)
+from hri_env.robot.command import (
+    ActionKind,
+    Regime,
+    command_fraction,
+    decode_action,
+    encode_action,
+)
 
 
 def dual_ascent(multiplier: float, episode_cost: float, budget: float, lr: float) -> float:
@@ -154,6 +172,81 @@ class OperatorMix(gym.Env):
         for env in self._envs.values():
             env.close()
         self._envs.clear()
+
+
+class ShieldAction(gym.Wrapper):
+    """The agent's action made no faster than a shield's command before the env steps it.
+
+    Each step the shield acts on the observation the agent acted on; the env executes
+    the agent's command made no faster than the shield's
+    (:func:`~hri_env.policies.shield.shield_command`), so the agent learns under the
+    shield (its own action is what the algorithm stores). The step's ``info`` gets:
+
+    - ``shield_intervened``: whether the executed command is slower than the agent's;
+    - ``agent_action``: the agent's own action; ``shield_command``: the shield's command
+      as a fraction of full speed (0 when the shield failed: a stop);
+    - at the episode's end, ``episode_metrics`` gains the counts
+      (:func:`~hri_env.policies.shield.shield_metrics`).
+
+    A shield that raises ``ValueError`` on the observation gives a stop (fail safe).
+    The counts (``decisions``, ``interventions``, ``failures``) cover the episode so far.
+
+    Args:
+        env: The cell env (or a wrapper of it); its ``unwrapped`` has ``action_kind`` and
+            ``cell``.
+        shield: The shield policy (either action kind).
+        reduced_fraction: The reduced regime's fraction of full speed; the env cell's when
+            None.
+    """
+
+    def __init__(self, env: gym.Env, shield: Policy, reduced_fraction: float | None = None) -> None:
+        super().__init__(env)
+        self.shield = shield
+        self.kind = ActionKind(env.unwrapped.action_kind)
+        if reduced_fraction is None:
+            reduced_fraction = reduced_fraction_of(env.unwrapped.cell)
+        self.reduced_fraction = reduced_fraction
+        self._observation: Observation | None = None
+        self._reset_counts()
+
+    def _reset_counts(self) -> None:
+        self.decisions = 0
+        self.interventions = 0
+        self.failures = 0
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the env, the shield (with ``seed``) and the counts."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.shield.reset(seed)
+        self._observation = obs
+        self._reset_counts()
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Step the env with the shielded action; see the class docstring for ``info``."""
+        if self._observation is None:
+            raise RuntimeError("reset() must be called before step()")
+        own = decode_action(self.kind, action)
+        shield = ask_command(self.shield, self._observation)
+        if shield is None:
+            self.failures += 1
+            shield = Regime.STOP
+        command, intervened = shield_command(self.kind, own, shield, self.reduced_fraction)
+        self.decisions += 1
+        self.interventions += intervened
+        obs, reward, terminated, truncated, info = self.env.step(encode_action(self.kind, command))
+        self._observation = obs
+        info["shield_intervened"] = intervened
+        info["agent_action"] = action
+        info["shield_command"] = command_fraction(shield, self.reduced_fraction)
+        if "episode_metrics" in info:
+            info["episode_metrics"] = {
+                **info["episode_metrics"],
+                **shield_metrics(self.decisions, self.interventions, self.failures),
+            }
+        return obs, reward, terminated, truncated, info
 
 
 class _CostlyEnv(gym.Env):
