@@ -51,7 +51,7 @@ def test_shipped_configs_load():
         ("[cost]\nmode = 'penalty'", "cost.mode", "must be one of none, shaping, lagrangian"),
         ("[cost]\nbudget = -1", "cost.budget", "must be >= 0"),
         ("operators = ['dancer']", "operators", "unknown operator 'dancer'"),
-        ("shield = 'cbf'", "shield", "must be one of none"),
+        ("shield = 'cbf'", "shield", "'cbf' is not a policy that loads: unknown policy 'cbf'"),
         ("n_envs = 0", "n_envs", "must be an integer >= 1"),
         ("[evaluation]\nseeds = [1, 1]", "evaluation.seeds", "distinct integers"),
         ("[hyperparameters]\nseed = 3", "hyperparameters.seed", "is set by the trainer"),

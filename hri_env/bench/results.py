@@ -57,6 +57,7 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("admissible_contacts", "admissible", COUNT),
     ("max_contact_speed_ratio", "max v/v_PFL", ".2f"),
     ("cycles", "cycles", COUNT),
+    ("shield_intervention_share", "shielded", ".2f"),
 )
 """Every summary table column (``--wide`` and ``results.md``): (statistic key, header,
 number format or :data:`COUNT`)."""
@@ -71,6 +72,10 @@ DEFAULT_TABLE_KEYS: tuple[str, ...] = (
 )
 """The columns of the printed table by default, in this order, after ``policy`` and
 ``done``: what a safety engineer reads first. It fits :data:`TABLE_WIDTH` columns."""
+
+SHIELD_TABLE_KEY = "shield_intervention_share"
+"""The column (share of decisions a shield overrode) that the default table adds when a
+policy ran under a shield."""
 
 TABLE_WIDTH = 100
 """Width the default printed table keeps to (policy names are shortened to fit)."""
@@ -338,15 +343,18 @@ def summary_table(
 
     Cells are ``mean ± std`` over seeds (just the mean for one seed; counts as in
     :meth:`Stat.format`); ``done`` counts the runs that finished all cycles. The text
-    table has the :data:`DEFAULT_TABLE_KEYS` columns and keeps to :data:`TABLE_WIDTH`
-    characters, shortening long policy names with ``…``; ``wide`` (and ``markdown``)
-    give every column of :data:`TABLE_COLUMNS` and full names.
+    table has the :data:`DEFAULT_TABLE_KEYS` columns (and ``shielded``, the share of
+    decisions a shield overrode, when a policy ran under one) and keeps to
+    :data:`TABLE_WIDTH` characters, shortening long policy names with ``…``; ``wide``
+    (and ``markdown``) give every column of :data:`TABLE_COLUMNS` and full names.
     """
+    shielded = any(SHIELD_TABLE_KEY in s.stats for s in summaries.values())
     if wide or markdown:
-        columns = TABLE_COLUMNS
+        columns = tuple(c for c in TABLE_COLUMNS if shielded or c[0] != SHIELD_TABLE_KEY)
     else:
         by_key = {key: (key, title, spec) for key, title, spec in TABLE_COLUMNS}
-        columns = tuple(by_key[key] for key in DEFAULT_TABLE_KEYS)
+        keys = DEFAULT_TABLE_KEYS + ((SHIELD_TABLE_KEY,) if shielded else ())
+        columns = tuple(by_key[key] for key in keys)
     header = ["policy", "done", *(title for _, title, _ in columns)]
     rows = []
     for name, summary in summaries.items():
@@ -450,5 +458,11 @@ def markdown_report(summaries: Mapping[str, PolicySummary], config: Mapping[str,
         "baseline's on the same seed; `done` counts runs that finished every cycle. Counts "
         "(events, contacts, cycles) are an integer where every seed gave the same one, "
         "else mean ± std with one decimal."
+        + (
+            f" Policies ran under the shield `{config['shield']}`; `shielded` is the share "
+            "of decisions where it made the command slower."
+            if config.get("shield", "none") != "none"
+            else ""
+        )
     )
     return f"# Benchmark results\n\n{intro}\n\n{summary_table(summaries, markdown=True)}"

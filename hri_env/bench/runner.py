@@ -33,8 +33,9 @@ from hri_env.human.motions import PREFIX as MOTIONS_PREFIX
 from hri_env.human.motions import clip_files, is_motions
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 from hri_env.observation import closest_pair, pair_matrix
-from hri_env.policies import Policy, load, load_policy_spec, resolve
-from hri_env.policies.loading import is_model_path
+from hri_env.policies import Policy, load_policy_spec, resolve
+from hri_env.policies.loading import NO_SHIELD, is_model_path, load_shielded
+from hri_env.policies.shield import ShieldedPolicy
 from hri_env.robot.command import ActionKind, Regime, encode_action
 
 DISCRETE_ENV_ID = "hri_env/IiwaCell-v1"
@@ -75,6 +76,8 @@ class BenchmarkConfig:
         cell: Cell file; the default cell when None.
         jobs: Worker processes (1 runs in this process).
         timeline_points: About how many steps each timeline keeps.
+        shield: A shield every policy is wrapped in (a policy name or file), or ``none``;
+            a model that carries its own shield keeps it inside.
 
     Raises:
         ValueError: For an empty policy or seed list, a duplicate seed, cycles, jobs or
@@ -89,6 +92,7 @@ class BenchmarkConfig:
     cell: str | None = None
     jobs: int = 1
     timeline_points: int = DEFAULT_TIMELINE_POINTS
+    shield: str = NO_SHIELD
 
     def __post_init__(self) -> None:
         if not self.policies:
@@ -288,6 +292,8 @@ def run_episode(
             values.append(info[key])
     wall_time_s = time.perf_counter() - start
     metrics = _episode_metrics(info)
+    if isinstance(policy, ShieldedPolicy):
+        metrics.update(policy.counts())
     completed = bool(terminated and not truncated and metrics.get("cycles", 0) >= cycles)
     record = RunRecord(policy.name, seed, metrics, completed, len(time_s), wall_time_s)
     return record, _timeline(
@@ -364,7 +370,7 @@ class _Worker:
 
     def run(self, policy_arg: str, seed: int) -> tuple[RunRecord, Timeline]:
         if policy_arg not in self.policies:
-            policy = load(policy_arg, self.cell)
+            policy = load_shielded(policy_arg, self.config.shield, self.cell)
             self.policies[policy_arg] = (policy, watched_pairs(policy_arg, self.cell))
         policy, watched = self.policies[policy_arg]
         env_id = env_id_for(policy)

@@ -19,7 +19,7 @@ import gymnasium as gym
 from hri_env.bench.results import RunRecord
 from hri_env.bench.runner import BenchmarkConfig, env_id_for, run_episode, watched_pairs
 from hri_env.cell import load_cell
-from hri_env.policies import load
+from hri_env.policies.loading import load_shielded
 from hri_env.sim.video import DEFAULT_SIZE, DEFAULT_STRIDE, EpisodeVideo, FrameOverlay
 
 REPLAY_KEYS: tuple[str, ...] = ("task_time_s", "violation_time_s", "violations", "contacts")
@@ -105,7 +105,7 @@ def record_episode(
         The replayed run's record (compare it with the benchmark's: :func:`replay_differs`).
     """
     cell = load_cell(config.cell)
-    policy = load(policy_arg, cell)
+    policy = load_shielded(policy_arg, config.shield, cell)
     env_id = env_id_for(policy)
     env = gym.make(env_id, disable_env_checker=True, **config.env_kwargs())
     video = EpisodeVideo(

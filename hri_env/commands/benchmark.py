@@ -50,8 +50,8 @@ from hri_env.commands.arguments import (
 )
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
-from hri_env.policies import load, load_policy_spec, resolve
-from hri_env.policies.loading import is_model_path
+from hri_env.policies import load_policy_spec, resolve
+from hri_env.policies.loading import NO_SHIELD, is_model_path, load_shielded
 
 DEFAULT_OUT = Path("results/benchmark")
 
@@ -77,6 +77,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=os.cpu_count() or 1,
         metavar="N",
         help="worker processes (default: the number of CPUs)",
+    )
+    parser.add_argument(
+        "--shield",
+        default=NO_SHIELD,
+        metavar="NAME|FILE",
+        help="wrap every policy in this policy's shield: its command is never faster than "
+        "the shield's; the share of decisions it overrode is the 'shielded' column. A model "
+        "trained under a shield keeps its own (default: none)",
     )
     add_out_argument(parser, DEFAULT_OUT)
     parser.add_argument(
@@ -121,7 +129,10 @@ def _policy_list(text: str) -> tuple[str, ...]:
 
 
 def _check_policies(
-    names: tuple[str, ...], cell: CellSpec, models: dict[str, Any] | None = None
+    names: tuple[str, ...],
+    cell: CellSpec,
+    models: dict[str, Any] | None = None,
+    shield: str = NO_SHIELD,
 ) -> dict[str, str]:
     """Policy argument -> the name its runs are recorded under; loads each once.
 
@@ -129,7 +140,7 @@ def _check_policies(
     """
     labels: dict[str, str] = {}
     for name in names:
-        policy = load(name, cell)
+        policy = load_shielded(name, shield, cell)
         label = policy.name
         if label in labels.values() or name in labels:
             raise ValueError(f"policy '{label}' is given twice in --policies")
@@ -151,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         cell = load_cell(args.cell)
         models: dict[str, Any] = {}
-        labels = _check_policies(_policy_list(args.policies), cell, models)
+        labels = _check_policies(_policy_list(args.policies), cell, models, args.shield)
         config = BenchmarkConfig(
             policies=tuple(labels),
             seeds=tuple(range(args.seeds)),
@@ -160,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
             sensor=args.sensor,
             cell=str(cell.path),
             jobs=args.jobs,
+            shield=args.shield,
         )
         timeline_seeds = _timeline_seeds(args.timeline_seeds, config.seeds)
         if args.videos:
@@ -312,6 +324,7 @@ def _config_document(
         "operator": config.operator,
         "sensor": config.sensor,
         "cell": config.cell,
+        "shield": config.shield,
         "env_ids": {"discrete": DISCRETE_ENV_ID, "continuous": CONTINUOUS_ENV_ID},
         "judge_reaction_time_s": SimulationConfig(sensor=config.sensor).reaction_time_s,
         "jobs": config.jobs,

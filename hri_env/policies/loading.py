@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+import tempfile
 import warnings
 from pathlib import Path
+from typing import Any
 
 from hri_env.cell import CellSpec, load_cell
 from hri_env.policies.base import Policy
 from hri_env.policies.constant import ConstantPolicy
 from hri_env.policies.rules import OnMissing, RulePolicy
 from hri_env.policies.sb3 import SB3Policy
-from hri_env.policies.spec import load_policy_spec, resolve
+from hri_env.policies.shield import ShieldedPolicy, reduced_fraction_of
+from hri_env.policies.spec import load_policy_spec, policy_path, resolve
+
+NO_SHIELD = "none"
+"""The shield argument (training config, ``--shield``) that means no shield."""
 
 
 class CellMismatchWarning(UserWarning):
@@ -38,6 +44,7 @@ def load(
     cell: CellSpec | str | Path | None = None,
     *,
     on_missing: OnMissing = "ignore",
+    shield: bool = True,
 ) -> Policy:
     """Load a policy by name or path.
 
@@ -50,12 +57,18 @@ def load(
     - any other policy file ("scenario1".."scenario5", or a path to a ``.toml``) ->
       :class:`RulePolicy`, its thresholds resolved against ``cell``.
 
+    A model trained under a shield (its metadata's ``shield``) comes wrapped in it: a
+    :class:`~hri_env.policies.shield.ShieldedPolicy` named ``"<model>+<shield>"``, the
+    shield rebuilt from the policy file text the metadata holds; ``shield=False`` gives
+    the bare model.
+
     Args:
         name_or_path: A name from :func:`~hri_env.policies.spec.available_policies`, a
             policy file, or a trained model.
         cell: The cell (or its file) the rule thresholds come from; the default cell when None.
         on_missing: How rule policies treat keypoints that are not visible (see
             :class:`RulePolicy`).
+        shield: Wrap a model that trained under a shield in it (False: the bare model).
 
     Returns:
         The policy, freshly reset.
@@ -76,6 +89,11 @@ def load(
                     CellMismatchWarning,
                     stacklevel=2,
                 )
+        if shield and model.metadata.shield:
+            cell = cell if isinstance(cell, CellSpec) else load_cell(cell)
+            return ShieldedPolicy(
+                model, rebuild_shield(model.metadata.shield, cell), reduced_fraction_of(cell)
+            )
         return model
     spec = load_policy_spec(name_or_path)
     if not spec.rules:
@@ -83,3 +101,50 @@ def load(
     if not isinstance(cell, CellSpec):
         cell = load_cell(cell)
     return RulePolicy(resolve(spec, cell), on_missing=on_missing)
+
+
+def shield_record(name_or_path: str | Path, cell: CellSpec | str | Path | None = None) -> dict:
+    """What a model's metadata keeps of its shield: ``name``, ``source``, ``policy_file``.
+
+    Raises:
+        ValueError, ConfigError: As :func:`load` for a shield that does not load.
+    """
+    policy = load(name_or_path, cell)
+    text = None if is_model_path(name_or_path) else policy_path(name_or_path).read_text("utf-8")
+    return {"name": policy.name, "source": str(name_or_path), "policy_file": text}
+
+
+def rebuild_shield(record: Any, cell: CellSpec | str | Path | None = None) -> Policy:
+    """The shield of a :func:`shield_record`: from its policy file text, else its source."""
+    text = record.get("policy_file")
+    if text is None:
+        return load(record["source"], cell)
+    with tempfile.TemporaryDirectory(prefix="hri_env_shield_") as folder:
+        path = Path(folder) / f"{Path(record['source']).stem or 'shield'}.toml"
+        path.write_text(text, encoding="utf-8")
+        return load(path, cell)
+
+
+def load_shielded(
+    name_or_path: str | Path,
+    shield: str | Path,
+    cell: CellSpec | str | Path | None = None,
+) -> Policy:
+    """:func:`load` the policy and wrap it in the shield ``shield`` (a policy name or path).
+
+    A policy that already is shielded by a shield of that name (a model that carries it)
+    is not wrapped twice; one shielded by another keeps its own inside the new one.
+    ``shield`` :data:`NO_SHIELD` gives the policy as :func:`load` does.
+    """
+    cell = cell if isinstance(cell, CellSpec) else load_cell(cell)
+    policy = load(name_or_path, cell)
+    if str(shield) == NO_SHIELD:
+        return policy
+    return shielded(policy, load(shield, cell), cell)
+
+
+def shielded(policy: Policy, shield: Policy, cell: CellSpec) -> Policy:
+    """``policy`` wrapped in ``shield`` (not again when it already has that shield)."""
+    if isinstance(policy, ShieldedPolicy) and policy.shield.name == shield.name:
+        return policy
+    return ShieldedPolicy(policy, shield, reduced_fraction_of(cell))

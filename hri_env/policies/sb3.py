@@ -146,6 +146,10 @@ class ModelMetadata:
         hri_env_version: Package version that trained it; filled in when omitted.
         normalization: The observation normalization the model expects, or None.
         training_config: The training configuration (``hri-env train``), or None.
+        shield: The shield the model trained under, or None: ``name`` (the shield
+            policy's), ``source`` (the policy name or path it was loaded from) and
+            ``policy_file`` (the policy file's text, so that it can be rebuilt; null for
+            a trained model as shield). ``policies.load`` wraps the model in it.
         source: Where the metadata came from: ``zip``, ``sidecar`` or ``inferred``
             (not stored).
     """
@@ -161,6 +165,7 @@ class ModelMetadata:
     hri_env_version: str = __version__
     normalization: ObservationNormalization | None = None
     training_config: Mapping[str, Any] | None = None
+    shield: Mapping[str, Any] | None = None
     source: str = field(default="zip", compare=False)
 
     def as_dict(self) -> dict[str, Any]:
@@ -170,6 +175,7 @@ class ModelMetadata:
         data["observation_keys"] = list(self.observation_keys)
         data["normalization"] = self.normalization.as_dict() if self.normalization else None
         data["training_config"] = dict(self.training_config) if self.training_config else None
+        data["shield"] = dict(self.shield) if self.shield else None
         return data
 
     def to_json(self) -> str:
@@ -206,6 +212,7 @@ class ModelMetadata:
             hri_env_version=table.string("hri_env_version"),
             normalization=_normalization(table),
             training_config=_training_config(table),
+            shield=_shield(table),
         )
         table.reject_unknown()
         return metadata
@@ -226,6 +233,21 @@ def _training_config(table: Table) -> dict[str, Any] | None:
         return None
     if not isinstance(value, dict):
         raise table.error("training_config", f"must be an object or null, got {value!r}")
+    return value
+
+
+def _shield(table: Table) -> dict[str, Any] | None:
+    value = table.raw("shield", _ABSENT)
+    if value in (None, _ABSENT):
+        return None
+    ok = isinstance(value, dict) and set(value) == {"name", "source", "policy_file"}
+    ok = ok and isinstance(value["name"], str) and isinstance(value["source"], str)
+    if not ok or not isinstance(value["policy_file"], str | None):
+        raise table.error(
+            "shield",
+            "must be null or an object with name and source (strings) and policy_file "
+            f"(the policy file's text, or null), got {value!r}",
+        )
     return value
 
 

@@ -88,10 +88,17 @@ def safety_key(summary: dict[str, float]) -> tuple[float, float, float]:
     )
 
 
+SHIELD_SHARE = "shield_intervention_share"
+"""The evaluation's (and the benchmark's) share of decisions the shield overrode."""
+
+
 def evaluate(
     env: Any, policy: Policy, seeds: tuple[int, ...], cycles: int, full_time_s: dict[int, float]
 ) -> dict[str, float]:
     """Run ``policy`` on each seed with the benchmark's episode runner; the judge's means.
+
+    Under a shield (:class:`~hri_env.envs.wrappers.ShieldAction` around ``env``, or a
+    shielded policy) the mean ``shield_intervention_share`` too.
 
     Args:
         env: The evaluation env (of the policy's action kind).
@@ -102,6 +109,7 @@ def evaluate(
     """
     watched = np.ones((12, 9), dtype=bool)
     rows = []
+    shielded = []
     for seed in seeds:
         record, _ = run_episode(env, policy, seed, watched, cycles, timeline_points=10)
         m = record.metrics
@@ -115,6 +123,8 @@ def evaluate(
                 float(record.completed),
             )
         )
+        if SHIELD_SHARE in m:
+            shielded.append(m[SHIELD_SHARE])
     means = np.mean(np.array(rows, dtype=np.float64), axis=0)
     keys = (
         "task_time_s",
@@ -124,7 +134,10 @@ def evaluate(
         "cost",
         "completed",
     )
-    return dict(zip(keys, (float(v) for v in means), strict=True))
+    summary = dict(zip(keys, (float(v) for v in means), strict=True))
+    if shielded:
+        summary[SHIELD_SHARE] = float(np.mean(shielded))
+    return summary
 
 
 def full_speed_times(env: Any, seeds: tuple[int, ...], cycles: int) -> dict[int, float]:
@@ -209,6 +222,8 @@ class EvaluationCallback(BaseCallback):
         self.history.append(summary)
         for key in ("task_time_over_full", "violation_time_s", "unsafe_contacts", "cost"):
             self.logger.record(f"eval/{key}", summary[key])
+        if SHIELD_SHARE in summary:
+            self.logger.record(f"eval/{SHIELD_SHARE}", summary[SHIELD_SHARE])
         atomic_write(self.history_path, json.dumps(self.history, indent=2) + "\n")
         return summary
 

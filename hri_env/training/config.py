@@ -43,8 +43,8 @@ COST_MODES: tuple[str, ...] = ("none", "shaping", "lagrangian")
 VEC_ENVS: tuple[str, ...] = ("auto", "subproc", "dummy")
 """``auto``: subprocesses when n_envs > 1, else in this process."""
 
-SHIELDS: tuple[str, ...] = ("none",)
-"""Safety shields (issue 11 adds more); only the placeholder today."""
+NO_SHIELD = "none"
+"""``shield`` value for training without a shield; any other value names a policy."""
 
 _ROOT_KEYS = (
     "algorithm",
@@ -118,7 +118,8 @@ class TrainConfig:
         cell: Cell file; None is the paper cell.
         sensor: Sensor preset.
         operators: Operators; each training episode draws one of them.
-        shield: Safety shield (only ``none`` today).
+        shield: The shield the agent learns under: a policy name or file
+            (``policies.load`` loads it), or ``none``.
         timesteps: Environment steps to train in all.
         seed: Seed of the run.
         n_envs: Parallel envs.
@@ -248,7 +249,7 @@ def parse_train_config(data: Mapping[str, Any], path: str | Path = "<memory>") -
         cell=_relative_to(cell, path),
         sensor=root.string("sensor", "nominal", choices=SENSOR_PRESETS),
         operators=tuple(operators),
-        shield=root.string("shield", "none", choices=SHIELDS),
+        shield=_shield(root, path, cell),
         timesteps=_integer(root, "timesteps", 100_000, minimum=1),
         seed=_integer(root, "seed", 0, minimum=0),
         n_envs=_integer(root, "n_envs", 2, minimum=1),
@@ -273,8 +274,25 @@ def _check_operator(table: Table, key: str, name: str) -> None:
         )
 
 
+def _shield(root: Table, path: str | Path, cell: str | None) -> str:
+    """The shield: ``none`` or a policy that loads (a relative file: beside the config)."""
+    from hri_env.policies.loading import load  # the policies, only when a shield is named
+
+    name = root.string("shield", NO_SHIELD)
+    if name == NO_SHIELD:
+        return name
+    if not name.strip():
+        raise root.error("shield", f"must be '{NO_SHIELD}' or a policy name or file, got ''")
+    name = _relative_to(name, path) or name
+    try:
+        load(name, _relative_to(cell, path))
+    except (ValueError, ConfigError, ImportError) as exc:
+        raise root.error("shield", f"'{name}' is not a policy that loads: {exc}") from None
+    return name
+
+
 def _relative_to(cell: str | None, path: str | Path) -> str | None:
-    """A relative cell path is relative to the config file (as a cell's URDF is)."""
+    """A relative file path is relative to the config file (as a cell's URDF is)."""
     if cell is None or Path(cell).is_absolute() or str(path).startswith("<"):
         return cell
     beside = Path(path).parent / cell

@@ -3,7 +3,8 @@
 What a run writes into its folder (``docs/training.md``):
 
 - ``model.zip``: the final model, its metadata inside (``hri_env_metadata.json``: env,
-  cell, observation keys and ``VecNormalize`` statistics, action type, the config);
+  cell, observation keys and ``VecNormalize`` statistics, action type, the config, the
+  shield with its policy file);
 - ``best_model.zip``: the best evaluation so far in safety-first order;
 - ``evaluations.json``: every evaluation (the judge's metrics on the held-out seeds);
 - ``checkpoints/step_N.zip`` (+ ``_vecnormalize.pkl``) and ``checkpoints/latest.json``
@@ -29,8 +30,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 from hri_env import ENV_IDS
 from hri_env.cell import load_cell
 from hri_env.config import ConfigError
-from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, OperatorMix
+from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, OperatorMix, ShieldAction
 from hri_env.fileio import atomic_write
+from hri_env.policies.loading import load, shield_record
 from hri_env.policies.sb3 import (
     ModelMetadata,
     ObservationNormalization,
@@ -38,7 +40,7 @@ from hri_env.policies.sb3 import (
     save_with_metadata,
 )
 from hri_env.training.callbacks import CheckpointCallback, EvaluationCallback, LagrangianCallback
-from hri_env.training.config import TrainConfig
+from hri_env.training.config import NO_SHIELD, TrainConfig
 
 POLICY = "MultiInputPolicy"
 """The SB3 policy class: the observation is a Dict."""
@@ -63,12 +65,16 @@ class TrainResult:
     steps_per_s: float
 
 
-def build_env(config: TrainConfig, operator: str | None = None) -> gym.Env:
-    """One training env: the operator mix and the cost handling of ``config``.
+def build_env(
+    config: TrainConfig, operator: str | None = None, *, shielded: bool = True
+) -> gym.Env:
+    """One training env: the operator mix, the shield and the cost handling of ``config``.
 
     Args:
         config: The training config.
         operator: A single operator instead of the config's mix (evaluation).
+        shielded: Apply the config's shield (:class:`ShieldAction`); False for the
+            full-speed baseline.
     """
 
     def make(name: str) -> gym.Env:
@@ -76,6 +82,8 @@ def build_env(config: TrainConfig, operator: str | None = None) -> gym.Env:
 
     operators = (operator,) if operator else config.operators
     env: gym.Env = make(operators[0]) if len(operators) == 1 else OperatorMix(make, operators)
+    if shielded and config.shield != NO_SHIELD:
+        env = ShieldAction(env, load(config.shield, env.unwrapped.cell))
     if operator is None and config.cost.mode == "shaping":
         env = CostShaping(env, config.cost.weight)
     elif operator is None and config.cost.mode == "lagrangian":
@@ -136,6 +144,9 @@ class Trainer:
         self.model: Any = None
         self.vec_env: Any = None
         self.lagrangian: LagrangianCallback | None = None
+        self.shield = (
+            None if config.shield == NO_SHIELD else shield_record(config.shield, self.cell_file)
+        )
 
     # ----------------------------------------------------------------- saving
 
@@ -155,6 +166,7 @@ class Trainer:
             cell_file=self.cell_file,
             normalization=normalization,
             training_config=self.config.as_dict(),
+            shield=self.shield,
         )
 
     def save(self, path: Path) -> Path:
@@ -205,19 +217,19 @@ class Trainer:
         )
         return model, vec_env, state
 
-    def _eval_env(self, env_id: str | None = None) -> gym.Env:
-        """The evaluation env (of ``env_id``, the config's when None)."""
+    def _eval_env(self, env_id: str | None = None, *, shielded: bool = True) -> gym.Env:
+        """The evaluation env (of ``env_id``, the config's when None), under the shield."""
         evaluation = self.config.evaluation
         config = replace(
             self.config,
             env_id=env_id or self.config.env_id,
             env={**self.config.env, "cycles": evaluation.cycles},
         )
-        return build_env(config, operator=evaluation.operator)
+        return build_env(config, operator=evaluation.operator, shielded=shielded)
 
     def _full_speed_env(self) -> gym.Env:
-        """The env the full-speed baseline runs in: the discrete one, as in the benchmark."""
-        return self._eval_env(ENV_IDS[0])
+        """The full-speed baseline's env: the discrete one, unshielded, as in the benchmark."""
+        return self._eval_env(ENV_IDS[0], shielded=False)
 
     def _eval_policy(self) -> SB3Policy:
         return SB3Policy.from_model(
