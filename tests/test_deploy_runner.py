@@ -141,6 +141,23 @@ def test_policy_worker_deadline_and_failures(paper_cell):
         PolicyWorker(Nonsense(9)).decide(observation)
 
 
+def test_dry_run_under_a_shield_sends_the_shielded_commands_and_counts_them(tmp_path):
+    """full under the constant reduced policy as shield: every decision is overridden."""
+    from hri_env.hardware.summary import summarize_log
+
+    session = dry_run(_config(policy="full", shield="reduced", duration_s=1.5), tmp_path)
+    assert session.outcome.stop_reason is None, session.outcome.events
+    run, records = read_log(tmp_path)
+    assert (run["policy"], run["shield"]) == ("full+reduced", "reduced")
+    decisions = [r for r in records if r["k"] == "d"]
+    assert len(decisions) >= 20
+    assert all(r["cmd"] == "reduced" and r["sh"] == 1 for r in decisions)
+    summary = summarize_log(tmp_path)
+    assert summary["shield_interventions"] == summary["shield_decisions"] == len(decisions)
+    assert summary["row"]["shield_intervention_share"] == 1.0
+    assert summary["metrics"]["time_full_s"] == 0.0  # never faster than the shield
+
+
 def test_nominal_dry_run_moves_and_is_judged(tmp_path, robot_model):
     session = dry_run(_config(), tmp_path)
     outcome = session.outcome

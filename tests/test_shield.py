@@ -16,6 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hri_env import ENV_IDS
 from hri_env.cell import load_cell
 from hri_env.envs.wrappers import ShieldAction
 from hri_env.observation import (
@@ -24,6 +25,7 @@ from hri_env.observation import (
     ROWS,
     Observation,
     make_observation,
+    observation_space,
 )
 from hri_env.policies import ConstantPolicy, load
 from hri_env.policies.loading import load_shielded, shielded
@@ -99,11 +101,12 @@ def observation_of(rng: np.random.Generator, time_s: float, kind: str) -> Observ
         row = int(rng.integers(N_H))
         visible[row] = 1
         distances[row, int(rng.integers(N_R))] = np.nan
+    space = observation_space()  # every key of the observation, random where not set here
+    space.seed(int(rng.integers(2**31)))
     obs = {
+        **space.sample(),
         "distances_m": distances.reshape(-1),
         "visible": visible,
-        "closing_speed_mps": np.zeros(N_H * N_R, np.float32),
-        "robot_speed_fraction": np.ones(1, np.float32),
         "time_s": np.array([time_s], np.float32),
     }
     if kind == "missing":
@@ -161,7 +164,7 @@ def test_float32_at_most_never_rounds_up():
 
 def test_reduced_fraction_is_the_executors():
     """The helper gives the fraction the executor's path timing runs the reduced regime at."""
-    env = gym.make("hri_env/IiwaCell-v1", cycles=1, disable_env_checker=True)
+    env = gym.make(ENV_IDS[0], cycles=1, disable_env_checker=True)
     cell = env.unwrapped.cell
     assert reduced_fraction_of(cell) == env.unwrapped.sim.task.timing.reduced_fraction == RF
     env.close()
@@ -298,7 +301,7 @@ class RecordActions(gym.Wrapper):
 
 @pytest.mark.parametrize(
     ("env_id", "shield_name"),
-    [("hri_env/IiwaCell-v1", "scenario4"), ("hri_env/IiwaCellContinuous-v1", "scenario5")],
+    [(ENV_IDS[0], "scenario4"), (ENV_IDS[1], "scenario5")],
 )
 def test_shield_action_never_executes_a_faster_command_than_the_shield(env_id, shield_name):
     """Random agent actions on the real env (1 cycle, walk_past): each executed command vs

@@ -44,6 +44,12 @@ def _fri_address(text: str) -> tuple[str | None, int]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
     parser.add_argument("--policy", default="scenario5", metavar="NAME|PATH", help="policy")
+    parser.add_argument(
+        "--shield",
+        default="none",
+        metavar="NAME|PATH",
+        help="run the policy under this policy's shield: never faster than it (none)",
+    )
     parser.add_argument("--cell", metavar="FILE", help="cell file (default: paper.toml)")
     parser.add_argument(
         "--fri",
@@ -128,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
     host, port = args.fri
     config = DryRunConfig(
         policy=args.policy,
+        shield=args.shield,
         cell=args.cell,
         operator=args.operator,
         seed=args.seed,
@@ -172,6 +179,11 @@ def run(args: argparse.Namespace) -> int:
     for event in outcome.events:
         if event.startswith("stop"):
             print(f"  {event}")
+    if "shield_interventions" in summary:
+        print(
+            f"shield {summary['shield']}: {summary['shield_interventions']} interventions in "
+            f"{summary['shield_decisions']} decisions"
+        )
     if summary.get("metrics"):
         metrics = summary["metrics"]
         print(

@@ -39,6 +39,7 @@ from hri_env.hardware.sim_source import (
 )
 from hri_env.hardware.task_motion import TaskMotion
 from hri_env.policies import load
+from hri_env.policies.loading import NO_SHIELD, load_shielded, shielded
 from hri_env.robot.model import RobotModel
 from hri_env.robot.task import PickPlaceTask
 
@@ -54,6 +55,7 @@ class DryRunConfig:
 
     Attributes:
         policy: Policy name or path.
+        shield: The shield the policy runs under (a policy name or path), or ``none``.
         cell: Cell file (None: the paper cell).
         operator: Operator of the simulated source.
         seed: Seeds the operator and the sensor (as the benchmark's episode seed).
@@ -80,6 +82,7 @@ class DryRunConfig:
     """
 
     policy: str = "scenario5"
+    shield: str = NO_SHIELD
     cell: str | None = None
     operator: str = "replace_object"
     seed: int = 0
@@ -223,7 +226,8 @@ def dry_run(
         log_folder: Where ``run.json`` and ``cycles.jsonl`` go.
         frame_filter: Fault injection on a simulated keypoint stream (frame index,
             datagram -> the datagrams to send).
-        policy: A policy object instead of ``config.policy`` (tests: a hanging one).
+        policy: A policy object instead of ``config.policy`` (tests: a hanging one); it
+            runs under ``config.shield`` too.
         during: Called from a helper thread once commanding is active (fault injection).
         stop_requested: Set it to ask for the category-2 stop and exit (a signal).
 
@@ -235,7 +239,12 @@ def dry_run(
     cell = load_cell(config.cell)
     model = RobotModel(cell.robot.urdf_path)
     task = PickPlaceTask.from_cell(cell, model, cycles=config.cycles)
-    chosen = load(config.policy, cell) if policy is None else policy
+    if policy is None:
+        chosen = load_shielded(config.policy, config.shield, cell)
+    elif config.shield != NO_SHIELD:
+        chosen = shielded(policy, load(config.shield, cell), cell)
+    else:
+        chosen = policy
     operator = (argument or config.operator) if kind == "sim" else config.operator
     source = SimulatedOperator(cell, operator, seed=config.seed, sensor=config.sensor)
     folder = Path(log_folder)
@@ -244,6 +253,7 @@ def dry_run(
     stop_source = threading.Event()
     run_doc: dict[str, Any] = {
         "policy": getattr(chosen, "name", config.policy),
+        "shield": config.shield,
         "cell": str(cell.path),
         "operator": operator if kind == "sim" else None,
         "seed": config.seed,

@@ -17,6 +17,9 @@ Watchdogs (each latches the client's category-2 stop, which then holds):
   by the first frame; before it the robot holds);
 - a frame older than ``max_age_s`` on arrival (the receiver drops it; the stop follows);
 - the policy raised, answered an invalid command or missed its deadline;
+
+A shielded policy (:class:`~hri_env.policies.shield.ShieldedPolicy`) runs as any other
+in the decision thread; each decision record says whether its shield intervened (``sh``).
 - a stop request (Ctrl-C, SIGTERM): category-2 stop, then the loop ends once the
   robot is at rest (or after ``stop_grace_s``).
 
@@ -48,6 +51,7 @@ from hri_env.observation import closest_pair, make_observation
 from hri_env.perception.camera import PinholeCamera
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.policies.base import Policy
+from hri_env.policies.shield import ShieldedPolicy
 from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
 
@@ -150,6 +154,7 @@ class DeployRunner:
         self.on_active = on_active
         policy.reset()
         self.worker = PolicyWorker(policy, config.policy_deadline_s)
+        self._shielded = policy if isinstance(policy, ShieldedPolicy) else None
         self.tracker = KeypointTracker(TrackerConfig())
         self.outcome = DeployOutcome()
         self.stop_requested = threading.Event()
@@ -212,18 +217,19 @@ class DeployRunner:
         self.outcome.latencies_us.append(latency_us)
         if self.log is not None:
             distance, _, _ = closest_pair(observation["distances_m"], observation["visible"])
-            self.log.write(
-                {
-                    "k": "d",
-                    "f": got.datagram.frame,
-                    "t": got.t_received_s,
-                    "cmd": command_value(command),
-                    "dmin": float(distance),
-                    "vis": int(observation["visible"].sum()),
-                    "lat_us": round(latency_us, 1),
-                    "pol_us": round((handed_ns - policy_ns) / 1000.0, 1),
-                }
-            )
+            record = {
+                "k": "d",
+                "f": got.datagram.frame,
+                "t": got.t_received_s,
+                "cmd": command_value(command),
+                "dmin": float(distance),
+                "vis": int(observation["visible"].sum()),
+                "lat_us": round(latency_us, 1),
+                "pol_us": round((handed_ns - policy_ns) / 1000.0, 1),
+            }
+            if self._shielded is not None:
+                record["sh"] = int(self._shielded.last_intervened)
+            self.log.write(record)
 
     # ------------------------------------------------------------ the FRI loop
 

@@ -17,6 +17,7 @@ import numpy as np
 from hri_env.bench.results import RunRecord
 from hri_env.hardware.judge_log import JudgedRun, judge_log
 from hri_env.hardware.log import SUMMARY_FILE, read_log, write_document
+from hri_env.policies.shield import shield_metrics
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -57,14 +58,18 @@ def summarize_with_timeline(folder: str | Path) -> tuple[dict[str, Any], JudgedR
         "metrics": None,
         "row": None,
     }
+    shield = None
+    if any("sh" in r for r in decisions):  # a shielded policy: its interventions
+        shield = shield_metrics(len(decisions), sum(int(r.get("sh", 0)) for r in decisions))
+        summary["shield"] = run.get("shield")
+        summary.update(shield)
     result: JudgedRun | None = None
     if run.get("keypoints_kind") == "sim" and run.get("source_start_s") is not None:
         result = judge_log(folder)
         wall = (times[-1] - times[0]) if len(times) > 1 else 0.0
-        record = RunRecord(
-            run["policy"], int(run["seed"]), result.metrics, finished, len(decisions), wall
-        )
-        summary["metrics"] = result.metrics
+        metrics = {**result.metrics, **(shield or {})}
+        record = RunRecord(run["policy"], int(run["seed"]), metrics, finished, len(decisions), wall)
+        summary["metrics"] = metrics
         summary["row"] = record.as_dict()
         summary["judged_time_s"] = result.judged_time_s
     write_document(folder, SUMMARY_FILE, summary)
