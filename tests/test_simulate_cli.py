@@ -161,3 +161,19 @@ def test_summary_maps_inf_to_none():
     data = summary.as_dict()
     assert data["min_separation_m"] is None and data["max_ee_speed_mps"] == 0.5
     json.dumps(data, allow_nan=False)
+
+
+def test_shield_slows_the_fixed_speed_and_counts_the_frames(capsys):
+    """Under the constant reduced policy every frame is slowed: reduced speed at most;
+    under scenario 4 (2 cycles, lean_in) the frames near the operator: slower, less
+    violation time than full speed on the same seed."""
+    reduced = run_json(capsys, "--shield", "reduced", "--sensor", "perfect")
+    assert reduced["shield"] == "reduced" and reduced["finished"]
+    assert reduced["shield_interventions"] == reduced["shield_decisions"] > 0
+    assert reduced["max_ee_speed_mps"] <= 0.42 + 1e-6  # the cell's reduced speed limit
+    near = run_json(capsys, "--shield", "scenario4", "--operator", "lean_in", "--cycles", "2")
+    assert 0 < near["shield_interventions"] < near["shield_decisions"]
+    plain = run_json(capsys, "--operator", "lean_in", "--cycles", "2")
+    assert "shield" not in plain and near["task_time_s"] > plain["task_time_s"]
+    assert near["violation_time_s"] < plain["violation_time_s"]
+    assert f"shield reduced:          {reduced['shield_decisions']} of" in simulate.render(reduced)

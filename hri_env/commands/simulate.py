@@ -1,5 +1,10 @@
 """Run the cell at a fixed speed (full or reduced every frame) and report its safety.
 
+With --shield NAME the fixed speed runs under NAME's shield: each frame the command is
+the fixed regime made no faster than that policy's command on the frame's observation
+(an override when the shield gives overrides), and the report counts the frames where
+the shield made it slower.
+
 Prints the task time, the minimum true separation (the smallest surface distance
 between the robot's and the operator's body capsules over every ground-truth
 sample), the maximum end-effector speed (over the control-rate states) and the
@@ -30,10 +35,11 @@ from hri_env.commands.arguments import (
 from hri_env.config import ConfigError
 from hri_env.human.replay import KeypointRecorder
 from hri_env.presets import OPERATOR_NAMES
-from hri_env.robot.command import Regime
+from hri_env.robot.command import Regime, SpeedCommand
 
 if TYPE_CHECKING:
     from hri_env.envs.judging import FrameJudge, FrameJudgement
+    from hri_env.policies.shield import ShieldedPolicy
     from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
     from hri_env.sim.report import RunSummary, RunTrace
     from hri_env.sim.video import EpisodeVideo
@@ -51,6 +57,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cycles", type=positive_int, default=20, help="task cycles (default: 20)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
     add_scene_arguments(parser)
+    parser.add_argument(
+        "--shield",
+        default="none",
+        metavar="NAME|FILE",
+        help="run the fixed speed under this policy's shield: never faster than its command",
+    )
     parser.add_argument("--plot", metavar="FILE.png", help="write the run's figure")
     parser.add_argument(
         "--record", metavar="FILE.npz", help="write the operator's true keypoints per frame"
@@ -75,6 +87,7 @@ def simulate(
     progress: bool = False,
     judge: list[FrameJudge] | None = None,
     video: EpisodeVideo | None = None,
+    shielded: ShieldedPolicy | None = None,
 ) -> RunTrace:
     """Run ``config`` with ``regime`` commanded every frame until every cycle is done.
 
@@ -88,6 +101,8 @@ def simulate(
         judge: When given (an empty list), receives the run's frame judge, which scored
             every frame as the env does (its ``metrics`` hold the judge's episode metrics).
         video: When given, is offered every frame with the judge's findings on it.
+        shielded: The fixed regime under a shield (``ShieldedPolicy`` of a constant
+            policy); it acts on every frame's observation (reset here with ``seed``).
 
     Returns:
         The run's trace.
@@ -95,13 +110,27 @@ def simulate(
     Raises:
         ValueError: For ``Regime.STOP`` or invalid settings.
     """
+    from hri_env.envs.cell_env import IiwaCellEnv
     from hri_env.envs.judging import FrameJudge
     from hri_env.sim.cell_sim import CellSimulation  # the simulation, loaded only to run
     from hri_env.sim.report import RunTrace
 
     if regime == Regime.STOP:
         raise ValueError("a run at Regime.STOP never finishes: use full or reduced")
-    sim = CellSimulation(cell, config)
+    env: IiwaCellEnv | None = None
+    if shielded is None:
+        sim = CellSimulation(cell, config)
+    else:  # the env's simulation, for the env's observation of each frame
+        env = IiwaCellEnv(
+            cell,
+            cycles=config.cycles,
+            operator=config.operator,
+            sensor=config.sensor,
+            frame_rate_hz=config.frame_rate_hz,
+            control_period_s=config.control_period_s,
+        )
+        sim = env.sim
+        shielded.reset(seed)
     trace = RunTrace()
     frame = sim.reset(np.random.default_rng(seed))
     frame_judge = FrameJudge(sim)
@@ -122,7 +151,11 @@ def simulate(
             bar.update(frame.cycles_completed - bar.n)
             if frame.finished or frame.t_s >= limit_s:
                 return trace
-            frame = sim.step(regime)
+            command: SpeedCommand = regime
+            if env is not None and shielded is not None:
+                command = shielded.act(env.observation_of(frame))
+                regime_name = IiwaCellEnv.regime_name(command)
+            frame = sim.step(command)
             judgement = frame_judge.judge(frame, regime_name)
             if video is not None:
                 _add_to_video(video, sim, frame, regime_name, judgement)
@@ -156,6 +189,18 @@ def run(args: argparse.Namespace) -> int:
         cell = load_cell(args.cell)
         config = SimulationConfig(cycles=args.cycles, operator=args.operator, sensor=args.sensor)
         regime = SPEEDS[args.speed]
+        shielded = None
+        if args.shield != "none":
+            from hri_env.policies import ConstantPolicy, load
+            from hri_env.policies.shield import ShieldedPolicy, reduced_fraction_of
+
+            shield = load(args.shield, cell)
+            shielded = ShieldedPolicy(
+                ConstantPolicy(regime),
+                shield,
+                reduced_fraction_of(cell),
+                action_kind=shield.action_kind,
+            )
         recorder = (
             None
             if args.record is None
@@ -188,6 +233,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=sys.stderr.isatty(),
                 judge=judges,
                 video=video,
+                shielded=shielded,
             )
             if video is not None:
                 video.save(args.video)
@@ -210,7 +256,7 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError, OSError) as exc:
         print(f"hri-env simulate: error: {exc}", file=sys.stderr)
         return 2
-    data = document(summary, args, judges[0])
+    data = document(summary, args, judges[0], shielded)
     print(json.dumps(data, indent=2) if args.json else render(data), end="\n" if args.json else "")
     return 0
 
@@ -225,9 +271,18 @@ JUDGE_KEYS = ("violation_time_s", "violations", "contacts", "unsafe_contacts")
 """The judge's episode metrics that ``simulate`` reports (the benchmark has them all)."""
 
 
-def document(summary: RunSummary, args: argparse.Namespace, judge: FrameJudge) -> dict[str, Any]:
-    """The JSON output: the run's settings, its summary (inf -> null), the judge's findings."""
+def document(
+    summary: RunSummary,
+    args: argparse.Namespace,
+    judge: FrameJudge,
+    shielded: ShieldedPolicy | None = None,
+) -> dict[str, Any]:
+    """The JSON output: the run's settings, its summary (inf -> null), the judge's findings.
+
+    Under a shield, ``shield`` and its counts (``shield_interventions``, ...) too.
+    """
     metrics = judge.metrics.as_dict()
+    shield = {"shield": args.shield, **shielded.counts()} if shielded is not None else {}
     return {
         "speed": args.speed,
         "seed": args.seed,
@@ -238,6 +293,7 @@ def document(summary: RunSummary, args: argparse.Namespace, judge: FrameJudge) -
         "separation": "min_distance_m: surface distance between robot and body capsules",
         **{key: metrics[key] for key in JUDGE_KEYS},
         "judge_reaction_time_s": judge.follow_time_s - judge.sim.executor.planning_time_s,
+        **shield,
         "plot": args.plot,
         "record": args.record,
         "video": args.video,
@@ -263,5 +319,10 @@ def render(data: dict[str, Any]) -> str:
         f"events; {data['unsafe_contacts']} unsafe of {data['contacts']} contacts "
         f"(reaction {data['judge_reaction_time_s']:.3f} s)",
     ]
+    if "shield" in data:
+        lines.append(
+            f"shield {data['shield']}:{' ' * max(1, 17 - len(data['shield']))}"
+            f"{data['shield_interventions']} of {data['shield_decisions']} frames slowed"
+        )
     lines += [f"wrote {data[k]}" for k in ("plot", "record", "video") if data[k]]
     return "\n".join(lines) + "\n"

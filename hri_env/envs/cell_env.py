@@ -138,6 +138,10 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         """The executor command of an action (raises ValueError when invalid)."""
         return decode_action(self.action_kind, action)
 
+    def observation_of(self, frame: FrameResult) -> Observation:
+        """The observation of a frame of :attr:`sim` (``hri-env simulate --shield``)."""
+        return self._observation(frame)
+
     @staticmethod
     def regime_name(command: SpeedCommand) -> str:
         """The regime a command counts as in the metrics."""

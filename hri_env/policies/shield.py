@@ -104,6 +104,9 @@ class ShieldedPolicy:
         reduced_fraction: The reduced regime's fraction of full speed in the cell
             (:func:`reduced_fraction_of`).
         name: Identifier; defaults to ``"<inner>+<shield>"``.
+        action_kind: The kind of the commands it gives; the inner's when None (a
+            continuous one lets a discrete inner slow to any override a continuous
+            shield allows).
 
     Attributes:
         decisions: Decisions since the last :meth:`reset`.
@@ -126,13 +129,14 @@ class ShieldedPolicy:
         shield: Policy,
         reduced_fraction: float,
         name: str | None = None,
+        action_kind: ActionKind | None = None,
     ) -> None:
         if not (math.isfinite(reduced_fraction) and 0.0 < reduced_fraction <= 1.0):
             raise ValueError(f"reduced_fraction must be in (0, 1], got {reduced_fraction!r}")
         self.policy = policy
         self.shield = shield
         self.reduced_fraction = float(reduced_fraction)
-        self.action_kind = ActionKind(policy.action_kind)
+        self.action_kind = ActionKind(policy.action_kind if action_kind is None else action_kind)
         self.name = name if name is not None else f"{policy.name}+{shield.name}"
         self.reset()
 
