@@ -179,3 +179,41 @@ def test_table_without_shield_has_no_shield_column():
         [RunRecord("full+s5", 0, {"task_time_s": 10.0, "shield_intervention_share": 0.25})]
     )
     assert summary_table(shielded).splitlines()[2].split()[-1] == "0.25"
+
+
+def test_shield_callback_logs_the_share_of_overridden_training_steps():
+    pytest.importorskip("stable_baselines3")
+    from types import SimpleNamespace
+
+    from hri_env.training.callbacks import ShieldCallback
+
+    logged: dict[str, float] = {}
+    callback = ShieldCallback()
+    callback.model = SimpleNamespace(logger=SimpleNamespace(record=logged.__setitem__))
+    for flags in ([True, False], [False, False], [True, True]):  # 2 envs, 3 steps
+        callback.locals = {"infos": [{"shield_intervened": f} for f in flags]}
+        assert callback._on_step()
+    callback._on_rollout_end()
+    assert logged == {"shield/intervention_share": 3 / 6}
+    assert callback.steps == 0  # counted afresh each rollout
+
+
+def test_model_metadata_validates_its_shield():
+    from hri_env.policies.sb3 import ModelMetadata
+
+    data = {
+        "algorithm": "PPO",
+        "env_id": "hri_env/X-v0",
+        "observation_keys": ["distances_m"],
+        "action_type": "discrete",
+        "training_seed": 0,
+        "timesteps": 1,
+        "cell_file": "",
+        "created": "2026-01-01T00:00:00+00:00",
+        "hri_env_version": "0",
+        "shield": {"name": "s4", "source": "s4.toml", "policy_file": "name = 's4'"},
+    }
+    assert ModelMetadata.from_mapping(data).shield["name"] == "s4"
+    assert ModelMetadata.from_mapping({**data, "shield": None}).shield is None
+    with pytest.raises(ConfigError, match="key 'shield': must be null or an object with name"):
+        ModelMetadata.from_mapping({**data, "shield": {"name": "s4"}}, "m.zip")

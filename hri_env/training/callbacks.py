@@ -69,6 +69,30 @@ class LagrangianCallback(BaseCallback):
         self.logger.record("cost/multiplier", self.multiplier)
 
 
+class ShieldCallback(BaseCallback):
+    """Logs the share of training steps whose action the shield overrode, per rollout.
+
+    Reads ``info["shield_intervened"]``
+    (:class:`~hri_env.envs.wrappers.ShieldAction`) as ``shield/intervention_share``.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.steps = 0
+        self.interventions = 0
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            self.steps += 1
+            self.interventions += bool(info.get("shield_intervened", False))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.steps:
+            self.logger.record("shield/intervention_share", self.interventions / self.steps)
+        self.steps = self.interventions = 0
+
+
 def safety_key(summary: dict[str, float]) -> tuple[float, float, float]:
     """Safety-first order of evaluations: fewest unsafe contacts, least violation, fastest.
 

@@ -39,7 +39,12 @@ from hri_env.policies.sb3 import (
     SB3Policy,
     save_with_metadata,
 )
-from hri_env.training.callbacks import CheckpointCallback, EvaluationCallback, LagrangianCallback
+from hri_env.training.callbacks import (
+    CheckpointCallback,
+    EvaluationCallback,
+    LagrangianCallback,
+    ShieldCallback,
+)
 from hri_env.training.config import NO_SHIELD, TrainConfig
 
 POLICY = "MultiInputPolicy"
@@ -286,6 +291,8 @@ class Trainer:
                 cost.initial_multiplier if multiplier is None else multiplier,
             )
             callbacks.append(self.lagrangian)
+        if self.config.shield != NO_SHIELD:
+            callbacks.append(ShieldCallback())
         best_path = self.out / "best_model.zip"
         evaluation = EvaluationCallback(
             self.config.evaluation.every_steps,
