@@ -127,13 +127,14 @@ def test_a_shield_that_does_not_load_names_the_key(tmp_path):
 
 
 def test_benchmark_shield_counts_interventions_in_record_results_and_table(tmp_path, capsys):
-    """full under scenario 5 on walk_past: the shield overrides part of the decisions."""
+    """full and scenario 5 under scenario 5 on walk_past: full is overridden in part of
+    the decisions and then runs exactly as scenario 5; scenario 5 never is."""
     out = tmp_path / "bench"
     code = main(
         [
             "benchmark",
             "--policies",
-            "full,reduced",
+            "full,scenario5",
             "--shield",
             "scenario5",
             "--seeds",
@@ -156,15 +157,16 @@ def test_benchmark_shield_counts_interventions_in_record_results_and_table(tmp_p
     assert max(len(line) for line in table.splitlines()) <= 100
     document = json.loads((out / "results.json").read_text())
     assert document["config"]["shield"] == "scenario5"
-    full, reduced = document["results"]
-    assert (full["policy"], reduced["policy"]) == ("full+scenario5", "reduced+scenario5")
+    full, itself = document["results"]
+    assert (full["policy"], itself["policy"]) == ("full+scenario5", "scenario5+scenario5")
     assert full["shield_decisions"] == full["steps"]
     assert 0 < full["shield_interventions"] < full["steps"]
     assert full["shield_intervention_share"] == pytest.approx(
         full["shield_interventions"] / full["steps"]
     )
-    # Under scenario 5, reduced is overridden only by its stops: fewer than full.
-    assert reduced["shield_interventions"] < full["shield_interventions"]
+    assert itself["shield_interventions"] == 0
+    for key in ("task_time_s", "violation_time_s", "time_full_s", "time_stopped_s"):
+        assert full[key] == itself[key]  # full under scenario 5's shield is scenario 5
     assert document["summary"]["full+scenario5"]["shield_intervention_share"]["n"] == 1
     assert "shield_interventions" in (out / "results.csv").read_text().splitlines()[0]
 

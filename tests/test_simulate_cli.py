@@ -176,4 +176,4 @@ def test_shield_slows_the_fixed_speed_and_counts_the_frames(capsys):
     plain = run_json(capsys, "--operator", "lean_in", "--cycles", "2")
     assert "shield" not in plain and near["task_time_s"] > plain["task_time_s"]
     assert near["violation_time_s"] < plain["violation_time_s"]
-    assert f"shield reduced:          {reduced['shield_decisions']} of" in simulate.render(reduced)
+    assert f"shield reduced:           {reduced['shield_decisions']} of" in simulate.render(reduced)

@@ -321,7 +321,7 @@ def render(data: dict[str, Any]) -> str:
     ]
     if "shield" in data:
         lines.append(
-            f"shield {data['shield']}:{' ' * max(1, 17 - len(data['shield']))}"
+            f"{'shield ' + data['shield'] + ':':<25} "
             f"{data['shield_interventions']} of {data['shield_decisions']} frames slowed"
         )
     lines += [f"wrote {data[k]}" for k in ("plot", "record", "video") if data[k]]

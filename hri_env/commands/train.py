@@ -69,6 +69,12 @@ def run(args: argparse.Namespace) -> int:
         f"trained {result.timesteps} steps ({result.steps_per_s:.0f} env steps/s); "
         f"last evaluation: x{last['task_time_over_full']:.2f} full task time, "
         f"{last['violation_time_s']:.2f} s violation, {last['unsafe_contacts']:g} unsafe contacts"
+        + (
+            f", shield {config.shield} overrode {last['shield_intervention_share']:.0%} of "
+            "the decisions"
+            if "shield_intervention_share" in last
+            else ""
+        )
     )
     print(f"wrote {result.model_path}" + (f" and {result.best_path}" if result.best_path else ""))
     return 0
