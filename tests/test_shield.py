@@ -65,7 +65,8 @@ class RandomCommand:
 class Closeness:
     """A continuous policy: half the closest visible distance in m, clipped to [0, 1].
 
-    Raises ValueError on a missing key and on NaN in a visible row, as a real policy does.
+    Raises KeyError on a missing key (the shield takes it for a malformed observation,
+    as ValueError) and ValueError on NaN in a visible row.
     """
 
     action_kind = C
@@ -75,11 +76,8 @@ class Closeness:
         """Stateless."""
 
     def act(self, observation: Observation) -> float:
-        try:
-            distances = np.asarray(observation["distances_m"]).reshape(N_H, N_R)
-            visible = np.asarray(observation["visible"]) != 0
-        except KeyError as exc:
-            raise ValueError(f"observation lacks {exc}") from None
+        distances = np.asarray(observation["distances_m"]).reshape(N_H, N_R)
+        visible = np.asarray(observation["visible"]) != 0
         seen = distances[visible]
         if np.isnan(seen).any():
             raise ValueError("NaN on a visible row")

@@ -188,7 +188,8 @@ class ShieldAction(gym.Wrapper):
     - at the episode's end, ``episode_metrics`` gains the counts
       (:func:`~hri_env.policies.shield.shield_metrics`).
 
-    A shield that raises ``ValueError`` on the observation gives a stop (fail safe).
+    A shield that raises on a malformed observation gives a stop (fail safe, as
+    :class:`~hri_env.policies.shield.ShieldedPolicy`).
     The counts (``decisions``, ``interventions``, ``failures``) cover the episode so far.
 
     Args:

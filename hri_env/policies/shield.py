@@ -94,9 +94,9 @@ class ShieldedPolicy:
     """A policy whose command is the inner policy's, made no faster than the shield's.
 
     Fail safe: when the shield or the inner policy raises ``ValueError`` (a malformed
-    observation) or answers something that is not a command (a NaN override), the
-    command is a stop. Both are asked every decision, so stateful policies (hold timers)
-    see every observation.
+    observation; a ``KeyError`` or ``IndexError`` too) or answers something that is not
+    a command (a NaN override), the command is a stop. Both are asked every decision,
+    so stateful policies (hold timers) see every observation.
 
     Args:
         policy: The inner policy; the result is of its action kind.
@@ -202,9 +202,14 @@ def shield_metrics(decisions: int, interventions: int, failures: int = 0) -> dic
     }
 
 
+MALFORMED: tuple[type[Exception], ...] = (ValueError, LookupError)
+"""What a policy raises on a malformed observation: ``ValueError`` (the protocol), or a
+``KeyError``/``IndexError`` of a missing key or a short array."""
+
+
 def ask_command(policy: Policy, observation: Observation) -> SpeedCommand | None:
-    """The policy's command; None (fail safe) when it raised ValueError or gave no command."""
+    """The policy's command; None (fail safe) on :data:`MALFORMED` or an invalid command."""
     try:
         return parse_command(policy.act(observation))
-    except ValueError:
+    except MALFORMED:
         return None
