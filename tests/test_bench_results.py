@@ -174,7 +174,7 @@ def test_default_table_fits_100_columns_with_the_safety_columns_first():
         assert cells[5] == "14.7 ± 0.6" and cells[6] == "2"  # counts: mean ± std, or the integer
     assert lines[-1].startswith("a_policy") and "…" in lines[-1]
     wide = summary_table(summarize(many), wide=True).splitlines()
-    assert len(_columns(wide[0])) == 2 + len(TABLE_COLUMNS)
+    assert len(_columns(wide[0])) == 2 + len(TABLE_COLUMNS) - 1  # no shield: no shield column
     assert "a_policy_with_a_rather_long_file_name" in wide[-1]
 
 
@@ -189,7 +189,7 @@ def test_markdown_report():
     assert cells[:4] == ["full", "2/2", "105.0 ± 7.1", "1.00 ± 0.00"]
     # results.md keeps every column; counts as integers where the seeds agree
     header = [c.strip() for c in table[0].strip("|").split("|")]
-    assert len(header) == 2 + len(TABLE_COLUMNS)
+    assert len(header) == 2 + len(TABLE_COLUMNS) - 1  # no shield: no shield column
     assert cells[header.index("unsafe")] == "0"
     assert cells[header.index("viol events")] == "3.0 ± 1.4"
 
