@@ -219,3 +219,18 @@ def test_model_metadata_validates_its_shield():
     assert ModelMetadata.from_mapping({**data, "shield": None}).shield is None
     with pytest.raises(ConfigError, match="key 'shield': must be null or an object with name"):
         ModelMetadata.from_mapping({**data, "shield": {"name": "s4"}}, "m.zip")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["benchmark", "--policies", "full", "--shield", "nope", "--seeds", "1"],
+        ["simulate", "--shield", "nope", "--cycles", "1"],
+        ["deploy", "--dry-run", "--shield", "nope", "--duration", "1"],
+    ],
+)
+def test_an_unknown_shield_is_an_argument_error(argv, tmp_path, capsys):
+    out = ["--log", str(tmp_path)] if argv[0] == "deploy" else []
+    out += ["--out", str(tmp_path)] if argv[0] == "benchmark" else []
+    assert main([*argv, *out]) == 2
+    assert "unknown policy 'nope'" in capsys.readouterr().err
