@@ -279,3 +279,26 @@ def test_longer_runs_of_each_algorithm_train_save_and_benchmark(tmp_path, config
         progress=False,
     )
     assert not outcome.failures and outcome.records[0].completed
+
+
+def test_initial_action_sets_the_untrained_mean(tmp_path):
+    from hri_env import ENV_IDS
+    from hri_env.training.trainer import Trainer, build_vec_env
+
+    data = {
+        "algorithm": "PPO",
+        "env_id": ENV_IDS[1],
+        "initial_action": 0.8,
+        "n_envs": 1,
+        "env": {"cycles": 1},
+        "hyperparameters": {"n_steps": 64, "batch_size": 32},
+    }
+    trainer = Trainer(parse_train_config(data), tmp_path, progress=False)
+    model = trainer._new_model(build_vec_env(trainer.config))
+    obs = model.observation_space.sample()
+    mean = model.policy.get_distribution(model.policy.obs_to_tensor(obs)[0]).distribution.mean.detach()
+    assert float(mean.reshape(-1)[0]) == pytest.approx(0.8, abs=0.05)  # weights start near 0
+    with pytest.raises(ConfigError, match="initial_action"):
+        parse_train_config({**data, "env_id": ENV_IDS[0]})
+    with pytest.raises(ConfigError, match="initial_action"):
+        parse_train_config({**data, "initial_action": 1.5})

@@ -54,6 +54,7 @@ _ROOT_KEYS = (
     "sensor",
     "operators",
     "shield",
+    "initial_action",
     "timesteps",
     "seed",
     "n_envs",
@@ -140,6 +141,7 @@ class TrainConfig:
     sensor: str = "nominal"
     operators: tuple[str, ...] = ("replace_object",)
     shield: str = "none"
+    initial_action: float | None = None
     timesteps: int = 100_000
     seed: int = 0
     n_envs: int = 2
@@ -170,6 +172,7 @@ class TrainConfig:
             "sensor": self.sensor,
             "operators": list(self.operators),
             "shield": self.shield,
+            "initial_action": self.initial_action,
             "timesteps": self.timesteps,
             "seed": self.seed,
             "n_envs": self.n_envs,
@@ -250,6 +253,7 @@ def parse_train_config(data: Mapping[str, Any], path: str | Path = "<memory>") -
         sensor=root.string("sensor", "nominal", choices=SENSOR_PRESETS),
         operators=tuple(operators),
         shield=_shield(root, path, cell),
+        initial_action=_initial_action(root, action_type, algorithm),
         timesteps=_integer(root, "timesteps", 100_000, minimum=1),
         seed=_integer(root, "seed", 0, minimum=0),
         n_envs=_integer(root, "n_envs", 2, minimum=1),
@@ -262,6 +266,15 @@ def parse_train_config(data: Mapping[str, Any], path: str | Path = "<memory>") -
         source=str(path),
     )
     return config
+
+
+def _initial_action(root: Table, action_type: str, algorithm: str) -> float | None:
+    value = root.optional_number("initial_action", min_value=0.0, max_value=1.0)
+    if value is not None and (action_type != "continuous" or algorithm not in ("PPO", "A2C")):
+        raise root.error(
+            "initial_action", f"applies to PPO and A2C on the continuous env, not {algorithm} here"
+        )
+    return value
 
 
 def _check_operator(table: Table, key: str, name: str) -> None:

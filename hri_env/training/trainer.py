@@ -196,7 +196,7 @@ class Trainer:
 
     def _new_model(self, vec_env: Any) -> Any:
         algorithm = getattr(sb3, self.config.algorithm)
-        return algorithm(
+        model = algorithm(
             POLICY,
             vec_env,
             seed=self.config.seed,
@@ -205,6 +205,12 @@ class Trainer:
             verbose=self.verbose,
             **self.config.hyperparameters,
         )
+        if self.config.initial_action is not None:
+            import torch
+
+            with torch.no_grad():  # the mean action is action_net(features): start at the bias
+                model.policy.action_net.bias.fill_(self.config.initial_action)
+        return model
 
     def _resumed_model(self, vec_env: Any) -> tuple[Any, Any, dict[str, Any]]:
         latest = self.checkpoints / "latest.json"
