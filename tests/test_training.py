@@ -296,7 +296,8 @@ def test_initial_action_sets_the_untrained_mean(tmp_path):
     trainer = Trainer(parse_train_config(data), tmp_path, progress=False)
     model = trainer._new_model(build_vec_env(trainer.config))
     obs = model.observation_space.sample()
-    mean = model.policy.get_distribution(model.policy.obs_to_tensor(obs)[0]).distribution.mean.detach()
+    distribution = model.policy.get_distribution(model.policy.obs_to_tensor(obs)[0])
+    mean = distribution.distribution.mean.detach()
     assert float(mean.reshape(-1)[0]) == pytest.approx(0.8, abs=0.05)  # weights start near 0
     with pytest.raises(ConfigError, match="initial_action"):
         parse_train_config({**data, "env_id": ENV_IDS[0]})
