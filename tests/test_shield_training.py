@@ -153,7 +153,7 @@ def test_benchmark_shield_counts_interventions_in_record_results_and_table(tmp_p
     )
     assert code == 0
     table = capsys.readouterr().out
-    assert "shielded" in table.splitlines()[0]
+    assert "shielded" in table.splitlines()[0] and "scenario5+scenario5" in table
     assert max(len(line) for line in table.splitlines()) <= 100
     document = json.loads((out / "results.json").read_text())
     assert document["config"]["shield"] == "scenario5"
@@ -180,7 +180,10 @@ def test_table_without_shield_has_no_shield_column():
     shielded = summarize(
         [RunRecord("full+s5", 0, {"task_time_s": 10.0, "shield_intervention_share": 0.25})]
     )
-    assert summary_table(shielded).splitlines()[2].split()[-1] == "0.25"
+    lines = summary_table(shielded).splitlines()
+    assert lines[2].split()[-1] == "25%"
+    assert "x full" not in lines[0]  # full did not run (under --shield it runs shielded)
+    assert "x full" in summary_table(shielded, wide=True).splitlines()[0]
 
 
 def test_shield_callback_logs_the_share_of_overridden_training_steps():

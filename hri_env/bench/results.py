@@ -57,7 +57,7 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("admissible_contacts", "admissible", COUNT),
     ("max_contact_speed_ratio", "max v/v_PFL", ".2f"),
     ("cycles", "cycles", COUNT),
-    ("shield_intervention_share", "shielded", ".2f"),
+    ("shield_intervention_share", "shielded", ".0%"),
 )
 """Every summary table column (``--wide`` and ``results.md``): (statistic key, header,
 number format or :data:`COUNT`)."""
@@ -72,6 +72,9 @@ DEFAULT_TABLE_KEYS: tuple[str, ...] = (
 )
 """The columns of the printed table by default, in this order, after ``policy`` and
 ``done``: what a safety engineer reads first. It fits :data:`TABLE_WIDTH` columns."""
+
+RATIO_KEY = "task_time_ratio"
+"""The ``x full`` statistic (absent when the reference policy did not run)."""
 
 SHIELD_TABLE_KEY = "shield_intervention_share"
 """The column (share of decisions a shield overrode) that the default table adds when a
@@ -344,7 +347,8 @@ def summary_table(
     Cells are ``mean ± std`` over seeds (just the mean for one seed; counts as in
     :meth:`Stat.format`); ``done`` counts the runs that finished all cycles. The text
     table has the :data:`DEFAULT_TABLE_KEYS` columns (and ``shielded``, the share of
-    decisions a shield overrode, when a policy ran under one) and keeps to
+    decisions a shield overrode, when a policy ran under one; then without ``x full``
+    when no policy has it, as under ``--shield``, where ``full`` ran shielded) and keeps to
     :data:`TABLE_WIDTH` characters, shortening long policy names with ``…``; ``wide``
     (and ``markdown``) give every column of :data:`TABLE_COLUMNS` and full names.
     """
@@ -354,6 +358,8 @@ def summary_table(
     else:
         by_key = {key: (key, title, spec) for key, title, spec in TABLE_COLUMNS}
         keys = DEFAULT_TABLE_KEYS + ((SHIELD_TABLE_KEY,) if shielded else ())
+        if shielded and not any(RATIO_KEY in s.stats for s in summaries.values()):
+            keys = tuple(k for k in keys if k != RATIO_KEY)  # all '-': room for the names
         columns = tuple(by_key[key] for key in keys)
     header = ["policy", "done", *(title for _, title, _ in columns)]
     rows = []
