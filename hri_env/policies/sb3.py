@@ -523,6 +523,7 @@ class SB3Policy:
         # mode and re-validates the observation each call (about 2/3 of its ~450 us).
         import torch
 
+        torch.set_num_threads(1)  # batch-1 forwards: a thread pool only adds waiting
         self._no_grad = torch.no_grad
         self._as_tensor = torch.as_tensor
         self._network = self.model.policy

@@ -70,6 +70,19 @@ class TrainResult:
     steps_per_s: float
 
 
+def single_torch_thread() -> None:
+    """Run torch on one thread in this process.
+
+    The networks here are small MLPs on batches of a few observations: a thread pool
+    gains nothing, and on a busy machine its threads wait for each other (measured: 13
+    env steps/s with torch's default 2 threads under load, most samples in
+    ``Linear.forward``).
+    """
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def build_env(
     config: TrainConfig, operator: str | None = None, *, shielded: bool = True
 ) -> gym.Env:
@@ -260,6 +273,7 @@ class Trainer:
         """
         total = self.config.timesteps if timesteps is None else timesteps
         self.out.mkdir(parents=True, exist_ok=True)
+        single_torch_thread()
         atomic_write(self.out / "config.json", json.dumps(self.config.as_dict(), indent=2) + "\n")
         vec_env = build_vec_env(self.config)
         state: dict[str, Any] = {}
