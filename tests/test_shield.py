@@ -112,8 +112,8 @@ def observation_of(rng: np.random.Generator, time_s: float, kind: str) -> Observ
     return obs
 
 
-SHIELDS = ("scenario3", "scenario4", "scenario5", "closeness")
-INNERS = ("full", "reduced", "random_discrete", "random_continuous", "closeness")
+SHIELDS = ("scenario3", "scenario4", "scenario5", "ssm_dynamic", "closeness")
+INNERS = ("full", "reduced", "random_discrete", "random_continuous", "ssm_dynamic", "closeness")
 KINDS = ("valid", "valid", "hidden", "nan_hidden", "nan_visible", "missing", "time_back")
 
 

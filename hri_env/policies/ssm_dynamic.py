@@ -267,8 +267,13 @@ class DynamicSSMPolicy:
 
     def act(self, observation: Observation) -> SpeedCommand:
         """The held override (continuous) or the fastest regime within it (discrete)."""
-        time_s = float(np.asarray(observation["time_s"]).reshape(-1)[0])
-        applied = self._hold.update(self.override(observation), time_s)
+        override = self.override(observation)
+        if "time_s" not in observation:
+            raise ValueError("observation lacks key 'time_s'")
+        time = np.asarray(observation["time_s"]).reshape(-1)
+        if time.size != 1:
+            raise ValueError(f"observation time_s must hold one value, got shape {time.shape}")
+        applied = self._hold.update(override, float(time[0]))
         if self.action_kind is ActionKind.DISCRETE:
             return regime_within(applied, self.reduced_fraction)
         return applied
