@@ -16,8 +16,14 @@ _ENVS: dict[str, str] = {
 
 ENV_IDS: tuple[str, ...] = tuple(f"hri_env/{name}" for name in _ENVS)
 
+OPERATOR_ENV_ID = "hri_env/IiwaCellOperator-v1"
+"""The env in which the person is the agent (``hri-env train-operator``); not in
+``ENV_IDS``, which lists the robot's envs."""
+
 for _name, _entry_point in _ENVS.items():
     if f"hri_env/{_name}" not in gym.registry:
         gym.register(id=f"hri_env/{_name}", entry_point=_entry_point)
+if OPERATOR_ENV_ID not in gym.registry:
+    gym.register(id=OPERATOR_ENV_ID, entry_point="hri_env.envs.operator_env:IiwaOperatorEnv")
 
-__all__ = ["ENV_IDS", "__version__"]
+__all__ = ["ENV_IDS", "OPERATOR_ENV_ID", "__version__"]

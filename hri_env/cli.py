@@ -39,6 +39,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "hri_env.commands.train",
         "train a speed-modulation policy with stable-baselines3 from a config file",
     ),
+    "train-operator": (
+        "hri_env.commands.train_operator",
+        "train a learned operator (worker or adversary) against a fixed robot policy",
+    ),
     "simulate": ("hri_env.commands.simulate", "run the cell at a fixed speed and report safety"),
     "speed": ("hri_env.commands.speed", "measure the simulation's real-time factor and step rate"),
     "import-motion": (

@@ -29,6 +29,7 @@ from tqdm import tqdm
 from hri_env.bench.results import RunRecord, Timeline
 from hri_env.cell import CellSpec, load_cell
 from hri_env.human import OPERATOR_NAMES
+from hri_env.human.learned import is_learned, model_path
 from hri_env.human.motions import PREFIX as MOTIONS_PREFIX
 from hri_env.human.motions import clip_files, is_motions
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
@@ -69,8 +70,8 @@ class BenchmarkConfig:
         policies: Policy names or files (``policies.load`` accepts them).
         seeds: Episode seeds; each policy runs once per seed.
         cycles: Task cycles per episode.
-        operator: Operator name (``hri_env.human.OPERATOR_NAMES``), ``motions:DIR`` or a
-            recording file.
+        operator: Operator name (``hri_env.human.OPERATOR_NAMES``), ``motions:DIR``,
+            ``learned:MODEL.zip`` or a recording file.
         sensor: Sensor preset, one of :data:`SENSORS`.
         cell: Cell file; the default cell when None.
         jobs: Worker processes (1 runs in this process).
@@ -105,10 +106,12 @@ class BenchmarkConfig:
             raise ValueError(f"unknown sensor '{self.sensor}'; choose one of {', '.join(SENSORS)}")
         if is_motions(self.operator):
             clip_files(self.operator[len(MOTIONS_PREFIX) :])
+        elif is_learned(self.operator):
+            model_path(self.operator)
         elif self.operator not in OPERATOR_NAMES and not Path(self.operator).is_file():
             raise ValueError(
                 f"unknown operator '{self.operator}'; choose one of {', '.join(OPERATOR_NAMES)}, "
-                "motions:DIR or give the path of a recording file"
+                "motions:DIR, learned:MODEL.zip or give the path of a recording file"
             )
 
     def env_kwargs(self) -> dict[str, Any]:

@@ -98,9 +98,10 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--operator",
         default="replace_object",
-        metavar="NAME|FILE|motions:DIR",
-        help=f"{', '.join(OPERATOR_NAMES)}, a recording file, or motions:DIR for the BVH clips "
-        "of a folder, randomized per episode (default: %(default)s)",
+        metavar="NAME|FILE|motions:DIR|learned:MODEL.zip",
+        help=f"{', '.join(OPERATOR_NAMES)}, a recording file, motions:DIR for the BVH clips "
+        "of a folder, randomized per episode, or learned:MODEL.zip for an operator trained by "
+        "hri-env train-operator (default: %(default)s)",
     )
     parser.add_argument(
         "--sensor",

@@ -836,7 +836,8 @@ def make_operator(name_or_path: str | Path, **layout: object) -> Operator:
 
     Args:
         name_or_path: One of ``OPERATOR_NAMES``, ``motions:DIR`` (a folder of BVH clips,
-            :mod:`hri_env.human.motions`) or the path of a recording (.npz).
+            :mod:`hri_env.human.motions`), ``learned:PATH`` (a ``train-operator`` model,
+            :mod:`hri_env.human.learned`) or the path of a recording (.npz).
         **layout: Keyword arguments of :class:`ScriptedOperator` (cell layout and
             ranges); ignored by "none" and by replays.
 
@@ -849,10 +850,14 @@ def make_operator(name_or_path: str | Path, **layout: object) -> Operator:
         return NoOperator()
     if is_motions(name_or_path):
         return motion_operator(name_or_path, **layout)  # type: ignore[arg-type]
+    if isinstance(name_or_path, str) and name_or_path.startswith("learned:"):
+        from hri_env.human.learned import learned_operator  # imports this module
+
+        return learned_operator(name_or_path, **layout)
     path = Path(name_or_path)
     if path.is_file():
         return ReplayOperator(path)
     raise ValueError(
         f"unknown operator {str(name_or_path)!r}: expected one of {', '.join(OPERATOR_NAMES)}, "
-        "motions:DIR or the path of an existing recording file (.npz)"
+        "motions:DIR, learned:MODEL.zip or the path of an existing recording file (.npz)"
     )

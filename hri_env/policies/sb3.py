@@ -31,11 +31,14 @@ import numpy as np
 from hri_env import ENV_IDS, __version__
 from hri_env.config import ConfigError, Table
 from hri_env.fileio import atomic_path
+from hri_env.human.controlled import ACTION_SIZE, observation_shapes
 from hri_env.observation import Observation, observation_space
 from hri_env.robot.command import ActionKind, Regime, SpeedCommand
 
-ActionType = Literal["discrete", "continuous"]
-ACTION_TYPES: tuple[str, ...] = ("discrete", "continuous")
+ActionType = Literal["discrete", "continuous", "operator"]
+ACTION_TYPES: tuple[str, ...] = ("discrete", "continuous", "operator")
+"""``operator``: a learned operator (``hri-env train-operator``), a Box of the person's
+velocity commands (``human.controlled``); the others command the robot."""
 ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "DQN", "PPO", "SAC", "TD3")
 """stable-baselines3 algorithm classes a model file may name."""
 
@@ -187,7 +190,8 @@ class ModelMetadata:
             raise ConfigError(path, "<file>", "must be a JSON object")
         table = Table(data, path)
         keys = tuple(table.strings("observation_keys"))
-        known = tuple(observation_space().keys())
+        operator = data.get("action_type") == "operator"
+        known = tuple(observation_shapes() if operator else observation_space().keys())
         unknown = [k for k in keys if k not in known]
         if not keys or unknown:
             raise table.error(
@@ -296,6 +300,8 @@ def _action_type(action_space: Any) -> ActionType | None:
         return "discrete"
     if type(action_space).__name__ == "Box" and shape == (1,):
         return "continuous"
+    if type(action_space).__name__ == "Box" and shape == (ACTION_SIZE,):
+        return "operator"
     return None
 
 
@@ -489,6 +495,13 @@ class SB3Policy:
         return policy
 
     def _setup(self, model: Any, metadata: ModelMetadata, deterministic: bool, name: str) -> None:
+        if metadata.action_type == "operator":
+            raise ConfigError(
+                self.model_path,
+                "action_type",
+                "is a learned operator (hri-env train-operator), not a robot policy: give it "
+                f"as --operator learned:{self.model_path}",
+            )
         self.model = model
         self.metadata = metadata
         self._check_model()
@@ -583,3 +596,63 @@ class SB3Policy:
 
     def __repr__(self) -> str:
         return f"SB3Policy({str(self.model_path)!r}, deterministic={self.deterministic})"
+
+
+class OperatorController:
+    """A learned operator's model as a function: observation dict -> action (deterministic).
+
+    Observations are normalized as in training; a non-finite observation or action gives
+    the zero action (the person keeps still).
+
+    Args:
+        model: A stable-baselines3 model with the operator's action space.
+        metadata: Its metadata (``action_type`` ``operator``).
+    """
+
+    def __init__(self, model: Any, metadata: ModelMetadata) -> None:
+        import torch
+
+        self.model = model
+        self.metadata = metadata
+        self._no_grad = torch.no_grad
+        self._as_tensor = torch.as_tensor
+        self._network = model.policy
+        self._network.set_training_mode(False)
+        space = model.action_space
+        self._low, self._high = space.low.astype(float), space.high.astype(float)
+        spaces = model.observation_space.spaces
+        self._dtypes = {k: spaces[k].dtype for k in metadata.observation_keys}
+
+    @classmethod
+    def load(cls, path: str | Path) -> OperatorController:
+        """Load a ``train-operator`` model zip.
+
+        Raises:
+            ConfigError: Missing file, no metadata, or not an operator model.
+        """
+        metadata = read_metadata(path)
+        if metadata is None or metadata.action_type != "operator":
+            found = "no hri_env metadata" if metadata is None else metadata.action_type
+            raise ConfigError(
+                path, "action_type", f"not a learned operator (train-operator); found {found}"
+            )
+        model = getattr(_import_sb3(), metadata.algorithm).load(path, device="cpu")
+        if _action_type(model.action_space) != "operator":
+            raise ConfigError(path, "action_type", f"model action space {model.action_space}")
+        return cls(model, metadata)
+
+    def __call__(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        """The action for one observation (the model's mode, clipped to its Box)."""
+        inputs = {k: np.asarray(observation[k]) for k in self.metadata.observation_keys}
+        if not all(np.isfinite(v).all() for v in inputs.values()):
+            return np.zeros(ACTION_SIZE)
+        if self.metadata.normalization is not None:
+            inputs = self.metadata.normalization.apply(inputs)
+        inputs = {k: v.astype(self._dtypes[k], copy=False) for k, v in inputs.items()}
+        with self._no_grad():
+            batch = {k: self._as_tensor(v[None]) for k, v in inputs.items()}
+            action = self._network._predict(batch, deterministic=True)[0].numpy()
+        action = np.asarray(action, dtype=float)
+        if not np.isfinite(action).all():
+            return np.zeros(ACTION_SIZE)
+        return np.clip(action, self._low, self._high)

@@ -203,6 +203,12 @@ class CellSimulation:
         self._ahead: dict[float, tuple[FloatArray, CapsuleSet]] = {}
         self._reactive = reacts_to_robot(self.operator)
 
+    def set_operator(self, operator: Operator) -> None:
+        """Use ``operator`` (an object, e.g. one an env controls) from the next reset on."""
+        self.operator = operator
+        self._reactive = reacts_to_robot(operator)
+        self._ahead = {}
+
     @property
     def operator_names(self) -> tuple[str, ...]:
         """Operator names accepted by :class:`SimulationConfig`."""

@@ -152,6 +152,7 @@ class EvaluationCallback(BaseCallback):
         save_best: Called with the new best evaluation to save the model.
         history_path: ``evaluations.json``, rewritten after each evaluation.
         history: Earlier evaluations (a resumed run).
+        best_key: Orders evaluations, the smallest best (default :func:`safety_key`).
     """
 
     def __init__(
@@ -165,9 +166,11 @@ class EvaluationCallback(BaseCallback):
         save_best: Callable[[dict[str, float]], None],
         history_path: Path,
         history: list[dict[str, Any]] | None = None,
+        best_key: Callable[[dict[str, Any]], tuple[float, ...]] = safety_key,
     ) -> None:
         super().__init__()
         self.every_steps = every_steps
+        self._best_key = best_key
         self._make_env = make_env
         self._make_full_env = make_full_env
         self._make_policy = make_policy
@@ -201,7 +204,7 @@ class EvaluationCallback(BaseCallback):
             "timesteps": int(self.num_timesteps),
             **evaluate(self._env, self._make_policy(), self.seeds, self.cycles, self._full),
         }
-        is_best = self.best is None or safety_key(summary) < safety_key(self.best)
+        is_best = self.best is None or self._best_key(summary) < self._best_key(self.best)
         summary["best"] = is_best
         if is_best:
             self.best = summary

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hri_env import ENV_IDS
+from hri_env import ENV_IDS, OPERATOR_ENV_ID
 from hri_env.cell.tables import root_table, sub_table
 from hri_env.config import ConfigError, Table, read_toml
 from hri_env.presets import OPERATOR_NAMES, SENSOR_PRESETS
@@ -34,8 +34,12 @@ CONTINUOUS_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "PPO", "SAC", "TD3")
 TRAIN_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "DQN", "PPO", "SAC", "TD3")
 """Every algorithm a training config may name."""
 
-ENV_ACTION_TYPE: dict[str, str] = {ENV_IDS[0]: "discrete", ENV_IDS[1]: "continuous"}
-"""Env id -> the action type of its models."""
+ENV_ACTION_TYPE: dict[str, str] = {
+    ENV_IDS[0]: "discrete",
+    ENV_IDS[1]: "continuous",
+    OPERATOR_ENV_ID: "operator",
+}
+"""Env id -> the action type of its models (``operator``: ``hri-env train-operator``)."""
 
 COST_MODES: tuple[str, ...] = ("none", "shaping", "lagrangian")
 """How ``info["cost"]`` enters training: ignored, a fixed penalty, or a learned multiplier."""
@@ -215,14 +219,26 @@ def apply_overrides(data: dict[str, Any], overrides: Iterable[str], path: str | 
         table[leaf] = parsed
 
 
-def parse_train_config(data: Mapping[str, Any], path: str | Path = "<memory>") -> TrainConfig:
+def parse_train_config(
+    data: Mapping[str, Any],
+    path: str | Path = "<memory>",
+    *,
+    env_ids: tuple[str, ...] = ENV_IDS,
+    root_keys: tuple[str, ...] = _ROOT_KEYS,
+) -> TrainConfig:
     """Validate parsed TOML into a :class:`TrainConfig`.
+
+    Args:
+        data: The parsed file.
+        path: Its name, for messages.
+        env_ids: The env ids allowed (the robot's; ``train-operator`` passes its own).
+        root_keys: The top-level keys allowed.
 
     Raises:
         ConfigError: Naming ``path``, the dotted key and what is allowed.
     """
-    root = root_table(data, path, _ROOT_KEYS)
-    env_id = root.string("env_id", ENV_IDS[0], choices=ENV_IDS)
+    root = root_table(data, path, root_keys)
+    env_id = root.string("env_id", env_ids[0], choices=env_ids)
     action_type = ENV_ACTION_TYPE[env_id]
     allowed = DISCRETE_ALGORITHMS if action_type == "discrete" else CONTINUOUS_ALGORITHMS
     algorithm = root.string("algorithm", "PPO", choices=TRAIN_ALGORITHMS)
@@ -265,11 +281,13 @@ def parse_train_config(data: Mapping[str, Any], path: str | Path = "<memory>") -
 
 def _check_operator(table: Table, key: str, name: str) -> None:
     known = name in OPERATOR_NAMES or name.startswith("motions:") or Path(name).is_file()
+    if name.startswith("learned:"):
+        known = Path(name[len("learned:") :]).is_file()
     if not known:
         raise table.error(
             key,
-            f"unknown operator '{name}'; allowed: {', '.join(OPERATOR_NAMES)}, motions:DIR "
-            "or a recording file",
+            f"unknown operator '{name}'; allowed: {', '.join(OPERATOR_NAMES)}, motions:DIR, "
+            "learned:MODEL.zip (an existing file) or a recording file",
         )
 
 

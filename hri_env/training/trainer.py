@@ -37,7 +37,12 @@ from hri_env.policies.sb3 import (
     SB3Policy,
     save_with_metadata,
 )
-from hri_env.training.callbacks import CheckpointCallback, EvaluationCallback, LagrangianCallback
+from hri_env.training.callbacks import (
+    CheckpointCallback,
+    EvaluationCallback,
+    LagrangianCallback,
+    safety_key,
+)
 from hri_env.training.config import TrainConfig
 
 POLICY = "MultiInputPolicy"
@@ -154,8 +159,12 @@ class Trainer:
             timesteps=int(self.model.num_timesteps),
             cell_file=self.cell_file,
             normalization=normalization,
-            training_config=self.config.as_dict(),
+            training_config=self._config_data(),
         )
+
+    def _config_data(self) -> dict[str, Any]:
+        """The configuration as plain data (``config.json``, the model's metadata)."""
+        return self.config.as_dict()
 
     def save(self, path: Path) -> Path:
         """Save the model with its metadata."""
@@ -205,6 +214,14 @@ class Trainer:
         )
         return model, vec_env, state
 
+    def _build_vec_env(self) -> Any:
+        """The training envs (``build_vec_env`` of the config)."""
+        return build_vec_env(self.config)
+
+    def _best_key(self, summary: dict[str, Any]) -> tuple[float, ...]:
+        """The order in which evaluations are better (smaller first): safety first."""
+        return safety_key(summary)
+
     def _eval_env(self, env_id: str | None = None) -> gym.Env:
         """The evaluation env (of ``env_id``, the config's when None)."""
         evaluation = self.config.evaluation
@@ -237,8 +254,8 @@ class Trainer:
         """
         total = self.config.timesteps if timesteps is None else timesteps
         self.out.mkdir(parents=True, exist_ok=True)
-        atomic_write(self.out / "config.json", json.dumps(self.config.as_dict(), indent=2) + "\n")
-        vec_env = build_vec_env(self.config)
+        atomic_write(self.out / "config.json", json.dumps(self._config_data(), indent=2) + "\n")
+        vec_env = self._build_vec_env()
         state: dict[str, Any] = {}
         history: list[dict[str, Any]] = []
         try:
@@ -285,6 +302,7 @@ class Trainer:
             lambda _summary: self.save(best_path),
             self.out / "evaluations.json",
             history,
+            best_key=self._best_key,
         )
         callbacks.append(evaluation)
         callbacks.append(CheckpointCallback(self.config.checkpoint_every_steps, self._checkpoint))
