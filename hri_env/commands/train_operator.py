@@ -45,6 +45,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--timesteps", type=positive_int, metavar="N", help="steps to train (default: the config's)"
     )
+    parser.add_argument(
+        "--max-minutes",
+        type=float,
+        metavar="MIN",
+        help="stop learning after this many wall-clock minutes, then evaluate and save "
+        "(default: no limit)",
+    )
     add_out_argument(parser, DEFAULT_OUT)
     parser.add_argument(
         "--resume", action="store_true", help="continue from the latest checkpoint in --out"
@@ -68,11 +75,15 @@ def run(args: argparse.Namespace) -> int:
             args.config, args.overrides or (), kind=args.kind, against=args.against
         )
         trainer = OperatorTrainer(config, args.out, progress=not args.no_progress)
-        result = trainer.run(args.timesteps, resume=args.resume)
+        if args.max_minutes is not None and not args.max_minutes > 0:
+            raise ValueError(f"--max-minutes must be > 0, got {args.max_minutes}")
+        limit_s = None if args.max_minutes is None else 60.0 * args.max_minutes
+        result = trainer.run(args.timesteps, resume=args.resume, max_learn_s=limit_s)
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         print(f"hri-env train-operator: error: {exc}", file=sys.stderr)
         return 2
     last = result.evaluations[-1]
+    print(f"learned for {result.learn_wall_s:.0f} s")
     print(
         f"trained a {config.kind} against {config.against}: {result.timesteps} steps "
         f"({result.steps_per_s:.0f} env steps/s); last evaluation: "

@@ -359,31 +359,36 @@ class ControlledOperator:
         A component held at a bound has its velocity zeroed (it stops there).
         """
         self._require()
-        raw, v = self._segment(t_s).at(t_s)
+        segment = self._segment(t_s)
+        raw, v = segment.at(t_s)
         q = raw.copy()
         for name, index in _ANGLE_STATE.items():
             low, high = ANGLE_RANGES_RAD[name]
             q[index] = min(max(q[index], low), high)
-        q[0:2], pushed_out = self._floor(raw[0:2])
+        q[0:2], pushed_out = self._floor(raw[0:2], segment.q0[0:2])
         for axis, (low, high) in enumerate(FLOOR_AREA_M):
             if not low <= raw[axis] <= high:
                 v[axis] = 0.0
         if pushed_out is not None:
             v[0:2] -= min(float(v[0:2] @ pushed_out), 0.0) * pushed_out
         for side in _SIDES:
-            q[_HANDS[side]] = self._hand_range(q[_HANDS[side]], side)
+            hand = _HANDS[side]
+            q[hand], v[hand] = self._hand_range(raw[hand], v[hand], side)
         excess = np.abs(raw - q)
-        held = excess > 1e-12
         for index in _ANGLE_STATE.values():
-            if held[index]:
+            if excess[index] > 1e-12:
                 v[index] = 0.0
-        for side in _SIDES:
-            if held[_HANDS[side]].any():
-                v[_HANDS[side]] = 0.0
         return q, v, float(excess.sum())
 
-    def _floor(self, xy: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+    def _floor(
+        self, xy: FloatArray, from_xy: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray | None]:
         """Pelvis position kept on the floor area and out of the table.
+
+        Args:
+            xy: The position to constrain.
+            from_xy: Where the motion came from (outside the table): the position is pushed
+                back out through the side it entered by; the nearest side when None.
 
         Returns:
             The position and, when it was pushed out of the table, the outward normal.
@@ -396,25 +401,43 @@ class ControlledOperator:
         if p[0] < edge and low < p[1] < high:
             depths = {(1.0, 0.0): edge - p[0], (0.0, -1.0): p[1] - low, (0.0, 1.0): high - p[1]}
             normal, depth = min(depths.items(), key=lambda item: item[1])
+            if from_xy is not None and from_xy[0] >= edge:
+                normal, depth = (1.0, 0.0), depths[(1.0, 0.0)]
+            elif from_xy is not None and (from_xy[1] <= low or from_xy[1] >= high):
+                normal = (0.0, -1.0) if from_xy[1] <= low else (0.0, 1.0)
+                depth = depths[normal]
             p = p + depth * np.array(normal)
             return p, np.array(normal)
         return p, None
 
-    def _hand_range(self, offset: FloatArray, side: Side) -> FloatArray:
-        """A grasp offset (trunk frame, from the shoulder) within reach and range."""
+    def _hand_range(
+        self, offset: FloatArray, velocity: FloatArray, side: Side
+    ) -> tuple[FloatArray, FloatArray]:
+        """A grasp offset (trunk frame, from the shoulder) within reach and range.
+
+        A component held at a bound loses its velocity; at the reach sphere only the
+        outward (radial) part is removed, so the hand slides along it.
+        """
         body = self.body
-        o = offset.copy()
-        o[0] = max(o[0], HAND_MIN_FORWARD_M)
+        o, v = offset.copy(), velocity.copy()
+        if o[0] < HAND_MIN_FORWARD_M:
+            o[0], v[0] = HAND_MIN_FORWARD_M, max(v[0], 0.0)
         inward = HAND_MAX_INWARD_FRACTION * body.shoulder_width_m
-        o[1] = max(o[1], -inward) if side == "right" else min(o[1], inward)
+        if side == "right" and o[1] > inward:
+            o[1], v[1] = inward, min(v[1], 0.0)
+        if side == "left" and o[1] < -inward:
+            o[1], v[1] = -inward, max(v[1], 0.0)
         reach = REACH_FRACTION * (body.upper_arm_m + body.forearm_m + body.grasp_offset_m)
         shortest = abs(body.upper_arm_m - body.forearm_m - body.grasp_offset_m) + 0.05
         norm = float(np.linalg.norm(o))
+        radial = o / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
         if norm > reach:
-            o *= reach / norm
+            o = radial * reach
+            v -= max(float(v @ radial), 0.0) * radial
         elif norm < shortest:
-            o = o * (shortest / norm) if norm > 1e-9 else np.array([shortest, 0.0, 0.0])
-        return o
+            o = radial * shortest
+            v -= min(float(v @ radial), 0.0) * radial
+        return o, v
 
     def _pose(self, q: FloatArray, *, arms: bool = True) -> FloatArray:
         """The (17,) skeleton pose of a state (the arms solved for the hands)."""

@@ -7,6 +7,7 @@ only :mod:`hri_env.training.trainer` imports it (inside ``hri-env train``).
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -238,3 +239,24 @@ class CheckpointCallback(BaseCallback):
             self._last = self.num_timesteps
             self._save(self.num_timesteps)
         return True
+
+
+class WallClockLimit(BaseCallback):
+    """Stop learning once ``limit_s`` wall-clock seconds have passed since training began.
+
+    SB3 ends ``learn`` when a callback's step returns False; the trainer then evaluates and
+    saves as after a full run (a time budget on a shared machine, not a step count).
+    """
+
+    def __init__(self, limit_s: float) -> None:
+        super().__init__()
+        self.limit_s = limit_s
+        self._start = 0.0
+        self.stopped = False
+
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        self.stopped = time.perf_counter() - self._start >= self.limit_s
+        return not self.stopped

@@ -41,6 +41,7 @@ from hri_env.training.callbacks import (
     CheckpointCallback,
     EvaluationCallback,
     LagrangianCallback,
+    WallClockLimit,
     safety_key,
 )
 from hri_env.training.config import TrainConfig
@@ -59,6 +60,7 @@ class TrainResult:
         evaluations: Every evaluation, in order.
         timesteps: Environment steps trained in all (a resumed run counts the earlier ones).
         steps_per_s: Environment steps per wall-clock second of this run's ``learn``.
+        learn_wall_s: Wall-clock seconds of this run's ``learn``.
     """
 
     model_path: Path
@@ -66,6 +68,7 @@ class TrainResult:
     evaluations: list[dict[str, Any]]
     timesteps: int
     steps_per_s: float
+    learn_wall_s: float = float("nan")
 
 
 def build_env(config: TrainConfig, operator: str | None = None) -> gym.Env:
@@ -246,8 +249,20 @@ class Trainer:
 
     # ---------------------------------------------------------------- running
 
-    def run(self, timesteps: int | None = None, *, resume: bool = False) -> TrainResult:
+    def run(
+        self,
+        timesteps: int | None = None,
+        *,
+        resume: bool = False,
+        max_learn_s: float | None = None,
+    ) -> TrainResult:
         """Train to ``timesteps`` in all (the config's when None) and save the models.
+
+        Args:
+            timesteps: Steps in all.
+            resume: Continue from the latest checkpoint.
+            max_learn_s: Stop learning after this many wall-clock seconds (then evaluate
+                and save as usual); None: no limit.
 
         Raises:
             FileNotFoundError: On ``resume`` without a checkpoint.
@@ -274,14 +289,21 @@ class Trainer:
                     )
                 self.model = self._new_model(vec_env)
             self.vec_env = vec_env
-            return self._learn(total, resume, state, history)
+            return self._learn(total, resume, state, history, max_learn_s)
         finally:
             vec_env.close()
 
     def _learn(
-        self, total: int, resume: bool, state: dict[str, Any], history: list[dict[str, Any]]
+        self,
+        total: int,
+        resume: bool,
+        state: dict[str, Any],
+        history: list[dict[str, Any]],
+        max_learn_s: float | None = None,
     ) -> TrainResult:
         callbacks: list[Any] = []
+        if max_learn_s is not None:
+            callbacks.append(WallClockLimit(max_learn_s))
         cost = self.config.cost
         if cost.mode == "lagrangian":
             multiplier = state.get("multiplier")
@@ -328,4 +350,5 @@ class Trainer:
             evaluations=evaluation.history,
             timesteps=int(self.model.num_timesteps),
             steps_per_s=steps / wall_s if wall_s > 0 else float("nan"),
+            learn_wall_s=wall_s,
         )
