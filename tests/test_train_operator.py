@@ -89,3 +89,23 @@ def test_the_model_runs_as_operator_in_a_one_cycle_benchmark(tiny_model, tmp_pat
     (run,) = results["results"]
     assert run["cycles"] == 1 and run["task_time_s"] > 0.0
     assert results["config"]["operator"] == f"learned:{tiny_model}"
+
+
+def test_wall_clock_limit_stops_learning_once_spent():
+    from hri_env.training.callbacks import WallClockLimit
+
+    spent, fresh = WallClockLimit(0.0), WallClockLimit(3600.0)
+    for callback in (spent, fresh):
+        callback._on_training_start()
+    assert spent._on_step() is False and spent.stopped
+    assert fresh._on_step() is True and not fresh.stopped
+
+
+@pytest.mark.expensive
+def test_worker_kind_trains_too(tmp_path):
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY.replace("seeds = [100000]", "seeds = [100001]"))
+    args = ["train-operator", str(config), "--kind", "worker", "--against", "full"]
+    assert main([*args, "--out", str(tmp_path / "out"), "--no-progress"]) == 0
+    stored = json.loads((tmp_path / "out" / "config.json").read_text())
+    assert (stored["kind"], stored["against"]) == ("worker", "full")
