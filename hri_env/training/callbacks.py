@@ -7,6 +7,7 @@ only :mod:`hri_env.training.trainer` imports it (inside ``hri-env train``).
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -189,6 +190,7 @@ class EvaluationCallback(BaseCallback):
         save_best: Called with the new best evaluation to save the model.
         history_path: ``evaluations.json``, rewritten after each evaluation.
         history: Earlier evaluations (a resumed run).
+        best_key: Orders evaluations, the smallest best (default :func:`safety_key`).
     """
 
     def __init__(
@@ -202,9 +204,11 @@ class EvaluationCallback(BaseCallback):
         save_best: Callable[[dict[str, float]], None],
         history_path: Path,
         history: list[dict[str, Any]] | None = None,
+        best_key: Callable[[dict[str, Any]], tuple[float, ...]] = safety_key,
     ) -> None:
         super().__init__()
         self.every_steps = every_steps
+        self._best_key = best_key
         self._make_env = make_env
         self._make_full_env = make_full_env
         self._make_policy = make_policy
@@ -238,7 +242,7 @@ class EvaluationCallback(BaseCallback):
             "timesteps": int(self.num_timesteps),
             **evaluate(self._env, self._make_policy(), self.seeds, self.cycles, self._full),
         }
-        is_best = self.best is None or safety_key(summary) < safety_key(self.best)
+        is_best = self.best is None or self._best_key(summary) < self._best_key(self.best)
         summary["best"] = is_best
         if is_best:
             self.best = summary
@@ -274,3 +278,24 @@ class CheckpointCallback(BaseCallback):
             self._last = self.num_timesteps
             self._save(self.num_timesteps)
         return True
+
+
+class WallClockLimit(BaseCallback):
+    """Stop learning once ``limit_s`` wall-clock seconds have passed since training began.
+
+    SB3 ends ``learn`` when a callback's step returns False; the trainer then evaluates and
+    saves as after a full run (a time budget on a shared machine, not a step count).
+    """
+
+    def __init__(self, limit_s: float) -> None:
+        super().__init__()
+        self.limit_s = limit_s
+        self._start = 0.0
+        self.stopped = False
+
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        self.stopped = time.perf_counter() - self._start >= self.limit_s
+        return not self.stopped

@@ -44,6 +44,8 @@ from hri_env.training.callbacks import (
     EvaluationCallback,
     LagrangianCallback,
     ShieldCallback,
+    WallClockLimit,
+    safety_key,
 )
 from hri_env.training.config import NO_SHIELD, TrainConfig
 
@@ -61,6 +63,7 @@ class TrainResult:
         evaluations: Every evaluation, in order.
         timesteps: Environment steps trained in all (a resumed run counts the earlier ones).
         steps_per_s: Environment steps per wall-clock second of this run's ``learn``.
+        learn_wall_s: Wall-clock seconds of this run's ``learn``.
     """
 
     model_path: Path
@@ -68,6 +71,7 @@ class TrainResult:
     evaluations: list[dict[str, Any]]
     timesteps: int
     steps_per_s: float
+    learn_wall_s: float = float("nan")
 
 
 def single_torch_thread() -> None:
@@ -183,9 +187,13 @@ class Trainer:
             timesteps=int(self.model.num_timesteps),
             cell_file=self.cell_file,
             normalization=normalization,
-            training_config=self.config.as_dict(),
+            training_config=self._config_data(),
             shield=self.shield,
         )
+
+    def _config_data(self) -> dict[str, Any]:
+        """The configuration as plain data (``config.json``, the model's metadata)."""
+        return self.config.as_dict()
 
     def save(self, path: Path) -> Path:
         """Save the model with its metadata."""
@@ -241,6 +249,14 @@ class Trainer:
         )
         return model, vec_env, state
 
+    def _build_vec_env(self) -> Any:
+        """The training envs (``build_vec_env`` of the config)."""
+        return build_vec_env(self.config)
+
+    def _best_key(self, summary: dict[str, Any]) -> tuple[float, ...]:
+        """The order in which evaluations are better (smaller first): safety first."""
+        return safety_key(summary)
+
     def _eval_env(self, env_id: str | None = None, *, shielded: bool = True) -> gym.Env:
         """The evaluation env (of ``env_id``, the config's when None), under the shield."""
         evaluation = self.config.evaluation
@@ -265,8 +281,20 @@ class Trainer:
 
     # ---------------------------------------------------------------- running
 
-    def run(self, timesteps: int | None = None, *, resume: bool = False) -> TrainResult:
+    def run(
+        self,
+        timesteps: int | None = None,
+        *,
+        resume: bool = False,
+        max_learn_s: float | None = None,
+    ) -> TrainResult:
         """Train to ``timesteps`` in all (the config's when None) and save the models.
+
+        Args:
+            timesteps: Steps in all.
+            resume: Continue from the latest checkpoint.
+            max_learn_s: Stop learning after this many wall-clock seconds (then evaluate
+                and save as usual); None: no limit.
 
         Raises:
             FileNotFoundError: On ``resume`` without a checkpoint.
@@ -274,8 +302,8 @@ class Trainer:
         total = self.config.timesteps if timesteps is None else timesteps
         self.out.mkdir(parents=True, exist_ok=True)
         single_torch_thread()
-        atomic_write(self.out / "config.json", json.dumps(self.config.as_dict(), indent=2) + "\n")
-        vec_env = build_vec_env(self.config)
+        atomic_write(self.out / "config.json", json.dumps(self._config_data(), indent=2) + "\n")
+        vec_env = self._build_vec_env()
         state: dict[str, Any] = {}
         history: list[dict[str, Any]] = []
         try:
@@ -294,14 +322,21 @@ class Trainer:
                     )
                 self.model = self._new_model(vec_env)
             self.vec_env = vec_env
-            return self._learn(total, resume, state, history)
+            return self._learn(total, resume, state, history, max_learn_s)
         finally:
             vec_env.close()
 
     def _learn(
-        self, total: int, resume: bool, state: dict[str, Any], history: list[dict[str, Any]]
+        self,
+        total: int,
+        resume: bool,
+        state: dict[str, Any],
+        history: list[dict[str, Any]],
+        max_learn_s: float | None = None,
     ) -> TrainResult:
         callbacks: list[Any] = []
+        if max_learn_s is not None:
+            callbacks.append(WallClockLimit(max_learn_s))
         cost = self.config.cost
         if cost.mode == "lagrangian":
             multiplier = state.get("multiplier")
@@ -324,6 +359,7 @@ class Trainer:
             lambda _summary: self.save(best_path),
             self.out / "evaluations.json",
             history,
+            best_key=self._best_key,
         )
         callbacks.append(evaluation)
         callbacks.append(CheckpointCallback(self.config.checkpoint_every_steps, self._checkpoint))
@@ -349,4 +385,5 @@ class Trainer:
             evaluations=evaluation.history,
             timesteps=int(self.model.num_timesteps),
             steps_per_s=steps / wall_s if wall_s > 0 else float("nan"),
+            learn_wall_s=wall_s,
         )
