@@ -31,3 +31,19 @@ def straight_open_timing() -> PathTiming:
         full_speed_mps=1.0,
         reduced_speed_mps=0.5,
     )
+
+
+@pytest.fixture(scope="session")
+def local_ray():
+    """A local Ray on 127.0.0.1 with 2 CPUs, started once per test session (it takes seconds).
+
+    Skips without the [ray] extra; shut down at the end of the session.
+    """
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:  # importorskip would import Ray too early
+        pytest.skip("needs the [ray] extra")
+    from hri_env.bench.ray_backend import ray_session
+
+    with ray_session(num_cpus=2) as ray:
+        yield ray

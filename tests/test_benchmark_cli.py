@@ -50,7 +50,7 @@ def test_defaults():
         "replace_object",
         "nominal",
     )
-    assert args.jobs >= 1 and args.cell is None
+    assert args.jobs is None and args.cell is None and args.backend == "process"
 
 
 @pytest.mark.parametrize(

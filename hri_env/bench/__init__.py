@@ -1,9 +1,14 @@
 """Benchmark of speed-modulation policies (layer L6): runner, result files, plots.
 
 - :mod:`~hri_env.bench.runner`: :class:`BenchmarkConfig` and :func:`run_benchmark`, which
-  runs every policy on the same seeded episodes over worker processes.
-- :mod:`~hri_env.bench.results`: per-run records, timelines, aggregation over seeds and
-  the atomic ``results.json`` / ``results.csv`` / ``results.md`` writers.
+  runs every policy on the same seeded episodes over worker processes (or another backend).
+- :mod:`~hri_env.bench.ray_backend`: the same runs on Ray, local (127.0.0.1) or a cluster
+  (the ``[ray]`` extra, imported only when used).
+- :mod:`~hri_env.bench.journal`: ``runs.jsonl``, the append-only record of a sweep's
+  finished runs that lets it resume.
+- :mod:`~hri_env.bench.results`: per-run records, timelines, aggregation over seeds (with
+  95 % confidence intervals) and the atomic ``results.json`` / ``results.csv`` /
+  ``results.md`` writers.
 - :mod:`~hri_env.bench.plots`: the task-time and timeline figures.
 - :mod:`~hri_env.bench.video`: each policy's worst run, run again and written as a video.
 """

@@ -19,7 +19,7 @@ import io
 import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +71,23 @@ DEFAULT_TABLE_KEYS: tuple[str, ...] = (
 )
 """The columns of the printed table by default, in this order, after ``policy`` and
 ``done``: what a safety engineer reads first. It fits :data:`TABLE_WIDTH` columns."""
+
+SHARE_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("episodes_with_violation", "P(viol) %", ""),
+    ("episodes_with_unsafe_contact", "P(unsafe) %", ""),
+    ("episodes_with_head_contact", "P(head) %", ""),
+)
+"""The columns of the shares of :data:`SHARE_OF`, in the tables with confidence intervals."""
+
+CI_TABLE_KEYS: tuple[str, ...] = (
+    "task_time_s",
+    "task_time_ratio",
+    "violation_time_s",
+    "unsafe_contacts",
+    "episodes_with_violation",
+    "episodes_with_unsafe_contact",
+)
+"""The printed table's columns with confidence intervals (a sweep, ``--episodes``)."""
 
 TABLE_WIDTH = 100
 """Width the default printed table keeps to (policy names are shortened to fit)."""
@@ -202,16 +219,36 @@ class Timeline:
         return [(float(t[max(s - 1, 0)]), float(t[e])) for s, e in zip(starts, ends, strict=True)]
 
 
+CONFIDENCE = 0.95
+"""Level of every confidence interval (``ci_low`` .. ``ci_high``)."""
+
+Z_95 = 1.959963984540054
+"""The standard normal's 97.5 % quantile: the z of a two-sided 95 % interval."""
+
+SHARE_OF: dict[str, str] = {
+    "violations": "episodes_with_violation",
+    "unsafe_contacts": "episodes_with_unsafe_contact",
+    "head_contacts": "episodes_with_head_contact",
+}
+"""Per-run count -> the share of a policy's runs in which it was above zero (a Wilson
+interval; with 0 of 1000 runs the share is 0 but its upper bound is 0.38 %)."""
+
+
 @dataclass(frozen=True)
 class Stat:
-    """Mean and spread of one quantity over the runs of a policy.
+    """Mean, spread and 95 % confidence interval of one quantity over the runs of a policy.
 
     Attributes:
-        mean: Arithmetic mean.
+        mean: Arithmetic mean (for a share: the fraction of runs).
         std: Sample standard deviation (ddof = 1); NaN for a single run.
         min: Smallest value.
         max: Largest value.
         n: Number of runs it is taken over.
+        ci_low: Lower end of the 95 % confidence interval of the mean (NaN for one run
+            of a ``t`` interval).
+        ci_high: Upper end.
+        interval: ``t`` (Student-t on the mean: mean ± t(0.975, n-1) std / sqrt(n)) or
+            ``wilson`` (Wilson score interval of a share of runs).
     """
 
     mean: float
@@ -219,41 +256,116 @@ class Stat:
     min: float
     max: float
     n: int
+    ci_low: float = math.nan
+    ci_high: float = math.nan
+    interval: str = "t"
 
     @classmethod
     def of(cls, values: Sequence[float]) -> Stat:
-        """Statistics of ``values`` (non-empty).
+        """Statistics of ``values`` (non-empty) with a Student-t interval on the mean.
 
         Raises:
             ValueError: For an empty sequence.
         """
-        if not values:
-            raise ValueError("cannot summarize an empty sequence of values")
-        data = np.asarray(values, dtype=float)
+        data = _values(values)
         with np.errstate(invalid="ignore"):
             std = float(np.std(data, ddof=1)) if len(data) > 1 else math.nan
-        return cls(float(np.mean(data)), std, float(np.min(data)), float(np.max(data)), len(data))
+        mean = float(np.mean(data))
+        low, high = t_interval(mean, std, len(data))
+        return cls(mean, std, float(np.min(data)), float(np.max(data)), len(data), low, high)
 
-    def as_dict(self) -> dict[str, float | int]:
+    @classmethod
+    def share(cls, flags: Sequence[bool]) -> Stat:
+        """The share of true ``flags`` (non-empty) with its Wilson score interval.
+
+        Raises:
+            ValueError: For an empty sequence.
+        """
+        data = _values(flags)
+        stat = cls.of(data)
+        low, high = wilson_interval(int(data.sum()), len(data))
+        return replace(stat, ci_low=low, ci_high=high, interval="wilson")
+
+    def as_dict(self) -> dict[str, float | int | str]:
         """The fields under their names."""
-        return {"mean": self.mean, "std": self.std, "min": self.min, "max": self.max, "n": self.n}
+        return {
+            "mean": self.mean,
+            "std": self.std,
+            "min": self.min,
+            "max": self.max,
+            "n": self.n,
+            "ci_low": self.ci_low,
+            "ci_high": self.ci_high,
+            "interval": self.interval,
+        }
 
-    def format(self, spec: str) -> str:
+    def format(self, spec: str, *, ci: bool = False) -> str:
         """The cell of a table: ``mean ± std`` in format ``spec``.
 
         Just the mean for one run, ``-`` (``inf``) if it is not finite. With ``spec``
         :data:`COUNT` (a quantity that is an integer per run): the integer when every run
         gave the same one (``min == max``), else ``mean ± std`` with one decimal.
+
+        With ``ci``: ``mean ± h``, ``h`` the half width of the Student-t interval (counts
+        with two decimals; just the mean where the interval is not finite); a share
+        (Wilson interval) as percentages ``p [low, high]`` (``spec`` ignored).
         """
         if not math.isfinite(self.mean):
             return "inf" if self.mean == math.inf else "-"
+        if ci and self.interval == "wilson":
+            return f"{100 * self.mean:.1f} [{100 * self.ci_low:.1f}, {100 * self.ci_high:.1f}]"
         if spec == COUNT:
             if self.min == self.max and float(self.min).is_integer():
                 return str(int(self.min))
-            spec = ".1f"
-        if self.n < 2 or not math.isfinite(self.std):
+            spec = ".2f" if ci else ".1f"
+        spread = (self.ci_high - self.ci_low) / 2 if ci else self.std
+        if self.n < 2 or not math.isfinite(spread):
             return format(self.mean, spec)
-        return f"{self.mean:{spec}} ± {self.std:{spec}}"
+        return f"{self.mean:{spec}} ± {spread:{spec}}"
+
+
+def _values(values: Sequence[float]) -> NDArray[np.float64]:
+    if len(values) == 0:
+        raise ValueError("cannot summarize an empty sequence of values")
+    return np.asarray(values, dtype=float)
+
+
+def t_interval(mean: float, std: float, n: int) -> tuple[float, float]:
+    """Two-sided 95 % Student-t confidence interval of a mean; NaNs for n < 2.
+
+    Example:
+        >>> low, high = t_interval(10.0, 2.0, 4)  # t(0.975, 3) = 3.182
+        >>> round(low, 3), round(high, 3)
+        (6.818, 13.182)
+    """
+    if n < 2 or not math.isfinite(std):
+        return math.nan, math.nan
+    from scipy.stats import t  # loaded only to summarize
+
+    half = float(t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * std / math.sqrt(n)
+    return mean - half, mean + half
+
+
+def wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    """Two-sided 95 % Wilson score interval of the share ``successes / n`` (n >= 1).
+
+    Unlike ``p ± z sqrt(p (1 - p) / n)`` it stays inside [0, 1] and is not empty at 0 or
+    n successes: 0 of 1000 gives [0, 0.38 %].
+
+    Example:
+        >>> low, high = wilson_interval(0, 1000)
+        >>> low, round(high, 5)
+        (0.0, 0.00383)
+    """
+    if n < 1 or not 0 <= successes <= n:
+        raise ValueError(f"need 0 <= successes <= n and n >= 1, got {successes} of {n}")
+    p = successes / n
+    z2 = Z_95**2
+    center = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z_95 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    low = 0.0 if successes == 0 else max(0.0, center - half)
+    high = 1.0 if successes == n else min(1.0, center + half)
+    return low, high
 
 
 @dataclass(frozen=True)
@@ -293,7 +405,8 @@ def summarize(
 ) -> dict[str, PolicySummary]:
     """Aggregate runs per policy, in the order policies first appear.
 
-    Every numeric metric gets a :class:`Stat` over seeds. ``task_time_ratio`` is the task
+    Every numeric metric gets a :class:`Stat` over seeds, and each count of
+    :data:`SHARE_OF` the share of runs where it is above zero. ``task_time_ratio`` is the task
     time divided by the ``reference`` policy's task time *on the same seed*, averaged over
     the seeds both ran; it is absent when the reference did not run.
 
@@ -327,12 +440,20 @@ def summarize(
         ]
         if ratios:
             stats["task_time_ratio"] = Stat.of(ratios)
+        for count, share in SHARE_OF.items():
+            flags = [float(r.metrics[count]) > 0 for r in runs if _is_number(r.metrics.get(count))]
+            if flags:
+                stats[share] = Stat.share(flags)
         summaries[policy] = PolicySummary(policy, len(runs), sum(r.completed for r in runs), stats)
     return summaries
 
 
 def summary_table(
-    summaries: Mapping[str, PolicySummary], *, markdown: bool = False, wide: bool = False
+    summaries: Mapping[str, PolicySummary],
+    *,
+    markdown: bool = False,
+    wide: bool = False,
+    ci: bool = False,
 ) -> str:
     """The summary as an aligned text table (or a markdown table), one row per policy.
 
@@ -340,20 +461,24 @@ def summary_table(
     :meth:`Stat.format`); ``done`` counts the runs that finished all cycles. The text
     table has the :data:`DEFAULT_TABLE_KEYS` columns and keeps to :data:`TABLE_WIDTH`
     characters, shortening long policy names with ``…``; ``wide`` (and ``markdown``)
-    give every column of :data:`TABLE_COLUMNS` and full names.
+    give every column of :data:`TABLE_COLUMNS` and full names. With ``ci`` cells are
+    ``mean ± half width of the 95 % interval`` and shares ``p [low, high]`` in percent
+    (:meth:`Stat.format`): the :data:`CI_TABLE_KEYS` columns, or with ``wide`` and
+    ``markdown`` every column and the :data:`SHARE_COLUMNS`.
     """
+    every = TABLE_COLUMNS + SHARE_COLUMNS if ci else TABLE_COLUMNS
     if wide or markdown:
-        columns = TABLE_COLUMNS
+        columns = every
     else:
-        by_key = {key: (key, title, spec) for key, title, spec in TABLE_COLUMNS}
-        columns = tuple(by_key[key] for key in DEFAULT_TABLE_KEYS)
+        by_key = {key: (key, title, spec) for key, title, spec in every}
+        columns = tuple(by_key[key] for key in (CI_TABLE_KEYS if ci else DEFAULT_TABLE_KEYS))
     header = ["policy", "done", *(title for _, title, _ in columns)]
     rows = []
     for name, summary in summaries.items():
         cells = [name, f"{summary.completed}/{summary.runs}"]
         for key, _, spec in columns:
             stat = summary.stats.get(key)
-            cells.append(stat.format(spec) if stat is not None else "-")
+            cells.append(stat.format(spec, ci=ci) if stat is not None else "-")
         rows.append(cells)
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
     if markdown:
@@ -440,15 +565,33 @@ def csv_text(records: Sequence[RunRecord]) -> str:
     return buffer.getvalue()
 
 
-def markdown_report(summaries: Mapping[str, PolicySummary], config: Mapping[str, Any]) -> str:
-    """``results.md``: a line describing the run, then the summary as a markdown table."""
+def markdown_report(
+    summaries: Mapping[str, PolicySummary], config: Mapping[str, Any], *, ci: bool = False
+) -> str:
+    """``results.md``: a line describing the run, then the summary as a markdown table.
+
+    With ``ci`` the cells are 95 % confidence intervals (as ``summary_table(ci=True)``).
+    """
     seeds = config.get("seeds", [])
+    if ci:
+        cells = (
+            "Cells are mean ± half width of the 95 % Student-t confidence interval of the "
+            "mean; `P(...) %` columns are the share of episodes with at least one violation, "
+            "unsafe or head contact, with its 95 % Wilson interval [low, high] in percent; "
+            "`x full` is the task time over the full-speed baseline's on the same seed; "
+            "`done` counts runs that finished every cycle."
+        )
+    else:
+        cells = (
+            "Cells are mean ± sample std over seeds; `x full` is the task time over the "
+            "full-speed baseline's on the same seed; `done` counts runs that finished every "
+            "cycle. Counts (events, contacts, cycles) are an integer where every seed gave the "
+            "same one, else mean ± std with one decimal."
+        )
     intro = (
         f"Benchmark: {config.get('cycles')} cycles, operator `{config.get('operator')}`, "
         f"sensor `{config.get('sensor')}`, {len(seeds)} seed(s), cell `{config.get('cell')}`. "
-        "Cells are mean ± sample std over seeds; `x full` is the task time over the full-speed "
-        "baseline's on the same seed; `done` counts runs that finished every cycle. Counts "
-        "(events, contacts, cycles) are an integer where every seed gave the same one, "
-        "else mean ± std with one decimal."
+        + cells
     )
-    return f"# Benchmark results\n\n{intro}\n\n{summary_table(summaries, markdown=True)}"
+    table = summary_table(summaries, markdown=True, ci=ci)
+    return f"# Benchmark results\n\n{intro}\n\n{table}"

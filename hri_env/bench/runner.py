@@ -15,7 +15,7 @@ import multiprocessing
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -155,6 +155,18 @@ class BenchmarkOutcome:
     timelines: list[Timeline] = field(default_factory=list)
     failures: list[RunFailure] = field(default_factory=list)
     wall_time_s: float = 0.0
+
+
+Result = tuple[RunRecord, Timeline] | RunFailure
+"""What one run gives: its record and timeline, or why it failed."""
+
+Finish = Callable[[tuple[str, int], Result], None]
+"""Called by a backend in this process with each (policy, seed) task and its result."""
+
+Backend = Callable[[BenchmarkConfig, list[tuple[str, int]], Finish], None]
+"""Runs the tasks of a config somewhere and calls ``finish`` with each result as it comes
+(every task exactly once); :func:`run_process_pool` is the default, the Ray backend is
+:class:`hri_env.bench.ray_backend.RayBackend`."""
 
 
 def watched_pairs(name_or_path: str, cell: CellSpec) -> NDArray[np.bool_]:
@@ -400,7 +412,7 @@ def _init_worker(config: BenchmarkConfig) -> None:
         _WORKER_ERROR = traceback.format_exc()
 
 
-def _run_in_worker(policy_arg: str, seed: int) -> tuple[RunRecord, Timeline] | RunFailure:
+def _run_in_worker(policy_arg: str, seed: int) -> Result:
     """One run in a pool worker; exceptions come back as a :class:`RunFailure`."""
     if _WORKER is None:
         return RunFailure(policy_arg, seed, _WORKER_ERROR or "worker was not initialised")
@@ -420,6 +432,10 @@ def run_benchmark(
     *,
     progress: bool = True,
     on_result: Callable[[RunRecord | RunFailure], None] | None = None,
+    backend: Backend | None = None,
+    finished: Mapping[tuple[str, int], tuple[RunRecord, Timeline | None]] | None = None,
+    on_run: Finish | None = None,
+    timeline_seeds: Collection[int] | None = None,
 ) -> BenchmarkOutcome:
     """Run every policy of ``config`` on every seed.
 
@@ -427,31 +443,45 @@ def run_benchmark(
         config: What to run.
         progress: Show a tqdm progress bar over runs on stderr.
         on_result: Called in this process with each record or failure as it arrives.
+        backend: Where the runs go; None: :func:`run_process_pool`.
+        finished: Runs done before, by (policy as in the config, seed), with their timeline
+            if one was kept: not run again, and in the outcome as if they had run.
+        on_run: Called in this process with each new run's task and full result (a
+            resumable sweep records it).
+        timeline_seeds: Keep the timelines of these seeds only (None: of every seed); a
+            sweep of thousands of episodes keeps a few.
 
     Returns:
         Records and timelines sorted by (policy, seed) in config order, and the failures.
     """
-    tasks = [(p, s) for s in config.seeds for p in config.policies]
+    finished = finished or {}
+    tasks = [(p, s) for s in config.seeds for p in config.policies if (p, s) not in finished]
     start = time.perf_counter()
-    results: dict[tuple[str, int], tuple[RunRecord, Timeline] | RunFailure] = {}
+    results: dict[tuple[str, int], Result | tuple[RunRecord, Timeline | None]] = dict(finished)
     bar = tqdm(
-        total=len(tasks), desc="benchmark", unit="run", file=sys.stderr, disable=not progress
+        total=len(config.seeds) * len(config.policies),
+        initial=len(results),
+        desc="benchmark",
+        unit="run",
+        file=sys.stderr,
+        disable=not progress,
     )
 
-    def finish(task: tuple[str, int], result: tuple[RunRecord, Timeline] | RunFailure) -> None:
-        results[task] = result
+    def finish(task: tuple[str, int], result: Result) -> None:
+        keep = timeline_seeds is None or task[1] in timeline_seeds
+        results[task] = result if keep or isinstance(result, RunFailure) else (result[0], None)
         failed = isinstance(result, RunFailure)
         item = result if failed else result[0]
         bar.set_postfix_str(f"{task[0]} seed {task[1]}{' FAILED' if failed else ''}")
         bar.update()
+        if on_run is not None:
+            on_run(task, result)
         if on_result is not None:
             on_result(item)
 
     try:
-        if config.jobs == 1 or len(tasks) == 1:
-            _run_inline(config, tasks, finish)
-        else:
-            _run_pool(config, tasks, finish)
+        if tasks:
+            (backend or run_process_pool)(config, tasks, finish)
     finally:
         bar.close()
     outcome = BenchmarkOutcome(wall_time_s=time.perf_counter() - start)
@@ -460,16 +490,25 @@ def run_benchmark(
             result = results[(policy_arg, seed)]
             if isinstance(result, RunFailure):
                 outcome.failures.append(result)
-            else:
-                outcome.records.append(result[0])
+                continue
+            outcome.records.append(result[0])
+            if result[1] is not None:
                 outcome.timelines.append(result[1])
     return outcome
+
+
+def run_process_pool(config: BenchmarkConfig, tasks: list[tuple[str, int]], finish: Finish) -> None:
+    """The default :data:`Backend`: ``config.jobs`` worker processes (1: this process)."""
+    if config.jobs == 1 or len(tasks) == 1:
+        _run_inline(config, tasks, finish)
+    else:
+        _run_pool(config, tasks, finish)
 
 
 def _run_inline(
     config: BenchmarkConfig,
     tasks: list[tuple[str, int]],
-    finish: Callable[[tuple[str, int], Any], None],
+    finish: Finish,
 ) -> None:
     try:
         worker = _Worker(config)
@@ -491,7 +530,7 @@ def _run_inline(
 def _run_pool(
     config: BenchmarkConfig,
     tasks: list[tuple[str, int]],
-    finish: Callable[[tuple[str, int], Any], None],
+    finish: Finish,
 ) -> None:
     executor = ProcessPoolExecutor(
         max_workers=min(config.jobs, len(tasks)),

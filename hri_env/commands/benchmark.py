@@ -1,18 +1,23 @@
 """Benchmark speed-modulation policies on the same seeded operator episodes.
 
 Runs every policy once per seed (seed i gives every policy the same operator), in
-parallel over worker processes, prints a summary table per policy (mean ± std over
-seeds; the columns a safety engineer reads first, all of them with --wide) and writes
-into --out: results.json, results.csv, results.md, timelines.json, task_time.png,
-timeline_<policy>_seed<N>.png and, with --videos, worst_<policy>.gif (the policy's
-worst episode run again and rendered). docs/benchmark.md explains every file and key.
+parallel over worker processes or on Ray (--backend ray [--address ADDR]), prints a
+summary table per policy (mean ± std over seeds; the columns a safety engineer reads
+first, all of them with --wide) and writes into --out: results.json, results.csv,
+results.md, timelines.json, task_time.png, timeline_<policy>_seed<N>.png and, with
+--videos, worst_<policy>.gif (the policy's worst episode run again and rendered).
+--episodes N makes it a resumable sweep: N randomized episodes per policy, 95 %
+confidence intervals in the table, every finished run appended to runs.jsonl and not run
+again when the command is started again. docs/benchmark.md explains every file and key.
 Exit status: 0 when every run (and video) finished, 1 when one failed, 2 for bad
-arguments.
+arguments, 130 on Ctrl-C.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import os
 import platform
 import re
@@ -23,8 +28,11 @@ from pathlib import Path
 from typing import Any
 
 from hri_env import __version__
+from hri_env.bench import journal as journal_file
+from hri_env.bench.journal import RunJournal
 from hri_env.bench.results import (
     RunRecord,
+    Timeline,
     csv_text,
     markdown_report,
     results_document,
@@ -36,8 +44,10 @@ from hri_env.bench.runner import (
     CONTINUOUS_ENV_ID,
     DEFAULT_POLICIES,
     DISCRETE_ENV_ID,
+    Backend,
     BenchmarkConfig,
     BenchmarkOutcome,
+    RunFailure,
     model_metadata,
     run_benchmark,
 )
@@ -55,6 +65,9 @@ from hri_env.policies.loading import is_model_path
 
 DEFAULT_OUT = Path("results/benchmark")
 
+BACKENDS: tuple[str, ...] = ("process", "ray")
+"""Where the runs go (``--backend``)."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
@@ -64,8 +77,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="LIST",
         help="comma-separated policy names or files (default: %(default)s)",
     )
-    parser.add_argument(
+    runs = parser.add_mutually_exclusive_group()
+    runs.add_argument(
         "--seeds", type=positive_int, default=3, metavar="N", help="seeds 0..N-1 (default: 3)"
+    )
+    runs.add_argument(
+        "--episodes",
+        type=positive_int,
+        metavar="N",
+        help="a sweep: N randomized episodes (seeds 0..N-1) per policy, 95 %% confidence "
+        "intervals in the table, finished runs kept in --out/runs.jsonl and skipped when "
+        "the same sweep is started again",
     )
     parser.add_argument(
         "--cycles", type=positive_int, default=20, help="task cycles per episode (default: 20)"
@@ -74,9 +96,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--jobs",
         type=positive_int,
-        default=os.cpu_count() or 1,
         metavar="N",
-        help="worker processes (default: the number of CPUs)",
+        help="worker processes, or Ray actors (default: the number of CPUs; on a Ray "
+        "cluster, its CPUs)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="process",
+        help="where runs go: a process pool, or Ray (the [ray] extra; a local Ray on "
+        "127.0.0.1 unless --address names a cluster) (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--address",
+        metavar="HOST:PORT",
+        help="with --backend ray: the head of a running Ray cluster (ray start --head)",
     )
     add_out_argument(parser, DEFAULT_OUT)
     parser.add_argument(
@@ -89,7 +123,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=seed_selection,
         default="all",
         metavar="all|N,M",
-        help="the seeds whose timeline_<policy>_seed<N>.png are drawn (default: all)",
+        help="the seeds whose timeline_<policy>_seed<N>.png are drawn (default: all; "
+        "with --episodes, all is seed 0)",
     )
     parser.add_argument(
         "--videos",
@@ -146,22 +181,30 @@ def _file_stem(name: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark; 0 when every run and video finished, 1 if any failed, 2 for bad args."""
+    with contextlib.ExitStack() as stack:
+        return _run(args, stack)
+
+
+def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     from hri_env.sim.cell_sim import CellSimulation, SimulationConfig  # loaded only to run
 
+    sweep = args.episodes is not None
     try:
+        if args.address is not None and args.backend != "ray":
+            raise ValueError("--address needs --backend ray")
         cell = load_cell(args.cell)
         models: dict[str, Any] = {}
         labels = _check_policies(_policy_list(args.policies), cell, models)
         config = BenchmarkConfig(
             policies=tuple(labels),
-            seeds=tuple(range(args.seeds)),
+            seeds=tuple(range(args.episodes if sweep else args.seeds)),
             cycles=args.cycles,
             operator=args.operator,
             sensor=args.sensor,
             cell=str(cell.path),
-            jobs=args.jobs,
+            jobs=args.jobs or 1,
         )
-        timeline_seeds = _timeline_seeds(args.timeline_seeds, config.seeds)
+        timeline_seeds = _timeline_seeds(args.timeline_seeds, config.seeds, sweep)
         if args.videos:
             from hri_env.sim.video import missing_video_support
 
@@ -170,26 +213,55 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError(problem)
         # Build the scene once here, so a bad cell, URDF or operator fails before any run.
         CellSimulation(cell, SimulationConfig(cycles=1, operator=args.operator, sensor=args.sensor))
+        backend, jobs = _backend(args, stack)
+        config = dataclasses.replace(config, jobs=jobs)
         args.out.mkdir(parents=True, exist_ok=True)
-    except (ConfigError, ValueError, OSError) as exc:
+        journal = _journal(args.out, config) if sweep else None
+        done = _resumed(journal, labels, config) if journal else {}
+    except (ConfigError, ValueError, OSError, ImportError, RuntimeError) as exc:
         print(f"hri-env benchmark: error: {exc}", file=sys.stderr)
         return 2
+    if done:
+        print(
+            f"hri-env benchmark: resuming: {len(done)} finished runs from "
+            f"{args.out / journal_file.FILE_NAME} are not run again",
+            file=sys.stderr,
+        )
     started = datetime.now(UTC).isoformat(timespec="seconds")
-    finished: list[RunRecord] = []
+    finished: list[RunRecord] = [record for record, _ in done.values()]
+
+    def record(task: tuple[str, int], result: Any) -> None:
+        if isinstance(result, RunFailure):
+            return
+        finished.append(result[0])
+        if journal is not None:
+            journal.append(result[0], result[1] if task[1] in timeline_seeds else None)
+
     try:
         outcome = run_benchmark(
-            config, on_result=lambda r: finished.append(r) if isinstance(r, RunRecord) else None
+            config,
+            on_run=record,
+            backend=backend,
+            finished=done,
+            timeline_seeds=timeline_seeds,
         )
     except KeyboardInterrupt:
-        _write_partial(args.out, finished, config, labels, started)
+        _write_partial(args.out, finished, config, labels, started, _run_options(args, done))
         return 130
     summaries = summarize(outcome.records)
-    meta = {**_config_document(config, labels, outcome, started), "models": models}
+    new_runs = len(outcome.records) + len(outcome.failures) - len(done)
+    meta = {
+        **_config_document(config, labels, outcome, started),
+        **_run_options(args, done),
+        "new_runs": new_runs,
+        "runs_per_s": new_runs / outcome.wall_time_s if outcome.wall_time_s > 0 else None,
+        "models": models,
+    }
     if summaries:
-        print(summary_table(summaries, wide=args.wide), end="")
+        print(summary_table(summaries, wide=args.wide, ci=sweep), end="")
     write_json(args.out / "results.json", _with_failures(outcome, summaries, meta))
     atomic_write(args.out / "results.csv", csv_text(outcome.records))
-    atomic_write(args.out / "results.md", markdown_report(summaries, meta))
+    atomic_write(args.out / "results.md", markdown_report(summaries, meta, ci=sweep))
     write_json(args.out / "timelines.json", [t.as_dict() for t in outcome.timelines], indent=None)
     _plots(args.out, outcome, summaries, labels, cell, timeline_seeds)
     print(f"wrote {args.out}/results.json, results.csv, results.md and plots", file=sys.stderr)
@@ -203,9 +275,56 @@ def run(args: argparse.Namespace) -> int:
     return 1 if outcome.failures or not videos_ok else 0
 
 
-def _timeline_seeds(chosen: tuple[int, ...] | None, seeds: tuple[int, ...]) -> set[int]:
+def _backend(args: argparse.Namespace, stack: contextlib.ExitStack) -> tuple[Backend | None, int]:
+    """The backend of ``--backend`` and the jobs it runs; a Ray session is opened here."""
+    if args.backend == "process":
+        return None, args.jobs or os.cpu_count() or 1
+    from hri_env.bench.ray_backend import RayBackend, cluster_cpus, ray_session
+
+    num_cpus = None if args.address else args.jobs or os.cpu_count() or 1
+    ray = stack.enter_context(ray_session(args.address, num_cpus))
+    return RayBackend(args.address, num_cpus), args.jobs or cluster_cpus(ray)
+
+
+def _journal(out: Path, config: BenchmarkConfig) -> RunJournal:
+    """The sweep's ``runs.jsonl``: runs are keyed by policy, seed and these settings."""
+    identity = {
+        "operator": config.operator,
+        "cell": config.cell,
+        "sensor": config.sensor,
+        "cycles": config.cycles,
+    }
+    return RunJournal(out / journal_file.FILE_NAME, identity)
+
+
+def _resumed(
+    journal: RunJournal, labels: dict[str, str], config: BenchmarkConfig
+) -> dict[tuple[str, int], tuple[RunRecord, Timeline | None]]:
+    """The runs of this sweep already in the journal, by (policy argument, seed)."""
+    arg_of = {label: arg for arg, label in labels.items()}
+    seeds = set(config.seeds)
+    return {
+        (arg_of[policy], seed): run
+        for (policy, seed), run in journal.load().items()
+        if policy in arg_of and seed in seeds
+    }
+
+
+def _run_options(args: argparse.Namespace, done: dict[tuple[str, int], Any]) -> dict[str, Any]:
+    """How the runs were made: ``backend``, ``address``, ``episodes``, ``resumed_runs``."""
+    return {
+        "backend": args.backend,
+        "address": args.address,
+        "episodes": args.episodes,
+        "resumed_runs": len(done),
+    }
+
+
+def _timeline_seeds(
+    chosen: tuple[int, ...] | None, seeds: tuple[int, ...], sweep: bool = False
+) -> set[int]:
     if chosen is None:
-        return set(seeds)
+        return {seeds[0]} if sweep else set(seeds)
     unknown = [seed for seed in chosen if seed not in seeds]
     if unknown:
         raise ValueError(
@@ -276,10 +395,11 @@ def _write_partial(
     config: BenchmarkConfig,
     labels: dict[str, str],
     started: str,
+    options: dict[str, Any],
 ) -> None:
     """On an interrupt, keep the runs that finished (results.json and results.csv)."""
     partial = BenchmarkOutcome(records=records, timelines=[], failures=[], wall_time_s=0.0)
-    meta = {**_config_document(config, labels, partial, started), "interrupted": True}
+    meta = {**_config_document(config, labels, partial, started), **options, "interrupted": True}
     summaries = summarize(records)
     write_json(out / "results.json", _with_failures(partial, summaries, meta))
     atomic_write(out / "results.csv", csv_text(records))

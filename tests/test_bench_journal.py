@@ -1,0 +1,87 @@
+"""The sweep's run journal (runs.jsonl): exact round trip, torn lines, identities."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hri_env.bench.journal import JournalError, RunJournal
+from hri_env.bench.results import RunRecord, Timeline
+
+IDENTITY = {"operator": "none", "cell": "/c.toml", "sensor": "perfect", "cycles": 2}
+
+
+def timeline(seed: int) -> Timeline:
+    n = 4
+    return Timeline(
+        policy="scenario5",
+        seed=seed,
+        time_s=np.array([0.1, 0.2, 0.3, 0.4]),
+        regime=np.array([2, 1, 0, 2], dtype=np.int8),
+        distance_m=np.array([1.0, np.nan, 0.5, 0.25]),
+        human_index=np.array([0, -1, 3, 3], dtype=np.int8),
+        robot_index=np.array([8, -1, 2, 2], dtype=np.int8),
+        observed_min_m=np.array([1.0, np.nan, 0.5, 0.1 + 0.2]),
+        true_separation_m=np.linspace(1.0, 0.1, n),
+        speed_fraction=np.array([1.0, 0.5, 0.0, 1.0]),
+        violation=np.array([False, True, True, False]),
+        contacts=np.array([0, 0, 1, 0], dtype=np.int16),
+        unsafe_contacts=np.array([0, 0, 1, 0], dtype=np.int16),
+    )
+
+
+def record(seed: int, policy: str = "scenario5") -> RunRecord:
+    metrics = {
+        "task_time_s": 10.0 + seed / 3,
+        "min_separation_m": math.inf,
+        "max_contact_speed_ratio": np.float64(0.1 + 0.2),
+        "cycles": np.int64(2),
+        "violations": 3,
+    }
+    return RunRecord(policy, seed, metrics, completed=seed % 2 == 0, steps=120, wall_time_s=1.25)
+
+
+def test_records_and_timelines_come_back_exactly(tmp_path):
+    journal = RunJournal(tmp_path / "runs.jsonl", IDENTITY)
+    journal.append(record(0), timeline(0))
+    journal.append(record(1, "full"))
+    runs = RunJournal(tmp_path / "runs.jsonl", dict(IDENTITY)).load()
+    assert set(runs) == {("scenario5", 0), ("full", 1)}
+    back, line = runs[("scenario5", 0)]
+    assert back == record(0)  # inf, 0.1 + 0.2 and numpy scalars survive
+    assert runs[("full", 1)] == (record(1, "full"), None)
+    for name in ("time_s", "regime", "distance_m", "observed_min_m", "violation", "contacts"):
+        expected = getattr(timeline(0), name)
+        assert getattr(line, name).dtype == expected.dtype
+        np.testing.assert_array_equal(getattr(line, name), expected)
+
+
+def test_a_torn_last_line_is_ignored_and_cut_before_the_next_append(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    journal = RunJournal(path, IDENTITY)
+    journal.append(record(0))
+    whole = path.read_bytes()
+    journal.append(record(1))
+    path.write_bytes(path.read_bytes()[: len(whole) + 25])  # killed while writing seed 1
+    assert set(journal.load()) == {("scenario5", 0)}
+    journal.append(record(2))
+    assert path.read_bytes().count(b"\n") == 2
+    assert set(journal.load()) == {("scenario5", 0), ("scenario5", 2)}
+
+
+def test_a_broken_line_before_the_last_is_an_error(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    journal = RunJournal(path, IDENTITY)
+    journal.append(record(0))
+    path.write_text("{not json\n" + path.read_text())
+    with pytest.raises(JournalError, match=r"runs.jsonl:1: not a run record"):
+        journal.load()
+
+
+def test_runs_of_another_operator_or_cycle_count_are_not_loaded(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    RunJournal(path, {**IDENTITY, "operator": "lean_in"}).append(record(0))
+    RunJournal(path, {**IDENTITY, "cycles": 20}).append(record(1))
+    RunJournal(path, IDENTITY).append(record(2))
+    assert set(RunJournal(path, IDENTITY).load()) == {("scenario5", 2)}
+    assert set(RunJournal(path, {**IDENTITY, "operator": "lean_in"}).load()) == {("scenario5", 0)}

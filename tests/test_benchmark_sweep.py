@@ -1,0 +1,62 @@
+"""``hri-env benchmark --episodes``: a sweep killed midway resumes without redoing a run."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+from hri_env.bench.journal import FILE_NAME
+from hri_env.commands import benchmark
+from tests.test_benchmark_cli import parse
+
+GRID = ["--policies", "scenario4,scenario5", "--cycles", "1", "--sensor", "perfect", "--jobs", "1"]
+
+
+def without_wall_time(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in row.items() if k != "wall_time_s"} for row in rows]
+
+
+def test_an_interrupted_sweep_resumes_and_equals_an_uninterrupted_run(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    journal = out / FILE_NAME
+    argv = [*GRID, "--episodes", "2", "--out", str(out)]
+    process = subprocess.Popen(
+        [sys.executable, "-m", "hri_env.cli", "benchmark", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        end = time.monotonic() + 120.0
+        while time.monotonic() < end and process.poll() is None:
+            if journal.is_file() and journal.read_text().count("\n") >= 1:
+                break
+            time.sleep(0.05)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130, err
+    before = journal.read_text().splitlines()
+    assert 1 <= len(before) < 4, "the sweep was not interrupted midway"
+    partial = json.loads((out / "results.json").read_text())
+    assert partial["config"]["interrupted"] is True
+    assert len(partial["results"]) == len(before)
+
+    assert benchmark.run(parse(*argv)) == 0
+    assert f"resuming: {len(before)} finished runs" in capsys.readouterr().err
+    after = journal.read_text().splitlines()
+    assert after[: len(before)] == before  # appended, never rewritten
+    keys = [json.dumps(json.loads(line)["key"], sort_keys=True) for line in after]
+    assert len(after) == 4 and len(set(keys)) == 4  # no finished run was done again
+    resumed = json.loads((out / "results.json").read_text())
+    assert resumed["config"]["resumed_runs"] == len(before)
+
+    whole = tmp_path / "whole"
+    assert benchmark.run(parse(*GRID, "--seeds", "2", "--out", str(whole))) == 0
+    uninterrupted = json.loads((whole / "results.json").read_text())
+    assert without_wall_time(resumed["results"]) == without_wall_time(uninterrupted["results"])
+    assert resumed["summary"] == uninterrupted["summary"]
+    assert not (whole / FILE_NAME).exists()  # --seeds runs are not a sweep
