@@ -93,6 +93,29 @@ non_negative_int = int_at_least(0)
 """Integers >= 0 (a random seed)."""
 
 
+def seed_list(text: str) -> tuple[int, ...]:
+    """An argparse ``type`` for seeds: ``0-4``, ``0,3,7`` or both (``0-2,9``), distinct.
+
+    Example:
+        >>> seed_list("0-2,9")
+        (0, 1, 2, 9)
+    """
+    seeds: list[int] = []
+    for part in text.split(","):
+        low, dash, high = part.strip().partition("-")
+        if not low.isdigit() or (dash and not high.isdigit()):
+            raise argparse.ArgumentTypeError(
+                f"must be seeds >= 0 as a list and ranges (0-4,7), got '{text}'"
+            )
+        first, last = int(low), int(high) if dash else int(low)
+        if last < first:
+            raise argparse.ArgumentTypeError(f"the range '{part.strip()}' runs backwards")
+        seeds += range(first, last + 1)
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"a seed is given twice in '{text}'")
+    return tuple(seeds)
+
+
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     """Register ``--operator``, ``--sensor`` and ``--cell``, shared by every run command."""
     parser.add_argument(
