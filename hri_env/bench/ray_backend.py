@@ -14,6 +14,7 @@ Usage statistics are off in both cases.
 
 from __future__ import annotations
 
+import importlib.util
 import ipaddress
 import logging
 import os
@@ -64,6 +65,14 @@ def is_local(address: str | None) -> bool:
         return False
 
 
+def ray_available() -> bool:
+    """Whether Ray can be imported (without importing it: that must wait for the settings)."""
+    try:
+        return importlib.util.find_spec("ray") is not None
+    except ImportError:
+        return False
+
+
 def import_ray(local: bool) -> Any:
     """Import Ray with :data:`RAY_ENVIRONMENT` (and :data:`LOCAL_RAY_ENVIRONMENT`) set.
 
@@ -108,7 +117,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
         RuntimeError: If a local Ray is not on the loopback interface.
         ConnectionError: If no cluster answers at ``address``.
     """
-    local = is_local(address) and address != "auto"
+    local = is_local(address)
     ray = import_ray(local)
     owned = not ray.is_initialized()
     if owned:

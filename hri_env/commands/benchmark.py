@@ -192,6 +192,11 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     try:
         if args.address is not None and args.backend != "ray":
             raise ValueError("--address needs --backend ray")
+        if args.backend == "ray":
+            from hri_env.bench.ray_backend import MISSING_RAY, ray_available
+
+            if not ray_available():
+                raise ImportError(MISSING_RAY)
         cell = load_cell(args.cell)
         models: dict[str, Any] = {}
         labels = _check_policies(_policy_list(args.policies), cell, models)
