@@ -21,8 +21,20 @@ def test_an_interrupted_sweep_resumes_and_equals_an_uninterrupted_run(tmp_path, 
     out = tmp_path / "sweep"
     journal = out / FILE_NAME
     argv = [*GRID, "--episodes", "2", "--out", str(out)]
+    # 40 runs, interrupted after the first: it cannot have finished however loaded the
+    # machine is; the 2-episode sweep started next takes seeds 0 and 1 from its journal.
     process = subprocess.Popen(
-        [sys.executable, "-m", "hri_env.cli", "benchmark", *argv],
+        [
+            sys.executable,
+            "-m",
+            "hri_env.cli",
+            "benchmark",
+            *GRID,
+            "--episodes",
+            "20",
+            "--out",
+            str(out),
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -40,19 +52,25 @@ def test_an_interrupted_sweep_resumes_and_equals_an_uninterrupted_run(tmp_path, 
             process.kill()
     assert process.returncode == 130, err
     before = journal.read_text().splitlines()
-    assert 1 <= len(before) < 4, "the sweep was not interrupted midway"
+    assert 1 <= len(before) < 40, "the sweep was not interrupted midway"
     partial = json.loads((out / "results.json").read_text())
     assert partial["config"]["interrupted"] is True
     assert len(partial["results"]) == len(before)
 
+    def run_of(line: str) -> tuple[str, int]:
+        key = json.loads(line)["key"]
+        return key["policy"], key["seed"]
+
+    grid = {(policy, seed) for policy in ("scenario4", "scenario5") for seed in (0, 1)}
+    done = grid & {run_of(line) for line in before}
     assert benchmark.run(parse(*argv)) == 0
-    assert f"resuming: {len(before)} finished runs" in capsys.readouterr().err
+    assert f"resuming: {len(done)} finished runs" in capsys.readouterr().err
     after = journal.read_text().splitlines()
     assert after[: len(before)] == before  # appended, never rewritten
-    keys = [json.dumps(json.loads(line)["key"], sort_keys=True) for line in after]
-    assert len(after) == 4 and len(set(keys)) == 4  # no finished run was done again
+    new = [run_of(line) for line in after[len(before) :]]
+    assert sorted(new) == sorted(grid - done)  # what was missing, and no finished run again
     resumed = json.loads((out / "results.json").read_text())
-    assert resumed["config"]["resumed_runs"] == len(before)
+    assert resumed["config"]["resumed_runs"] == len(done)
 
     whole = tmp_path / "whole"
     assert benchmark.run(parse(*GRID, "--seeds", "2", "--out", str(whole))) == 0
