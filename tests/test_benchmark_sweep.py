@@ -38,6 +38,9 @@ def test_an_interrupted_sweep_resumes_and_equals_an_uninterrupted_run(tmp_path, 
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # A test run started in the background of a shell inherits SIGINT ignored, and so
+        # would the sweep: give it the default, as in a terminal.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         end = time.monotonic() + 120.0
