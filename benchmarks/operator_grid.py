@@ -51,13 +51,21 @@ def _cell(stats: dict | None, digits: int) -> str:
     return f"{mean:.{digits}f}" if not std else f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def tabulate(out: Path, operators: tuple[str, ...]) -> tuple[str, dict]:
-    """The markdown table over every finished operator, and the per-operator summaries."""
-    summaries = {}
+def tabulate(
+    out: Path, operators: tuple[str, ...], also: tuple[Path, ...] = ()
+) -> tuple[str, dict]:
+    """The markdown table over every finished operator, and the per-operator summaries.
+
+    Policies of the grids under ``also`` (other runs of the same operators) join each
+    operator's rows.
+    """
+    summaries: dict[str, dict] = {}
     for operator in operators:
-        path = out / operator / "results.json"
-        if path.is_file():
-            summaries[operator] = json.loads(path.read_text())["summary"]
+        for folder in (out, *also):
+            path = folder / operator / "results.json"
+            if path.is_file():
+                summary = json.loads(path.read_text())["summary"]
+                summaries.setdefault(operator, {}).update(summary)
     lines = [
         "| operator | policy | task time s | x full | viol time s | unsafe |",
         "|---|---|---|---|---|---|",
@@ -114,12 +122,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("results/operator_grid"))
     parser.add_argument("--tabulate-only", action="store_true")
+    parser.add_argument(
+        "--also", type=Path, nargs="*", default=[], help="other grids whose policies join the table"
+    )
     args = parser.parse_args(argv)
     operators = tuple(args.operators.split(","))
     if not args.tabulate_only:
         for operator in operators:
             run_operator(args, operator)
-    table, summaries = tabulate(args.out, operators)
+    table, summaries = tabulate(args.out, operators, tuple(args.also))
     if not summaries:
         print("no finished operator under", args.out, file=sys.stderr)
         return 1

@@ -51,7 +51,7 @@ def test_it_loads_shielded_and_never_commands_faster_than_its_shield(paper_cell)
         command = policy.act(obs)
         shield_says = own.act(obs)
         assert command_fraction(command, fraction) <= command_fraction(shield_says, fraction)
-        assert command == min(bare.act(obs), shield_says)
+        assert command == pytest.approx(min(bare.act(obs), shield_says), abs=1e-6)  # float32
         obs, _, terminated, truncated, _ = env.step(encode_action(policy.action_kind, command))
         if terminated or truncated:
             break
