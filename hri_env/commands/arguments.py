@@ -198,6 +198,26 @@ def add_video_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_config_arguments(parser: argparse.ArgumentParser, example: str) -> None:
+    """A training command's ``CONFIG.toml``, ``--set KEY=VALUE`` and ``--timesteps``.
+
+    Args:
+        parser: The command's parser.
+        example: An override shown in the help (``hyperparameters.learning_rate=1e-4``).
+    """
+    parser.add_argument("config", type=Path, metavar="CONFIG.toml", help="training config file")
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help=f"override a config key (dotted, e.g. {example}); repeatable",
+    )
+    parser.add_argument(
+        "--timesteps", type=positive_int, metavar="N", help="steps to train (default: the config's)"
+    )
+
+
 def add_out_argument(parser: argparse.ArgumentParser, default: Path) -> None:
     """Register ``--out DIR``, the output folder of a command."""
     parser.add_argument(

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hri_env.commands.arguments import add_out_argument, positive_int, seed_list
+from hri_env.commands.arguments import add_config_arguments, add_out_argument, seed_list
 from hri_env.config import ConfigError
 
 DEFAULT_OUT = Path("results/train")
@@ -25,17 +25,7 @@ DEFAULT_OUT = Path("results/train")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
-    parser.add_argument("config", type=Path, metavar="CONFIG.toml", help="training config file")
-    parser.add_argument(
-        "--set",
-        action="append",
-        metavar="KEY=VALUE",
-        dest="overrides",
-        help="override a config key (dotted, e.g. hyperparameters.learning_rate=1e-4); repeatable",
-    )
-    parser.add_argument(
-        "--timesteps", type=positive_int, metavar="N", help="steps to train (default: the config's)"
-    )
+    add_config_arguments(parser, "hyperparameters.learning_rate=1e-4")
     add_out_argument(parser, DEFAULT_OUT)
     parser.add_argument(
         "--resume", action="store_true", help="continue from the latest checkpoint in --out"

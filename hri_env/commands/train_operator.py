@@ -16,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hri_env.commands.arguments import add_out_argument, positive_int
+from hri_env.commands.arguments import add_config_arguments, add_out_argument
 from hri_env.config import ConfigError
 
 DEFAULT_OUT = Path("results/train_operator")
@@ -25,7 +25,7 @@ KINDS = ("worker", "adversary")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
-    parser.add_argument("config", type=Path, metavar="CONFIG.toml", help="training config file")
+    add_config_arguments(parser, "reward.violation_weight=50")
     parser.add_argument(
         "--kind", choices=KINDS, help="the operator's reward (default: the config's kind)"
     )
@@ -34,16 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="POLICY",
         help="the robot's fixed policy: a name (scenario5), policy file or model "
         "(default: the config's against)",
-    )
-    parser.add_argument(
-        "--set",
-        action="append",
-        metavar="KEY=VALUE",
-        dest="overrides",
-        help="override a config key (dotted, e.g. reward.violation_weight=50); repeatable",
-    )
-    parser.add_argument(
-        "--timesteps", type=positive_int, metavar="N", help="steps to train (default: the config's)"
     )
     parser.add_argument(
         "--max-minutes",
