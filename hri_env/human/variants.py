@@ -24,9 +24,11 @@ from hri_env.human.scripted import (
     _WORK_OFFSET_M,
     ScriptedOperator,
     Visit,
+    _Limits,
     _Schedule,
 )
 from hri_env.human.skeleton import PITCH, Side
+from hri_env.type_aliases import FloatArray
 
 _REACTION_DELAY_S: Final = (0.0, 1.5)
 _REACH_MOMENT_S: Final = (0.0, 3.0)
@@ -36,6 +38,28 @@ _HANDOVER_RADIUS_M: Final = 0.25
 """The robot's hand counts as coming to an object within this distance of it (horizontal) ..."""
 _HANDOVER_HEIGHT_M: Final = 0.35
 """... and this height above it."""
+
+
+def _hold_then_return(
+    op: ScriptedOperator,
+    schedule: _Schedule,
+    rng: np.random.Generator,
+    rest: FloatArray,
+    limits: _Limits,
+    dwell_s: float,
+    *,
+    leave: bool = False,
+) -> tuple[float, float]:
+    """Hold the pose reached for ``dwell_s``, move back to ``rest``, then walk back.
+
+    Every visit ends so; ``leave``: off to the side (``_leave_table``) instead of back to
+    the standby spot. Returns the dwell's (start, end) times.
+    """
+    dwell = (schedule.end_s, schedule.end_s + dwell_s)
+    schedule.hold(dwell_s)
+    op._move_clear(schedule, rest, limits, _REACH_MIN_S)
+    (op._leave_table if leave else op._come_back)(schedule, rng)
+    return dwell
 
 
 def plan_replace_object(
@@ -53,10 +77,7 @@ def plan_replace_object(
     rest = schedule.pose.copy()
     reach, reached, goal = op._reach_pose(rest, body, side, [target], rng)
     op._move_clear(schedule, reach, limits, _REACH_MIN_S)
-    dwell = (schedule.end_s, schedule.end_s + rng.uniform(*op._dwells))
-    schedule.hold(dwell[1] - dwell[0])
-    op._move_clear(schedule, rest, limits, _REACH_MIN_S)
-    op._come_back(schedule, rng)
+    dwell = _hold_then_return(op, schedule, rng, rest, limits, rng.uniform(*op._dwells))
     grasped = goal if reached else None
     return Visit("replace_object", start_s, *dwell, schedule.end_s, side, grasped, index)
 
@@ -78,10 +99,7 @@ def plan_lean_in(
         op._with_arm(lean, body, side, op._support_target(lean, body, side, rng))
     op._look_at(lean, body, np.array([0.0, 0.0, op._table_top_z + 0.4]))
     op._move_clear(schedule, lean, limits, _REACH_MIN_S)
-    dwell = (schedule.end_s, schedule.end_s + rng.uniform(*op._dwells))
-    schedule.hold(dwell[1] - dwell[0])
-    op._move_clear(schedule, rest, limits, _REACH_MIN_S)
-    op._come_back(schedule, rng)
+    dwell = _hold_then_return(op, schedule, rng, rest, limits, rng.uniform(*op._dwells))
     return Visit("lean_in", start_s, *dwell, schedule.end_s, None, None, None)
 
 
@@ -112,10 +130,7 @@ def plan_reach_across(
     reached, far = op._with_arm(across, body, side, far)
     op._move_clear(schedule, first, limits, _REACH_MIN_S)
     op._move_clear(schedule, across, limits, _REACH_MIN_S)
-    dwell = (schedule.end_s, schedule.end_s + 0.5 * rng.uniform(*op._dwells))
-    schedule.hold(dwell[1] - dwell[0])
-    op._move_clear(schedule, rest, limits, _REACH_MIN_S)
-    op._come_back(schedule, rng)
+    dwell = _hold_then_return(op, schedule, rng, rest, limits, 0.5 * rng.uniform(*op._dwells))
     target = far if reached else None
     return Visit("reach_across", start_s, *dwell, schedule.end_s, side, target, None)
 
@@ -168,10 +183,7 @@ def plan_lean_over(
 
     def resume(t_s: float | None) -> None:
         op._move_clear(schedule, lean, limits, _REACH_MIN_S)
-        dwell = (schedule.end_s, schedule.end_s + dwell_s)
-        schedule.hold(dwell_s)
-        op._move_clear(schedule, rest, limits, _REACH_MIN_S)
-        op._leave_table(schedule, rng)
+        dwell = _hold_then_return(op, schedule, rng, rest, limits, dwell_s, leave=True)
         op._walk_to(schedule, rng, corner, None)
         op._come_back(schedule, rng)
         op._finish(Visit("lean_over", start_s, *dwell, schedule.end_s, None, None, None, t_s))
@@ -210,10 +222,7 @@ def plan_reach_into_path(
 
     def resume(t_s: float | None) -> None:
         op._move_clear(schedule, reach, limits, _REACH_MIN_S)
-        dwell = (schedule.end_s, schedule.end_s + dwell_s)
-        schedule.hold(dwell_s)
-        op._move_clear(schedule, rest, limits, _REACH_MIN_S)
-        op._come_back(schedule, rng)
+        dwell = _hold_then_return(op, schedule, rng, rest, limits, dwell_s)
         grasped = goal if reached else None
         op._finish(
             Visit("reach_into_path", start_s, *dwell, schedule.end_s, side, grasped, None, t_s)
@@ -255,10 +264,7 @@ def plan_handover_early(
 
     def resume(t_s: float | None) -> None:
         op._move_clear(schedule, reach, limits, _REACH_MIN_S)
-        dwell = (schedule.end_s, schedule.end_s + dwell_s)
-        schedule.hold(dwell_s)
-        op._move_clear(schedule, rest, limits, _REACH_MIN_S)
-        op._come_back(schedule, rng)
+        dwell = _hold_then_return(op, schedule, rng, rest, limits, dwell_s)
         grasped = goal if reached else None
         op._finish(
             Visit("handover_early", start_s, *dwell, schedule.end_s, side, grasped, index, t_s)
