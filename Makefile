@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-EXTRAS := dev,rl,hardware,video,ray
+EXTRAS := dev,rl,hardware,video,ray,zoo
 PIP_QUIET := --quiet --disable-pip-version-check
 
 .PHONY: bench train test test-all test-wheel lint format thresholds lock proto clean

@@ -8,7 +8,7 @@ hri_env/IiwaCell-v2: &cell
   policy: 'MultiInputPolicy'
   n_timesteps: !!float 2e5
   n_envs: 2
-  normalize: "{'norm_obs': True, 'norm_reward': False, 'norm_obs_keys': ['closing_speed_mps', 'distances_m', 'robot_speed_fraction', 'time_s']}"
+  normalize: "{'norm_obs': True, 'norm_reward': False, 'norm_obs_keys': ['closing_speed_mps', 'distances_m', 'robot_closing_speed_mps', 'robot_speed_fraction', 'stop_time_s', 'stop_travel_m', 'time_s']}"
   n_steps: 1024
   batch_size: 256
   n_epochs: 10

@@ -246,6 +246,60 @@ def test_continuous_training_evaluates_against_the_discrete_full_speed_run(tmp_p
     assert load_policy(result.model_path).action_kind == "continuous"
 
 
+def test_off_policy_resume_keeps_the_replay_buffer(tmp_path):
+    """SAC resumed from a checkpoint goes on with the transitions it had, not an empty buffer."""
+    pytest.importorskip("stable_baselines3")
+    from hri_env.training.trainer import REPLAY_BUFFER, Trainer
+
+    overrides = [
+        "n_envs=1",
+        "env.cycles=1",
+        "hyperparameters={learning_starts=32, buffer_size=512, batch_size=16}",
+        "hyperparameters.policy_kwargs.net_arch=[8]",
+        "evaluation.every_steps=0",
+        "evaluation.seeds=[2]",
+        "evaluation.cycles=1",
+        "checkpoint_every_steps=64",
+    ]
+    config = load_train_config(CONFIG.parent / "sac_continuous.toml", overrides)
+    out = tmp_path / "sac"
+    first = Trainer(config, out, progress=False)
+    first.run(64)
+    state = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert state["replay_buffer"] == REPLAY_BUFFER
+    assert not list((out / "checkpoints").glob("*.partial*"))
+
+    resumed = Trainer(config, out, progress=False)
+    resumed.run(96, resume=True)
+    # The checkpoint is taken in step 64's callback, before SB3 stores that step's
+    # transition: 63 restored + 32 new. An empty buffer at the resume would hold 32.
+    assert resumed.model.replay_buffer.size() == 63 + 32
+    assert resumed.model.num_timesteps == 96
+
+
+def test_on_policy_checkpoints_have_no_replay_buffer(tmp_path):
+    """PPO keeps no buffer between rollouts, so its checkpoint names none."""
+    pytest.importorskip("stable_baselines3")
+    from hri_env.training.trainer import REPLAY_BUFFER, Trainer
+
+    overrides = [
+        "n_envs=1",
+        "env.cycles=1",
+        "hyperparameters.n_steps=32",
+        "hyperparameters.batch_size=32",
+        "hyperparameters.n_epochs=1",
+        "hyperparameters.policy_kwargs.net_arch=[8]",
+        "evaluation.every_steps=0",
+        "evaluation.seeds=[2]",
+        "evaluation.cycles=1",
+        "checkpoint_every_steps=32",
+    ]
+    out = tmp_path / "ppo"
+    Trainer(load_train_config(CONFIG, overrides), out, progress=False).run(32)
+    assert json.loads((out / "checkpoints" / "latest.json").read_text())["replay_buffer"] is None
+    assert not (out / "checkpoints" / REPLAY_BUFFER).exists()
+
+
 @pytest.mark.expensive
 @pytest.mark.parametrize(
     ("config_name", "overrides"),

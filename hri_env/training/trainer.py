@@ -7,8 +7,9 @@ What a run writes into its folder (``docs/training.md``):
   shield with its policy file);
 - ``best_model.zip``: the best evaluation so far in safety-first order;
 - ``evaluations.json``: every evaluation (the judge's metrics on the held-out seeds);
-- ``checkpoints/step_N.zip`` (+ ``_vecnormalize.pkl``) and ``checkpoints/latest.json``
-  (what ``--resume`` continues from: steps, Lagrange multiplier);
+- ``checkpoints/step_N.zip`` (+ ``_vecnormalize.pkl``), ``checkpoints/latest.json`` (what
+  ``--resume`` continues from: steps, Lagrange multiplier) and, for SAC and DQN,
+  ``checkpoints/replay_buffer.pkl`` (the newest checkpoint's);
 - ``tb/``: TensorBoard logs; ``config.json``: the configuration as run.
 """
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 import functools
 import inspect
 import json
+import os
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -51,6 +53,9 @@ from hri_env.training.config import NO_SHIELD, TrainConfig
 
 POLICY = "MultiInputPolicy"
 """The SB3 policy class: the observation is a Dict."""
+
+REPLAY_BUFFER = "replay_buffer.pkl"
+"""The off-policy replay buffer of the newest checkpoint, in ``checkpoints/``."""
 
 
 @dataclass(frozen=True)
@@ -210,8 +215,22 @@ class Trainer:
             "model": f"{name}.zip",
             "vecnormalize": f"{name}_vecnormalize.pkl" if vec_env is not None else None,
             "multiplier": self.lagrangian.multiplier if self.lagrangian else None,
+            "replay_buffer": self._save_replay_buffer(),
         }
         atomic_write(self.checkpoints / "latest.json", json.dumps(state, indent=2) + "\n")
+
+    def _save_replay_buffer(self) -> str | None:
+        """An off-policy model's replay buffer, one file overwritten by each checkpoint.
+
+        One copy only: a buffer of 100 000 transitions of the v2 observation is ~0.4 GB.
+        Written beside and then renamed, so a checkpoint killed mid-write keeps the last one.
+        """
+        if getattr(self.model, "replay_buffer", None) is None:
+            return None
+        partial = self.checkpoints / f"{REPLAY_BUFFER}.partial.pkl"
+        self.model.save_replay_buffer(partial)
+        os.replace(partial, self.checkpoints / REPLAY_BUFFER)
+        return REPLAY_BUFFER
 
     # --------------------------------------------------------------- building
 
@@ -247,6 +266,8 @@ class Trainer:
             device="cpu",
             tensorboard_log=str(self.out / "tb"),
         )
+        if state.get("replay_buffer"):
+            model.load_replay_buffer(self.checkpoints / state["replay_buffer"])
         return model, vec_env, state
 
     def _build_vec_env(self) -> Any:
