@@ -1,0 +1,148 @@
+"""Decision latency by stage: keypoint datagram in -> speed command, in one thread.
+
+    python benchmarks/decision_latency.py --frames 600 --policies scenario5,ssm_dynamic
+
+The deploy runner's decision path (``DeployRunner._decide``) stage by stage on datagrams
+of the simulated operator and sensor (nominal, ``replace_object``) while the executor runs
+the task at full speed: decode, camera to base, tracker ingest and prediction, robot
+keypoints, the stop data, the observation, the policy. No FRI loop and no other thread
+compete here, so this is the chain's own cost; ``hri-env deploy`` and ``report`` measure
+the same span inside a live run (``latency_p50_us``/``latency_p99_us``), where the
+scheduler and the FRI loop add theirs. Prints p50/p99 per stage and the total per policy
+against the issue's aim (p99 under 1 ms).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from hri_env.cell import load_cell
+from hri_env.hardware.dry_run import task_stop_data
+from hri_env.hardware.fri.bench import set_realtime
+from hri_env.hardware.keypoint_stream import KeypointSender, decode
+from hri_env.hardware.runner import WatchdogConfig
+from hri_env.hardware.sim_source import SimulatedOperator
+from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
+from hri_env.observation import make_observation
+from hri_env.perception.tracker import KeypointTracker, TrackerConfig
+from hri_env.policies import load
+from hri_env.robot.command import Regime
+from hri_env.robot.model import RobotModel
+from hri_env.robot.motion import SpeedExecutor
+from hri_env.robot.task import PickPlaceTask
+
+AIM_P99_US = 1000.0
+"""The issue's aim for the whole chain at the 99th percentile."""
+
+CONTROL_PERIOD_S = 0.005
+OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
+STAGES = (
+    "decode",
+    "to_base",
+    "tracker_ingest",
+    "tracker_predict",
+    "robot_keypoints",
+    "stop_data",
+    "observation",
+    "policy",
+    "total",
+)
+
+
+def datagrams(cell, frames: int, seed: int) -> tuple[list[bytes], list, object]:
+    """``frames`` datagrams of the simulated sensor, the executor's state at each, camera."""
+    source = SimulatedOperator(cell, "replace_object", seed=seed, sensor="nominal")
+    model = RobotModel(cell.robot.urdf_path)
+    task = PickPlaceTask.from_cell(cell, model, cycles=100)
+    executor = SpeedExecutor(task.timing, control_period_s=CONTROL_PERIOD_S, passes=100)
+    executor.set_command(Regime.FULL)
+    sender = KeypointSender(("127.0.0.1", 9), source.camera)  # encodes only; sends nothing
+    out: list[bytes] = []
+    states = []
+    t = 0.0
+    state = executor.step()
+    while len(out) < frames:
+        t += CONTROL_PERIOD_S
+        state = executor.step()
+        if source.sensor.due(t):
+            keypoints = source.keypoints_at(t)
+            human = source.body.capsules(keypoints)
+            source.sensor.capture(t, keypoints, (human,), (source.body.keypoint_parts,))
+        for frame in source.sensor.pop_available(t):
+            out.append(sender.datagram(frame, frame.t_capture_s))
+            states.append(state)
+    sender.close()
+    return out[:frames], states[:frames], source.camera
+
+
+def time_chain(cell, policy_name: str, data: list[bytes], states: list, camera) -> dict:
+    """Per-stage durations (us) of the decision path over every datagram."""
+    model = RobotModel(cell.robot.urdf_path)
+    task = PickPlaceTask.from_cell(cell, model, cycles=1)
+    stop_data = task_stop_data(task, model, cell, WatchdogConfig().max_age_s, CONTROL_PERIOD_S)
+    policy = load(policy_name, cell)
+    policy.reset()
+    tracker = KeypointTracker(TrackerConfig())
+    stages: dict[str, list[float]] = {name: [] for name in STAGES}
+    clock = time.perf_counter_ns
+    for datagram_bytes, state in zip(data, states, strict=True):
+        marks = [clock()]
+        datagram = decode(datagram_bytes)
+        marks.append(clock())
+        frame = datagram.to_base(camera, datagram.t_capture_s)
+        marks.append(clock())
+        tracker.ingest(frame)
+        marks.append(clock())
+        human_p, human_v = tracker.positions_at(frame.t_capture_s + 0.067, OBSERVED)
+        marks.append(clock())
+        robot_p = model.keypoint_positions(state.q_rad)
+        robot_v = model.keypoint_velocities(state.q_rad, state.qdot_radps)
+        marks.append(clock())
+        stop = stop_data(state)
+        marks.append(clock())
+        observation = make_observation(
+            human_p, human_v, robot_p, robot_v, state.speed_fraction, state.t_s, stop=stop
+        )
+        marks.append(clock())
+        policy.act(observation)
+        marks.append(clock())
+        for name, start, end in zip(stages, marks, marks[1:], strict=False):
+            stages[name].append((end - start) / 1000.0)
+        stages["total"].append((marks[-1] - marks[0]) / 1000.0)
+    return stages
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--frames", type=int, default=600)
+    parser.add_argument("--policies", default="scenario5,ssm_dynamic")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--realtime", action="store_true", help="SCHED_FIFO (as deployed)")
+    args = parser.parse_args()
+    if args.realtime and not set_realtime():
+        raise SystemExit("--realtime: SCHED_FIFO needs root or CAP_SYS_NICE")
+    cell = load_cell()
+    data, states, camera = datagrams(cell, args.frames, args.seed)
+    print(
+        f"{len(data)} datagrams ({len(data[0])} bytes each), load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+        f"{', SCHED_FIFO' if args.realtime else ''}; us per decision, the first 30 frames "
+        "left out (the tracker's start)"
+    )
+    for name in args.policies.split(","):
+        stages = time_chain(cell, name, data, states, camera)
+        print(f"\n{name}\n| stage | p50 | p99 |\n|---|---|---|")
+        for stage, values in stages.items():
+            kept = np.array(values[30:])
+            print(f"| {stage} | {np.percentile(kept, 50):.0f} | {np.percentile(kept, 99):.0f} |")
+        total_p99 = float(np.percentile(stages["total"][30:], 99))
+        verdict = "meets" if total_p99 < AIM_P99_US else "misses"
+        print(f"total p99 {total_p99:.0f} us {verdict} the aim of {AIM_P99_US:.0f} us")
+
+
+if __name__ == "__main__":
+    main()
