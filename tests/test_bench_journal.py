@@ -85,3 +85,29 @@ def test_runs_of_another_operator_or_cycle_count_are_not_loaded(tmp_path):
     RunJournal(path, IDENTITY).append(record(2))
     assert set(RunJournal(path, IDENTITY).load()) == {("scenario5", 2)}
     assert set(RunJournal(path, {**IDENTITY, "operator": "lean_in"}).load()) == {("scenario5", 0)}
+
+
+def test_runs_are_keyed_by_file_contents_not_paths(tmp_path):
+    """A moved cell or policy file resumes; an edited one runs again."""
+    import shutil
+
+    from hri_env.bench.runner import BenchmarkConfig
+    from hri_env.commands.benchmark import _journal
+    from hri_env.resources import CELL_DIR, POLICY_DIR
+
+    cell = shutil.copy(CELL_DIR / "paper.toml", tmp_path / "paper.toml")
+    policy = shutil.copy(POLICY_DIR / "scenario5.toml", tmp_path / "mine.toml")
+
+    def journal(cell_file, out):
+        config = BenchmarkConfig(policies=(str(policy),), seeds=(0,), cycles=2, cell=cell_file)
+        return _journal(out, config, {str(policy): "mine"})
+
+    journal(str(CELL_DIR / "paper.toml"), tmp_path).append(RunRecord("mine", 0, {"x": 1.0}))
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    shutil.copy(tmp_path / "runs.jsonl", moved / "runs.jsonl")
+    assert set(journal(cell, moved).load()) == {("mine", 0)}  # same bytes elsewhere: resumes
+
+    with open(policy, "a", encoding="utf-8") as f:
+        f.write("\n# edited\n")
+    assert journal(cell, moved).load() == {}  # the policy changed: run again

@@ -20,6 +20,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 from collections.abc import Mapping
@@ -34,6 +35,24 @@ FILE_NAME = "runs.jsonl"
 """The journal's name in a sweep's ``--out`` folder."""
 
 
+def digest(*paths: str | Path) -> str:
+    """A short SHA-256 of the files' bytes (a folder: of every file under it, by name).
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> file = pathlib.Path(tempfile.mkdtemp()) / "cell.toml"
+        >>> _ = file.write_text("a = 1")
+        >>> digest(file) == digest(file), len(digest(file))
+        (True, 16)
+    """
+    sha = hashlib.sha256()
+    for path in map(Path, paths):
+        files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+        for file in files:
+            sha.update(file.name.encode() + b"\0" + file.read_bytes() + b"\0")
+    return sha.hexdigest()[:16]
+
+
 class JournalError(ValueError):
     """A journal line that is neither a run nor a torn last line."""
 
@@ -45,15 +64,25 @@ class RunJournal:
         path: The ``runs.jsonl`` file (created on the first append).
         identity: What besides policy and seed identifies a run (operator, cell, sensor,
             cycles); lines with another identity are kept in the file but not loaded.
+        sources: Per policy (as recorded), a digest of what it is made of (:func:`digest`
+            of its files), so that a run of an edited policy file is not taken for one of
+            the file as it is now.
     """
 
-    def __init__(self, path: str | Path, identity: Mapping[str, Any]) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        identity: Mapping[str, Any],
+        sources: Mapping[str, str | None] | None = None,
+    ) -> None:
         self.path = Path(path)
         self.identity = dict(identity)
+        self.sources = dict(sources or {})
 
     def key(self, policy: str, seed: int) -> dict[str, Any]:
-        """The key of a run: its policy (as recorded), seed and the journal's identity."""
-        return {"policy": policy, "seed": seed, **self.identity}
+        """The key of a run: policy (as recorded), its ``sources`` digest, seed, identity."""
+        source = {"source": self.sources[policy]} if policy in self.sources else {}
+        return {"policy": policy, **source, "seed": seed, **self.identity}
 
     def load(self) -> dict[tuple[str, int], tuple[RunRecord, Timeline | None]]:
         """The runs recorded under this identity, by (policy, seed); a later line wins.

@@ -62,6 +62,7 @@ from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
 from hri_env.policies import load_policy_spec, policy_kind, resolve
 from hri_env.policies.loading import NO_SHIELD, is_model_path, load_shielded
+from hri_env.policies.spec import policy_path
 
 DEFAULT_OUT = Path("results/benchmark")
 
@@ -233,7 +234,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         backend, jobs = _backend(args, stack)
         config = dataclasses.replace(config, jobs=jobs)
         args.out.mkdir(parents=True, exist_ok=True)
-        journal = _journal(args.out, config) if sweep else None
+        journal = _journal(args.out, config, labels) if sweep else None
         done = _resumed(journal, labels, config) if journal else {}
     except (ConfigError, ValueError, OSError, ImportError, RuntimeError) as exc:
         print(f"hri-env benchmark: error: {exc}", file=sys.stderr)
@@ -303,15 +304,23 @@ def _backend(args: argparse.Namespace, stack: contextlib.ExitStack) -> tuple[Bac
     return RayBackend(args.address, num_cpus), args.jobs or cluster_cpus(ray)
 
 
-def _journal(out: Path, config: BenchmarkConfig) -> RunJournal:
-    """The sweep's ``runs.jsonl``: runs are keyed by policy, seed and these settings."""
+def _journal(out: Path, config: BenchmarkConfig, labels: dict[str, str]) -> RunJournal:
+    """The sweep's ``runs.jsonl``: runs are keyed by policy, seed and these settings.
+
+    The cell and each policy (with its shield) are keyed by their files' contents, not
+    their paths: a moved checkout resumes, and an edited file runs again.
+    """
     identity = {
         "operator": config.operator,
-        "cell": config.cell,
+        "cell": journal_file.digest(config.cell),
         "sensor": config.sensor,
         "cycles": config.cycles,
     }
-    return RunJournal(out / journal_file.FILE_NAME, identity)
+    shield = [] if config.shield == NO_SHIELD else [policy_path(config.shield)]
+    sources = {
+        label: journal_file.digest(policy_path(arg), *shield) for arg, label in labels.items()
+    }
+    return RunJournal(out / journal_file.FILE_NAME, identity, sources)
 
 
 def _resumed(
