@@ -5,12 +5,12 @@
 
 One ``hri-env train configs/ppo_discrete.toml`` per cost mode (``--set cost.mode=...``,
 one env each, same seed and steps), the trainings in parallel processes; then every final
-``model.zip`` with ``full`` and ``scenario5`` in one benchmark on seeds the training never
-saw. Writes OUT/<mode>/ (each training's folder), OUT/ppo_<mode>.zip (its final model,
-named for the benchmark), OUT/benchmark/ (the benchmark's files),
-OUT/cost_signal.md (the table) and OUT/learning_curves.png (each training's evaluations:
-violation time and task time over full against steps). A finished training
-(OUT/<mode>/model.zip) is not run again.
+``model.zip`` with ``full`` and ``scenario5`` in one benchmark (``--seeds``, as the
+benchmark's: 0..N-1; the trainings evaluated on seeds 100000 and up). Writes OUT/<mode>/
+(each training's folder), OUT/ppo_<mode>.zip (its final model, named for the benchmark),
+OUT/benchmark/ (the benchmark's files), OUT/cost_signal.md (the table) and
+OUT/learning_curves.png (each training's evaluations: violation time and task time over
+full against steps). A finished training (OUT/<mode>/model.zip) is not run again.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
 from hri_env.cli import main
 from hri_env.fileio import atomic_write
@@ -89,6 +90,7 @@ def plot_curves(args: argparse.Namespace, path: Path) -> Path:
     violation.legend(title="cost.mode", fontsize=8)
     for ax in (violation, speed):
         ax.grid(alpha=0.3)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k"))
     figure.suptitle("PPO on IiwaCell-v2: evaluations during training")
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)
@@ -118,7 +120,7 @@ def main_cli(argv: list[str] | None = None) -> int:
     parser.add_argument("--modes", type=lambda s: s.split(","), default=["none", "lagrangian"])
     parser.add_argument("--timesteps", type=int, default=50_000)
     parser.add_argument("--eval-every", type=int, default=10_000)
-    parser.add_argument("--seeds", default="200-204", help="benchmark seeds (held out)")
+    parser.add_argument("--seeds", default="5", help="benchmark seeds 0..N-1")
     parser.add_argument("--cycles", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("results/cost_signal"))
     args = parser.parse_args(argv)
@@ -127,7 +129,7 @@ def main_cli(argv: list[str] | None = None) -> int:
     plot_curves(args, args.out / "learning_curves.png")
     text = (
         f"PPO ({CONFIG.name}, one env, {args.timesteps} steps, seed 0) per cost mode, final "
-        f"models; benchmark seeds {args.seeds} x {args.cycles} cycles, nominal sensor, "
+        f"models; benchmark seeds 0-{int(args.seeds) - 1} x {args.cycles} cycles, nominal sensor, "
         f"replace_object. Load average at the end {os.getloadavg()[0]:.1f}.\n\n" + table(summary)
     )
     atomic_write(args.out / "cost_signal.md", text)
