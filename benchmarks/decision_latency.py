@@ -28,6 +28,7 @@ from hri_env.hardware.runner import WatchdogConfig
 from hri_env.hardware.sim_source import SimulatedOperator
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
 from hri_env.observation import make_observation
+from hri_env.perception.sensor import SensorConfig
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.policies import load
 from hri_env.robot.command import Regime
@@ -39,6 +40,8 @@ AIM_P99_US = 1000.0
 """The issue's aim for the whole chain at the 99th percentile."""
 
 CONTROL_PERIOD_S = 0.005
+FRAME_AGE_S = SensorConfig.nominal().latency_s
+"""The age of the frame decided on (the nominal sensor's latency)."""
 OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
 STAGES = (
     "decode",
@@ -102,7 +105,7 @@ def time_chain(cell, policy_name: str, data: list[bytes], states: list, camera) 
         robot_p = model.keypoint_positions(state.q_rad)
         robot_v = model.keypoint_velocities(state.q_rad, state.qdot_radps)
         marks.append(clock())
-        stop = stop_data(state)
+        stop = stop_data(state, FRAME_AGE_S)
         marks.append(clock())
         observation = make_observation(
             human_p, human_v, robot_p, robot_v, state.speed_fraction, state.t_s, stop=stop

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import threading
 import time
@@ -117,16 +118,25 @@ class DryRunConfig:
 
 def task_stop_data(
     task: PickPlaceTask, model: RobotModel, cell: CellSpec, max_age_s: float, period_s: float
-) -> Callable[[JointState], StopData]:
+) -> Callable[[JointState, float], StopData]:
     """The observation's stop data on the task path, for a deployed robot.
 
-    The hazard reaches the stop command within the oldest frame the receiver accepts
-    (``max_age_s``), one frame period of the sensor (30 Hz) and the planning time.
+    The returned function takes the executor's state and the age of the keypoint frame
+    the decision rests on (now minus its capture time). The hazard reaches the stop
+    command within that age, one frame period of the sensor (30 Hz: a hazard shows in
+    the next frame) and the planning time, as the simulation's follow time is its
+    sensor's latency, a frame period and the planning time. The age is clamped to
+    [0, ``max_age_s``]: the receiver drops older frames.
     """
     bound = StopBound(task.timing, model, control_period_s=period_s)
     links = keypoint_links(model, cell.robot.radii_m)
-    follow_s = max_age_s + 1.0 / DEPLOY_FRAME_RATE_HZ + cell.timing.planning_time_s
-    return lambda state: bound.stop_data(state, follow_s, links)
+    beyond_age_s = 1.0 / DEPLOY_FRAME_RATE_HZ + cell.timing.planning_time_s
+
+    def stop_data(state: JointState, frame_age_s: float) -> StopData:
+        age_s = min(max(frame_age_s, 0.0), max_age_s) if math.isfinite(frame_age_s) else max_age_s
+        return bound.stop_data(state, age_s + beyond_age_s, links)
+
+    return stop_data
 
 
 def parse_keypoints(text: str) -> tuple[str, str]:

@@ -129,9 +129,10 @@ class DeployRunner:
         config: The watchdog limits.
         log: Where every cycle, decision and event goes (None: nowhere).
         on_active: Called once with the wall time when commanding first becomes active.
-        stop_data: The observation's stop data of an executor state on the task path
-            (:meth:`~hri_env.robot.stop_bound.StopBound.stop_data`); None, or a robot off
-            the task path: unknown, the worst case (:meth:`StopData.unknown`).
+        stop_data: The observation's stop data of an executor state on the task path and
+            the age of the frame decided on (:func:`~hri_env.hardware.dry_run.task_stop_data`);
+            None, or a robot off the task path: unknown, the worst case
+            (:meth:`StopData.unknown`).
     """
 
     def __init__(
@@ -145,7 +146,7 @@ class DeployRunner:
         *,
         log: CycleLog | None = None,
         on_active: Callable[[float], None] | None = None,
-        stop_data: Callable[[JointState], StopData] | None = None,
+        stop_data: Callable[[JointState, float], StopData] | None = None,
     ) -> None:
         if not isinstance(client.motion, TaskMotion):
             raise TypeError("the client's motion must be a TaskMotion")
@@ -213,7 +214,7 @@ class DeployRunner:
             self.model.keypoint_velocities(q, qdot),
             state.speed_fraction if state is not None else 0.0,
             max(now, 0.0),
-            stop=self.stop_data(state) if known else None,
+            stop=self.stop_data(state, now - frame.t_capture_s) if known else None,
         )
         policy_ns = time.perf_counter_ns()
         command = self.worker.decide(observation)
