@@ -33,6 +33,7 @@ from hri_env.config import ConfigError, Table
 from hri_env.fileio import atomic_path
 from hri_env.human.controlled import ACTION_SIZE, observation_shapes
 from hri_env.observation import Observation, observation_space
+from hri_env.policies.sb3_forward import NumpyActor
 from hri_env.robot.command import ActionKind, Regime, SpeedCommand
 
 ActionType = Literal["discrete", "continuous", "operator"]
@@ -541,6 +542,8 @@ class SB3Policy:
         self._as_tensor = torch.as_tensor
         self._network = self.model.policy
         self._network.set_training_mode(False)
+        self._numpy = NumpyActor.of(self._network) if deterministic else None
+        """The same action without torch (PPO and A2C MLPs), else None: the torch path."""
         spaces = self.model.observation_space.spaces
         self._shapes = {k: spaces[k].shape for k in self.metadata.observation_keys}
         self._dtypes = {k: spaces[k].dtype for k in self.metadata.observation_keys}
@@ -600,9 +603,12 @@ class SB3Policy:
         if self._normalization is not None:
             inputs = self._normalization.apply(inputs)
             inputs = {k: v.astype(self._dtypes[k], copy=False) for k, v in inputs.items()}
-        with self._no_grad():
-            batch = {k: self._as_tensor(v[None]) for k, v in inputs.items()}
-            action = float(self._network._predict(batch, deterministic=self.deterministic)[0])
+        if self._numpy is not None:
+            action = self._numpy(inputs)
+        else:
+            with self._no_grad():
+                batch = {k: self._as_tensor(v[None]) for k, v in inputs.items()}
+                action = float(self._network._predict(batch, deterministic=self.deterministic)[0])
         if not np.isfinite(action):
             return stop
         if self._discrete:

@@ -1,0 +1,73 @@
+"""The numpy actor gives SB3's own deterministic action, and stands aside where it cannot."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from hri_env.resources import POLICY_DIR
+from tests.test_policies import TinyEnv, observation
+
+sb3 = pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+
+from hri_env.policies import load  # noqa: E402 (after the importorskip)
+from hri_env.policies.sb3_forward import NumpyActor  # noqa: E402
+
+CONTINUOUS = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+
+
+def torch_action(policy, inputs: dict[str, np.ndarray]) -> np.ndarray:
+    """What SB3's policy object computes (the path the numpy actor replaces)."""
+    with torch.no_grad():
+        batch = {k: torch.as_tensor(np.asarray(v)[None]) for k, v in inputs.items()}
+        return policy._predict(batch, deterministic=True).numpy()[0]
+
+
+@pytest.mark.parametrize(
+    ("space", "kwargs"),
+    [
+        (gym.spaces.Discrete(3), {}),
+        (CONTINUOUS, {}),
+        (CONTINUOUS, {"policy_kwargs": {"net_arch": [32, 16], "activation_fn": torch.nn.ReLU}}),
+    ],
+)
+def test_numpy_actor_gives_the_policy_objects_action(space, kwargs):
+    model = sb3.PPO("MultiInputPolicy", TinyEnv(space), n_steps=8, batch_size=8, seed=3, **kwargs)
+    with torch.no_grad():  # weights away from their initial scale, so the check bites
+        for parameter in model.policy.parameters():
+            parameter.mul_(3.0)
+    actor = NumpyActor.of(model.policy)
+    assert actor is not None
+    for i in range(40):
+        inputs = {k: v.astype(np.float32) for k, v in observation(0.1 * i, seed=i).items()}
+        expected = torch_action(model.policy, inputs)
+        if isinstance(space, gym.spaces.Discrete):
+            assert actor(inputs) == int(expected)
+        else:
+            assert actor(inputs) == pytest.approx(float(expected[0]), abs=1e-5)
+
+
+@pytest.mark.parametrize("algorithm", ["SAC", "DQN"])
+def test_other_policies_keep_the_torch_forward(algorithm):
+    space = CONTINUOUS if algorithm == "SAC" else gym.spaces.Discrete(3)
+    model = getattr(sb3, algorithm)("MultiInputPolicy", TinyEnv(space), buffer_size=8, seed=1)
+    assert NumpyActor.of(model.policy) is None
+
+
+def test_the_shipped_model_acts_the_same_without_torch():
+    """policies/ppo_shielded.zip (bare of its shield) on observations of the real chain."""
+    policy = load(POLICY_DIR / "ppo_shielded.zip", shield=False)
+    assert policy._numpy is not None
+    torch_policy = load(POLICY_DIR / "ppo_shielded.zip", shield=False)
+    torch_policy._numpy = None
+    rng = np.random.default_rng(7)
+    commands = []
+    for i in range(40):
+        o = observation(0.2 * i, seed=100 + i)
+        stop = {"stop_time_s": rng.uniform(0.1, 0.9, 11), "stop_travel_m": rng.uniform(0, 0.4, 99)}
+        o = {**o, **stop}
+        commands.append(policy.act(o))
+        assert commands[-1] == pytest.approx(torch_policy.act(o), abs=1e-5)
+    assert len(set(np.round(commands, 3))) > 1  # observations the model tells apart
