@@ -4,7 +4,7 @@
 
 The deploy runner's decision path (``DeployRunner._decide``) stage by stage on datagrams
 of the simulated operator and sensor (nominal, ``replace_object``) while the executor runs
-the task at full speed: decode, camera to base, tracker ingest and prediction, robot
+the task at full speed, reduced speed and stopped in turn (2 s, 2 s, 1 s): decode, camera to base, tracker ingest and prediction, robot
 keypoints, the stop data, the observation, the policy. No FRI loop and no other thread
 compete here, so this is the chain's own cost; ``hri-env deploy`` and ``report`` measure
 the same span inside a live run (``latency_p50_us``/``latency_p99_us``), where the
@@ -56,6 +56,19 @@ STAGES = (
 )
 
 
+COMMAND_CYCLE = ((2.0, Regime.FULL), (2.0, Regime.REDUCED), (1.0, Regime.STOP))
+"""The executor's commands in turn (s, command): the stop data cost most off full speed."""
+
+
+def command_at(t_s: float) -> Regime:
+    """The command of :data:`COMMAND_CYCLE` at ``t_s`` into the cycle."""
+    for duration_s, command in COMMAND_CYCLE:
+        if t_s < duration_s:
+            return command
+        t_s -= duration_s
+    return COMMAND_CYCLE[-1][1]
+
+
 def datagrams(cell, frames: int, seed: int) -> tuple[list[bytes], list, object]:
     """``frames`` datagrams of the simulated sensor, the executor's state at each, camera."""
     source = SimulatedOperator(cell, "replace_object", seed=seed, sensor="nominal")
@@ -63,6 +76,7 @@ def datagrams(cell, frames: int, seed: int) -> tuple[list[bytes], list, object]:
     task = PickPlaceTask.from_cell(cell, model, cycles=100)
     executor = SpeedExecutor(task.timing, control_period_s=CONTROL_PERIOD_S, passes=100)
     executor.set_command(Regime.FULL)
+    schedule_s = sum(duration for duration, _ in COMMAND_CYCLE)
     sender = KeypointSender(("127.0.0.1", 9), source.camera)  # encodes only; sends nothing
     out: list[bytes] = []
     states = []
@@ -70,6 +84,7 @@ def datagrams(cell, frames: int, seed: int) -> tuple[list[bytes], list, object]:
     state = executor.step()
     while len(out) < frames:
         t += CONTROL_PERIOD_S
+        executor.set_command(command_at(t % schedule_s))
         state = executor.step()
         if source.sensor.due(t):
             keypoints = source.keypoints_at(t)

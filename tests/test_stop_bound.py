@@ -153,3 +153,32 @@ def test_the_first_moments_of_a_cycle_are_bounded(task, bound):
         while not (probe.command is Regime.STOP and probe.state.sdot_radps == 0.0):
             probe.step()
         assert travel.time_s >= probe.stopped_since_s - state.t_s
+
+
+def test_stop_data_is_travel_per_level_exactly(task, bound, robot_model):
+    """The stop data (levels sharing a speed cap computed once) equal
+    :meth:`StopBound.travel` per level, bit for bit, wherever the robot is and whatever it
+    was told (full, reduced, stopping)."""
+    from hri_env.observation import OVERRIDE_LEVELS
+    from hri_env.robot.motion import SpeedExecutor
+    from hri_env.robot.stop_bound import keypoint_links
+
+    cell = load_cell()
+    links = keypoint_links(robot_model, cell.robot.radii_m)
+    executor = SpeedExecutor(task.timing, control_period_s=0.005, passes=2)
+    commands = [Regime.FULL] * 300 + [Regime.REDUCED] * 200 + [Regime.STOP] * 150
+    checked = 0
+    for step, command in enumerate(commands * 2):
+        executor.set_command(command)
+        state = executor.step()
+        if step % 7:
+            continue
+        for follow_s in (0.0, 0.12, 0.25):
+            data = bound.stop_data(state, follow_s, links)
+            for k, level in enumerate(OVERRIDE_LEVELS):
+                expected = bound.travel(state, (level,), follow_s)
+                assert data.time_s[k] == expected.time_s
+                by_keypoint = np.where(links, expected.link_travel_m, 0.0).max(axis=1)
+                np.testing.assert_array_equal(data.travel_m[k], by_keypoint)
+            checked += 1
+    assert checked > 500
