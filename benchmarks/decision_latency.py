@@ -4,8 +4,9 @@
 
 The deploy runner's decision path (``DeployRunner._decide``) stage by stage on datagrams
 of the simulated operator and sensor (nominal, ``replace_object``) while the executor runs
-the task at full speed, reduced speed and stopped in turn (2 s, 2 s, 1 s): decode, camera to base, tracker ingest and prediction, robot
-keypoints, the stop data, the observation, the policy. No FRI loop and no other thread
+the task at full speed, reduced speed and stopped in turn (2 s, 2 s, 1 s): decode,
+camera to base, tracker ingest and prediction, robot keypoints, the stop data, the
+observation, the policy. No FRI loop and no other thread
 compete here, so this is the chain's own cost; ``hri-env deploy`` and ``report`` measure
 the same span inside a live run (``latency_p50_us``/``latency_p99_us``), where the
 scheduler and the FRI loop add theirs. Prints p50/p99 per stage and the total per policy
