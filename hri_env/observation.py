@@ -94,8 +94,9 @@ class StopData:
             )
         if not (np.isfinite(time).all() and np.isfinite(travel).all()):
             raise ValueError("StopData must be finite")
-        object.__setattr__(self, "time_s", np.clip(time, 0.0, MAX_STOP_TIME_S))
-        object.__setattr__(self, "travel_m", np.clip(travel, 0.0, MAX_STOP_TRAVEL_M))
+        # The ufuncs, not np.clip: this runs on every decision, and np.clip's wrapper costs more.
+        object.__setattr__(self, "time_s", np.minimum(np.maximum(time, 0.0), MAX_STOP_TIME_S))
+        object.__setattr__(self, "travel_m", np.minimum(np.maximum(travel, 0.0), MAX_STOP_TRAVEL_M))
 
     @classmethod
     def unknown(cls) -> StopData:

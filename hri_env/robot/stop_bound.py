@@ -167,10 +167,6 @@ class StopBound:
         """Largest grid value over the cells covering [s_from, s_to] (linear in between)."""
         return values.over(self._index(s_from), self._index(s_to) + 2)
 
-    def _decel_over(self, s_from: float, s_to: float) -> float:
-        """Smallest stop deceleration over the cells covering [s_from, s_to], one cell beyond."""
-        return self._decel_min.over(self._index(s_from), self._index(s_to) + 2)
-
     def travel(
         self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
     ) -> StopTravel:
@@ -213,22 +209,33 @@ class StopBound:
         self, s0: float, follow: float, s1_profile: float, cap_sq: float
     ) -> StopTravel:
         """Both phases from ``s0`` for a speed cap (squared) over the follow phase."""
-        cap_sq *= 1.0 + _PROFILE_SLACK
-        s1 = min(s1_profile, s0 + math.sqrt(cap_sq) * follow)
-        # The robot is somewhere in [s0, s1] then, never above the full profile there.
-        full_max_sq = self._window_max(self._full_max, s0, s1) * (1.0 + _PROFILE_SLACK)
-        v1 = math.sqrt(min(cap_sq, full_max_sq))
-        # Phase 2: decelerate at least at the smallest rate over the reachable stretch.
-        reach = s1 + v1 * v1 / (2.0 * self._min_decel)
-        decel = self._decel_over(s1, reach)
-        stop_s = v1 / decel
-        end = min(s1 + v1 * v1 / (2.0 * decel), self._grid_list[-1])
+        time_s, stop_s, end = self._capped_stop(s0, self._index(s0), follow, s1_profile, cap_sq)
         return StopTravel(
-            time_s=follow + stop_s,
+            time_s=time_s,
             stop_time_s=stop_s,
             end_s_rad=end,
             link_travel_m=self.link_travel_m(s0, end),
         )
+
+    def _capped_stop(
+        self, s0: float, i0: int, follow: float, s1_profile: float, cap_sq: float
+    ) -> tuple[float, float, float]:
+        """:meth:`_capped_travel` without the link travel: ``(time_s, stop_time_s, end_s_rad)``.
+
+        ``i0`` is ``s0``'s cell (:meth:`_index`), found once for every cap of a state.
+        """
+        cap_sq *= 1.0 + _PROFILE_SLACK
+        s1 = min(s1_profile, s0 + math.sqrt(cap_sq) * follow)
+        i1 = self._index(s1)
+        # The robot is somewhere in [s0, s1] then, never above the full profile there.
+        full_max_sq = self._full_max.over(i0, i1 + 2) * (1.0 + _PROFILE_SLACK)
+        v1 = math.sqrt(min(cap_sq, full_max_sq))
+        # Phase 2: decelerate at least at the smallest rate over the reachable stretch.
+        reach = s1 + v1 * v1 / (2.0 * self._min_decel)
+        decel = self._decel_min.over(i1, self._index(reach) + 2)
+        stop_s = v1 / decel
+        end = min(s1 + v1 * v1 / (2.0 * decel), self._grid_list[-1])
+        return follow + stop_s, stop_s, end
 
     def stop_data(
         self, state: JointState, follow_time_s: float, keypoint_links: BoolArray
@@ -246,19 +253,23 @@ class StopBound:
                 (:func:`keypoint_links`).
         """
         s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
-        full_sq = self._window_max(self._full_max, s0, s1_profile)
+        i0 = self._index(s0)
+        full_sq = self._full_max.over(i0, self._index(s1_profile) + 2)
         v0_sq = state.sdot_radps**2
-        times = np.empty(len(OVERRIDE_LEVELS))
-        link_travel = np.empty((len(OVERRIDE_LEVELS), keypoint_links.shape[1]))
-        previous: tuple[float, StopTravel] | None = None
-        for k, level in enumerate(OVERRIDE_LEVELS):
+        times: list[float] = []
+        ends: list[float] = []
+        previous: tuple[float, float, float] | None = None
+        for level in OVERRIDE_LEVELS:
             cap_sq = max(v0_sq, level * level * full_sq)  # as travel(state, (level,), ...)
             if previous is None or previous[0] != cap_sq:
-                previous = (cap_sq, self._capped_travel(s0, follow, s1_profile, cap_sq))
-            times[k] = previous[1].time_s
-            link_travel[k] = previous[1].link_travel_m
+                time_s, _, end = self._capped_stop(s0, i0, follow, s1_profile, cap_sq)
+                previous = (cap_sq, time_s, end)
+            times.append(previous[1])
+            ends.append(previous[2])
+        low, highs = self._travel_cells(s0, ends)
+        link_travel = self._travel_columns[highs] - self._travel_columns[low]
         travel = np.where(keypoint_links[None], link_travel[:, None, :], 0.0).max(axis=2)
-        return StopData(times, travel)
+        return StopData(np.array(times), travel)
 
     def _command_max_sq(self, command: SpeedCommand, s_from: float, s_to: float) -> float:
         """Largest sdot^2 of a command's target profile over [s_from, s_to]."""
@@ -275,11 +286,15 @@ class StopBound:
         Both may lie on the two-lap range [0, 2 * length]; the table's cells covering
         the interval are counted whole.
         """
+        low, (high,) = self._travel_cells(s_from, (s_to,))
+        return self._travel_columns[high] - self._travel_columns[low]
+
+    def _travel_cells(self, s_from: float, ends: Iterable[float]) -> tuple[int, list[int]]:
+        """Rows of the link-travel table for the interval from ``s_from`` to each end."""
         grid = self._travel_grid_list
         last = len(grid) - 1
         low = min(max(bisect_right(grid, s_from) - 1, 0), last)
-        high = min(max(bisect_left(grid, s_to), low), last)
-        return self._travel_columns[high] - self._travel_columns[low]
+        return low, [min(max(bisect_left(grid, s_to), low), last) for s_to in ends]
 
 
 class RangeExtremum:
