@@ -84,6 +84,9 @@ class ObservationNormalization:
         object.__setattr__(self, "var", {k: np.asarray(v, np.float64) for k, v in self.var.items()})
         if set(self.mean) != set(self.var):
             raise ValueError("mean and var must have the same keys")
+        # VecNormalize's divisor, computed once (the same operations, so the same bits).
+        std = {k: np.sqrt(v + self.epsilon) for k, v in self.var.items()}
+        object.__setattr__(self, "_std", std)
 
     @classmethod
     def from_vec_normalize(cls, vec_normalize: Any) -> ObservationNormalization | None:
@@ -106,8 +109,8 @@ class ObservationNormalization:
         out = dict(observation)
         for key, mean in self.mean.items():
             if key in out:
-                scaled = (out[key] - mean) / np.sqrt(self.var[key] + self.epsilon)
-                out[key] = np.clip(scaled, -self.clip_obs, self.clip_obs)
+                scaled = (out[key] - mean) / self._std[key]
+                out[key] = np.minimum(np.maximum(scaled, -self.clip_obs), self.clip_obs)
         return out
 
     def as_dict(self) -> dict[str, Any]:

@@ -305,7 +305,8 @@ def _unpack(observation: Observation) -> tuple[NDArray, ...]:
         if value.shape != shape:
             raise ValueError(f"observation {key} must have shape {shape}, got {value.shape}")
         values.append(value)
-    distance, visible, closing, robot_closing, stop_time, travel, fraction = values
+    distance, visible, closing, robot_closing, stop_time, travel, fraction_array = values
+    fraction = float(fraction_array[0])  # NaN reads as full speed (the worst case)
     stop_time = stop_time.astype(np.float64)
     travel = travel.astype(np.float64).reshape(STOP_SHAPE)
     if not (np.isfinite(stop_time).all() and np.isfinite(travel).all()):
@@ -317,5 +318,5 @@ def _unpack(observation: Observation) -> tuple[NDArray, ...]:
         robot_closing.astype(np.float64).reshape(PAIR_SHAPE),
         stop_time,
         travel,
-        float(np.clip(np.nan_to_num(fraction[0], nan=1.0), 0.0, 1.0)),
+        1.0 if math.isnan(fraction) else min(max(fraction, 0.0), 1.0),
     )
