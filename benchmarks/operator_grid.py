@@ -7,7 +7,10 @@
 Writes OUT/<operator>/ (the benchmark's own files), OUT/grid.md (per operator and policy:
 task time, x full, violation time and unsafe contacts, mean +- std over the seeds) and
 OUT/grid.png. A finished operator (its
-results.json exists) is not run again.
+results.json exists) is not run again. ``--criteria`` also writes OUT/criteria.md: for
+every other policy of the table, per operator, issue 11's bar for a shipped learned
+policy (task time below scenario 5's, violation time no higher than the best of
+scenarios 1-5 and ssm_dynamic, unsafe contacts no more than scenario 5's).
 """
 
 from __future__ import annotations
@@ -20,6 +23,9 @@ from pathlib import Path
 
 from hri_env.fileio import atomic_write
 from hri_env.presets import SCRIPTED_VARIANTS
+
+BASELINES = ("scenario1", "scenario2", "scenario3", "scenario4", "scenario5", "ssm_dynamic")
+"""The policies a shipped learned policy is measured against (issue 11)."""
 
 COLUMNS = (
     ("task_time_s", "task time s", 1),
@@ -82,6 +88,51 @@ def tabulate(
     return "\n".join(lines) + "\n", summaries
 
 
+def criteria(summaries: dict) -> str:
+    """Issue 11's bar per operator for every policy that is not full, reduced or a baseline.
+
+    Needs every baseline in each operator's summary (``--also`` a grid that ran them).
+    """
+    lines = [
+        "| policy | operator | task s (scenario5) | violation s (best baseline) | "
+        "unsafe (scenario5) | meets |",
+        "|---|---|---|---|---|---|",
+    ]
+    verdicts: dict[str, bool] = {}
+    for operator, summary in summaries.items():
+        if not all(name in summary for name in BASELINES):
+            raise SystemExit(f"--criteria: {operator} lacks a run of {', '.join(BASELINES)}")
+        mean = {
+            name: {key: stats[key]["mean"] for key, _, _ in COLUMNS}
+            for name, stats in summary.items()
+        }
+        s5 = mean["scenario5"]
+        best, best_violation = min(
+            ((name, mean[name]["violation_time_s"]) for name in BASELINES), key=lambda x: x[1]
+        )
+        for policy, m in mean.items():
+            if policy in (*BASELINES, "full", "reduced"):
+                continue
+            meets = (
+                m["task_time_s"] < s5["task_time_s"]
+                and m["violation_time_s"] <= best_violation
+                and m["unsafe_contacts"] <= s5["unsafe_contacts"]
+            )
+            verdicts[policy] = verdicts.get(policy, True) and meets
+            lines.append(
+                f"| {policy} | {operator} | {m['task_time_s']:.2f} ({s5['task_time_s']:.2f}) | "
+                f"{m['violation_time_s']:.3f} ({best} {best_violation:.3f}) | "
+                f"{m['unsafe_contacts']:g} ({s5['unsafe_contacts']:g}) | "
+                f"{'yes' if meets else '**no**'} |"
+            )
+    lines.append("")
+    lines += [
+        f"{policy}: {'meets the bar on every operator' if ok else 'misses the bar'}"
+        for policy, ok in verdicts.items()
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def plot(summaries: dict, path: Path) -> None:
     """Task time over full speed against violation time, one panel per operator."""
     import matplotlib
@@ -122,6 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("results/operator_grid"))
     parser.add_argument("--tabulate-only", action="store_true")
+    parser.add_argument("--criteria", action="store_true", help="write OUT/criteria.md")
     parser.add_argument(
         "--also", type=Path, nargs="*", default=[], help="other grids whose policies join the table"
     )
@@ -138,6 +190,10 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write(args.out / "grid.md", table)
     plot(summaries, args.out / "grid.png")
     print(table, end="")
+    if args.criteria:
+        verdict = criteria(summaries)
+        atomic_write(args.out / "criteria.md", verdict)
+        print(verdict, end="")
     return 0
 
 
