@@ -134,7 +134,7 @@ def test_torn_last_line_of_a_crashed_log_is_skipped(tmp_path):
     assert run["policy"] == "x" and len(records) == 1
 
 
-def test_cycle_log_writes_every_record_queued_before_close_in_order(tmp_path):
+def test_cycle_log_keeps_every_record_of_two_threads_in_order(tmp_path):
     import threading
 
     from hri_env.hardware.log import CycleLog, read_log, write_document
@@ -157,29 +157,6 @@ def test_cycle_log_writes_every_record_queued_before_close_in_order(tmp_path):
         mine = [r for r in records if r["k"] == kind]
         assert [r["t"] for r in mine] == [float(i) for i in range(2000)]
         assert mine[7]["x"] is None and mine[8]["x"] == 1.5  # NaN written as null
-
-
-def test_cycle_log_raises_the_writers_error_on_the_next_write(tmp_path):
-    from hri_env.hardware.log import CycleLog
-
-    class FullDisk:
-        def write(self, text: str) -> None:
-            raise OSError(28, "No space left on device")
-
-        def flush(self) -> None: ...
-
-        def close(self) -> None: ...
-
-    log = CycleLog(tmp_path)
-    log._file.close()
-    log._file = FullDisk()
-    log.write({"k": "e", "t": 0.0, "what": "x"})
-    deadline = time.monotonic() + 5.0
-    while log._error is None and time.monotonic() < deadline:
-        time.sleep(0.01)
-    with pytest.raises(OSError, match="No space left"):
-        log.write({"k": "e", "t": 1.0, "what": "y"})
-    log.close()
 
 
 @pytest.mark.expensive

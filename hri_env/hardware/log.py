@@ -1,9 +1,9 @@
 """The deploy log: one JSON line per FRI cycle, decision and watchdog event, and the run's file.
 
-``cycles.jsonl`` is appended and flushed by a writer thread as records come (the
-loops only queue them), so that it is readable after a crash (a torn last line is
-skipped on reading); ``run.json`` (the settings, written at the start) and
-``summary.json`` (the outcome, at the end) are written atomically (:func:`hri_env.fileio.atomic_write`).
+``cycles.jsonl`` is appended and flushed line by line, so that it is readable
+after a crash (a torn last line is skipped on reading); ``run.json`` (the
+settings, written at the start) and ``summary.json`` (the outcome, at the end)
+are written atomically (:func:`hri_env.fileio.atomic_write`).
 
 Record kinds (key ``k``):
 
@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import json
 import math
-import queue
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -52,13 +50,7 @@ def _finite(value: Any) -> Any:
 
 
 class CycleLog:
-    """An append-only JSON-lines log, written and flushed by a thread of its own.
-
-    :meth:`write` only queues the record, so neither the FRI loop nor the decision
-    thread waits for the file (a write to the OS took up to 2 ms at the 99th percentile
-    here, against a 5 ms FRI period). The writer encodes whatever is queued and flushes
-    it to the OS at once, so the file trails the run by at most the records of the last
-    few milliseconds; :meth:`close` writes every record queued before it.
+    """An append-only JSON-lines log, flushed after every record.
 
     Args:
         folder: The log folder (created).
@@ -68,48 +60,15 @@ class CycleLog:
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self._file = (self.folder / CYCLES_FILE).open("w", encoding="utf-8")
-        self._queue: queue.SimpleQueue[dict[str, Any] | None] = queue.SimpleQueue()
-        self._error: OSError | None = None
-        self._writer = threading.Thread(target=self._drain, name="cycle-log", daemon=True)
-        self._writer.start()
 
     def write(self, record: dict[str, Any]) -> None:
-        """Queue one record (not to be changed afterwards) for the writer.
-
-        Raises:
-            OSError: The writer's error, once the file could not be written.
-        """
-        if self._error is not None:
-            raise self._error
-        self._queue.put(record)
-
-    def _drain(self) -> None:
-        """The writer: everything queued, encoded and flushed, until :meth:`close`."""
-        while True:
-            batch = [self._queue.get()]
-            while not self._queue.empty():
-                batch.append(self._queue.get())
-            lines = [
-                json.dumps(
-                    {key: _finite(value) for key, value in record.items()}, separators=(",", ":")
-                )
-                + "\n"
-                for record in batch
-                if record is not None
-            ]
-            try:
-                self._file.write("".join(lines))
-                self._file.flush()
-            except OSError as error:
-                self._error = error
-                return
-            if batch[-1] is None:
-                return
+        """Append one record and flush it to the OS."""
+        clean = {key: _finite(value) for key, value in record.items()}
+        self._file.write(json.dumps(clean, separators=(",", ":")) + "\n")
+        self._file.flush()
 
     def close(self) -> None:
-        """Write everything queued, then close the file."""
-        self._queue.put(None)
-        self._writer.join()
+        """Close the file."""
         self._file.close()
 
 
