@@ -98,41 +98,60 @@ def datagrams(cell, frames: int, seed: int) -> tuple[list[bytes], list, object]:
     return out[:frames], states[:frames], source.camera
 
 
-def time_chain(cell, policy_name: str, data: list[bytes], states: list, camera) -> dict:
-    """Per-stage durations (us) of the decision path over every datagram."""
-    model = RobotModel(cell.robot.urdf_path)
-    task = PickPlaceTask.from_cell(cell, model, cycles=1)
-    stop_data = task_stop_data(task, model, cell, WatchdogConfig().max_age_s, CONTROL_PERIOD_S)
-    policy = load(policy_name, cell)
-    policy.reset()
-    tracker = KeypointTracker(TrackerConfig())
-    stages: dict[str, list[float]] = {name: [] for name in STAGES}
-    clock = time.perf_counter_ns
-    for datagram_bytes, state in zip(data, states, strict=True):
+class Chain:
+    """One policy's decision path (``DeployRunner._decide``), stage by stage."""
+
+    def __init__(self, cell, policy_name: str, camera) -> None:
+        self.model = model = RobotModel(cell.robot.urdf_path)
+        task = PickPlaceTask.from_cell(cell, model, cycles=1)
+        max_age_s = WatchdogConfig().max_age_s
+        self.stop_data = task_stop_data(task, model, cell, max_age_s, CONTROL_PERIOD_S)
+        self.policy = load(policy_name, cell)
+        self.policy.reset()
+        self.tracker = KeypointTracker(TrackerConfig())
+        self.camera = camera
+        self.stages: dict[str, list[float]] = {name: [] for name in STAGES}
+
+    def decide(self, datagram_bytes: bytes, state) -> None:
+        """One decision; each stage's duration (us) appended to :attr:`stages`."""
+        clock = time.perf_counter_ns
         marks = [clock()]
         datagram = decode(datagram_bytes)
         marks.append(clock())
-        frame = datagram.to_base(camera, datagram.t_capture_s)
+        frame = datagram.to_base(self.camera, datagram.t_capture_s)
         marks.append(clock())
-        tracker.ingest(frame)
+        self.tracker.ingest(frame)
         marks.append(clock())
-        human_p, human_v = tracker.positions_at(frame.t_capture_s + 0.067, OBSERVED)
+        human_p, human_v = self.tracker.positions_at(frame.t_capture_s + FRAME_AGE_S, OBSERVED)
         marks.append(clock())
-        robot_p = model.keypoint_positions(state.q_rad)
-        robot_v = model.keypoint_velocities(state.q_rad, state.qdot_radps)
+        robot_p = self.model.keypoint_positions(state.q_rad)
+        robot_v = self.model.keypoint_velocities(state.q_rad, state.qdot_radps)
         marks.append(clock())
-        stop = stop_data(state, FRAME_AGE_S)
+        stop = self.stop_data(state, FRAME_AGE_S)
         marks.append(clock())
         observation = make_observation(
             human_p, human_v, robot_p, robot_v, state.speed_fraction, state.t_s, stop=stop
         )
         marks.append(clock())
-        policy.act(observation)
+        self.policy.act(observation)
         marks.append(clock())
-        for name, start, end in zip(stages, marks, marks[1:], strict=False):
-            stages[name].append((end - start) / 1000.0)
-        stages["total"].append((marks[-1] - marks[0]) / 1000.0)
-    return stages
+        for name, start, end in zip(self.stages, marks, marks[1:], strict=False):
+            self.stages[name].append((end - start) / 1000.0)
+        self.stages["total"].append((marks[-1] - marks[0]) / 1000.0)
+
+
+def time_chains(cell, policy_names: list[str], data: list[bytes], states: list, camera) -> dict:
+    """Per policy, per-stage durations (us) over every datagram.
+
+    The policies take turns datagram by datagram, so that each sees the same machine: this
+    VM's speed drifts by up to 2x within a minute, which one policy after another would
+    turn into differences between them.
+    """
+    chains = {name: Chain(cell, name, camera) for name in policy_names}
+    for datagram_bytes, state in zip(data, states, strict=True):
+        for chain in chains.values():
+            chain.decide(datagram_bytes, state)
+    return {name: chain.stages for name, chain in chains.items()}
 
 
 def main() -> None:
@@ -149,11 +168,10 @@ def main() -> None:
     print(
         f"{len(data)} datagrams ({len(data[0])} bytes each), load average "
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
-        f"{', SCHED_FIFO' if args.realtime else ''}; us per decision, the first 30 frames "
-        "left out (the tracker's start)"
+        f"{', SCHED_FIFO' if args.realtime else ''}; us per decision, the policies in turn "
+        "datagram by datagram, the first 30 frames left out (the tracker's start)"
     )
-    for name in args.policies.split(","):
-        stages = time_chain(cell, name, data, states, camera)
+    for name, stages in time_chains(cell, args.policies.split(","), data, states, camera).items():
         print(f"\n{name}\n| stage | p50 | p99 |\n|---|---|---|")
         for stage, values in stages.items():
             kept = np.array(values[30:])
