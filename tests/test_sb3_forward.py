@@ -13,7 +13,8 @@ sb3 = pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
 from hri_env.policies import load  # noqa: E402 (after the importorskip)
-from hri_env.policies.sb3_forward import NumpyActor  # noqa: E402
+from hri_env.policies.sb3 import ObservationNormalization  # noqa: E402
+from hri_env.policies.sb3_forward import FlatInput, NumpyActor  # noqa: E402
 
 CONTINUOUS = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
 
@@ -71,3 +72,32 @@ def test_the_shipped_model_acts_the_same_without_torch():
         commands.append(policy.act(o))
         assert commands[-1] == pytest.approx(torch_policy.act(o), abs=1e-5)
     assert len(set(np.round(commands, 3))) > 1  # observations the model tells apart
+
+
+def test_flat_input_is_the_key_by_key_normalization_bit_for_bit():
+    """One pass over the concatenated vector == VecNormalize per key, cast, concatenated."""
+    rng = np.random.default_rng(3)
+    shapes = {"a": (4,), "b": (2, 3), "visible": (5,)}
+    norm = ObservationNormalization(
+        {"a": rng.normal(size=4), "b": rng.normal(size=(2, 3))},
+        {"a": rng.uniform(0.01, 4, 4), "b": rng.uniform(0.01, 4, (2, 3))},
+        clip_obs=2.5,
+    )
+    flat = FlatInput(("a", "b", "visible"), shapes, norm.mean_std(), norm.clip_obs)
+    for _ in range(50):
+        obs = {
+            "a": rng.normal(scale=5, size=4).astype(np.float32),
+            "b": rng.normal(scale=5, size=(2, 3)).astype(np.float32),
+            "visible": rng.integers(0, 2, 5).astype(np.int8),
+        }
+        by_key = norm.apply(obs)
+        expected = np.concatenate(
+            [np.asarray(by_key[k]).astype(np.float32).ravel() for k in ("a", "b", "visible")]
+        )
+        got = flat(obs, "m")
+        assert got.dtype == np.float32 and got.tobytes() == expected.tobytes()
+    assert flat({**obs, "b": np.full((2, 3), np.nan)}, "m") is None
+    with pytest.raises(ValueError, match="lacks key 'visible' that model m needs"):
+        flat({"a": obs["a"], "b": obs["b"]}, "m")
+    with pytest.raises(ValueError, match=r"observation a must have shape \(4,\)"):
+        flat({**obs, "a": np.zeros(3)}, "m")

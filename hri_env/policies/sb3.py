@@ -17,6 +17,7 @@ core package works without the ``[rl]`` extra.
 from __future__ import annotations
 
 import json
+import math
 import pickle
 import warnings
 import zipfile
@@ -33,7 +34,7 @@ from hri_env.config import ConfigError, Table
 from hri_env.fileio import atomic_path
 from hri_env.human.controlled import ACTION_SIZE, observation_shapes
 from hri_env.observation import Observation, observation_space
-from hri_env.policies.sb3_forward import NumpyActor
+from hri_env.policies.sb3_forward import FlatInput, NumpyActor
 from hri_env.robot.command import ActionKind, Regime, SpeedCommand
 
 ActionType = Literal["discrete", "continuous", "operator"]
@@ -112,6 +113,10 @@ class ObservationNormalization:
                 scaled = (out[key] - mean) / self._std[key]
                 out[key] = np.minimum(np.maximum(scaled, -self.clip_obs), self.clip_obs)
         return out
+
+    def mean_std(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per normalized key: the mean and the divisor ``sqrt(var + epsilon)``."""
+        return {key: (mean, self._std[key]) for key, mean in self.mean.items()}
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -550,6 +555,16 @@ class SB3Policy:
         spaces = self.model.observation_space.spaces
         self._shapes = {k: spaces[k].shape for k in self.metadata.observation_keys}
         self._dtypes = {k: spaces[k].dtype for k in self.metadata.observation_keys}
+        self._flat: FlatInput | None = None
+        """The numpy actor's input in one pass (normalized), else None."""
+        if self._numpy is not None:
+            norm = self._normalization
+            self._flat = FlatInput(
+                self._numpy.keys,
+                self._shapes,
+                {} if norm is None else norm.mean_std(),
+                norm.clip_obs if norm is not None else math.inf,
+            )
 
     def _check_model(self) -> None:
         meta_file = (
@@ -592,23 +607,28 @@ class SB3Policy:
         Raises:
             ValueError: If the observation lacks one of the model's keys or has a wrong shape.
         """
-        inputs = {}
-        for key, shape in self._shapes.items():
-            if key not in observation:
-                raise ValueError(f"observation lacks key {key!r} that model {self.name} needs")
-            value = np.asarray(observation[key])
-            if value.shape != shape:
-                raise ValueError(f"observation {key} must have shape {shape}, got {value.shape}")
-            inputs[key] = value
         stop: SpeedCommand = Regime.STOP if self._discrete else 0.0
-        if not all(np.isfinite(v).all() for v in inputs.values()):
-            return stop
-        if self._normalization is not None:
-            inputs = self._normalization.apply(inputs)
-            inputs = {k: v.astype(self._dtypes[k], copy=False) for k, v in inputs.items()}
-        if self._numpy is not None:
-            action = self._numpy(inputs)
+        if self._numpy is not None and self._flat is not None:
+            x = self._flat(observation, self.name)
+            if x is None:
+                return stop
+            action = self._numpy.forward(x)
         else:
+            inputs = {}
+            for key, shape in self._shapes.items():
+                if key not in observation:
+                    raise ValueError(f"observation lacks key {key!r} that model {self.name} needs")
+                value = np.asarray(observation[key])
+                if value.shape != shape:
+                    raise ValueError(
+                        f"observation {key} must have shape {shape}, got {value.shape}"
+                    )
+                inputs[key] = value
+            if not all(np.isfinite(v).all() for v in inputs.values()):
+                return stop
+            if self._normalization is not None:
+                inputs = self._normalization.apply(inputs)
+                inputs = {k: v.astype(self._dtypes[k], copy=False) for k, v in inputs.items()}
             with self._no_grad():
                 batch = {k: self._as_tensor(v[None]) for k, v in inputs.items()}
                 action = float(self._network._predict(batch, deterministic=self.deterministic)[0])

@@ -88,6 +88,10 @@ class NumpyActor:
     def __call__(self, inputs: Mapping[str, np.ndarray]) -> float:
         """The action for one (normalized) observation: the mean, or the arg max."""
         x = np.concatenate([np.asarray(inputs[k], dtype=np.float32).ravel() for k in self.keys])
+        return self.forward(x)
+
+    def forward(self, x: NDArray[np.float32]) -> float:
+        """The action for the concatenated input vector (:class:`FlatInput`)."""
         for weight, bias, activation in self.layers:
             x = activation(weight @ x + bias)
         out = self.head[0] @ x + self.head[1]
@@ -96,3 +100,62 @@ class NumpyActor:
 
 def _weights(parameter: Any) -> NDArray[np.float32]:
     return parameter.detach().cpu().numpy().astype(np.float32, copy=True)
+
+
+class FlatInput:
+    """An observation as the actor's input vector, normalized as ``VecNormalize`` does, at once.
+
+    The keys in the actor's order, each checked for its shape, concatenated in float64;
+    then ``(x - mean) / std`` clipped to the clip range on the normalized keys, the
+    others passed as they are, and the float32 vector the actor takes. The same
+    operations as normalizing key by key and casting (so the same bits), in a handful of
+    numpy calls instead of a few per key.
+
+    Args:
+        keys: The actor's observation keys in order (:attr:`NumpyActor.keys`).
+        shapes: Each key's shape in the model's observation space.
+        normalized: Per normalized key: (mean, std) with ``std = sqrt(var + epsilon)``.
+        clip: The clip range of normalized values.
+    """
+
+    def __init__(
+        self,
+        keys: tuple[str, ...],
+        shapes: Mapping[str, tuple[int, ...]],
+        normalized: Mapping[str, tuple[NDArray, NDArray]],
+        clip: float,
+    ) -> None:
+        self.shapes = {key: tuple(shapes[key]) for key in keys}
+        size = sum(int(np.prod(shape)) for shape in self.shapes.values())
+        self._mean, self._std = np.zeros(size), np.ones(size)
+        self._low, self._high = np.full(size, -np.inf), np.full(size, np.inf)
+        start = 0
+        for key, shape in self.shapes.items():
+            end = start + int(np.prod(shape))
+            if key in normalized:
+                mean, std = normalized[key]
+                self._mean[start:end] = np.ravel(mean)
+                self._std[start:end] = np.ravel(std)
+                self._low[start:end], self._high[start:end] = -clip, clip
+            start = end
+
+    def __call__(self, observation: Mapping[str, Any], name: str) -> NDArray[np.float32] | None:
+        """The input vector, or None when any value is not finite.
+
+        Raises:
+            ValueError: If the observation lacks a key or has a wrong shape (``name``: the
+                model, for the message).
+        """
+        parts = []
+        for key, shape in self.shapes.items():
+            if key not in observation:
+                raise ValueError(f"observation lacks key {key!r} that model {name} needs")
+            value = np.asarray(observation[key])
+            if value.shape != shape:
+                raise ValueError(f"observation {key} must have shape {shape}, got {value.shape}")
+            parts.append(value.astype(np.float64, copy=False).ravel())
+        x = np.concatenate(parts)
+        if not np.isfinite(x).all():
+            return None
+        scaled = (x - self._mean) / self._std
+        return np.minimum(np.maximum(scaled, self._low), self._high).astype(np.float32)
