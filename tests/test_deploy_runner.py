@@ -141,6 +141,20 @@ def test_policy_worker_deadline_and_failures(paper_cell):
         PolicyWorker(Nonsense(9)).decide(observation)
 
 
+def test_dry_run_of_a_model_trained_under_a_shield_names_that_shield(tmp_path):
+    """The shipped model carries ssm_dynamic: the run's file and summary say so."""
+    pytest.importorskip("stable_baselines3")
+    from hri_env.hardware.summary import summarize_log
+    from hri_env.resources import POLICY_DIR
+
+    model = str(POLICY_DIR / "ppo_shielded.zip")
+    session = dry_run(_config(policy=model, duration_s=1.5), tmp_path)
+    assert session.outcome.stop_reason is None, session.outcome.events
+    run, _ = read_log(tmp_path)
+    assert (run["policy"], run["shield"]) == ("ppo_shielded+ssm_dynamic", "ssm_dynamic")
+    assert summarize_log(tmp_path)["shield"] == "ssm_dynamic"
+
+
 def test_dry_run_under_a_shield_sends_the_shielded_commands_and_counts_them(tmp_path):
     """full under the constant reduced policy as shield: every decision is overridden."""
     from hri_env.hardware.summary import summarize_log

@@ -42,6 +42,7 @@ from hri_env.hardware.task_motion import TaskMotion
 from hri_env.observation import StopData
 from hri_env.policies import load
 from hri_env.policies.loading import NO_SHIELD, load_shielded, shielded
+from hri_env.policies.shield import ShieldedPolicy
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound, keypoint_links
@@ -283,7 +284,8 @@ def dry_run(
     stop_source = threading.Event()
     run_doc: dict[str, Any] = {
         "policy": getattr(chosen, "name", config.policy),
-        "shield": config.shield,
+        # The shield in force: the flag's, or the one a trained model carries.
+        "shield": chosen.shield.name if isinstance(chosen, ShieldedPolicy) else config.shield,
         "cell": str(cell.path),
         "operator": operator if kind == "sim" else None,
         "seed": config.seed,
