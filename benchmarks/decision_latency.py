@@ -9,7 +9,9 @@ camera to base, tracker ingest and prediction, robot keypoints, the stop data, t
 observation, the policy. No FRI loop and no other thread
 compete here, so this is the chain's own cost; ``hri-env deploy`` and ``report`` measure
 the same span inside a live run (``latency_p50_us``/``latency_p99_us``), where the
-scheduler and the FRI loop add theirs. Prints p50/p99 per stage and the total per policy
+scheduler and the FRI loop add theirs. ``--period-ms 33`` pauses after each datagram as a
+30 Hz camera does: the same code then starts every decision with cold caches, which is
+what a live run sees. Prints p50/p99 per stage and the total per policy
 against the issue's aim (p99 under 1 ms).
 """
 
@@ -112,8 +114,8 @@ class Chain:
         self.camera = camera
         self.stages: dict[str, list[float]] = {name: [] for name in STAGES}
 
-    def decide(self, datagram_bytes: bytes, state) -> None:
-        """One decision; each stage's duration (us) appended to :attr:`stages`."""
+    def decide(self, datagram_bytes: bytes, state, timed: bool = True) -> None:
+        """One decision; each stage's duration (us) appended to :attr:`stages` if ``timed``."""
         clock = time.perf_counter_ns
         marks = [clock()]
         datagram = decode(datagram_bytes)
@@ -135,23 +137,34 @@ class Chain:
         marks.append(clock())
         self.policy.act(observation)
         marks.append(clock())
+        if not timed:
+            return
         for name, start, end in zip(self.stages, marks, marks[1:], strict=False):
             self.stages[name].append((end - start) / 1000.0)
         self.stages["total"].append((marks[-1] - marks[0]) / 1000.0)
 
 
-def time_chains(cell, policy_names: list[str], data: list[bytes], states: list, camera) -> dict:
-    """Per policy, per-stage durations (us) over every datagram.
+def time_chains(
+    cell, policy_names: list[str], data: list[bytes], states: list, camera, period_s: float = 0.0
+) -> dict:
+    """Per policy, per-stage durations (us) over the datagrams.
 
-    The policies take turns datagram by datagram, so that each sees the same machine: this
-    VM's speed drifts by up to 2x within a minute, which one policy after another would
-    turn into differences between them.
+    Back to back (``period_s`` 0) the policies take turns datagram by datagram, so that
+    each sees the same machine: this VM's speed drifts by up to 2x within a minute, which
+    one policy after another would turn into differences between them. With a period,
+    the chain sleeps that long after each datagram, as it waits for a camera's next
+    frame when deployed, and times one policy per datagram in turn, the first to run
+    after the pause (the others still decide, untimed, to keep their trackers current).
     """
-    chains = {name: Chain(cell, name, camera) for name in policy_names}
-    for datagram_bytes, state in zip(data, states, strict=True):
-        for chain in chains.values():
-            chain.decide(datagram_bytes, state)
-    return {name: chain.stages for name, chain in chains.items()}
+    chains = list(Chain(cell, name, camera) for name in policy_names)
+    for i, (datagram_bytes, state) in enumerate(zip(data, states, strict=True)):
+        first = i % len(chains) if period_s > 0.0 else None
+        order = chains if first is None else chains[first:] + chains[:first]
+        for k, chain in enumerate(order):
+            chain.decide(datagram_bytes, state, timed=first is None or k == 0)
+        if period_s > 0.0:
+            time.sleep(period_s)
+    return {name: chain.stages for name, chain in zip(policy_names, chains, strict=True)}
 
 
 def main() -> None:
@@ -160,6 +173,13 @@ def main() -> None:
     parser.add_argument("--policies", default="scenario5,ssm_dynamic")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--realtime", action="store_true", help="SCHED_FIFO (as deployed)")
+    parser.add_argument(
+        "--period-ms",
+        type=float,
+        default=0.0,
+        help="pause after each datagram, as between a camera's frames (33 at 30 Hz); "
+        "0: back to back",
+    )
     args = parser.parse_args()
     if args.realtime and not set_realtime():
         raise SystemExit("--realtime: SCHED_FIFO needs root or CAP_SYS_NICE")
@@ -169,9 +189,13 @@ def main() -> None:
         f"{len(data)} datagrams ({len(data[0])} bytes each), load average "
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
         f"{', SCHED_FIFO' if args.realtime else ''}; us per decision, the policies in turn "
-        "datagram by datagram, the first 30 frames left out (the tracker's start)"
+        "datagram by datagram, "
+        + (f"a pause of {args.period_ms:g} ms after each" if args.period_ms else "back to back")
+        + "; the first 30 decisions of each left out (the tracker's start)"
     )
-    for name, stages in time_chains(cell, args.policies.split(","), data, states, camera).items():
+    names = args.policies.split(",")
+    timed = time_chains(cell, names, data, states, camera, args.period_ms / 1000.0)
+    for name, stages in timed.items():
         print(f"\n{name}\n| stage | p50 | p99 |\n|---|---|---|")
         for stage, values in stages.items():
             kept = np.array(values[30:])
