@@ -30,6 +30,7 @@ from hri_env.observation import (
 from hri_env.policies import ConstantPolicy, load
 from hri_env.policies.loading import load_shielded, shielded
 from hri_env.policies.shield import (
+    SHIELD_MODES,
     ShieldedPolicy,
     ask_command,
     float32_at_most,
@@ -153,6 +154,28 @@ def test_shield_command_by_hand(kind, command, shield, expected, intervened):
     assert command_fraction(result, RF) <= command_fraction(shield, RF)
 
 
+@pytest.mark.parametrize(
+    ("command", "shield", "expected", "intervened"),
+    [
+        (0.5, 0.8, float32_at_most(0.4), True),  # half the shield's override
+        (1.0, 0.6, float32_at_most(0.6), True),  # the agent's 1.0 is the shield's command
+        (1.0, FULL, 1.0, False),
+        (0.0, FULL, 0.0, False),
+        (0.7, STOP, 0.0, True),
+        (0.5, REDUCED, float32_at_most(0.5 * RF), True),
+    ],
+)
+def test_scale_mode_takes_the_inner_fraction_of_the_shields(command, shield, expected, intervened):
+    result, did = shield_command(C, command, shield, RF, mode="scale")
+    assert (result, did) == (expected, intervened)
+    assert result <= command_fraction(shield, RF)
+
+
+def test_an_unknown_shield_mode_is_refused():
+    with pytest.raises(ValueError, match="shield mode must be one of min, scale, got 'max'"):
+        ShieldedPolicy(load("full"), load("reduced"), RF, mode="max")
+
+
 def test_float32_at_most_never_rounds_up():
     for value in (0.1, 0.2, 0.3, RF, 0.6, 0.7, 1.0 / 3.0, 0.0, 1.0):
         low = float32_at_most(value)
@@ -223,13 +246,14 @@ def test_load_shielded_wraps_once_per_shield():
     kinds=st.lists(st.sampled_from(KINDS), min_size=1, max_size=25),
     seed=st.integers(0, 2**32 - 1),
     reduced_fraction=st.one_of(st.just(RF), st.floats(0.05, 1.0)),
+    mode=st.sampled_from(SHIELD_MODES),
 )
 def test_shielded_command_is_never_faster_than_the_shields(
-    shield_name, inner_name, kinds, seed, reduced_fraction
+    shield_name, inner_name, kinds, seed, reduced_fraction, mode
 ):
     """Against independent copies of both policies fed the same observations."""
     rng = np.random.default_rng(seed)
-    policy = ShieldedPolicy(make(inner_name, seed), make(shield_name), reduced_fraction)
+    policy = ShieldedPolicy(make(inner_name, seed), make(shield_name), reduced_fraction, mode=mode)
     inner, shield = make(inner_name, seed), make(shield_name)
     policy.reset(seed)
     inner.reset(seed)
@@ -253,14 +277,16 @@ def test_shielded_command_is_never_faster_than_the_shields(
         shield_fraction = command_fraction(theirs, reduced_fraction)
         own_fraction = command_fraction(own, reduced_fraction)
         assert fraction <= shield_fraction and fraction <= own_fraction
+        combined = (
+            min(own_fraction, shield_fraction) if mode == "min" else own_fraction * shield_fraction
+        )
         if inner.action_kind is D:
-            assert command == Regime(
-                min(own, regime_of(shield_fraction, reduced_fraction))
-            )  # the fastest regime the shield allows, if the inner asks for more
+            # the fastest regime within the combined fraction
+            assert command == regime_of(combined, reduced_fraction)
             interventions += fraction < own_fraction
         else:
-            assert fraction == pytest.approx(min(own_fraction, shield_fraction), abs=1e-7)
-            interventions += shield_fraction < own_fraction
+            assert fraction == pytest.approx(combined, abs=1e-7)
+            interventions += combined < own_fraction
     assert (policy.decisions, policy.interventions, policy.failures) == (
         len(kinds),
         interventions,
@@ -298,15 +324,16 @@ class RecordActions(gym.Wrapper):
 
 
 @pytest.mark.parametrize(
-    ("env_id", "shield_name"),
-    [(ENV_IDS[0], "scenario4"), (ENV_IDS[1], "scenario5")],
-)
-def test_shield_action_never_executes_a_faster_command_than_the_shield(env_id, shield_name):
+    ("env_id", "shield_name", "mode"),
+    [(ENV_IDS[0], "scenario4", "min"), (ENV_IDS[1], "scenario5", "min"),
+     (ENV_IDS[1], "ssm_dynamic", "scale")],
+)  # fmt: skip
+def test_shield_action_never_executes_a_faster_command_than_the_shield(env_id, shield_name, mode):
     """Random agent actions on the real env (1 cycle, walk_past): each executed command vs
     the shield's on the observation the agent acted on."""
     raw = gym.make(env_id, cycles=1, operator="walk_past", disable_env_checker=True)
     recorder = RecordActions(raw)
-    env = ShieldAction(recorder, load(shield_name))
+    env = ShieldAction(recorder, load(shield_name), mode=mode)
     assert env.reduced_fraction == pytest.approx(RF)
     env.action_space.seed(3)
     env.reset(seed=3)

@@ -49,8 +49,8 @@ class Episodes(gym.Wrapper):
 class RecordedShield(wrappers.ShieldAction):
     """The trainer's shield wrapper with a recorder between it and the env."""
 
-    def __init__(self, env, shield, reduced_fraction=None):
-        super().__init__(Episodes(env), shield, reduced_fraction)
+    def __init__(self, env, shield, reduced_fraction=None, mode="min"):
+        super().__init__(Episodes(env), shield, reduced_fraction, mode)
 
 
 def test_training_under_a_shield_never_sends_a_faster_command(tmp_path, monkeypatch):
@@ -101,6 +101,7 @@ def test_training_under_a_shield_never_sends_a_faster_command(tmp_path, monkeypa
     shield_file.unlink()  # the model carries the policy file's text
     model = load(result.model_path)
     assert isinstance(model, ShieldedPolicy) and model.name == "model+s4"
+    assert model.mode == "min" and model.policy.metadata.shield["mode"] == "min"
     assert model.policy.metadata.shield["source"] == str(shield_file)
     assert load(result.model_path, shield=False).name == "model"
     # The benchmark runs it as the evaluation did: the same episode, the same shield.
@@ -117,6 +118,14 @@ def test_training_under_a_shield_never_sends_a_faster_command(tmp_path, monkeypa
     assert record.metrics["shield_intervention_share"] == pytest.approx(
         evaluation["shield_intervention_share"]
     )
+
+
+def test_the_scale_shield_mode_needs_the_continuous_env():
+    with pytest.raises(ConfigError, match="'scale' needs the continuous env"):
+        load_train_config(CONFIG, ["shield='scenario5'", "shield_mode='scale'"])
+    continuous = CONFIG.parent / "ppo_shielded.toml"
+    assert load_train_config(continuous, ["shield_mode='scale'"]).shield_mode == "scale"
+    assert load_train_config(continuous).shield_mode == "min"
 
 
 def test_a_shield_that_does_not_load_names_the_key(tmp_path):
@@ -219,6 +228,11 @@ def test_model_metadata_validates_its_shield():
         "shield": {"name": "s4", "source": "s4.toml", "policy_file": "name = 's4'"},
     }
     assert ModelMetadata.from_mapping(data).shield["name"] == "s4"
+    assert ModelMetadata.from_mapping(data).shield["mode"] == "min"  # before the modes
+    scaled = {**data, "shield": {**data["shield"], "mode": "scale"}}
+    assert ModelMetadata.from_mapping(scaled).shield["mode"] == "scale"
+    with pytest.raises(ConfigError, match=r"optionally mode \(min, scale\)"):
+        ModelMetadata.from_mapping({**data, "shield": {**data["shield"], "mode": "max"}})
     assert ModelMetadata.from_mapping({**data, "shield": None}).shield is None
     with pytest.raises(ConfigError, match="key 'shield': must be null or an object with name"):
         ModelMetadata.from_mapping({**data, "shield": {"name": "s4"}}, "m.zip")

@@ -22,6 +22,7 @@ from hri_env.observation import Observation
 from hri_env.policies.base import Policy
 from hri_env.policies.shield import (
     ask_command,
+    check_shield_mode,
     reduced_fraction_of,
     shield_command,
     shield_metrics,
@@ -198,11 +199,20 @@ class ShieldAction(gym.Wrapper):
         shield: The shield policy (either action kind).
         reduced_fraction: The reduced regime's fraction of full speed; the env cell's when
             None.
+        mode: How the agent's command and the shield's combine
+            (:data:`~hri_env.policies.shield.SHIELD_MODES`).
     """
 
-    def __init__(self, env: gym.Env, shield: Policy, reduced_fraction: float | None = None) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        shield: Policy,
+        reduced_fraction: float | None = None,
+        mode: str = "min",
+    ) -> None:
         super().__init__(env)
         self.shield = shield
+        self.mode = check_shield_mode(mode)
         self.kind = ActionKind(env.unwrapped.action_kind)
         if reduced_fraction is None:
             reduced_fraction = reduced_fraction_of(env.unwrapped.cell)
@@ -234,7 +244,9 @@ class ShieldAction(gym.Wrapper):
         if shield is None:
             self.failures += 1
             shield = Regime.STOP
-        command, intervened = shield_command(self.kind, own, shield, self.reduced_fraction)
+        command, intervened = shield_command(
+            self.kind, own, shield, self.reduced_fraction, self.mode
+        )
         self.decisions += 1
         self.interventions += intervened
         obs, reward, terminated, truncated, info = self.env.step(encode_action(self.kind, command))

@@ -94,7 +94,10 @@ def load(
         if shield and model.metadata.shield:
             cell = cell if isinstance(cell, CellSpec) else load_cell(cell)
             return ShieldedPolicy(
-                model, rebuild_shield(model.metadata.shield, cell), reduced_fraction_of(cell)
+                model,
+                rebuild_shield(model.metadata.shield, cell),
+                reduced_fraction_of(cell),
+                mode=model.metadata.shield["mode"],
             )
         return model
     if policy_kind(name_or_path) == "ssm_dynamic":

@@ -35,6 +35,7 @@ from hri_env.fileio import atomic_path
 from hri_env.human.controlled import ACTION_SIZE, observation_shapes
 from hri_env.observation import Observation, observation_space
 from hri_env.policies.sb3_forward import FlatInput, NumpyActor
+from hri_env.policies.shield import SHIELD_MODES
 from hri_env.robot.command import ActionKind, Regime, SpeedCommand
 
 ActionType = Literal["discrete", "continuous", "operator"]
@@ -253,15 +254,18 @@ def _shield(table: Table) -> dict[str, Any] | None:
     value = table.raw("shield", _ABSENT)
     if value in (None, _ABSENT):
         return None
-    ok = isinstance(value, dict) and set(value) == {"name", "source", "policy_file"}
+    keys = {"name", "source", "policy_file"}
+    ok = isinstance(value, dict) and set(value) in (keys, keys | {"mode"})
     ok = ok and isinstance(value["name"], str) and isinstance(value["source"], str)
+    ok = ok and value.get("mode", "min") in SHIELD_MODES
     if not ok or not isinstance(value["policy_file"], str | None):
         raise table.error(
             "shield",
-            "must be null or an object with name and source (strings) and policy_file "
-            f"(the policy file's text, or null), got {value!r}",
+            "must be null or an object with name and source (strings), policy_file "
+            f"(the policy file's text, or null) and optionally mode ({', '.join(SHIELD_MODES)}), "
+            f"got {value!r}",
         )
-    return value
+    return {"mode": "min", **value}  # models from before the modes: min
 
 
 def _integer(table: Table, name: str, *, optional: bool = False) -> int | None:

@@ -8,7 +8,11 @@ faster than the shield's, compared as fractions of the full-speed path speed
 command slower than the inner's own is an *intervention*.
 
 :func:`shield_command` is that one comparison; the training wrapper
-(:class:`hri_env.envs.wrappers.ShieldAction`) uses it on the agent's action.
+(:class:`hri_env.envs.wrappers.ShieldAction`) uses it on the agent's action. In the
+``"scale"`` mode (:data:`SHIELD_MODES`) the inner's fraction scales the shield's instead
+of capping it: the command is ``inner x shield``, never faster than the shield either,
+and the inner's answer counts wherever the shield lets the robot move (under ``"min"``
+it counts only where it is the slower of the two).
 
 Example:
     >>> from hri_env.policies.constant import ConstantPolicy
@@ -35,6 +39,20 @@ from hri_env.robot.command import (
     regime_within,
 )
 
+SHIELD_MODES = ("min", "scale")
+"""How the inner command and the shield's combine: the slower one, or their product."""
+
+
+def check_shield_mode(mode: str) -> str:
+    """``mode`` if it is one of :data:`SHIELD_MODES`.
+
+    Raises:
+        ValueError: Otherwise.
+    """
+    if mode not in SHIELD_MODES:
+        raise ValueError(f"shield mode must be one of {', '.join(SHIELD_MODES)}, got {mode!r}")
+    return mode
+
 
 def reduced_fraction_of(cell: CellSpec) -> float:
     """The reduced regime's fraction of full speed in ``cell`` (``PathTiming.reduced_fraction``)."""
@@ -59,18 +77,21 @@ def shield_command(
     command: SpeedCommand,
     shield: SpeedCommand,
     reduced_fraction: float,
+    mode: str = "min",
 ) -> tuple[SpeedCommand, bool]:
     """``command`` made no faster than ``shield``, as a command of ``kind``.
 
-    Discrete: the fastest regime within both fractions (:func:`regime_within` of the
-    smaller one); continuous: the smaller fraction, as a float32 value (what the env's
-    action holds) not above it.
+    The fraction is the smaller of the two (``mode`` ``"min"``) or their product
+    (``"scale"``: both in [0, 1], so never above the shield's either). Discrete: the
+    fastest regime within that fraction (:func:`regime_within`); continuous: the
+    fraction as a float32 value (what the env's action holds) not above it.
 
     Args:
         kind: The action kind of the result.
         command: The inner policy's command (a regime or an override).
         shield: The shield's command.
         reduced_fraction: The reduced regime's fraction of full speed.
+        mode: One of :data:`SHIELD_MODES`.
 
     Returns:
         The command, and whether it is slower than ``command`` (an intervention).
@@ -80,9 +101,12 @@ def shield_command(
         (<Regime.REDUCED: 1>, True)
         >>> shield_command(ActionKind.CONTINUOUS, 0.25, Regime.REDUCED, 0.42)
         (0.25, False)
+        >>> shield_command(ActionKind.CONTINUOUS, 0.5, 0.8, 0.42, mode="scale")
+        (0.4000000059604645, True)
     """
     own = command_fraction(command, reduced_fraction)
-    fraction = min(own, command_fraction(shield, reduced_fraction))
+    limit = command_fraction(shield, reduced_fraction)
+    fraction = min(own, limit) if mode == "min" else own * limit
     if kind is ActionKind.DISCRETE:
         regime = regime_within(fraction, reduced_fraction)
         return regime, command_fraction(regime, reduced_fraction) < own
@@ -107,6 +131,8 @@ class ShieldedPolicy:
         action_kind: The kind of the commands it gives; the inner's when None (a
             continuous one lets a discrete inner slow to any override a continuous
             shield allows).
+        mode: How the two commands combine (:data:`SHIELD_MODES`): the slower one, or
+            the inner's fraction of the shield's.
 
     Attributes:
         decisions: Decisions since the last :meth:`reset`.
@@ -120,7 +146,7 @@ class ShieldedPolicy:
         last_intervened: Whether the latest decision was an intervention.
 
     Raises:
-        ValueError: If ``reduced_fraction`` is not in (0, 1].
+        ValueError: If ``reduced_fraction`` is not in (0, 1] or ``mode`` is unknown.
     """
 
     def __init__(
@@ -130,9 +156,11 @@ class ShieldedPolicy:
         reduced_fraction: float,
         name: str | None = None,
         action_kind: ActionKind | None = None,
+        mode: str = "min",
     ) -> None:
         if not (math.isfinite(reduced_fraction) and 0.0 < reduced_fraction <= 1.0):
             raise ValueError(f"reduced_fraction must be in (0, 1], got {reduced_fraction!r}")
+        self.mode = check_shield_mode(mode)
         self.policy = policy
         self.shield = shield
         self.reduced_fraction = float(reduced_fraction)
@@ -168,7 +196,9 @@ class ShieldedPolicy:
             command = Regime.STOP if self.action_kind is ActionKind.DISCRETE else 0.0
         else:
             stop = Regime.STOP if shield is None else shield
-            command, intervened = shield_command(self.action_kind, own, stop, self.reduced_fraction)
+            command, intervened = shield_command(
+                self.action_kind, own, stop, self.reduced_fraction, self.mode
+            )
         self.interventions += intervened
         self.last_intervened = intervened
         self.last_command = command

@@ -58,6 +58,7 @@ _ROOT_KEYS = (
     "sensor",
     "operators",
     "shield",
+    "shield_mode",
     "initial_action",
     "timesteps",
     "seed",
@@ -125,6 +126,9 @@ class TrainConfig:
         operators: Operators; each training episode draws one of them.
         shield: The shield the agent learns under: a policy name or file
             (``policies.load`` loads it), or ``none``.
+        shield_mode: How the agent's command and the shield's combine
+            (:data:`~hri_env.policies.shield.SHIELD_MODES`): ``min`` (the slower one) or
+            ``scale`` (the agent's fraction of the shield's; the continuous env only).
         timesteps: Environment steps to train in all.
         seed: Seed of the run.
         n_envs: Parallel envs.
@@ -145,6 +149,7 @@ class TrainConfig:
     sensor: str = "nominal"
     operators: tuple[str, ...] = ("replace_object",)
     shield: str = "none"
+    shield_mode: str = "min"
     initial_action: float | None = None
     timesteps: int = 100_000
     seed: int = 0
@@ -176,6 +181,7 @@ class TrainConfig:
             "sensor": self.sensor,
             "operators": list(self.operators),
             "shield": self.shield,
+            "shield_mode": self.shield_mode,
             "initial_action": self.initial_action,
             "timesteps": self.timesteps,
             "seed": self.seed,
@@ -269,6 +275,7 @@ def parse_train_config(
         sensor=root.string("sensor", "nominal", choices=SENSOR_PRESETS),
         operators=tuple(operators),
         shield=_shield(root, path, cell),
+        shield_mode=_shield_mode(root, action_type),
         initial_action=_initial_action(root, action_type, algorithm),
         timesteps=_integer(root, "timesteps", 100_000, minimum=1),
         seed=_integer(root, "seed", 0, minimum=0),
@@ -291,6 +298,15 @@ def _initial_action(root: Table, action_type: str, algorithm: str) -> float | No
             "initial_action", f"applies to PPO and A2C on the continuous env, not {algorithm} here"
         )
     return value
+
+
+def _shield_mode(root: Table, action_type: str) -> str:
+    from hri_env.policies.shield import SHIELD_MODES
+
+    mode = root.string("shield_mode", "min", choices=SHIELD_MODES)
+    if mode == "scale" and action_type != "continuous":
+        raise root.error("shield_mode", "'scale' needs the continuous env (an override to scale)")
+    return mode
 
 
 def _check_operator(table: Table, key: str, name: str) -> None:

@@ -110,7 +110,7 @@ def build_env(
     operators = (operator,) if operator else config.operators
     env: gym.Env = make(operators[0]) if len(operators) == 1 else OperatorMix(make, operators)
     if shielded and config.shield != NO_SHIELD:
-        env = ShieldAction(env, load(config.shield, env.unwrapped.cell))
+        env = ShieldAction(env, load(config.shield, env.unwrapped.cell), mode=config.shield_mode)
     if operator is None and config.cost.mode == "shaping":
         env = CostShaping(env, config.cost.weight)
     elif operator is None and config.cost.mode == "lagrangian":
@@ -172,7 +172,9 @@ class Trainer:
         self.vec_env: Any = None
         self.lagrangian: LagrangianCallback | None = None
         self.shield = (
-            None if config.shield == NO_SHIELD else shield_record(config.shield, self.cell_file)
+            None
+            if config.shield == NO_SHIELD
+            else {**shield_record(config.shield, self.cell_file), "mode": config.shield_mode}
         )
 
     # ----------------------------------------------------------------- saving
