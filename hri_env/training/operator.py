@@ -41,7 +41,7 @@ from hri_env.sim.cell_sim import operator_layout
 from hri_env.training.config import _ROOT_KEYS, TrainConfig, apply_overrides, parse_train_config
 from hri_env.training.trainer import Trainer
 
-_NOT_FOR_OPERATORS = ("operators", "cost", "shield")
+_NOT_FOR_OPERATORS = ("operators", "cost", "shield", "shield_mode")
 _OPERATOR_KEYS = ("kind", "against", "reward")
 
 
