@@ -101,8 +101,8 @@ def shield_command(
         (<Regime.REDUCED: 1>, True)
         >>> shield_command(ActionKind.CONTINUOUS, 0.25, Regime.REDUCED, 0.42)
         (0.25, False)
-        >>> shield_command(ActionKind.CONTINUOUS, 0.5, 0.8, 0.42, mode="scale")
-        (0.4000000059604645, True)
+        >>> shield_command(ActionKind.CONTINUOUS, 0.5, 0.5, 0.42, mode="scale")
+        (0.25, True)
     """
     own = command_fraction(command, reduced_fraction)
     limit = command_fraction(shield, reduced_fraction)
