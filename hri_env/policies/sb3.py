@@ -34,7 +34,7 @@ from hri_env.config import ConfigError, Table
 from hri_env.fileio import atomic_path
 from hri_env.human.controlled import ACTION_SIZE, observation_shapes
 from hri_env.observation import Observation, observation_space
-from hri_env.policies.sb3_forward import FlatInput, NumpyActor
+from hri_env.policies.sb3_forward import FlatInput, NumpyActor, checked_inputs
 from hri_env.policies.shield import SHIELD_MODES
 from hri_env.robot.command import ActionKind, Regime, SpeedCommand
 
@@ -612,22 +612,13 @@ class SB3Policy:
             ValueError: If the observation lacks one of the model's keys or has a wrong shape.
         """
         stop: SpeedCommand = Regime.STOP if self._discrete else 0.0
-        if self._numpy is not None and self._flat is not None:
+        if self._flat is not None and self._numpy is not None:
             x = self._flat(observation, self.name)
             if x is None:
                 return stop
             action = self._numpy.forward(x)
         else:
-            inputs = {}
-            for key, shape in self._shapes.items():
-                if key not in observation:
-                    raise ValueError(f"observation lacks key {key!r} that model {self.name} needs")
-                value = np.asarray(observation[key])
-                if value.shape != shape:
-                    raise ValueError(
-                        f"observation {key} must have shape {shape}, got {value.shape}"
-                    )
-                inputs[key] = value
+            inputs = checked_inputs(observation, self._shapes, self.name)
             if not all(np.isfinite(v).all() for v in inputs.values()):
                 return stop
             if self._normalization is not None:
