@@ -33,6 +33,7 @@ largest values of their boxes: a policy reading them assumes the worst.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -102,6 +103,26 @@ class StopData:
     def unknown(cls) -> StopData:
         """The worst case the boxes hold: the policy must assume the robot cannot stop."""
         return cls(np.full(STOP_SHAPE[0], MAX_STOP_TIME_S), np.full(STOP_SHAPE, MAX_STOP_TRAVEL_M))
+
+
+def observation_values(
+    observation: Observation, shapes: Mapping[str, tuple[int, ...]], needed_by: str
+) -> dict[str, NDArray]:
+    """The observation's values of ``shapes``' keys, in that order, each of its shape.
+
+    Raises:
+        ValueError: If a key is missing or a value has another shape (``needed_by``: who
+            reads it, for the message).
+    """
+    values = {}
+    for key, shape in shapes.items():
+        if key not in observation:
+            raise ValueError(f"observation lacks key {key!r} that {needed_by} needs")
+        value = np.asarray(observation[key])
+        if value.shape != shape:
+            raise ValueError(f"observation {key} must have shape {shape}, got {value.shape}")
+        values[key] = value
+    return values
 
 
 def pair_matrix(values: NDArray) -> NDArray:

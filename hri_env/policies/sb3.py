@@ -33,8 +33,8 @@ from hri_env import ENV_IDS, __version__
 from hri_env.config import ConfigError, Table
 from hri_env.fileio import atomic_path
 from hri_env.human.controlled import ACTION_SIZE, observation_shapes
-from hri_env.observation import Observation, observation_space
-from hri_env.policies.sb3_forward import FlatInput, NumpyActor, checked_inputs
+from hri_env.observation import Observation, observation_space, observation_values
+from hri_env.policies.sb3_forward import FlatInput, NumpyActor
 from hri_env.policies.shield import SHIELD_MODES
 from hri_env.robot.command import ActionKind, Regime, SpeedCommand
 
@@ -618,7 +618,7 @@ class SB3Policy:
                 return stop
             action = self._numpy.forward(x)
         else:
-            inputs = checked_inputs(observation, self._shapes, self.name)
+            inputs = observation_values(observation, self._shapes, f"model {self.name}")
             if not all(np.isfinite(v).all() for v in inputs.values()):
                 return stop
             if self._normalization is not None:

@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hri_env.observation import observation_values
+
 Activation = Callable[[NDArray[np.float32]], NDArray[np.float32]]
 
 
@@ -146,28 +148,9 @@ class FlatInput:
             ValueError: If the observation lacks a key or has a wrong shape (``name``: the
                 model, for the message).
         """
-        inputs = checked_inputs(observation, self.shapes, name)
+        inputs = observation_values(observation, self.shapes, f"model {name}")
         x = np.concatenate([v.astype(np.float64, copy=False).ravel() for v in inputs.values()])
         if not np.isfinite(x).all():
             return None
         scaled = (x - self._mean) / self._std
         return np.minimum(np.maximum(scaled, self._low), self._high).astype(np.float32)
-
-
-def checked_inputs(
-    observation: Mapping[str, Any], shapes: Mapping[str, tuple[int, ...]], name: str
-) -> dict[str, np.ndarray]:
-    """The observation's values of ``shapes``' keys, in that order, each of its shape.
-
-    Raises:
-        ValueError: If a key is missing or a value has another shape (``name``: the model).
-    """
-    inputs = {}
-    for key, shape in shapes.items():
-        if key not in observation:
-            raise ValueError(f"observation lacks key {key!r} that model {name} needs")
-        value = np.asarray(observation[key])
-        if value.shape != shape:
-            raise ValueError(f"observation {key} must have shape {shape}, got {value.shape}")
-        inputs[key] = value
-    return inputs

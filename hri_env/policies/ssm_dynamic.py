@@ -65,6 +65,7 @@ from hri_env.observation import (
     PAIR_SHAPE,
     STOP_SHAPE,
     Observation,
+    observation_values,
 )
 from hri_env.policies.spec import policy_path
 from hri_env.robot.command import ActionKind, SpeedCommand, regime_within
@@ -297,15 +298,8 @@ def _unpack(observation: Observation) -> tuple[NDArray, ...]:
         "stop_travel_m": (STOP_SHAPE[0] * STOP_SHAPE[1],),
         "robot_speed_fraction": (1,),
     }
-    values = []
-    for key, shape in shapes.items():
-        if key not in observation:
-            raise ValueError(f"observation lacks key {key!r} (an env older than -v2?)")
-        value = np.asarray(observation[key])
-        if value.shape != shape:
-            raise ValueError(f"observation {key} must have shape {shape}, got {value.shape}")
-        values.append(value)
-    distance, visible, closing, robot_closing, stop_time, travel, fraction_array = values
+    values = observation_values(observation, shapes, "ssm_dynamic (an env of -v2 or later)")
+    distance, visible, closing, robot_closing, stop_time, travel, fraction_array = values.values()
     fraction = float(fraction_array[0])  # NaN reads as full speed (the worst case)
     stop_time = stop_time.astype(np.float64)
     travel = travel.astype(np.float64).reshape(STOP_SHAPE)
