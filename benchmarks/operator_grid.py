@@ -3,6 +3,8 @@
     python benchmarks/operator_grid.py --policies full,scenario5,ssm_dynamic --seeds 5 \
         --cycles 3 --out results/operator_grid
     python benchmarks/operator_grid.py --out results/operator_grid --tabulate-only
+    python benchmarks/operator_grid.py --policies a.zip,b.zip --seed-list 10-14 \
+        --out results/selection   # held-out seeds, to choose a model
 
 Writes OUT/<operator>/ (the benchmark's own files), OUT/grid.md (per operator and policy:
 task time, x full, violation time and unsafe contacts, mean +- std over the seeds) and
@@ -21,6 +23,7 @@ import math
 import sys
 from pathlib import Path
 
+from hri_env.commands.arguments import seed_list
 from hri_env.fileio import atomic_write
 from hri_env.presets import SCRIPTED_VARIANTS
 
@@ -42,12 +45,24 @@ def run_operator(args: argparse.Namespace, operator: str) -> None:
     if (out / "results.json").is_file():
         return
     status = main(
-        ["benchmark", "--policies", args.policies, "--seeds", str(args.seeds), "--cycles",
+        ["benchmark", "--policies", args.policies, *_seed_arguments(args), "--cycles",
          str(args.cycles), "--operator", operator, "--sensor", args.sensor, "--jobs",
-         str(args.jobs), "--timeline-seeds", "0", "--out", str(out)]
+         str(args.jobs), "--timeline-seeds", str(_first_seed(args)), "--out", str(out)]
     )  # fmt: skip
     if status != 0:
         raise SystemExit(f"benchmark of {operator} failed with status {status}")
+
+
+def _seed_arguments(args: argparse.Namespace) -> list[str]:
+    """The benchmark's seed options: ``--seed-list`` when given, else ``--seeds``."""
+    if args.seed_list:
+        return ["--seed-list", ",".join(map(str, args.seed_list))]
+    return ["--seeds", str(args.seeds)]
+
+
+def _first_seed(args: argparse.Namespace) -> int:
+    """The seed whose timelines are drawn: the first one run."""
+    return args.seed_list[0] if args.seed_list else 0
 
 
 def _cell(stats: dict | None, digits: int) -> str:
@@ -168,6 +183,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policies", default="full,scenario4,scenario5,ssm_dynamic")
     parser.add_argument("--operators", default=",".join(SCRIPTED_VARIANTS))
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument(
+        "--seed-list",
+        type=seed_list,
+        help="these seeds instead (10-14): held out, to choose between models",
+    )
     parser.add_argument("--cycles", type=int, default=3)
     parser.add_argument("--sensor", default="nominal")
     parser.add_argument("--jobs", type=int, default=2)

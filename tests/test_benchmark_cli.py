@@ -208,3 +208,33 @@ def test_results_record_the_judges_reaction_time_of_the_sensor(tmp_path):
     assert benchmark.run(parse(*args, "--out", str(out))) == 0
     config = json.loads((out / "results.json").read_text())["config"]
     assert config["judge_reaction_time_s"] == pytest.approx(1 / 30)  # no latency, one frame
+
+
+def test_seed_list_and_seeds_exclude_each_other(capsys):
+    with pytest.raises(SystemExit) as exc:
+        parse("--seeds", "2", "--seed-list", "3-4")
+    assert exc.value.code == 2
+    assert "not allowed with argument --seeds" in capsys.readouterr().err
+    assert parse("--seed-list", "10-11,20").seed_list == (10, 11, 20)
+
+
+def test_timeline_seeds_outside_a_seed_list_name_the_list(tmp_path, capsys):
+    argv = ["--seed-list", "3,7", "--timeline-seeds", "5", "--out", str(tmp_path / "out")]
+    assert benchmark.run(parse(*argv)) == 2
+    assert "--timeline-seeds 5: not among the seeds run (3,7)" in capsys.readouterr().err
+
+
+@needs_env
+def test_a_seed_list_runs_the_same_episodes_as_those_seeds_of_a_count(tmp_path):
+    """Held-out seeds for choosing a model: seed 1 alone is seed 1 of ``--seeds 2``."""
+    common = ["--policies", "scenario5", "--cycles", "1", "--jobs", "1"]
+    listed, counted = tmp_path / "listed", tmp_path / "counted"
+    assert benchmark.run(parse(*common, "--seed-list", "1", "--out", str(listed))) == 0
+    assert benchmark.run(parse(*common, "--seeds", "2", "--out", str(counted))) == 0
+    one = json.loads((listed / "results.json").read_text())
+    two = json.loads((counted / "results.json").read_text())
+    assert one["config"]["seeds"] == [1]
+    (run,) = one["results"]
+    same = next(r for r in two["results"] if r["seed"] == 1)
+    assert {**run, "wall_time_s": None} == {**same, "wall_time_s": None}
+    assert sorted(p.name for p in listed.glob("timeline_*.png")) == ["timeline_scenario5_seed1.png"]

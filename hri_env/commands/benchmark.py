@@ -57,6 +57,7 @@ from hri_env.commands.arguments import (
     add_scene_arguments,
     add_video_arguments,
     positive_int,
+    seed_list,
 )
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
@@ -81,6 +82,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     runs = parser.add_mutually_exclusive_group()
     runs.add_argument(
         "--seeds", type=positive_int, default=3, metavar="N", help="seeds 0..N-1 (default: 3)"
+    )
+    runs.add_argument(
+        "--seed-list",
+        type=seed_list,
+        metavar="LIST",
+        help="these seeds instead (10-14 or 0,3,7): e.g. seeds held out from the ones a "
+        "model is reported on, to choose between models",
     )
     runs.add_argument(
         "--episodes",
@@ -214,7 +222,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         labels = _check_policies(_policy_list(args.policies), cell, models, args.shield)
         config = BenchmarkConfig(
             policies=tuple(labels),
-            seeds=tuple(range(args.episodes if sweep else args.seeds)),
+            seeds=args.seed_list or tuple(range(args.episodes if sweep else args.seeds)),
             cycles=args.cycles,
             operator=args.operator,
             sensor=args.sensor,
@@ -353,9 +361,10 @@ def _timeline_seeds(
         return {seeds[0]} if sweep else set(seeds)
     unknown = [seed for seed in chosen if seed not in seeds]
     if unknown:
+        contiguous = seeds == tuple(range(seeds[0], seeds[-1] + 1))
+        run = f"{seeds[0]}..{seeds[-1]}" if contiguous else ",".join(map(str, seeds))
         raise ValueError(
-            f"--timeline-seeds {','.join(map(str, unknown))}: not among the seeds run "
-            f"({seeds[0]}..{seeds[-1]})"
+            f"--timeline-seeds {','.join(map(str, unknown))}: not among the seeds run ({run})"
         )
     return set(chosen)
 
