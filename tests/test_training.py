@@ -357,3 +357,29 @@ def test_initial_action_sets_the_untrained_mean(tmp_path):
         parse_train_config({**data, "env_id": ENV_IDS[0]})
     with pytest.raises(ConfigError, match="initial_action"):
         parse_train_config({**data, "initial_action": 1.5})
+
+
+def test_a_continuing_task_ends_its_training_episodes_as_cut_offs():
+    """``continuing``: the last cycle's end is a truncation in training, an end in evaluation."""
+    from hri_env import ENV_IDS
+    from hri_env.training.trainer import build_env
+
+    data = {"env_id": ENV_IDS[1], "env": {"cycles": 1}, "sensor": "perfect"}
+
+    def last_step(config, operator=None):
+        env = build_env(config, operator)
+        env.reset(seed=0)
+        while True:
+            _, _, terminated, truncated, info = env.step(np.array([1.0], dtype=np.float32))
+            if terminated or truncated:
+                return terminated, truncated, info
+
+    continuing = parse_train_config({**data, "continuing": True})
+    assert continuing.continuing and continuing.as_dict()["continuing"] is True
+    terminated, truncated, info = last_step(continuing)
+    assert (terminated, truncated) == (False, True)
+    assert info["episode_metrics"]["cycles"] == 1  # the task was done, not timed out
+    assert last_step(parse_train_config(data))[:2] == (True, False)
+    assert last_step(continuing, "replace_object")[:2] == (True, False)  # evaluation
+    with pytest.raises(ConfigError, match="continuing"):
+        parse_train_config({**data, "continuing": "yes"})

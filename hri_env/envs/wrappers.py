@@ -6,6 +6,7 @@
 - :class:`OperatorMix`: each episode draws its operator from a list.
 - :class:`ShieldAction`: the agent's action made no faster than a shield policy's command
   before the env steps (the agent learns under the shield).
+- :class:`ContinuingTask`: the end of the last cycle reported as a cut-off, not an end.
 
 The env's own ``info["cost"]`` (the judge's cost: violation time plus 10 per unsafe
 contact) is left as it is, so evaluation and logging see the true cost.
@@ -106,6 +107,29 @@ class LagrangianPenalty(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         penalty = self.multiplier * float(info["cost"])
         return obs, float(reward) - penalty, terminated, truncated, info
+
+
+class ContinuingTask(gym.Wrapper):
+    """The task as a continuing one: the episode's end at its last cycle is a cut-off.
+
+    A cell repeats its cycle; an episode of N cycles is a window on that, so its end
+    when the cycles are done is reported as ``truncated`` (the learner bootstraps the
+    value of the cycles that would follow) instead of ``terminated``. Under a progress
+    reward and a discount, a terminal end makes speed worth less and less toward the
+    end of each episode (nothing follows it); cut off, a second saved is worth the same
+    anywhere in the cycle.
+
+    Example:
+        >>> env = ContinuingTask(_CostlyEnv(cost=0.0, steps=2))
+        >>> _ = env.reset(seed=0)
+        >>> env.step(0)[2:4], env.step(0)[2:4]  # (terminated, truncated)
+        ((False, False), (False, True))
+    """
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Step the env; a terminal end becomes a truncation."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, False, terminated or truncated, info
 
 
 class OperatorMix(gym.Env):
@@ -263,19 +287,24 @@ class ShieldAction(gym.Wrapper):
 
 
 class _CostlyEnv(gym.Env):
-    """Reward 1 and a constant cost every step (for the doctests)."""
+    """Reward 1 and a constant cost every step, done after ``steps`` (for the doctests)."""
 
     observation_space = gym.spaces.Discrete(1)
     action_space = gym.spaces.Discrete(1)
 
-    def __init__(self, cost: float) -> None:
+    def __init__(self, cost: float, steps: int | None = None) -> None:
         self.cost = cost
+        self.steps = steps
+        self._taken = 0
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode."""
         super().reset(seed=seed)
+        self._taken = 0
         return 0, {}
 
     def step(self, action: Any):
-        """Reward 1.0, cost ``self.cost``."""
-        return 0, 1.0, False, False, {"cost": self.cost}
+        """Reward 1.0, cost ``self.cost``; terminated at the last of ``steps``."""
+        self._taken += 1
+        done = self.steps is not None and self._taken >= self.steps
+        return 0, 1.0, done, False, {"cost": self.cost}

@@ -60,6 +60,7 @@ _ROOT_KEYS = (
     "shield",
     "shield_mode",
     "initial_action",
+    "continuing",
     "timesteps",
     "seed",
     "n_envs",
@@ -129,6 +130,12 @@ class TrainConfig:
         shield_mode: How the agent's command and the shield's combine
             (:data:`~hri_env.policies.shield.SHIELD_MODES`): ``min`` (the slower one) or
             ``scale`` (the agent's fraction of the shield's; the continuous env only).
+        initial_action: The override the untrained policy's mean gives (continuous
+            PPO/A2C), None for the algorithm's own start.
+        continuing: Train on the task as a continuing one: an episode that ends because
+            its cycles are done is cut off (the learner bootstraps the value of what
+            follows), not ended; a cell repeats its cycle, so finishing sooner is then
+            worth the same at the end of a cycle as at its start.
         timesteps: Environment steps to train in all.
         seed: Seed of the run.
         n_envs: Parallel envs.
@@ -151,6 +158,7 @@ class TrainConfig:
     shield: str = "none"
     shield_mode: str = "min"
     initial_action: float | None = None
+    continuing: bool = False
     timesteps: int = 100_000
     seed: int = 0
     n_envs: int = 2
@@ -183,6 +191,7 @@ class TrainConfig:
             "shield": self.shield,
             "shield_mode": self.shield_mode,
             "initial_action": self.initial_action,
+            "continuing": self.continuing,
             "timesteps": self.timesteps,
             "seed": self.seed,
             "n_envs": self.n_envs,
@@ -277,6 +286,7 @@ def parse_train_config(
         shield=_shield(root, path, cell),
         shield_mode=_shield_mode(root, action_type),
         initial_action=_initial_action(root, action_type, algorithm),
+        continuing=root.boolean("continuing", False),
         timesteps=_integer(root, "timesteps", 100_000, minimum=1),
         seed=_integer(root, "seed", 0, minimum=0),
         n_envs=_integer(root, "n_envs", 2, minimum=1),

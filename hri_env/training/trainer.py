@@ -32,7 +32,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 from hri_env import ENV_IDS
 from hri_env.cell import load_cell
 from hri_env.config import ConfigError
-from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, OperatorMix, ShieldAction
+from hri_env.envs.wrappers import (
+    ContinuingTask,
+    CostShaping,
+    LagrangianPenalty,
+    OperatorMix,
+    ShieldAction,
+)
 from hri_env.fileio import atomic_write
 from hri_env.policies.loading import load, shield_record
 from hri_env.policies.sb3 import (
@@ -109,6 +115,8 @@ def build_env(
 
     operators = (operator,) if operator else config.operators
     env: gym.Env = make(operators[0]) if len(operators) == 1 else OperatorMix(make, operators)
+    if operator is None and config.continuing:
+        env = ContinuingTask(env)
     if shielded and config.shield != NO_SHIELD:
         env = ShieldAction(env, load(config.shield, env.unwrapped.cell), mode=config.shield_mode)
     if operator is None and config.cost.mode == "shaping":
