@@ -19,12 +19,15 @@ $(STAMP): pyproject.toml constraints.txt
 bench: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/hri-env benchmark --out results/benchmark
 
-# The shipped learned policy: PPO under the ssm_dynamic shield (about 30 min on 2 cores),
-# its best evaluation copied to policies/ppo_shielded.zip (card: policies/ppo_shielded.md).
+# The shipped learned policy: PPO under the ssm_dynamic shield (about 8 min on 2 cores),
+# its checkpoint at SHIPPED_STEP copied to policies/ppo_shielded.zip: the one that met
+# issue 11's bar on held-out seeds (card: policies/ppo_shielded.md).
 TRAIN_OUT := results/train/ppo_shielded
+SHIPPED_STEP := 95000
 train: $(STAMP)
+	rm -rf $(TRAIN_OUT)
 	MPLBACKEND=Agg $(BIN)/hri-env train configs/ppo_shielded.toml --out $(TRAIN_OUT)
-	cp $(TRAIN_OUT)/best_model.zip policies/ppo_shielded.zip
+	cp $(TRAIN_OUT)/checkpoints/step_$(SHIPPED_STEP).zip policies/ppo_shielded.zip
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q

@@ -58,16 +58,37 @@ def test_it_loads_shielded_and_never_commands_faster_than_its_shield(paper_cell)
     assert policy.decisions > 0
 
 
+def test_the_makefile_ships_the_checkpoint_at_the_configs_last_step():
+    """``make train`` copies ``checkpoints/step_<SHIPPED_STEP>.zip``; the config stops there."""
+    makefile = (POLICY_DIR.parent / "Makefile").read_text()
+    (line,) = [row for row in makefile.splitlines() if row.startswith("SHIPPED_STEP :=")]
+    step = int(line.split(":=")[1])
+    assert step == load_train_config(CONFIG).timesteps
+    with zipfile.ZipFile(MODEL) as archive:
+        assert json.loads(archive.read("hri_env_metadata.json"))["timesteps"] == step
+
+
 @pytest.mark.expensive
-def test_make_train_reproduces_a_policy_that_beats_scenario5(tmp_path, capsys):
-    """The whole training (about 30 min on 2 cores), then scenario 5 against it on lean_in."""
+def test_make_train_reproduces_the_shipped_policy_which_beats_scenario5(tmp_path):
+    """The whole training (about 8 min on 2 cores): the shipped checkpoint bit for bit, then
+    scenario 5 against it on lean_in."""
     assert main(["train", str(CONFIG), "--out", str(tmp_path), "--no-progress"]) == 0
+    config = load_train_config(CONFIG)
+    checkpoint = tmp_path / "checkpoints" / f"step_{config.timesteps}.zip"
+    with zipfile.ZipFile(checkpoint) as fresh, zipfile.ZipFile(MODEL) as shipped:
+        assert fresh.read("policy.pth") == shipped.read("policy.pth")
+        normalization = [
+            json.loads(archive.read("hri_env_metadata.json"))["normalization"]
+            for archive in (fresh, shipped)
+        ]
+        assert normalization[0] == normalization[1]
     out = tmp_path / "bench"
-    assert main(["benchmark", "--policies", f"scenario5,{tmp_path / 'best_model.zip'}",
+    assert main(["benchmark", "--policies", f"scenario5,{checkpoint}",
                  "--seeds", "2", "--cycles", "2", "--operator", "lean_in", "--out",
                  str(out)]) == 0  # fmt: skip
     summary = json.loads((out / "results.json").read_text())["summary"]
-    scenario5, learned = summary["scenario5"], summary["best_model+ssm_dynamic"]
+    scenario5 = summary["scenario5"]
+    learned = summary[f"step_{config.timesteps}+ssm_dynamic"]
     assert learned["task_time_s"]["mean"] < scenario5["task_time_s"]["mean"]
     assert learned["violation_time_s"]["mean"] <= scenario5["violation_time_s"]["mean"]
     assert learned["unsafe_contacts"]["mean"] <= scenario5["unsafe_contacts"]["mean"]
