@@ -221,6 +221,9 @@ def test_simulated_stream_over_udp(tmp_path, paper_cell):
             frames.append(got)
     assert 8 <= sent <= 11  # 30 Hz for 0.3 s
     assert [f.datagram.frame for f in frames] == list(range(sent))
+    # Captured on the camera's frame clock (as the simulation does), whenever the loop ran.
+    ticks = [f.datagram.t_capture_s - start for f in frames]
+    np.testing.assert_allclose(ticks, np.arange(sent) / 30.0, atol=1e-5)
     first = frames[0].datagram
     t = first.t_capture_s - start
     true = source.keypoints_at(t)

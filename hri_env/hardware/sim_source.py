@@ -107,14 +107,17 @@ def stream_simulated(
             break
         t = now - start_s
         if sensor.due(t):
-            keypoints = source.keypoints_at(t)
+            # A camera exposes on its own frame clock: the person as at the tick, not as
+            # at the moment this loop got round to it (which a busy machine delays).
+            tick = sensor.next_capture_s
+            keypoints = source.keypoints_at(tick)
             human = source.body.capsules(keypoints)
             q = robot_q() if robot_q is not None else None
             if q is not None and model is not None:
                 occluders = (model.collision_capsules(q), human)
-                sensor.capture(t, keypoints, occluders, (None, source.body.keypoint_parts))
+                sensor.capture(tick, keypoints, occluders, (None, source.body.keypoint_parts))
             else:
-                sensor.capture(t, keypoints, (human,), (source.body.keypoint_parts,))
+                sensor.capture(tick, keypoints, (human,), (source.body.keypoint_parts,))
         for frame in sensor.pop_available(t):
             data = sender.datagram(frame, start_s + frame.t_capture_s)
             for out in frame_filter(index, data) if frame_filter else (data,):
