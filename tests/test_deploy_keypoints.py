@@ -7,6 +7,7 @@ import struct
 import threading
 import time
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -247,3 +248,18 @@ def test_simulated_stream_over_udp(tmp_path, paper_cell):
     assert decode(replayed[1][1]).t_capture_s == pytest.approx(
         100.0 + (frames[1].datagram.t_capture_s - first.t_capture_s)
     )
+
+
+def test_the_simulated_source_plans_its_operator_before_streaming(paper_cell):
+    # A visit planned on the frame path held a frame back 30-70 ms (a 135 ms gap once,
+    # past the 100 ms missing-frame watchdog); the source plans the run's visits first.
+    source = SimulatedOperator(paper_cell, "replace_object", seed=0, sensor="perfect")
+    source.plan_ahead(40.0)
+    planned = source.operator.visits
+    assert len(planned) >= 1
+    for k in range(40 * 30):
+        source.keypoints_at(k / 30.0)
+    assert source.operator.visits == planned
+    clips = Path(__file__).resolve().parents[1] / "assets" / "motions" / "PickPlaceCloseHuman"
+    recorded = SimulatedOperator(paper_cell, f"motions:{clips}")
+    recorded.plan_ahead(40.0)  # nothing to plan: a no-op

@@ -274,6 +274,24 @@ def test_keypoints_do_not_depend_on_the_query_times_or_other_rng_users():
     assert np.array_equal(a.keypoints_at(coarse[10]), ka[10])
 
 
+@pytest.mark.parametrize("variant", ["replace_object", "walk_past", "handover_early"])
+def test_planning_ahead_plans_once_and_keeps_the_keypoints_bit_for_bit(variant):
+    lazy, ahead = ScriptedOperator(variant, **LAYOUT), ScriptedOperator(variant, **LAYOUT)
+    lazy.reset(np.random.default_rng(4))
+    ahead.reset(np.random.default_rng(4))
+    ahead.plan_until(60.0)
+    planned = ahead.visits
+    assert len(planned) >= 2  # a visit every 20-30 s
+    times = np.arange(0.0, 60.0, 1.0 / 30.0)
+    expected = [lazy.keypoints_at(t) for t in times]
+    got = [ahead.keypoints_at(t) for t in times]
+    assert ahead.visits == planned  # the same objects: nothing left to plan on the frame path
+    assert all(np.array_equal(a, b) for a, b in zip(got, expected, strict=True))
+    assert [v.start_s for v in lazy.visits] == [v.start_s for v in planned]
+    with pytest.raises(ValueError, match="t_s"):
+        ahead.plan_until(math.nan)
+
+
 @pytest.mark.parametrize("variant", SCRIPTED_VARIANTS)
 def test_batched_keypoints_and_capsules_equal_single_ones_bit_for_bit(variant):
     single, batched = ScriptedOperator(variant, **LAYOUT), ScriptedOperator(variant, **LAYOUT)

@@ -389,6 +389,8 @@ def dry_run(
             duration_s=config.duration_s,
         )
         runner.robot_q_sink = process.set_robot_q
+    elif kind == "sim":
+        source.plan_ahead(config.duration_s)  # the thread's source, before its clock runs
     runner.on_active = on_active
     try:
         outcome = runner.run(config.duration_s + 1.0)

@@ -31,6 +31,13 @@ from hri_env.type_aliases import FloatArray
 _POLL_S = 0.005
 """Longest a frame waits past its availability time before it is sent."""
 
+_START_S = 60.0
+"""Longest the source may take to start (imports, the cell), besides planning."""
+
+_PLAN_S_PER_MOTION_S = 0.01
+"""Planning time allowed per second of motion (about 3 ms measured: a visit in 30-70 ms,
+one every 20-30 s)."""
+
 RobotPosition = Callable[[], FloatArray | None]
 """The robot's current joint positions (for occlusion by its links), None if unknown."""
 
@@ -64,6 +71,18 @@ class SimulatedOperator:
         self.operator.reset(rng)
         self.sensor.reset(rng)
         self.body = BodyModel(self.operator.height_m)
+
+    def plan_ahead(self, duration_s: float) -> None:
+        """Plan the operator's motion for ``duration_s`` before streaming starts.
+
+        A scripted operator plans each visit when time first reaches it, 30-70 ms in one
+        go on the 2-core machine: in real time that held a frame back for two to four
+        frame periods, past the deploy loop's missing-frame watchdog (100 ms). Operators
+        that plan nothing (recordings, clips) ignore it.
+        """
+        plan = getattr(self.operator, "plan_until", None)
+        if plan is not None:
+            plan(duration_s)
 
     def keypoints_at(self, t_s: float) -> FloatArray:
         """(18, 3) true COCO-18 keypoints at ``t_s``."""
@@ -166,6 +185,7 @@ def _source_child(
     cell = load_cell(cell_path)
     model = RobotModel(cell.robot.urdf_path)
     source = SimulatedOperator(cell, operator, seed=seed, sensor=sensor)
+    source.plan_ahead(duration_s)
 
     def robot_q() -> FloatArray | None:
         q = np.frombuffer(shared_q.get_obj(), dtype=np.float64).copy()
@@ -218,7 +238,7 @@ class SourceProcess:
             daemon=True,
         )
         self._process.start()
-        end = time.monotonic() + 60.0
+        end = time.monotonic() + _START_S + _PLAN_S_PER_MOTION_S * duration_s
         while not self._parent.poll(0.2):
             if not self._process.is_alive() or time.monotonic() > end:
                 raise RuntimeError("the simulated keypoint source did not start")

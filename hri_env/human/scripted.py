@@ -496,6 +496,18 @@ class ScriptedOperator:
                 self._wait = None
                 wait.resume(None)
 
+    def plan_until(self, t_s: float) -> None:
+        """Plan now every visit up to ``t_s`` that :meth:`keypoints_at` would plan later.
+
+        A visit is planned in one go (tens of milliseconds) when time first reaches it; a
+        real-time caller (the simulated camera of a dry run) plans ahead, so that no frame
+        waits for it. The keypoints stay those of planning as time goes (the operator
+        draws from its own generator); a wait still open at ``t_s`` is given up there, as
+        ``keypoints_at(t_s)`` would, so a caller that shows a reacting variant the robot
+        plans by observing it instead.
+        """
+        self._extend(check_time(t_s))
+
     def keypoints_at(self, t_s: float) -> FloatArray:
         """(18, 3) keypoints at ``t_s`` seconds after reset (plans visits as needed)."""
         t = check_time(t_s)
