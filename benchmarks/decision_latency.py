@@ -29,11 +29,12 @@ from hri_env.hardware.fri.bench import set_realtime
 from hri_env.hardware.keypoint_stream import KeypointSender, decode
 from hri_env.hardware.runner import WatchdogConfig
 from hri_env.hardware.sim_source import SimulatedOperator
-from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
-from hri_env.observation import make_observation
+from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX, ROBOT_KEYPOINTS
+from hri_env.observation import ROBOT_MOTION_KEYS, STOP_KEYS, make_observation
 from hri_env.perception.sensor import SensorConfig
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.policies import load
+from hri_env.policies.base import observation_keys
 from hri_env.robot.command import Regime
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import SpeedExecutor
@@ -46,6 +47,7 @@ CONTROL_PERIOD_S = 0.005
 FRAME_AGE_S = SensorConfig.nominal().latency_s
 """The age of the frame decided on (the nominal sensor's latency)."""
 OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
+ROBOT_STILL = np.zeros((len(ROBOT_KEYPOINTS), 3))
 STAGES = (
     "decode",
     "to_base",
@@ -110,6 +112,9 @@ class Chain:
         self.stop_data = task_stop_data(task, model, cell, max_age_s, CONTROL_PERIOD_S)
         self.policy = load(policy_name, cell)
         self.policy.reset()
+        keys = observation_keys(self.policy)  # as the runner, skip what no key read needs
+        self.reads_stop = not keys.isdisjoint(STOP_KEYS)
+        self.reads_robot_motion = not keys.isdisjoint(ROBOT_MOTION_KEYS)
         self.tracker = KeypointTracker(TrackerConfig())
         self.camera = camera
         self.stages: dict[str, list[float]] = {name: [] for name in STAGES}
@@ -127,9 +132,13 @@ class Chain:
         human_p, human_v = self.tracker.positions_at(frame.t_capture_s + FRAME_AGE_S, OBSERVED)
         marks.append(clock())
         robot_p = self.model.keypoint_positions(state.q_rad)
-        robot_v = self.model.keypoint_velocities(state.q_rad, state.qdot_radps)
+        robot_v = (
+            self.model.keypoint_velocities(state.q_rad, state.qdot_radps)
+            if self.reads_robot_motion
+            else ROBOT_STILL
+        )
         marks.append(clock())
-        stop = self.stop_data(state, FRAME_AGE_S)
+        stop = self.stop_data(state, FRAME_AGE_S) if self.reads_stop else None
         marks.append(clock())
         observation = make_observation(
             human_p, human_v, robot_p, robot_v, state.speed_fraction, state.t_s, stop=stop

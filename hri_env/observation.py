@@ -71,6 +71,12 @@ PAIR_SHAPE: tuple[int, int] = (len(ROWS), len(COLUMNS))
 
 STOP_SHAPE: tuple[int, int] = (len(OVERRIDE_LEVELS), len(COLUMNS))
 
+STOP_KEYS: tuple[str, ...] = ("stop_time_s", "stop_travel_m")
+"""The keys that hold the stop data."""
+
+ROBOT_MOTION_KEYS: tuple[str, ...] = ("closing_speed_mps", "robot_closing_speed_mps")
+"""The keys that depend on the robot keypoints' velocities."""
+
 
 @dataclass(frozen=True)
 class StopData:

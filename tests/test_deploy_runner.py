@@ -23,7 +23,7 @@ from hri_env.hardware.keypoint_stream import decode, encode_binary
 from hri_env.hardware.log import read_log
 from hri_env.hardware.policy_worker import PolicyFailure, PolicyWorker
 from hri_env.hardware.runner import WatchdogConfig
-from hri_env.observation import observation_space
+from hri_env.observation import MAX_STOP_TIME_S, observation_space
 from hri_env.policies import load
 from hri_env.robot.command import ActionKind, Regime
 from hri_env.safety.metrics import EpisodeMetrics
@@ -170,6 +170,41 @@ def test_dry_run_under_a_shield_sends_the_shielded_commands_and_counts_them(tmp_
     assert summary["shield_interventions"] == summary["shield_decisions"] == len(decisions)
     assert summary["row"]["shield_intervention_share"] == 1.0
     assert summary["metrics"]["time_full_s"] == 0.0  # never faster than the shield
+
+
+class _Reads:
+    """FULL, keeping every observation; declares ``observation_keys`` unless None."""
+
+    name = "reads"
+    action_kind = ActionKind.DISCRETE
+
+    def __init__(self, keys: frozenset[str] | None) -> None:
+        if keys is not None:
+            self.observation_keys = keys
+        self.seen: list[dict] = []
+
+    def reset(self, seed=None) -> None:
+        self.seen.clear()
+
+    def act(self, observation) -> Regime:
+        self.seen.append(observation)
+        return Regime.FULL
+
+
+@pytest.mark.parametrize("keys", [None, frozenset({"distances_m", "visible", "time_s"})])
+def test_the_runner_skips_what_no_key_the_policy_reads_needs(tmp_path, keys):
+    """A rule reads distances only: no stop data, no robot velocities (about 0.4 ms cold)."""
+    policy = _Reads(keys)
+    session = dry_run(_config(duration_s=1.5), tmp_path, policy=policy)
+    assert session.outcome.stop_reason is None, session.outcome.events
+    moving = [o for o in policy.seen if o["robot_speed_fraction"][0] > 0.2]
+    assert len(moving) >= 10
+    unknown_stop = [bool((o["stop_time_s"] == MAX_STOP_TIME_S).all()) for o in moving]
+    robot_still = [not o["robot_closing_speed_mps"].any() for o in moving]
+    if keys is None:  # reads everything: the stop data and the robot's share, as always
+        assert not any(unknown_stop) and not all(robot_still)
+    else:
+        assert all(unknown_stop) and all(robot_still)
 
 
 def test_nominal_dry_run_moves_and_is_judged(tmp_path, robot_model):

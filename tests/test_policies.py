@@ -57,6 +57,42 @@ def test_importing_policies_pulls_in_no_simulator_and_no_rl_stack():
     assert out.strip() == ""
 
 
+class _Watched(dict):
+    """An observation that records which keys are read."""
+
+    def __init__(self, values: dict, read: set[str]) -> None:
+        super().__init__(values)
+        self._read = read
+
+    def __getitem__(self, key: str):
+        self._read.add(key)
+        return super().__getitem__(key)
+
+    def get(self, key, default=None):
+        self._read.add(key)
+        return super().get(key, default)
+
+
+@pytest.mark.parametrize("name", ["full", "scenario1", "scenario3", "scenario5"])
+@pytest.mark.parametrize("on_missing", ["ignore", "hold"])
+def test_a_policy_reads_no_key_but_those_it_declares(name, on_missing):
+    """The deploy loop skips the stop data and robot velocities for undeclared keys."""
+    from hri_env.policies.base import ALL_OBSERVATION_KEYS, observation_keys
+
+    policy = load(name) if name == "full" else load(name, on_missing=on_missing)
+    declared = observation_keys(policy)
+    assert declared < ALL_OBSERVATION_KEYS
+    read: set[str] = set()
+    policy.reset()
+    for t in range(40):
+        values = observation(0.1 * t, seed=t)
+        if t % 3 == 0:
+            values["visible"][: t % N_H] = 0  # some keypoints missing: holds and memories
+        policy.act(_Watched(values, read))
+    assert read <= declared
+    assert observation_keys(object()) == ALL_OBSERVATION_KEYS  # undeclared: reads all
+
+
 # --- constant policies ---------------------------------------------------------------------
 
 

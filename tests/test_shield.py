@@ -358,3 +358,11 @@ def test_shield_action_never_executes_a_faster_command_than_the_shield(env_id, s
     assert metrics["shield_interventions"] == env.interventions
     assert metrics["shield_intervention_share"] == pytest.approx(env.interventions / env.decisions)
     assert kind in (D, C) and not math.isnan(metrics["shield_intervention_share"])
+
+
+def test_a_shielded_policy_reads_what_either_of_its_policies_reads():
+    from hri_env.policies.base import ALL_OBSERVATION_KEYS, observation_keys
+
+    rule_keys = observation_keys(load("scenario5"))
+    assert observation_keys(load_shielded("full", "scenario5")) == rule_keys
+    assert observation_keys(load_shielded("scenario5", "ssm_dynamic")) == ALL_OBSERVATION_KEYS

@@ -46,17 +46,24 @@ from hri_env.hardware.keypoint_stream import KeypointReceiver, Received
 from hri_env.hardware.log import CycleLog, command_value
 from hri_env.hardware.policy_worker import PolicyFailure, PolicyWorker
 from hri_env.hardware.task_motion import TaskMotion
-from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
-from hri_env.observation import StopData, closest_pair, make_observation
+from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX, ROBOT_KEYPOINTS
+from hri_env.observation import (
+    ROBOT_MOTION_KEYS,
+    STOP_KEYS,
+    StopData,
+    closest_pair,
+    make_observation,
+)
 from hri_env.perception.camera import PinholeCamera
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
-from hri_env.policies.base import Policy
+from hri_env.policies.base import Policy, observation_keys
 from hri_env.policies.shield import ShieldedPolicy
 from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
+_ROBOT_STILL = np.zeros((len(ROBOT_KEYPOINTS), 3))
 SWITCH_INTERVAL_S = 0.0002
 """The interpreter's thread switch interval while the loop runs (default 5 ms: a whole FRI
 period that the FRI loop could wait for the GIL after its datagram arrived)."""
@@ -162,6 +169,10 @@ class DeployRunner:
         policy.reset()
         self.worker = PolicyWorker(policy, config.policy_deadline_s)
         self._shielded = policy if isinstance(policy, ShieldedPolicy) else None
+        # Work for keys the policy never reads is skipped (a rule reads distances only).
+        keys = observation_keys(policy)
+        self._reads_stop = not keys.isdisjoint(STOP_KEYS)
+        self._reads_robot_motion = not keys.isdisjoint(ROBOT_MOTION_KEYS)
         self.tracker = KeypointTracker(TrackerConfig())
         self.outcome = DeployOutcome()
         self.stop_requested = threading.Event()
@@ -206,15 +217,18 @@ class DeployRunner:
         now = time.time() - t0
         human_p, human_v = tracker.positions_at(max(now, frame.t_capture_s), _OBSERVED)
         q, qdot, state = robot
-        known = state is not None and self.stop_data is not None and not self.motion.off_task
+        on_task = state is not None and self.stop_data is not None and not self.motion.off_task
+        stop = (
+            self.stop_data(state, now - frame.t_capture_s) if self._reads_stop and on_task else None
+        )
         observation = make_observation(
             human_p,
             human_v,
             self.model.keypoint_positions(q),
-            self.model.keypoint_velocities(q, qdot),
+            self.model.keypoint_velocities(q, qdot) if self._reads_robot_motion else _ROBOT_STILL,
             state.speed_fraction if state is not None else 0.0,
             max(now, 0.0),
-            stop=self.stop_data(state, now - frame.t_capture_s) if known else None,
+            stop=stop,
         )
         policy_ns = time.perf_counter_ns()
         command = self.worker.decide(observation)

@@ -7,10 +7,13 @@ the same object runs in simulation and on the robot.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Final, Protocol, runtime_checkable
 
-from hri_env.observation import Observation
+from hri_env.observation import Observation, observation_space
 from hri_env.robot.command import ActionKind, SpeedCommand
+
+ALL_OBSERVATION_KEYS: Final = frozenset(observation_space().spaces)
+"""Every key of an observation."""
 
 
 @runtime_checkable
@@ -22,6 +25,9 @@ class Policy(Protocol):
         action_kind: What :meth:`act` returns: :class:`Regime`\ s for
             ``ActionKind.DISCRETE`` (the ``Discrete(3)`` env), overrides for
             ``ActionKind.CONTINUOUS`` (the ``Box`` env).
+
+    A policy may also declare ``observation_keys``, the keys :meth:`act` reads (see
+    :func:`observation_keys`): the deploy loop then skips what no key it reads needs.
     """
 
     name: str
@@ -45,3 +51,9 @@ class Policy(Protocol):
             A :class:`~hri_env.robot.command.Regime` or a speed override in [0, 1].
         """
         ...
+
+
+def observation_keys(policy: object) -> frozenset[str]:
+    """The observation keys ``policy.act`` reads: its ``observation_keys``, else all."""
+    declared = getattr(policy, "observation_keys", None)
+    return ALL_OBSERVATION_KEYS if declared is None else frozenset(declared)

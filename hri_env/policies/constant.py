@@ -18,6 +18,7 @@ class ConstantPolicy:
     """
 
     action_kind = ActionKind.DISCRETE
+    observation_keys: frozenset[str] = frozenset()
 
     def __init__(self, regime: Regime | str | int, name: str | None = None) -> None:
         self.regime = Regime.parse(regime)

@@ -111,6 +111,7 @@ class RulePolicy:
     """
 
     action_kind = ActionKind.DISCRETE
+    observation_keys: frozenset[str] = frozenset({"distances_m", "visible", "time_s"})
 
     def __init__(
         self,

@@ -641,6 +641,11 @@ class SB3Policy:
             return low + 0.5 * (action + 1.0) * (high - low)
         return min(max(action, low), high)
 
+    @property
+    def observation_keys(self) -> frozenset[str]:
+        """The keys the model reads (its metadata's)."""
+        return frozenset(self.metadata.observation_keys)
+
     def __repr__(self) -> str:
         return f"SB3Policy({str(self.model_path)!r}, deterministic={self.deterministic})"
 

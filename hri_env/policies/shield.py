@@ -29,7 +29,7 @@ import numpy as np
 
 from hri_env.cell import CellSpec
 from hri_env.observation import Observation
-from hri_env.policies.base import Policy
+from hri_env.policies.base import Policy, observation_keys
 from hri_env.robot.command import (
     ActionKind,
     Regime,
@@ -172,6 +172,11 @@ class ShieldedPolicy:
     def metadata(self) -> object:
         """The inner policy's model metadata, if it has any (a trained model)."""
         return getattr(self.policy, "metadata", None)
+
+    @property
+    def observation_keys(self) -> frozenset[str]:
+        """What the inner policy and the shield read."""
+        return observation_keys(self.policy) | observation_keys(self.shield)
 
     def reset(self, seed: int | None = None) -> None:
         """Reset both policies (with ``seed``) and the counts."""
