@@ -250,6 +250,27 @@ def test_simulated_stream_over_udp(tmp_path, paper_cell):
     )
 
 
+def test_simulated_frames_go_out_when_they_become_available(paper_cell):
+    """Capture + the sensor's latency, as the simulation makes them available (not polled)."""
+    source = SimulatedOperator(paper_cell, "replace_object", seed=1, sensor="nominal")
+    latency_s = source.sensor.config.latency_s
+    receiver = KeypointReceiver(max_age_s=5.0)
+    with receiver, KeypointSender(receiver.address, source.camera) as sender:
+        start = time.time()
+        thread = threading.Thread(
+            target=stream_simulated,
+            args=(source, sender, start, 1.0),
+            kwargs={"stop": threading.Event()},
+        )
+        thread.start()
+        ages = []
+        while (got := receiver.receive(0.3)) is not None:
+            ages.append(got.age_s)
+        thread.join()
+    assert len(ages) >= 25
+    assert latency_s <= np.median(ages) < latency_s + 0.002  # polled every 5 ms: +2.5 ms
+
+
 def test_the_simulated_source_plans_its_operator_before_streaming(paper_cell):
     # A visit planned on the frame path held a frame back 30-70 ms (a 135 ms gap once,
     # past the 100 ms missing-frame watchdog); the source plans the run's visits first.

@@ -28,9 +28,6 @@ from hri_env.robot.model import RobotModel
 from hri_env.sim.cell_sim import operator_layout, sensor_camera
 from hri_env.type_aliases import FloatArray
 
-_POLL_S = 0.005
-"""Longest a frame waits past its availability time before it is sent."""
-
 _START_S = 60.0
 """Longest the source may take to start (imports, the cell), besides planning."""
 
@@ -142,8 +139,10 @@ def stream_simulated(
             for out in frame_filter(index, data) if frame_filter else (data,):
                 sender.send_bytes(out)
             index += 1
-        wake = min(sensor.next_capture_s, t + _POLL_S)  # availability: within _POLL_S
-        stop.wait(max(start_s + wake - time.time(), 0.0005))
+        # Each frame goes out when it becomes available (capture + latency), as in the
+        # simulation: polling every 5 ms had sent them 0-5 ms late, 72 ms old at the median.
+        wake = min(sensor.next_capture_s, sensor.next_available_s)
+        stop.wait(max(start_s + wake - time.time(), 0.0))
     return index
 
 

@@ -274,6 +274,11 @@ class KeypointSensor:
         return self._next_capture_s
 
     @property
+    def next_available_s(self) -> float:
+        """When the oldest frame not yet available becomes so (inf: none pending)."""
+        return self._queue[0].t_available_s if self._queue else math.inf
+
+    @property
     def pending(self) -> int:
         """Number of captured frames not yet available."""
         return len(self._queue)
