@@ -271,6 +271,24 @@ def test_simulated_frames_go_out_when_they_become_available(paper_cell):
     assert latency_s <= np.median(ages) < latency_s + 0.002  # polled every 5 ms: +2.5 ms
 
 
+def test_the_simulated_camera_was_streaming_before_the_start(paper_cell):
+    """The frames captured before t = 0 that arrive after it, then the sensor's, draw for draw."""
+    source = SimulatedOperator(paper_cell, "replace_object", seed=3, sensor="nominal")
+    early = source.frames_before_start(None)
+    period_s = 1.0 / 30.0
+    np.testing.assert_allclose([f.t_capture_s for f in early], [-2 * period_s, -period_s])
+    assert all(f.t_available_s >= 0.0 for f in early)
+    assert early[0].t_available_s - 2 * period_s < 0.0  # the one before was delivered before 0
+    twin = SimulatedOperator(paper_cell, "replace_object", seed=3, sensor="nominal")
+    for k in range(5):  # the frames from 0 on: those of a source without the early ones
+        source.capture(k * period_s, None)
+        twin.capture(k * period_s, None)
+    for a, b in zip(source.sensor.pop_available(1.0), twin.sensor.pop_available(1.0), strict=True):
+        np.testing.assert_array_equal(a.positions_m, b.positions_m)
+    perfect = SimulatedOperator(paper_cell, "replace_object", seed=3, sensor="perfect")
+    assert perfect.frames_before_start(None) == []  # no latency: the frame of 0 is there at 0
+
+
 def test_the_simulated_source_plans_its_operator_before_streaming(paper_cell):
     # A visit planned on the frame path held a frame back 30-70 ms (a 135 ms gap once,
     # past the 100 ms missing-frame watchdog); the source plans the run's visits first.

@@ -9,9 +9,11 @@ RealSense + pose-estimator process would: each frame when it becomes available
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -23,7 +25,7 @@ from hri_env.geometry import CapsuleSet
 from hri_env.hardware.keypoint_stream import KeypointSender, replay_datagrams
 from hri_env.human.body import BodyModel
 from hri_env.human.scripted import make_operator
-from hri_env.perception.sensor import KeypointSensor, SensorConfig
+from hri_env.perception.sensor import KeypointFrame, KeypointSensor, SensorConfig
 from hri_env.robot.model import RobotModel
 from hri_env.sim.cell_sim import operator_layout, sensor_camera
 from hri_env.type_aliases import FloatArray
@@ -34,6 +36,9 @@ _START_S = 60.0
 _PLAN_S_PER_MOTION_S = 0.01
 """Planning time allowed per second of motion (about 3 ms measured: a visit in 30-70 ms,
 one every 20-30 s)."""
+
+_BEFORE_START_STREAM = 1
+"""Second entry of the seed of the sensor that takes the frames from before t = 0."""
 
 RobotPosition = Callable[[], FloatArray | None]
 """The robot's current joint positions (for occlusion by its links), None if unknown."""
@@ -68,6 +73,7 @@ class SimulatedOperator:
         self.operator.reset(rng)
         self.sensor.reset(rng)
         self.body = BodyModel(self.operator.height_m)
+        self._seed = seed
 
     def plan_ahead(self, duration_s: float) -> None:
         """Plan the operator's motion for ``duration_s`` before streaming starts.
@@ -80,6 +86,44 @@ class SimulatedOperator:
         plan = getattr(self.operator, "plan_until", None)
         if plan is not None:
             plan(duration_s)
+
+    def capture(self, t_s: float, robot: CapsuleSet | None) -> None:
+        """The sensor captures the person as at ``t_s``, hidden by ``robot`` too if given."""
+        self._capture(self.sensor, t_s, self.keypoints_at(t_s), robot)
+
+    def _capture(
+        self, sensor: KeypointSensor, t_s: float, keypoints: FloatArray, robot: CapsuleSet | None
+    ) -> None:
+        human = self.body.capsules(keypoints)
+        parts = self.body.keypoint_parts
+        if robot is None:
+            sensor.capture(t_s, keypoints, (human,), (parts,))
+        else:
+            sensor.capture(t_s, keypoints, (robot, human), (None, parts))
+
+    def frames_before_start(self, robot: CapsuleSet | None) -> list[KeypointFrame]:
+        """The frames a camera streaming before t = 0 still delivers after it.
+
+        Those captured at the frame clock's ticks before 0 that become available at or
+        after 0 (two at 30 Hz with the nominal 67 ms), showing the person as at t = 0 (who
+        stood still before). A sensor of their own takes them, so that the frames from t =
+        0 on are, draw for draw, those of the simulation's sensor started at 0. Without
+        them the deployed robot, which holds until its first frame, started a latency
+        behind the person: 70 ms behind the benchmark's robot, which starts at t = 0.
+        """
+        config = self.sensor.config
+        period_s = 1.0 / config.frame_rate_hz
+        count = math.floor(config.latency_s / period_s + 1e-9)
+        sensor = KeypointSensor(config, self.camera)
+        sensor.reset(np.random.default_rng((self._seed, _BEFORE_START_STREAM)))
+        keypoints = self.keypoints_at(0.0)
+        for k in range(count):
+            self._capture(sensor, k * period_s, keypoints, robot)  # shifted before 0 below
+        shift_s = count * period_s
+        return [
+            replace(f, t_capture_s=f.t_capture_s - shift_s, t_available_s=f.t_available_s - shift_s)
+            for f in sensor.pop_available(math.inf)
+        ]
 
     def keypoints_at(self, t_s: float) -> FloatArray:
         """(18, 3) true COCO-18 keypoints at ``t_s``."""
@@ -103,6 +147,9 @@ def stream_simulated(
 ) -> int:
     """Capture and send frames in real time until ``duration_s`` or ``stop``; frames sent.
 
+    As a camera that was already streaming: the first frames are those captured before
+    t = 0 that become available after it (:meth:`SimulatedOperator.frames_before_start`).
+
     Args:
         source: The simulated operator and sensor; its clock starts at ``start_s``.
         sender: Where the datagrams go.
@@ -115,6 +162,12 @@ def stream_simulated(
             send instead (none, one, several).
     """
     sensor = source.sensor
+
+    def robot() -> CapsuleSet | None:
+        q = robot_q() if robot_q is not None else None
+        return None if q is None or model is None else model.collision_capsules(q)
+
+    early = deque(source.frames_before_start(robot()))
     index = 0
     end_s = start_s + duration_s
     while not stop.is_set():
@@ -125,16 +178,11 @@ def stream_simulated(
         if sensor.due(t):
             # A camera exposes on its own frame clock: the person as at the tick, not as
             # at the moment this loop got round to it (which a busy machine delays).
-            tick = sensor.next_capture_s
-            keypoints = source.keypoints_at(tick)
-            human = source.body.capsules(keypoints)
-            q = robot_q() if robot_q is not None else None
-            if q is not None and model is not None:
-                occluders = (model.collision_capsules(q), human)
-                sensor.capture(tick, keypoints, occluders, (None, source.body.keypoint_parts))
-            else:
-                sensor.capture(tick, keypoints, (human,), (source.body.keypoint_parts,))
-        for frame in sensor.pop_available(t):
+            source.capture(sensor.next_capture_s, robot())
+        ready = []
+        while early and early[0].t_available_s <= t:
+            ready.append(early.popleft())
+        for frame in ready + sensor.pop_available(t):
             data = sender.datagram(frame, start_s + frame.t_capture_s)
             for out in frame_filter(index, data) if frame_filter else (data,):
                 sender.send_bytes(out)
@@ -142,6 +190,8 @@ def stream_simulated(
         # Each frame goes out when it becomes available (capture + latency), as in the
         # simulation: polling every 5 ms had sent them 0-5 ms late, 72 ms old at the median.
         wake = min(sensor.next_capture_s, sensor.next_available_s)
+        if early:
+            wake = min(wake, early[0].t_available_s)
         stop.wait(max(start_s + wake - time.time(), 0.0))
     return index
 
