@@ -321,6 +321,21 @@ def test_violation_spans_by_hand():
     assert flagged_timeline(t, [0] * 6).violation_spans_s() == []
 
 
+def test_flicker_is_closed_then_dropped_by_hand():
+    from hri_env.bench.results import without_flicker
+
+    frame = 1 / 30
+    t = np.arange(1, 21) * frame
+    # a violation split by one frame, one of a single frame, one of three frames
+    flags = [0, 1, 1, 1, 0, 1, 1, 0, 0, 1, 0, 0, 0, 1, 1, 1, 0, 0, 0, 0]
+    spans = flagged_timeline(t, flags).violation_spans_s()
+    assert len(spans) == 4
+    kept = without_flicker(spans, 1.5 * frame)
+    np.testing.assert_allclose(kept, [(t[0], t[6]), (t[12], t[15])])
+    assert without_flicker(spans, 0.0) == spans
+    assert without_flicker([], 0.05) == []
+
+
 def test_decimate_keeps_everything_when_short():
     assert decimate(np.zeros(10), [np.arange(10.0)], 20).tolist() == list(range(10))
 

@@ -227,6 +227,29 @@ class Timeline:
         return [(float(t[max(s - 1, 0)]), float(t[e])) for s, e in zip(starts, ends, strict=True)]
 
 
+def without_flicker(
+    spans_s: list[tuple[float, float]], flicker_s: float
+) -> list[tuple[float, float]]:
+    """Spans with the gaps shorter than ``flicker_s`` closed, then those shorter dropped.
+
+    Where the separation grazes the protective distance, one judged frame on the other
+    side splits a violation in two or adds one of a frame: two runs of the same motion
+    that differ by a millimetre then count different events. Comparing them after this
+    (``flicker_s`` 1.5 frame periods) counts the violations that last.
+
+    Example:
+        >>> without_flicker([(0.0, 0.3), (0.33, 0.6), (1.0, 1.03)], 0.05)
+        [(0.0, 0.6)]
+    """
+    merged: list[tuple[float, float]] = []
+    for start, end in spans_s:
+        if merged and start - merged[-1][1] < flicker_s:
+            merged[-1] = (merged[-1][0], end)
+        else:
+            merged.append((start, end))
+    return [(start, end) for start, end in merged if end - start >= flicker_s]
+
+
 CONFIDENCE = 0.95
 """Level of every confidence interval (``ci_low`` .. ``ci_high``)."""
 
