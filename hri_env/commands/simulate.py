@@ -35,7 +35,7 @@ from hri_env.commands.arguments import (
 from hri_env.config import ConfigError
 from hri_env.human.replay import KeypointRecorder
 from hri_env.presets import OPERATOR_NAMES
-from hri_env.robot.command import Regime, SpeedCommand
+from hri_env.robot.command import Regime, SpeedCommand, regime_name
 
 if TYPE_CHECKING:
     from hri_env.envs.judging import FrameJudge, FrameJudgement
@@ -137,10 +137,10 @@ def simulate(
     frame_judge.reset(frame)
     if judge is not None:
         judge.append(frame_judge)
-    regime_name = regime.name.lower()
+    regime_now = regime_name(regime)
     limit_s = MAX_TIME_PER_CYCLE_S * config.cycles
     if video is not None:
-        _add_to_video(video, sim, frame, regime_name, None)
+        _add_to_video(video, sim, frame, regime_now, None)
     with tqdm(
         total=config.cycles, unit="cycle", disable=not progress, file=sys.stderr, leave=False
     ) as bar:
@@ -154,11 +154,11 @@ def simulate(
             command: SpeedCommand = regime
             if env is not None and shielded is not None:
                 command = shielded.act(env.observation_of(frame))
-                regime_name = IiwaCellEnv.regime_name(command)
+                regime_now = regime_name(command)
             frame = sim.step(command)
-            judgement = frame_judge.judge(frame, regime_name)
+            judgement = frame_judge.judge(frame, regime_now)
             if video is not None:
-                _add_to_video(video, sim, frame, regime_name, judgement)
+                _add_to_video(video, sim, frame, regime_now, judgement)
 
 
 def _add_to_video(

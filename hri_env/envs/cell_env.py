@@ -41,7 +41,7 @@ from hri_env.observation import (
     make_observation,
     observation_space,
 )
-from hri_env.robot.command import ActionKind, Regime, SpeedCommand, decode_action
+from hri_env.robot.command import ActionKind, SpeedCommand, decode_action, regime_name
 from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
 
 DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
@@ -142,15 +142,6 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         """The observation of a frame of :attr:`sim` (``hri-env simulate --shield``)."""
         return self._observation(frame)
 
-    @staticmethod
-    def regime_name(command: SpeedCommand) -> str:
-        """The regime a command counts as in the metrics."""
-        if isinstance(command, Regime):
-            return command.name.lower()
-        if command <= 0.0:
-            return "stop"
-        return "full" if command >= 1.0 else "reduced"
-
     # --------------------------------------------------------------- episodes
 
     def reset(
@@ -170,7 +161,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         if self._frame is None:
             raise RuntimeError("reset() must be called before step()")
         command = self.command_of(action)
-        regime = self.regime_name(command)
+        regime = regime_name(command)
         frame = self._frame = self.sim.step(command)
         judgement = self.frame_judge.judge(frame, regime)
         reward, self._progress = frame.progress - self._progress, frame.progress

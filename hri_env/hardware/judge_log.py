@@ -24,22 +24,13 @@ from hri_env.cell import load_cell
 from hri_env.envs.judging import FrameJudge
 from hri_env.hardware.log import parse_command_value, read_log
 from hri_env.hardware.sim_source import SimulatedOperator
-from hri_env.robot.command import Regime, SpeedCommand
+from hri_env.robot.command import Regime, regime_name
 from hri_env.robot.motion import JointState
 from hri_env.safety.metrics import MetricValue
 from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
 from hri_env.sim.ground_truth import GroundTruthSample
 
 _REGIMES = ("stop", "reduced", "full")
-
-
-def regime_name(command: SpeedCommand) -> str:
-    """The regime a command counts as in the metrics (as the env counts it)."""
-    if isinstance(command, Regime):
-        return command.name.lower()
-    if command <= 0.0:
-        return "stop"
-    return "full" if command >= 1.0 else "reduced"
 
 
 @dataclass(frozen=True)

@@ -80,6 +80,22 @@ def parse_command(command: SpeedCommand | str) -> SpeedCommand:
         ) from None
 
 
+def regime_name(command: SpeedCommand) -> str:
+    """The regime a command counts as in the metrics: ``stop``, ``reduced`` or ``full``.
+
+    An override counts as stop at 0, full at 1 and reduced in between.
+
+    Example:
+        >>> [regime_name(c) for c in (Regime.REDUCED, 0.0, 0.5, 1.0)]
+        ['reduced', 'stop', 'reduced', 'full']
+    """
+    if isinstance(command, Regime):
+        return command.name.lower()
+    if command <= 0.0:
+        return "stop"
+    return "full" if command >= 1.0 else "reduced"
+
+
 class ActionKind(StrEnum):
     """How an env's actions encode commands (a policy declares which it gives)."""
 
