@@ -50,7 +50,7 @@ VEC_ENVS: tuple[str, ...] = ("auto", "subproc", "dummy")
 NO_SHIELD = "none"
 """``shield`` value for training without a shield; any other value names a policy."""
 
-_ROOT_KEYS = (
+ROOT_KEYS: tuple[str, ...] = (
     "algorithm",
     "env_id",
     "env",
@@ -71,6 +71,8 @@ _ROOT_KEYS = (
     "cost",
     "evaluation",
 )
+"""The top-level keys of a training config (``train-operator``: less the robot-side ones)."""
+
 _COST_KEYS = ("mode", "weight", "budget", "lr", "initial_multiplier")
 _EVAL_KEYS = ("every_steps", "seeds", "cycles", "operator", "deterministic")
 _ENV_KEYS = ("cycles", "frame_rate_hz", "control_period_s", "max_episode_time_s")
@@ -243,7 +245,7 @@ def parse_train_config(
     path: str | Path = "<memory>",
     *,
     env_ids: tuple[str, ...] = ENV_IDS,
-    root_keys: tuple[str, ...] = _ROOT_KEYS,
+    root_keys: tuple[str, ...] = ROOT_KEYS,
 ) -> TrainConfig:
     """Validate parsed TOML into a :class:`TrainConfig`.
 

@@ -38,7 +38,7 @@ from hri_env.policies import Policy, load
 from hri_env.policies.sb3 import OperatorController
 from hri_env.robot.command import ActionKind
 from hri_env.sim.cell_sim import operator_layout
-from hri_env.training.config import _ROOT_KEYS, TrainConfig, apply_overrides, parse_train_config
+from hri_env.training.config import ROOT_KEYS, TrainConfig, apply_overrides, parse_train_config
 from hri_env.training.trainer import Trainer
 
 _NOT_FOR_OPERATORS = ("operators", "cost", "shield", "shield_mode")
@@ -134,7 +134,7 @@ def parse_operator_config(
     reward = _reward(root)
     rest = {k: v for k, v in data.items() if k not in _OPERATOR_KEYS}
     rest.setdefault("env_id", OPERATOR_ENV_ID)
-    keys = tuple(k for k in _ROOT_KEYS if k not in _NOT_FOR_OPERATORS)
+    keys = tuple(k for k in ROOT_KEYS if k not in _NOT_FOR_OPERATORS)
     train = parse_train_config(rest, path, env_ids=(OPERATOR_ENV_ID,), root_keys=keys)
     return OperatorTrainConfig(train=train, kind=kind, against=against, reward=reward)
 
