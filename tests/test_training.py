@@ -8,10 +8,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from doubles import CostlyEnv
 
 from hri_env.cli import main
 from hri_env.config import ConfigError
-from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, _CostlyEnv, dual_ascent
+from hri_env.envs.wrappers import CostShaping, LagrangianPenalty, dual_ascent
 from hri_env.policies import load as load_policy
 from hri_env.training.config import load_train_config, parse_train_config
 
@@ -113,17 +114,17 @@ def test_dual_ascent_by_hand():
 
 
 def test_wrappers_penalize_the_cost_and_keep_it_in_info():
-    shaped = CostShaping(_CostlyEnv(cost=0.25), weight=4.0)
+    shaped = CostShaping(CostlyEnv(cost=0.25), weight=4.0)
     shaped.reset(seed=0)
     _, reward, *_, info = shaped.step(0)
     assert (reward, info["cost"]) == (0.0, 0.25)
-    lagrangian = LagrangianPenalty(_CostlyEnv(cost=0.25), multiplier=2.0)
+    lagrangian = LagrangianPenalty(CostlyEnv(cost=0.25), multiplier=2.0)
     lagrangian.reset(seed=0)
     assert lagrangian.step(0)[1] == 0.5
     with pytest.raises(ValueError, match="multiplier must be >= 0"):
         lagrangian.set_multiplier(-1.0)
     with pytest.raises(ValueError, match="weight must be >= 0"):
-        CostShaping(_CostlyEnv(cost=0.0), weight=float("nan"))
+        CostShaping(CostlyEnv(cost=0.0), weight=float("nan"))
 
 
 @pytest.mark.parametrize(
@@ -141,7 +142,7 @@ def test_lagrangian_callback_follows_dual_ascent(budget, start, expected):
     from hri_env.training.callbacks import LagrangianCallback
 
     def make():
-        return LagrangianPenalty(gym.wrappers.TimeLimit(_CostlyEnv(cost=0.5), 4))
+        return LagrangianPenalty(gym.wrappers.TimeLimit(CostlyEnv(cost=0.5), 4))
 
     vec_env = DummyVecEnv([make])
     seen: list[float] = []

@@ -56,9 +56,15 @@ class CostShaping(gym.Wrapper):
     """Reward minus a fixed multiple of the step's cost.
 
     Example:
-        >>> env = CostShaping(_CostlyEnv(cost=0.5), weight=2.0)
+        >>> class Costly(gym.Env):  # reward 1.0 and cost 0.5 every step
+        ...     observation_space = action_space = gym.spaces.Discrete(1)
+        ...     def reset(self, *, seed=None, options=None):
+        ...         return 0, {}
+        ...     def step(self, action):
+        ...         return 0, 1.0, False, False, {"cost": 0.5}
+        >>> env = CostShaping(Costly(), weight=2.0)
         >>> _ = env.reset(seed=0)
-        >>> reward, info = env.step(0)[1], env.step(0)[4]
+        >>> _, reward, _, _, info = env.step(0)
         >>> reward, info["cost"]  # 1.0 - 2.0 * 0.5; the cost itself is untouched
         (0.0, 0.5)
     """
@@ -82,7 +88,13 @@ class LagrangianPenalty(gym.Wrapper):
     ``env_method("set_multiplier", value)``), by the trainer's Lagrangian callback.
 
     Example:
-        >>> env = LagrangianPenalty(_CostlyEnv(cost=0.5), multiplier=0.0)
+        >>> class Costly(gym.Env):  # reward 1.0 and cost 0.5 every step
+        ...     observation_space = action_space = gym.spaces.Discrete(1)
+        ...     def reset(self, *, seed=None, options=None):
+        ...         return 0, {}
+        ...     def step(self, action):
+        ...         return 0, 1.0, False, False, {"cost": 0.5}
+        >>> env = LagrangianPenalty(Costly(), multiplier=0.0)
         >>> _ = env.reset(seed=0)
         >>> env.step(0)[1]
         1.0
@@ -120,10 +132,14 @@ class ContinuingTask(gym.Wrapper):
     anywhere in the cycle.
 
     Example:
-        >>> env = ContinuingTask(_CostlyEnv(cost=0.0, steps=2))
+        >>> import hri_env
+        >>> cell = gym.make("hri_env/IiwaCell-v2", cycles=1, operator="none", sensor="perfect")
+        >>> env = ContinuingTask(cell)
         >>> _ = env.reset(seed=0)
-        >>> env.step(0)[2:4], env.step(0)[2:4]  # (terminated, truncated)
-        ((False, False), (False, True))
+        >>> while not any((step := env.step(2))[2:4]):  # full speed to the end
+        ...     pass
+        >>> step[2:4], step[4]["cycles_completed"]  # (terminated, truncated): a cut-off
+        ((False, True), 1)
     """
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -284,27 +300,3 @@ class ShieldAction(gym.Wrapper):
                 **shield_metrics(self.decisions, self.interventions, self.failures),
             }
         return obs, reward, terminated, truncated, info
-
-
-class _CostlyEnv(gym.Env):
-    """Reward 1 and a constant cost every step, done after ``steps`` (for the doctests)."""
-
-    observation_space = gym.spaces.Discrete(1)
-    action_space = gym.spaces.Discrete(1)
-
-    def __init__(self, cost: float, steps: int | None = None) -> None:
-        self.cost = cost
-        self.steps = steps
-        self._taken = 0
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start an episode."""
-        super().reset(seed=seed)
-        self._taken = 0
-        return 0, {}
-
-    def step(self, action: Any):
-        """Reward 1.0, cost ``self.cost``; terminated at the last of ``steps``."""
-        self._taken += 1
-        done = self.steps is not None and self._taken >= self.steps
-        return 0, 1.0, done, False, {"cost": self.cost}
