@@ -28,8 +28,8 @@ from hri_env.bench.runner import (
     Finish,
     Result,
     RunFailure,
-    _init_worker,
-    _run_in_worker,
+    init_worker,
+    run_in_worker,
 )
 
 LOOPBACK = "127.0.0.1"
@@ -147,10 +147,10 @@ class _RunActor:
     """A Ray actor with a process-pool worker's state; each method call is one run."""
 
     def __init__(self, config: BenchmarkConfig) -> None:
-        _init_worker(config)
+        init_worker(config)
 
     def run(self, policy_arg: str, seed: int) -> Result:
-        return _run_in_worker(policy_arg, seed)
+        return run_in_worker(policy_arg, seed)
 
 
 @dataclass(frozen=True)

@@ -412,8 +412,11 @@ _WORKER: _Worker | None = None
 _WORKER_ERROR: str | None = None
 
 
-def _init_worker(config: BenchmarkConfig) -> None:
-    """Pool initializer: build the worker state, or remember why it could not be built."""
+def init_worker(config: BenchmarkConfig) -> None:
+    """Build this process's worker state (a pool initializer, a Ray actor's constructor).
+
+    Remembers the traceback if it could not be built; :func:`run_in_worker` returns it.
+    """
     global _WORKER, _WORKER_ERROR
     try:
         _WORKER = _Worker(config)
@@ -421,8 +424,8 @@ def _init_worker(config: BenchmarkConfig) -> None:
         _WORKER_ERROR = traceback.format_exc()
 
 
-def _run_in_worker(policy_arg: str, seed: int) -> Result:
-    """One run in a pool worker; exceptions come back as a :class:`RunFailure`."""
+def run_in_worker(policy_arg: str, seed: int) -> Result:
+    """One run on this process's worker state; an exception comes back as a failure."""
     if _WORKER is None:
         return RunFailure(policy_arg, seed, _WORKER_ERROR or "worker was not initialised")
     try:
@@ -544,12 +547,12 @@ def _run_pool(
     executor = ProcessPoolExecutor(
         max_workers=min(config.jobs, len(tasks)),
         mp_context=_context(),
-        initializer=_init_worker,
+        initializer=init_worker,
         initargs=(config,),
     )
     futures: dict[Future, tuple[str, int]] = {}
     try:
-        futures = {executor.submit(_run_in_worker, *task): task for task in tasks}
+        futures = {executor.submit(run_in_worker, *task): task for task in tasks}
         for future in as_completed(futures):
             task = futures[future]
             try:
