@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hri_env.cell import load_cell
-from hri_env.human.scripted import make_operator
+from hri_env.human.factory import make_operator
 from hri_env.robot.command import Regime
 from hri_env.sim.cell_sim import CellSimulation, SimulationConfig, operator_layout
 

@@ -11,8 +11,8 @@ import pytest
 from hri_env.cell import load_cell
 from hri_env.cli import main
 from hri_env.config import ConfigError
+from hri_env.human.factory import make_operator
 from hri_env.human.learned import LearnedOperator
-from hri_env.human.scripted import make_operator
 from hri_env.policies import load as load_policy
 from hri_env.robot.command import Regime
 from hri_env.sim.cell_sim import CellSimulation, SimulationConfig, operator_layout

@@ -24,7 +24,7 @@ from hri_env.cell import CellSpec
 from hri_env.geometry import CapsuleSet
 from hri_env.hardware.keypoint_stream import KeypointSender, replay_datagrams
 from hri_env.human.body import BodyModel
-from hri_env.human.scripted import make_operator
+from hri_env.human.factory import make_operator
 from hri_env.perception.sensor import KeypointFrame, KeypointSensor, SensorConfig
 from hri_env.robot.model import RobotModel
 from hri_env.sim.cell_sim import operator_layout, sensor_camera

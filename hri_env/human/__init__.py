@@ -6,8 +6,11 @@
   regions and masses.
 - :mod:`~hri_env.human.operator`: the :class:`Operator` protocol, :class:`NoOperator`,
   :class:`HumanState`.
-- :mod:`~hri_env.human.scripted`: the scripted operator (motion primitives, schedule) and
-  :func:`make_operator`; :mod:`~hri_env.human.variants`: one visit planner per variant.
+- :mod:`~hri_env.human.scripted`: the scripted operator (schedule, motion primitives,
+  one visit planner per variant).
+- :mod:`~hri_env.human.controlled`, :mod:`~hri_env.human.learned`: a person moved by
+  velocity commands, and the learned operator that commands it from a model.
+- :mod:`~hri_env.human.factory`: :func:`make_operator`, an operator by name or path.
 - :mod:`~hri_env.human.replay`: the recording format, :class:`KeypointRecorder`,
   :class:`ReplayOperator`.
 - :mod:`~hri_env.human.motion_import`: motion capture (BVH) -> COCO-18 keypoints in the cell.
@@ -24,6 +27,7 @@ from hri_env.human.body import (
     grasp_points,
     present_parts,
 )
+from hri_env.human.factory import make_operator
 from hri_env.human.motions import MotionOperator
 from hri_env.human.operator import HumanState, NoOperator, Operator
 from hri_env.human.replay import (
@@ -34,14 +38,9 @@ from hri_env.human.replay import (
     load_recording,
     save_recording,
 )
-from hri_env.human.scripted import (
-    OPERATOR_NAMES,
-    SCRIPTED_VARIANTS,
-    ScriptedOperator,
-    Visit,
-    make_operator,
-)
+from hri_env.human.scripted import SCRIPTED_VARIANTS, ScriptedOperator, Visit
 from hri_env.human.skeleton import ArmPose, Pose, solve_arm, synthesize_skeleton
+from hri_env.presets import OPERATOR_NAMES
 
 __all__ = [
     "FORMAT_VERSION",

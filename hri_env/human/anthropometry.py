@@ -109,6 +109,14 @@ DEFAULT_BMI_KG_M2: Final = 24.5
 MIN_HEIGHT_M: Final = 1.0
 MAX_HEIGHT_M: Final = 2.3
 
+# Speed limits of human motion, shared by every operator that moves a person.
+MAX_WALKING_SPEED_MPS: Final = 1.6
+"""Human walking speed of ISO 13855 (FACTS.md section 1): the upper bound for walking."""
+MAX_HAND_SPEED_MPS: Final = 2.0
+"""Arm-reach speed of ISO 13855: the upper bound for the hands."""
+MAX_ARM_ACCEL_MPS2: Final = 50.0
+"""Upper end of the 20-50 m/s^2 arm accelerations of human motion models (FACTS.md 4)."""
+
 
 @dataclass(frozen=True)
 class Anthropometry:

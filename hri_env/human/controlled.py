@@ -9,7 +9,7 @@ nothing teleports: within a command each group of degrees of freedom moves with
 constant acceleration toward its target velocity and then at it, a closed form that
 answers any time exactly (the ground truth looks back inside a frame). Then:
 
-- speeds: the pelvis at most :data:`~hri_env.human.scripted.MAX_WALKING_SPEED_MPS`
+- speeds: the pelvis at most :data:`~hri_env.human.anthropometry.MAX_WALKING_SPEED_MPS`
   (1.6 m/s, ISO 13855 walking), each hand at most ``MAX_HAND_SPEED_MPS`` (2.0 m/s,
   the ISO 13855 arm-reach speed) relative to its shoulder, the angles at
   :data:`ANGULAR_SPEED_LIMITS_RADPS`; a target beyond a limit is clipped to it (the
@@ -37,10 +37,9 @@ from typing import Final
 import numpy as np
 
 from hri_env.geometry import point_capsule_distances
-from hri_env.human.anthropometry import Anthropometry
+from hri_env.human.anthropometry import MAX_HAND_SPEED_MPS, MAX_WALKING_SPEED_MPS, Anthropometry
 from hri_env.human.body import grasp_points
 from hri_env.human.operator import RobotView, check_time
-from hri_env.human.scripted import MAX_HAND_SPEED_MPS, MAX_WALKING_SPEED_MPS
 from hri_env.human.skeleton import (
     ARM_SLICE,
     HEAD_PITCH,

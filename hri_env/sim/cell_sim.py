@@ -22,8 +22,8 @@ import numpy as np
 from hri_env.cell import CellSpec
 from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
+from hri_env.human.factory import make_operator
 from hri_env.human.operator import Operator, RobotView, reacts_to_robot
-from hri_env.human.scripted import make_operator
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
 from hri_env.observation import StopData
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
