@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from hri_env.config import ConfigError
-from hri_env.policies import load
-from hri_env.policies.loading import CellMismatchWarning
-from hri_env.policies.sb3 import (
+from hri_env.model_file import (
     METADATA_MEMBER,
     ModelMetadata,
     ModelMetadataWarning,
     save_with_metadata,
 )
+from hri_env.policies import load
+from hri_env.policies.loading import CellMismatchWarning
 from hri_env.resources import CELL_DIR
 from hri_env.robot.command import Regime
 from tests.test_policies import TinyEnv, observation

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from hri_env.config import ConfigError
+from hri_env.model_file import ModelMetadata, metadata_path, read_metadata
 from hri_env.observation import COLUMNS, ROWS, make_observation, observation_space
 from hri_env.policies import ConstantPolicy, Policy, RulePolicy, load
 from hri_env.policies.rules import ReleaseFilter
-from hri_env.policies.sb3 import ModelMetadata, metadata_path, read_metadata
 from hri_env.robot.command import Regime
 
 N_H, N_R = len(ROWS), len(COLUMNS)
@@ -240,7 +240,7 @@ def tiny_model(sb3, algorithm: str, action_space: gym.Space):
 
 @pytest.fixture(scope="module")
 def discrete_zip(sb3, tmp_path_factory) -> Path:
-    from hri_env.policies.sb3 import save_with_metadata
+    from hri_env.model_file import save_with_metadata
 
     path = tmp_path_factory.mktemp("models") / "tiny"
     return save_with_metadata(tiny_model(sb3, "PPO", gym.spaces.Discrete(3)), path, metadata())
@@ -270,7 +270,7 @@ def test_discrete_model_round_trip_gives_deterministic_regimes(discrete_zip):
     ],
 )
 def test_continuous_models_give_predicts_action_within_unit_range(sb3, tmp_path, algorithm, space):
-    from hri_env.policies.sb3 import save_with_metadata
+    from hri_env.model_file import save_with_metadata
 
     model = tiny_model(sb3, algorithm, space)
     meta = metadata("continuous", algorithm=algorithm)
@@ -303,7 +303,7 @@ def test_discrete_model_acts_as_predict_and_stops_on_non_finite_input(discrete_z
 
 
 def test_saving_checks_metadata_against_the_model(discrete_zip, tmp_path):
-    from hri_env.policies.sb3 import save_with_metadata
+    from hri_env.model_file import save_with_metadata
 
     model = load(discrete_zip).model
     with pytest.raises(ValueError, match="action_type is 'continuous'"):

@@ -35,7 +35,7 @@ def test_the_zoo_file_normalizes_every_box_key_of_the_current_observation(env_id
 def test_rl_zoo3_trains_from_the_repo_file_and_its_run_folder_benchmarks(tmp_path):
     """The documented ``python -m rl_zoo3.train`` (one short rollout), then the benchmark."""
     from hri_env.bench.runner import BenchmarkConfig, run_benchmark
-    from hri_env.policies.sb3 import ModelMetadataWarning
+    from hri_env.model_file import ModelMetadataWarning
 
     command = [
         sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "hri_env/IiwaCell-v2",

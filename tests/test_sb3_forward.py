@@ -12,8 +12,8 @@ from tests.test_policies import TinyEnv, observation
 sb3 = pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
+from hri_env.model_file import ObservationNormalization  # noqa: E402
 from hri_env.policies import load  # noqa: E402 (after the importorskip)
-from hri_env.policies.sb3 import ObservationNormalization  # noqa: E402
 from hri_env.policies.sb3_forward import FlatInput, NumpyActor  # noqa: E402
 
 CONTINUOUS = gym.spaces.Box(0.0, 1.0, (1,), np.float32)

@@ -213,7 +213,7 @@ def test_shield_callback_logs_the_share_of_overridden_training_steps():
 
 
 def test_model_metadata_validates_its_shield():
-    from hri_env.policies.sb3 import ModelMetadata
+    from hri_env.model_file import ModelMetadata
 
     data = {
         "algorithm": "PPO",

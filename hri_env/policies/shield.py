@@ -31,6 +31,7 @@ from hri_env.cell import CellSpec
 from hri_env.observation import Observation
 from hri_env.policies.base import Policy, observation_keys
 from hri_env.robot.command import (
+    SHIELD_MODES,
     ActionKind,
     Regime,
     SpeedCommand,
@@ -38,9 +39,6 @@ from hri_env.robot.command import (
     parse_command,
     regime_within,
 )
-
-SHIELD_MODES = ("min", "scale")
-"""How the inner command and the shield's combine: the slower one, or their product."""
 
 
 def check_shield_mode(mode: str) -> str:

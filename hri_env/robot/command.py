@@ -96,6 +96,11 @@ def regime_name(command: SpeedCommand) -> str:
     return "full" if command >= 1.0 else "reduced"
 
 
+SHIELD_MODES: tuple[str, ...] = ("min", "scale")
+"""How a shield combines the inner command and its own: the slower one, or their product
+(:mod:`hri_env.policies.shield`; stored in a model's metadata)."""
+
+
 class ActionKind(StrEnum):
     """How an env's actions encode commands (a policy declares which it gives)."""
 

@@ -33,9 +33,8 @@ from hri_env.cell import load_cell
 from hri_env.cell.tables import check_keys
 from hri_env.config import ConfigError, Table, read_toml
 from hri_env.envs.operator_env import KINDS, RewardWeights
-from hri_env.human.learned import LearnedOperator
+from hri_env.human.learned import LearnedOperator, OperatorController
 from hri_env.policies import Policy, load
-from hri_env.policies.sb3 import OperatorController
 from hri_env.robot.command import ActionKind
 from hri_env.sim.cell_sim import operator_layout
 from hri_env.training.config import ROOT_KEYS, TrainConfig, apply_overrides, parse_train_config

@@ -40,13 +40,9 @@ from hri_env.envs.wrappers import (
     ShieldAction,
 )
 from hri_env.fileio import atomic_write
+from hri_env.model_file import ModelMetadata, ObservationNormalization, save_with_metadata
 from hri_env.policies.loading import load, shield_record
-from hri_env.policies.sb3 import (
-    ModelMetadata,
-    ObservationNormalization,
-    SB3Policy,
-    save_with_metadata,
-)
+from hri_env.policies.sb3 import SB3Policy
 from hri_env.training.callbacks import (
     CheckpointCallback,
     EvaluationCallback,
