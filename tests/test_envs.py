@@ -93,6 +93,58 @@ def test_env_pickles_and_reproduces_after_reset(env_id):
     assert all(obs_a[k].tobytes() == obs_b[k].tobytes() for k in obs_a)
 
 
+def _episodes(env, resets, steps=150):
+    """Observation bytes and step infos of consecutive episodes, one per reset's kwargs."""
+    out = []
+    for kwargs in resets:
+        obs, info = env.reset(**kwargs)
+        trace = [b"".join(obs[k].tobytes() for k in sorted(obs)), info["min_true_separation_m"]]
+        for k in range(steps):
+            obs, reward, terminated, truncated, info = env.step(_action("IiwaCell", k // 10))
+            trace += [b"".join(obs[k].tobytes() for k in sorted(obs)), reward, info["cost"]]
+            trace.append(info["min_true_separation_m"])
+            if terminated or truncated:
+                break
+        out.append(trace)
+    return out
+
+
+@pytest.mark.parametrize("operator", ["lean_in", "lean_over", "object"])
+def test_the_operator_reset_option_gives_the_episodes_of_an_env_built_with_it(operator):
+    """Switched by the option, the operator's episodes are bit for bit those of its own env."""
+    from hri_env.human import make_operator
+    from hri_env.sim.cell_sim import operator_layout
+
+    env = gym.make("hri_env/IiwaCell-v2", **FAST)
+    option = operator
+    if operator == "object":
+        operator = "reach_across"
+        option = make_operator(operator, **operator_layout(env.unwrapped.cell))
+    own = _episodes(gym.make("hri_env/IiwaCell-v2", operator=operator, **FAST), [{"seed": 4}, {}])
+    switched = [{"seed": 4, "options": {"operator": option}}, {}]  # it stays for the next
+    assert _episodes(env, switched) == own
+    assert env.unwrapped.operator.name == operator
+    none = _episodes(gym.make("hri_env/IiwaCell-v2", operator="none", **FAST), [{"seed": 4}])
+    assert _episodes(env, [{"seed": 4, "options": {"operator": "none"}}]) == none != own[:1]
+    env.close()
+
+
+def test_reset_options_are_checked():
+    env = gym.make("hri_env/IiwaCell-v2", **FAST)
+    with pytest.raises(
+        ValueError, match=r"unknown reset option\(s\) 'operators': expected operator"
+    ):
+        env.reset(seed=0, options={"operators": "lean_in"})
+    with pytest.raises(ValueError, match="unknown operator 'nobody'") as built:
+        gym.make("hri_env/IiwaCell-v2", operator="nobody", **FAST)
+    with pytest.raises(ValueError, match="unknown operator 'nobody'") as reset:
+        env.reset(seed=0, options={"operator": "nobody"})
+    assert str(reset.value) == str(built.value)
+    with pytest.raises(ValueError, match="an operator name or an Operator"):
+        env.reset(seed=0, options={"operator": 3})
+    env.close()
+
+
 def test_metadata_names_rows_and_columns():
     env = gym.make("hri_env/IiwaCell-v2", **FAST)
     assert env.unwrapped.metadata["observation_rows"] == HUMAN_KEYPOINTS

@@ -11,6 +11,9 @@ Reward is task progress: 1.0 per completed cycle, spread along the path.
 Cost follows the safe-RL convention: ``info["cost"]`` is the judge's cost of the
 step (violation time plus a penalty per unsafe contact), with its terms beside it.
 
+``reset(options={"operator": X})`` switches the operator (a name or an object) for that
+episode and the following ones; the only option (:data:`RESET_OPTIONS`).
+
 Example:
     >>> import gymnasium as gym
     >>> import hri_env
@@ -18,6 +21,9 @@ Example:
     >>> obs, info = env.reset(seed=0)
     >>> obs["distances_m"].shape  # 12 human x 9 robot keypoints, row-major
     (108,)
+    >>> _ = env.reset(seed=0, options={"operator": "lean_in"})
+    >>> env.unwrapped.operator.name
+    'lean_in'
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ from gymnasium.utils import EzPickle
 
 from hri_env.cell import CellSpec, load_cell
 from hri_env.envs.judging import FrameJudge, FrameJudgement
+from hri_env.geometry import CapsuleSet
+from hri_env.human.operator import Operator
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 from hri_env.observation import (
     COLUMNS,
@@ -47,6 +55,9 @@ from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
 DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
 """Default truncation: this many simulated seconds per task cycle."""
 
+RESET_OPTIONS: tuple[str, ...] = ("operator",)
+"""The keys of ``reset(options=...)`` (:meth:`IiwaCellEnv.reset`)."""
+
 
 class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
     """The cell with a discrete speed regime as action: 0 stop, 1 reduced, 2 full.
@@ -55,8 +66,9 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         cell: A cell file path or a loaded :class:`CellSpec`; None is the paper cell.
         cycles: Task cycles of an episode; the episode terminates when they are done.
         operator: Operator name (``replace_object``, ``lean_in``, ``reach_across``,
-            ``walk_past``, ``none``), ``motions:DIR`` (BVH clips of a folder) or a
-            recording file.
+            ``walk_past``, ``none``, ...), ``motions:DIR`` (BVH clips of a folder),
+            ``learned:PATH`` (a ``train-operator`` model) or a recording file; a reset
+            option switches it (:meth:`reset`).
         sensor: ``"nominal"`` or ``"perfect"``.
         frame_rate_hz: Perception frames (env steps) per second.
         control_period_s: Executor period inside a step.
@@ -142,12 +154,58 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         """The observation of a frame of :attr:`sim` (``hri-env simulate --shield``)."""
         return self._observation(frame)
 
+    # ------------------------------------------------------------------- state
+
+    @property
+    def operator(self) -> Operator:
+        """The operator of the current episode (set by the ``operator`` reset option)."""
+        return self.sim.operator
+
+    @property
+    def frame_rate_hz(self) -> float:
+        """Perception frames (env steps) per second."""
+        return self.sim.config.frame_rate_hz
+
+    @property
+    def last_frame(self) -> FrameResult:
+        """The simulation's latest frame (of the last reset or step)."""
+        if self._frame is None:
+            raise RuntimeError("reset() must be called before last_frame")
+        return self._frame
+
+    def human_capsules(self, frame: FrameResult) -> CapsuleSet:
+        """The operator's body capsules at ``frame``'s true keypoints (what renders show)."""
+        return self.sim.body.capsules(frame.true_keypoints_m)
+
     # --------------------------------------------------------------- episodes
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Observation, dict[str, Any]]:
-        """Start an episode; the same seed gives the same episode, bit for bit."""
+        """Start an episode; the same seed gives the same episode, bit for bit.
+
+        Args:
+            seed: Seeds the env's generator, which drives the operator and the sensor.
+            options: ``{"operator": X}`` switches the operator for this episode and the
+                following ones, until another ``operator`` option: X is anything the
+                constructor's ``operator=`` takes or an
+                :class:`~hri_env.human.operator.Operator` object. With a seed, the
+                episode is the one an env built with ``operator=X`` gives for that seed.
+                An operator built from a name is kept for when it is named again.
+
+        Raises:
+            ValueError: On an option other than :data:`RESET_OPTIONS`, or an unknown
+                operator (the constructor's message).
+        """
+        options = options or {}
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {', '.join(map(repr, unknown))}: "
+                f"expected {', '.join(RESET_OPTIONS)}"
+            )
+        if "operator" in options:
+            self.sim.set_operator(options["operator"])
         super().reset(seed=seed)
         frame = self.sim.reset(self.np_random)
         self.frame_judge.reset(frame)
@@ -227,7 +285,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         frame = self._frame
         if frame is not None:
             self._world.set_robot_joint_positions(frame.robot.q_rad)
-            self._world.set_human(self.sim.body.capsules(frame.true_keypoints_m))
+            self._world.set_human(self.human_capsules(frame))
         return render_rgb(self._world, camera=self.render_camera)
 
     def close(self) -> None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -190,6 +191,7 @@ class CellSimulation:
             planning_time_s=cell.timing.planning_time_s,
         )
         self.operator: Operator = make_operator(config.operator, **operator_layout(cell))
+        self._operators: dict[str, Operator] = {str(config.operator): self.operator}
         self.sensor = KeypointSensor(config.sensor_config(), sensor_camera(cell))
         self.tracker = KeypointTracker(TrackerConfig())
         self.body = BodyModel(1.75)
@@ -207,8 +209,27 @@ class CellSimulation:
         self._ahead: dict[float, tuple[FloatArray, CapsuleSet]] = {}
         self._reactive = reacts_to_robot(self.operator)
 
-    def set_operator(self, operator: Operator) -> None:
-        """Use ``operator`` (an object, e.g. one an env controls) from the next reset on."""
+    def set_operator(self, operator: Operator | str | Path) -> None:
+        """Use ``operator`` from the next reset on.
+
+        Args:
+            operator: An object (e.g. one an env controls) or what
+                :attr:`SimulationConfig.operator` takes (a name, ``motions:DIR``,
+                ``learned:PATH``, a recording file). An operator built from a name is
+                kept: naming it again uses it again, as a simulation built with that
+                name does episode after episode (``config.operator`` stays the name
+                this simulation was built with).
+
+        Raises:
+            ValueError: On an unknown operator (the message of a simulation built with it).
+        """
+        if isinstance(operator, str | Path):
+            name = str(operator)
+            if name not in self._operators:
+                self._operators[name] = make_operator(operator, **operator_layout(self.cell))
+            operator = self._operators[name]
+        elif not isinstance(operator, Operator):
+            raise ValueError(f"operator must be an operator name or an Operator, got {operator!r}")
         self.operator = operator
         self._reactive = reacts_to_robot(operator)
         self._ahead = {}
