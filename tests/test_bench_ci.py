@@ -4,14 +4,9 @@ import math
 
 import pytest
 
-from hri_env.bench.results import (
-    RunRecord,
-    Stat,
-    summarize,
-    summary_table,
-    t_interval,
-    wilson_interval,
-)
+from hri_env.bench.records import RunRecord
+from hri_env.bench.stats import Stat, summarize, t_interval, wilson_interval
+from hri_env.bench.tables import summary_table
 
 
 def test_student_t_interval_of_five_values():

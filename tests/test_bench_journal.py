@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hri_env.bench.journal import JournalError, RunJournal
-from hri_env.bench.results import RunRecord, Timeline
+from hri_env.bench.records import RunRecord, Timeline
 
 IDENTITY = {"operator": "none", "cell": "/c.toml", "sensor": "perfect", "cycles": 2}
 

@@ -13,7 +13,8 @@ from hri_env.bench.plots import (
     plot_timeline,
     threshold_ranges,
 )
-from hri_env.bench.results import RunRecord, Timeline, summarize
+from hri_env.bench.records import RunRecord, Timeline
+from hri_env.bench.stats import summarize
 from hri_env.cell import load_cell
 from hri_env.policies import load_policy_spec, resolve
 

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 import hri_env  # noqa: F401 (registers the envs)
-from hri_env.bench.results import RunRecord
+from hri_env.bench.records import RunRecord
 from hri_env.bench.runner import (
     DISCRETE_ENV_ID,
     BenchmarkConfig,

@@ -6,14 +6,17 @@
   (the ``[ray]`` extra, imported only when used).
 - :mod:`~hri_env.bench.journal`: ``runs.jsonl``, the append-only record of a sweep's
   finished runs that lets it resume.
-- :mod:`~hri_env.bench.results`: per-run records, timelines, aggregation over seeds (with
-  95 % confidence intervals) and the atomic ``results.json`` / ``results.csv`` /
-  ``results.md`` writers.
+- :mod:`~hri_env.bench.records`: per-run records and timelines.
+- :mod:`~hri_env.bench.stats`: aggregation over seeds, with 95 % confidence intervals.
+- :mod:`~hri_env.bench.tables`: the summary as an aligned text or markdown table.
+- :mod:`~hri_env.bench.writers`: the atomic ``results.json`` and the ``results.csv`` /
+  ``results.md`` texts.
+- :mod:`~hri_env.bench.results`: every public name of those four, re-exported.
 - :mod:`~hri_env.bench.plots`: the task-time and timeline figures.
 - :mod:`~hri_env.bench.video`: each policy's worst run, run again and written as a video.
 """
 
-from hri_env.bench.results import PolicySummary, RunRecord, Stat, Timeline, summarize
+from hri_env.bench.records import RunRecord, Timeline
 from hri_env.bench.runner import (
     DEFAULT_POLICIES,
     BenchmarkConfig,
@@ -21,6 +24,7 @@ from hri_env.bench.runner import (
     RunFailure,
     run_benchmark,
 )
+from hri_env.bench.stats import PolicySummary, Stat, summarize
 
 __all__ = [
     "DEFAULT_POLICIES",

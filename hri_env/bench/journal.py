@@ -2,11 +2,12 @@
 
 One JSON object a line, each line flushed and fsynced as its run finishes: ``key`` (what
 identifies the run: policy, operator, seed, cell, sensor, cycles), ``record`` (the
-:class:`~hri_env.bench.results.RunRecord`, its metrics nested) and ``timeline`` (the run's
-:class:`~hri_env.bench.results.Timeline`, lossless, or null). Numbers are written as
-Python's ``json`` does, non-finite ones as ``Infinity``/``NaN``, so a record read back
-equals the one written. A torn last line (the process was killed while writing it) is
-ignored on read and cut off before the next append; a torn line elsewhere is an error.
+:class:`~hri_env.bench.records.RunRecord`, its metrics nested) and ``timeline``
+(the run's :class:`~hri_env.bench.records.Timeline`, lossless, or null). Numbers
+are written as Python's ``json`` does, non-finite ones as ``Infinity``/``NaN``, so a
+record read back equals the one written. A torn last line (the process was killed while
+writing it) is ignored on read and cut off before the next append; a torn line elsewhere
+is an error.
 
 Example:
     >>> import tempfile, pathlib
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from hri_env.bench.results import RunRecord, Timeline
+from hri_env.bench.records import RunRecord, Timeline
 
 FILE_NAME = "runs.jsonl"
 """The journal's name in a sweep's ``--out`` folder."""
@@ -181,7 +182,7 @@ def _timeline_data(timeline: Timeline) -> dict[str, Any]:
 def _timeline(data: Mapping[str, Any] | None) -> Timeline | None:
     if data is None:
         return None
-    values = {
+    values: dict[str, Any] = {
         name: np.array(value["values"], dtype=value["dtype"]) if isinstance(value, dict) else value
         for name, value in data.items()
     }

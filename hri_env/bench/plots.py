@@ -15,7 +15,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from hri_env.bench.results import COUNT, REGIME_NAMES, PolicySummary, Timeline, atomic_write
+from hri_env.bench.records import REGIME_NAMES, Timeline
+from hri_env.bench.stats import COUNT, PolicySummary
+from hri_env.fileio import atomic_write
 from hri_env.policies.spec import ResolvedPolicy
 
 REGIME_COLORS: Mapping[str, str] = {"stop": "#d62728", "reduced": "#ff7f0e", "full": "#2ca02c"}

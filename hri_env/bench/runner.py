@@ -2,10 +2,11 @@
 
 Seed ``i`` gives every policy the same operator schedule, so policies are compared on
 identical situations. Each worker process builds one environment per env id and reuses it
-for all its runs; it returns a :class:`~hri_env.bench.results.RunRecord` and a decimated
-:class:`~hri_env.bench.results.Timeline` per run, or a :class:`RunFailure` naming the run
-and the traceback. A failed run never blocks the others, and a worker that dies outright
-(``BrokenProcessPool``) turns its unfinished runs into failures instead of hanging.
+for all its runs; it returns a :class:`~hri_env.bench.records.RunRecord` and a
+decimated :class:`~hri_env.bench.records.Timeline` per run, or a
+:class:`RunFailure` naming the run and the traceback. A failed run never blocks the
+others, and a worker that dies outright (``BrokenProcessPool``) turns its unfinished runs
+into failures instead of hanging.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from hri_env.bench.results import RunRecord, Timeline
+from hri_env.bench.records import RunRecord, Timeline
 from hri_env.cell import CellSpec, load_cell
 from hri_env.human import OPERATOR_NAMES
 from hri_env.human.learned import is_learned, model_path
