@@ -152,7 +152,6 @@ class IiwaOperatorEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             max_episode_time_s=max_episode_time_s,
         )
         self.person = ControlledOperator(name=f"{kind}", **operator_layout(self.cell))
-        self.robot_env.sim.set_operator(self.person)
         self.frame_s = 1.0 / frame_rate_hz
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
         self.observation_space = gym.spaces.Dict(
@@ -171,7 +170,9 @@ class IiwaOperatorEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         super().reset(seed=seed)
         episode_seed = int(self.np_random.integers(2**31))
         self.policy.reset(episode_seed)
-        self._robot_obs, info = self.robot_env.reset(seed=episode_seed)
+        self._robot_obs, info = self.robot_env.reset(
+            seed=episode_seed, options={"operator": self.person}
+        )
         self._separation_m = self._capped(info["min_true_separation_m"])
         return self.person.observation(), self._info(info, 0.0)
 

@@ -151,12 +151,15 @@ class ContinuingTask(gym.Wrapper):
 class OperatorMix(gym.Env):
     """An env whose every episode draws its operator from a list (uniformly).
 
-    One inner env per operator, built on first use by ``make(operator)``; all must share
-    the observation and action spaces. The draw uses this env's ``np_random``, so a seeded
+    One inner env (one simulation), built by ``make(operators[0])``; each reset passes
+    the drawn operator to it as the ``operator`` reset option
+    (:meth:`~hri_env.envs.cell_env.IiwaCellEnv.reset`), so an episode is the one an env
+    built with that operator gives. The draw uses this env's ``np_random``, so a seeded
     reset draws the same operator and episode again.
 
     Args:
-        make: Builds the env for an operator name (e.g. ``gym.make`` with ``operator=``).
+        make: Builds the env for an operator name (e.g. ``gym.make`` with ``operator=``);
+            its reset takes the ``operator`` option.
         operators: The operator names.
 
     Example:
@@ -170,49 +173,49 @@ class OperatorMix(gym.Env):
         >>> _ = mix.reset(seed=3)
         >>> mix.operator == first and first in ("lean_in", "walk_past")
         True
+        >>> mix.unwrapped.operator.name == first  # the one simulation runs it
+        True
     """
 
     def __init__(self, make: Callable[[str], gym.Env], operators: Sequence[str]) -> None:
         if not operators:
             raise ValueError("operators must name at least one operator")
-        self._make = make
         self.operators = tuple(operators)
-        self._envs: dict[str, gym.Env] = {}
         self.operator = self.operators[0]
-        first = self._env(self.operator)
-        self.observation_space = first.observation_space
-        self.action_space = first.action_space
-        self.metadata = first.metadata
-
-    def _env(self, operator: str) -> gym.Env:
-        if operator not in self._envs:
-            self._envs[operator] = self._make(operator)
-        return self._envs[operator]
+        self.env = make(self.operator)
+        self.observation_space = self.env.observation_space
+        self.action_space = self.env.action_space
+        self.metadata = self.env.metadata
 
     @property
     def unwrapped(self) -> gym.Env:
-        """The env of the current episode's operator."""
-        return self._env(self.operator).unwrapped
+        """The inner env's own env (the cell env)."""
+        return self.env.unwrapped
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        """Draw an operator, then reset its env with a seed drawn from this env's generator."""
+        """Draw an operator, then reset the env with it and a seed drawn from this env's generator.
+
+        Raises:
+            ValueError: When ``options`` names an operator (the mix draws it).
+        """
+        if options and "operator" in options:
+            raise ValueError("OperatorMix draws the operator: options must not name one")
         super().reset(seed=seed)
         self.operator = self.operators[int(self.np_random.integers(len(self.operators)))]
         inner_seed = int(self.np_random.integers(2**31))
-        obs, info = self._env(self.operator).reset(seed=inner_seed, options=options)
+        options = {**(options or {}), "operator": self.operator}
+        obs, info = self.env.reset(seed=inner_seed, options=options)
         return obs, {**info, "operator": self.operator}
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """Step the current operator's env."""
-        return self._env(self.operator).step(action)
+        """Step the env."""
+        return self.env.step(action)
 
     def close(self) -> None:
-        """Close every inner env."""
-        for env in self._envs.values():
-            env.close()
-        self._envs.clear()
+        """Close the env."""
+        self.env.close()
 
 
 class ShieldAction(gym.Wrapper):

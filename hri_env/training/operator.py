@@ -226,7 +226,7 @@ class OperatorTrainer(Trainer):
             operator="none",
             **kwargs,
         )
-        env.unwrapped.sim.set_operator(self._operator)
+        env.reset(seed=0, options={"operator": self._operator})  # kept by the seeded resets
         return env
 
     def _full_speed_env(self) -> gym.Env:
