@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 EXTRAS := dev,rl,hardware,video,ray,zoo
 PIP_QUIET := --quiet --disable-pip-version-check
 
-.PHONY: bench train test test-all test-wheel lint format thresholds lock proto clean
+.PHONY: bench train test test-extras test-all test-wheel lint format thresholds lock proto clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,11 @@ test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 	$(BIN)/ruff check .
 
+# The tests of the optional stacks: local Ray clusters, rl-zoo3, SB3 training runs.
+test-extras: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m extras
+
+# Every test: the default run, the extras and the expensive ones.
 test-all: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m ''
 

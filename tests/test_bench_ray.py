@@ -13,6 +13,8 @@ import pytest
 from hri_env.bench.ray_backend import RayBackend, is_local
 from hri_env.bench.runner import BenchmarkConfig, run_benchmark
 
+pytestmark = pytest.mark.extras  # a local Ray cluster per module: make test-extras
+
 if importlib.util.find_spec("ray") is None:  # not importorskip: Ray must be imported by hri_env
     pytest.skip("needs the [ray] extra", allow_module_level=True)
 

@@ -32,6 +32,7 @@ def test_the_zoo_file_normalizes_every_box_key_of_the_current_observation(env_id
         env.close()
 
 
+@pytest.mark.extras
 def test_rl_zoo3_trains_from_the_repo_file_and_its_run_folder_benchmarks(tmp_path):
     """The documented ``python -m rl_zoo3.train`` (one short rollout), then the benchmark."""
     from hri_env.bench.runner import BenchmarkConfig, run_benchmark

@@ -53,6 +53,7 @@ class RecordedShield(wrappers.ShieldAction):
         super().__init__(Episodes(env), shield, reduced_fraction, mode)
 
 
+@pytest.mark.extras
 def test_training_under_a_shield_never_sends_a_faster_command(tmp_path, monkeypatch):
     """PPO, 256 steps, 1 env, 1 cycle, under a copy of scenario 4 that is deleted before the
     model is loaded: the model carries its shield."""

@@ -48,6 +48,7 @@ def tiny_model(tmp_path_factory) -> Path:
     return out / "model.zip"
 
 
+@pytest.mark.extras
 def test_a_tiny_run_writes_an_operator_model_with_its_config(tiny_model):
     stored = json.loads((tiny_model.parent / "config.json").read_text())
     assert (stored["kind"], stored["against"]) == ("adversary", "scenario5")
@@ -66,6 +67,7 @@ def _keypoints(operator: str, seed: int, frames: int = 40) -> np.ndarray:
     return np.array([sim.step(Regime.FULL).true_keypoints_m for _ in range(frames)])
 
 
+@pytest.mark.extras
 def test_learned_operator_is_deterministic_per_seed(tiny_model):
     name = f"learned:{tiny_model}"
     first, again = _keypoints(name, 3), _keypoints(name, 3)

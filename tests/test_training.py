@@ -161,6 +161,7 @@ def test_lagrangian_callback_follows_dual_ascent(budget, start, expected):
 # --- a training run ---------------------------------------------------------------------------
 
 
+@pytest.mark.extras
 def test_training_smoke_then_resume_then_benchmark(tmp_path):
     """A few hundred steps on the real env, resumed from its checkpoint, then benchmarked."""
     pytest.importorskip("stable_baselines3")
@@ -225,6 +226,7 @@ def test_training_smoke_then_resume_then_benchmark(tmp_path):
     assert np.isfinite(trained.metrics["violation_time_s"])
 
 
+@pytest.mark.extras
 def test_continuous_training_evaluates_against_the_discrete_full_speed_run(tmp_path):
     """SAC on the override env: the x-full baseline is the benchmark's full (discrete env)."""
     pytest.importorskip("stable_baselines3")
@@ -247,6 +249,7 @@ def test_continuous_training_evaluates_against_the_discrete_full_speed_run(tmp_p
     assert load_policy(result.model_path).action_kind == "continuous"
 
 
+@pytest.mark.extras
 def test_off_policy_resume_keeps_the_replay_buffer(tmp_path):
     """SAC resumed from a checkpoint goes on with the transitions it had, not an empty buffer."""
     pytest.importorskip("stable_baselines3")
@@ -278,6 +281,7 @@ def test_off_policy_resume_keeps_the_replay_buffer(tmp_path):
     assert resumed.model.num_timesteps == 96
 
 
+@pytest.mark.extras
 def test_on_policy_checkpoints_have_no_replay_buffer(tmp_path):
     """PPO keeps no buffer between rollouts, so its checkpoint names none."""
     pytest.importorskip("stable_baselines3")
@@ -360,6 +364,7 @@ def test_initial_action_sets_the_untrained_mean(tmp_path):
         parse_train_config({**data, "initial_action": 1.5})
 
 
+@pytest.mark.extras
 def test_a_continuing_task_ends_its_training_episodes_as_cut_offs():
     """``continuing``: the last cycle's end is a truncation in training, an end in evaluation."""
     from hri_env import ENV_IDS

@@ -37,6 +37,7 @@ def test_backend_without_seeds_is_an_argument_error(capsys):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="needs the [ray] extra")
+@pytest.mark.extras
 def test_two_seeds_train_side_by_side_on_ray(local_ray, tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
     from hri_env.policies import load
