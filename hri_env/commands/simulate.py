@@ -110,26 +110,14 @@ def simulate(
     Raises:
         ValueError: For ``Regime.STOP`` or invalid settings.
     """
-    from hri_env.envs.cell_env import IiwaCellEnv
     from hri_env.envs.judging import FrameJudge
     from hri_env.sim.cell_sim import CellSimulation  # the simulation, loaded only to run
     from hri_env.sim.report import RunTrace
 
     if regime == Regime.STOP:
         raise ValueError("a run at Regime.STOP never finishes: use full or reduced")
-    env: IiwaCellEnv | None = None
-    if shielded is None:
-        sim = CellSimulation(cell, config)
-    else:  # the env's simulation, for the env's observation of each frame
-        env = IiwaCellEnv(
-            cell,
-            cycles=config.cycles,
-            operator=config.operator,
-            sensor=config.sensor,
-            frame_rate_hz=config.frame_rate_hz,
-            control_period_s=config.control_period_s,
-        )
-        sim = env.sim
+    sim = CellSimulation(cell, config)
+    if shielded is not None:
         shielded.reset(seed)
     trace = RunTrace()
     frame = sim.reset(np.random.default_rng(seed))
@@ -152,8 +140,8 @@ def simulate(
             if frame.finished or frame.t_s >= limit_s:
                 return trace
             command: SpeedCommand = regime
-            if env is not None and shielded is not None:
-                command = shielded.act(env.observation_of(frame))
+            if shielded is not None:  # on the env's observation of the frame
+                command = shielded.act(sim.observation_of(frame))
                 regime_now = regime_name(command)
             frame = sim.step(command)
             judgement = frame_judge.judge(frame, regime_now)

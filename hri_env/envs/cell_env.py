@@ -46,7 +46,6 @@ from hri_env.observation import (
     ROWS,
     Observation,
     closest_pair,
-    make_observation,
     observation_space,
 )
 from hri_env.robot.command import ActionKind, SpeedCommand, decode_action, regime_name
@@ -150,10 +149,6 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         """The executor command of an action (raises ValueError when invalid)."""
         return decode_action(self.action_kind, action)
 
-    def observation_of(self, frame: FrameResult) -> Observation:
-        """The observation of a frame of :attr:`sim` (``hri-env simulate --shield``)."""
-        return self._observation(frame)
-
     # ------------------------------------------------------------------- state
 
     @property
@@ -211,7 +206,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         self.frame_judge.reset(frame)
         self._frame = frame
         self._progress = frame.progress
-        obs = self._observation(frame)
+        obs = self.sim.observation_of(frame)
         return obs, self._info(frame, obs, "stop", None)
 
     def step(self, action: Any) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
@@ -225,23 +220,11 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         reward, self._progress = frame.progress - self._progress, frame.progress
         terminated = frame.finished
         truncated = not terminated and frame.t_s >= self.max_episode_time_s
-        obs = self._observation(frame)
+        obs = self.sim.observation_of(frame)
         info = self._info(frame, obs, regime, judgement)
         if terminated or truncated:
             info["episode_metrics"] = self.frame_judge.metrics.as_dict()
         return obs, float(reward), terminated, truncated, info
-
-    def _observation(self, frame: FrameResult) -> Observation:
-        full = frame.robot.speed_fraction
-        return make_observation(
-            frame.human_keypoints_m,
-            frame.human_velocities_mps,
-            frame.robot_keypoints_m,
-            frame.robot_keypoint_velocities_mps,
-            full,
-            frame.t_s,
-            stop=self.sim.stop_data(frame.robot),
-        )
 
     def _info(
         self,

@@ -9,7 +9,8 @@ environment and ``hri-env simulate`` share::
 One call of :meth:`CellSimulation.step` runs the executor at the control rate
 up to the next perception frame, samples the ground truth over that interval,
 captures a sensor frame and updates the tracker. Policies and the judge stay
-outside: the caller turns :class:`FrameResult` into an observation and a verdict.
+outside: the caller turns :class:`FrameResult` into a verdict, and into an
+observation with :meth:`CellSimulation.observation_of`.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from hri_env.human.body import BodyModel
 from hri_env.human.factory import make_operator
 from hri_env.human.operator import Operator, RobotView, reacts_to_robot
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
-from hri_env.observation import StopData
+from hri_env.observation import Observation, StopData, make_observation
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
 from hri_env.perception.sensor import KeypointSensor, SensorConfig
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
@@ -259,6 +260,18 @@ class CellSimulation:
     def stop_data(self, state: JointState) -> StopData:
         """The observation's stop data at ``state`` (hazard seen now: :attr:`follow_time_s`)."""
         return self.stop_bound.stop_data(state, self.follow_time_s, self.keypoint_links)
+
+    def observation_of(self, frame: FrameResult) -> Observation:
+        """The observation of one of this simulation's frames (the env's observation)."""
+        return make_observation(
+            frame.human_keypoints_m,
+            frame.human_velocities_mps,
+            frame.robot_keypoints_m,
+            frame.robot_keypoint_velocities_mps,
+            frame.robot.speed_fraction,
+            frame.t_s,
+            stop=self.stop_data(frame.robot),
+        )
 
     def reset(self, rng: np.random.Generator) -> FrameResult:
         """Start an episode; ``rng`` drives the operator and the sensor.
