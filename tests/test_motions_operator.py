@@ -100,10 +100,10 @@ def test_bad_folders_are_refused(tmp_path):
 def test_env_accepts_motions_operator():
     env = gym.make("hri_env/IiwaCell-v2", cycles=1, operator=f"motions:{FOLDER}").unwrapped
     env.reset(seed=0)
-    assert env.sim.operator.name == "motions:PickPlaceCloseHuman"
+    assert env.operator.name == "motions:PickPlaceCloseHuman"
     for _ in range(5):
         env.step(2)
-    assert np.isfinite(env.sim.last.true_keypoints_m).all()
+    assert np.isfinite(env.last_frame.true_keypoints_m).all()
     env.close()
 
 

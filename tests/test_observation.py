@@ -127,7 +127,7 @@ def test_the_envs_stop_data_is_the_stop_bound_per_override(paper_cell):
     sim = env.unwrapped.sim
     for action in [int(Regime.FULL)] * 25 + [int(Regime.STOP)] * 3:
         obs = env.step(action)[0]
-    state = env.unwrapped._frame.robot
+    state = env.unwrapped.last_frame.robot
     assert state.sdot_radps > 0.0  # braking: its own speed bounds the low levels
     times = obs["stop_time_s"]
     travel = obs["stop_travel_m"].reshape(11, 9)

@@ -139,7 +139,7 @@ def _episode(policy_name: str, seed: int):
         action = 2 if policy is None else int(policy.act(obs))
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
-            operator = env.unwrapped.sim.operator
+            operator = env.unwrapped.operator
             env.close()
             return info["episode_metrics"], operator
 
