@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from decimal import ROUND_HALF_UP, Decimal
 from enum import StrEnum
 from numbers import Real
@@ -51,9 +51,10 @@ _SYMBOLS = ("S_h", "S_r", "S_s", "C", "Z_d", "Z_r")
 
 def _non_negative(owner: str, name: str, value: object) -> float:
     """``value`` as a float, or ValueError naming ``owner.name``, the range and the unit."""
-    is_number = type(value) is float or isinstance(value, Real)
-    if is_number and 0.0 <= value < math.inf:  # type: ignore[operator]
-        return float(value)  # type: ignore[arg-type]
+    if type(value) is float or isinstance(value, Real):
+        number = float(value)
+        if 0.0 <= number < math.inf:
+            return number
     unit = _UNIT_OF_SUFFIX[name.rsplit("_", 1)[1]]
     raise ValueError(f"{owner}.{name} must be a finite number >= 0 ({unit}), got {value!r}")
 
@@ -114,9 +115,10 @@ class SeparationInputs:
                 raise ValueError(f"{owner}.{name} is required by stopping_model '{model}'")
         if model is StoppingModel.CONSTANT_DECELERATION:
             a = self.deceleration_mps2
-            if a <= 0.0:  # type: ignore[operator]
+            assert a is not None  # required by this model, checked above
+            if a <= 0.0:
                 raise ValueError(f"{owner}.deceleration_mps2 must be > 0 (m/s^2), got {a!r}")
-            ramp_s = self.robot_speed_mps / a  # type: ignore[operator]
+            ramp_s = self.robot_speed_mps / a
             if self.stopping_time_s is not None and self.stopping_time_s < ramp_s * (1 - 1e-12):
                 raise ValueError(
                     f"{owner}.stopping_time_s must be >= robot_speed_mps / deceleration_mps2 "
@@ -128,7 +130,9 @@ class SeparationInputs:
         """t_s as used: the given stopping time, or v_r / a for constant deceleration."""
         if self.stopping_time_s is not None:
             return self.stopping_time_s
-        return self.robot_speed_mps / self.deceleration_mps2  # type: ignore[operator]
+        # Every model but constant deceleration requires t_s, and that one requires a.
+        assert self.deceleration_mps2 is not None
+        return self.robot_speed_mps / self.deceleration_mps2
 
 
 _CHECKED_FIELDS = tuple(f.name for f in fields(SeparationInputs) if f.name != "stopping_model")
@@ -145,7 +149,8 @@ class SeparationTerms:
         intrusion_m: C.
         human_uncertainty_m: Z_d.
         robot_uncertainty_m: Z_r.
-        source: The closed-form inputs (None for the integral form), for :meth:`explain`.
+        source: The closed-form inputs (None for the integral form), for :meth:`explain`;
+            keyword-only, like ``rounded_to_cm``.
         rounded_to_cm: Whether each term was rounded half-up to centimetres.
     """
 
@@ -155,8 +160,8 @@ class SeparationTerms:
     intrusion_m: float
     human_uncertainty_m: float
     robot_uncertainty_m: float
-    source: SeparationInputs | None = None
-    rounded_to_cm: bool = False
+    source: SeparationInputs | None = field(default=None, kw_only=True)
+    rounded_to_cm: bool = field(default=False, kw_only=True)
 
     @property
     def total_m(self) -> float:
@@ -200,9 +205,11 @@ def _closed_form_terms(inputs: SeparationInputs) -> tuple[float, ...]:
     elif model is StoppingModel.AVERAGE_SPEED:
         stopping_m = 0.5 * v_r * t_s
     elif model is StoppingModel.CONSTANT_DECELERATION:
-        stopping_m = v_r * v_r / (2.0 * inputs.deceleration_mps2)  # type: ignore[operator]
+        assert inputs.deceleration_mps2 is not None  # required by the model
+        stopping_m = v_r * v_r / (2.0 * inputs.deceleration_mps2)
     else:
-        stopping_m = inputs.stopping_distance_m  # type: ignore[assignment]
+        assert inputs.stopping_distance_m is not None  # required by the model
+        stopping_m = inputs.stopping_distance_m
     return (
         inputs.human_speed_mps * (t_r + t_s),
         v_r * t_r,
