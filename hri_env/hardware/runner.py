@@ -217,9 +217,11 @@ class DeployRunner:
         now = time.time() - t0
         human_p, human_v = tracker.positions_at(max(now, frame.t_capture_s), _OBSERVED)
         q, qdot, state = robot
-        on_task = state is not None and self.stop_data is not None and not self.motion.off_task
+        stop_data, on_task = self.stop_data, not self.motion.off_task
         stop = (
-            self.stop_data(state, now - frame.t_capture_s) if self._reads_stop and on_task else None
+            stop_data(state, now - frame.t_capture_s)
+            if self._reads_stop and on_task and state is not None and stop_data is not None
+            else None
         )
         observation = make_observation(
             human_p,
@@ -349,7 +351,7 @@ class DeployRunner:
         outcome.stop_reason = client.anomaly
         return outcome
 
-    def _record(self, received: bool, before: object) -> None:
+    def _record(self, received: bool, before: JointState | None) -> None:
         client = self.client
         measured = client.measured_rad
         if not received or measured is None:

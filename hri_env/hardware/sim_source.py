@@ -279,7 +279,7 @@ class SourceProcess:
     ) -> None:
         context = mp.get_context("spawn")
         self._q = context.Array("d", [float("nan")] * 7)
-        self._view = np.frombuffer(self._q.get_obj(), dtype=np.float64)
+        self._view = np.frombuffer(memoryview(self._q.get_obj()), dtype=np.float64)
         self._parent, child = context.Pipe()
         self._process = context.Process(
             target=_source_child,

@@ -90,7 +90,7 @@ class StepResult:
     """
 
     received: bool
-    state: int | None = None
+    state: pb.FRISessionState.ValueType | None = None
     quality: int | None = None
     replied: bool = False
     command_rad: list[float] | None = None
@@ -196,7 +196,7 @@ class FriClient:
             self._socket.connect(controller)
         self.receive_timeout_s = receive_timeout_s
         self._controller_host = controller_host
-        self._state: int | None = None
+        self._state: pb.FRISessionState.ValueType | None = None
         self._quality: int | None = None
         self._last_seq: int | None = None
         self._send_seq = 0
@@ -218,7 +218,7 @@ class FriClient:
         return host, port
 
     @property
-    def session_state(self) -> int | None:
+    def session_state(self) -> pb.FRISessionState.ValueType | None:
         """The FRISessionState of the latest monitoring message."""
         return self._state
 

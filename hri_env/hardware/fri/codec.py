@@ -25,7 +25,7 @@ from enum import StrEnum
 from typing import Any
 
 try:
-    from google.protobuf.message import DecodeError, EncodeError
+    from google.protobuf.message import DecodeError, EncodeError, Message
     from google.protobuf.unknown_fields import UnknownFieldSet
 
     from hri_env.hardware.fri import messages_pb2 as pb
@@ -139,7 +139,9 @@ _V1_MONITOR_FIELDS = {3: "commandedJointPosition"}
 
 def _unknown(message: Any, markers: dict[int, str]) -> list[str]:
     """Names of the dialect-marking fields that ``message`` holds as unknown fields."""
-    return [markers[f.field_number] for f in UnknownFieldSet(message) if f.field_number in markers]
+    unknown = UnknownFieldSet(message)  # iterable, though its stub only has __getitem__
+    numbers = (unknown[i].field_number for i in range(len(unknown)))
+    return [markers[number] for number in numbers if number in markers]
 
 
 def _byte_length(text: str | bytes) -> int:
@@ -164,8 +166,10 @@ class FriCodec:
         self.is_v1 = self.dialect is Dialect.V1
         self.framed = self.dialect is Dialect.V2_7
         v1 = self.is_v1
-        self.monitoring_type: type = pb.FRIMonitoringMessageV1 if v1 else pb.FRIMonitoringMessage
-        self.command_type: type = pb.FRICommandMessageV1 if v1 else pb.FRICommandMessage
+        self.monitoring_type: type[Message] = (
+            pb.FRIMonitoringMessageV1 if v1 else pb.FRIMonitoringMessage
+        )
+        self.command_type: type[Message] = pb.FRICommandMessageV1 if v1 else pb.FRICommandMessage
 
     # ------------------------------------------------------------- encoding
 

@@ -180,6 +180,12 @@ class FriEmulator:
         bind_host: Address of the emulator's own socket (any free port).
     """
 
+    # The session's state, set by _start_session (from __init__ and restart).
+    _session: pb.FRISessionState.ValueType
+    _safety: pb.SafetyState.ValueType
+    _safety_until: float | None
+    _last_reflected: int | None
+
     def __init__(
         self,
         client_address: tuple[str, int] = DEFAULT_CLIENT_ADDRESS,
@@ -319,7 +325,7 @@ class FriEmulator:
         """A fresh FRI session: sequence 0, MONITORING_WAIT, quality POOR."""
         self._seq = 0
         self._client_seq = 0
-        self._last_reflected: int | None = None
+        self._last_reflected = None
         self._session = pb.MONITORING_WAIT
         self._quality.reset()
         self._commanding_requested = False
@@ -327,9 +333,9 @@ class FriEmulator:
         self._q_held = self._q_measured.copy()
         self._q_commanded = self._q_measured.copy()
         self._safety = pb.NORMAL_OPERATION
-        self._safety_until: float | None = None
+        self._safety_until = None
 
-    def _drop_to(self, state: int) -> None:
+    def _drop_to(self, state: pb.FRISessionState.ValueType) -> None:
         """Leave commanding: the controller takes the robot where it is."""
         self._session = state
         self._echo_count = 0

@@ -59,7 +59,8 @@ class FaultConfig:
         Raises:
             ValueError: for an unknown fault name or a bad value.
         """
-        values: dict[str, float | int] = {}
+        probabilities: dict[str, float] = {}
+        delay_cycles = cls.delay_cycles  # the default unless given
         for item in filter(None, (part.strip() for part in text.split(","))):
             name, _, value = item.partition("=")
             name = name.strip()
@@ -68,10 +69,13 @@ class FaultConfig:
                     f"unknown fault '{name}': expected {', '.join(FAULT_NAMES)} or delay_cycles"
                 )
             try:
-                values[name] = int(value) if name == "delay_cycles" else float(value)
+                if name == "delay_cycles":
+                    delay_cycles = int(value)
+                else:
+                    probabilities[name] = float(value)
             except ValueError:
                 raise ValueError(f"fault {name}: '{value}' is not a number") from None
-        return cls(seed=seed, **values)  # type: ignore[arg-type]
+        return cls(seed=seed, delay_cycles=delay_cycles, **probabilities)
 
     @property
     def any(self) -> bool:
