@@ -35,10 +35,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import cast
 
 import gymnasium as gym
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 
@@ -112,7 +113,7 @@ class StopData:
 
 
 def observation_values(
-    observation: Observation, shapes: Mapping[str, tuple[int, ...]], needed_by: str
+    observation: Mapping[str, ArrayLike], shapes: Mapping[str, tuple[int, ...]], needed_by: str
 ) -> dict[str, NDArray]:
     """The observation's values of ``shapes``' keys, in that order, each of its shape.
 
@@ -241,7 +242,7 @@ def make_observation(
     if not math.isfinite(robot_p.sum() + robot_v.sum()):  # NaN or inf anywhere
         raise ValueError("robot keypoint positions and velocities must be finite")
 
-    visible = np.isfinite(human_p).all(axis=1)
+    visible = cast("NDArray[np.bool_]", np.isfinite(human_p).all(axis=1))  # (H,), not a scalar
     fraction = min(max(float(robot_speed_fraction), 0.0), 1.0)
     stop = _UNKNOWN_STOP if stop is None else stop
     if not visible.any():  # nobody tracked: every pair at the sentinel, no closing speed

@@ -15,7 +15,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import Final
+from typing import Final, TypeGuard
 
 import numpy as np
 
@@ -177,12 +177,12 @@ class SensorConfig:
         return self.depth_noise_per_m * depth * depth
 
 
-def _is_real(value: object) -> bool:
+def _is_real(value: object) -> TypeGuard[int | float]:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _in_unit(value: object) -> bool:
-    return _is_real(value) and 0.0 <= value <= 1.0  # type: ignore[operator]
+    return _is_real(value) and 0.0 <= value <= 1.0
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ vectorised comparisons.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -172,7 +172,8 @@ class RulePolicy:
         quiet = bool(beyond.ravel()[first])  # nothing close, no NaN anywhere
         if self.on_missing == "hold" and (self._remembering or not quiet):
             close, seen = self._close_pairs(distances, beyond, visible != 0)
-            level = self._hold_level(close.any(axis=2), seen, time_s)
+            close_rows = cast("NDArray[np.bool_]", close.any(axis=2))  # an array, not a scalar
+            level = self._hold_level(close_rows, seen, time_s)
         elif quiet:
             level = len(self.regimes)
         elif not np.isnan(distances).any():

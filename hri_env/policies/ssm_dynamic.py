@@ -49,9 +49,9 @@ import math
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
-from numpy.typing import NDArray
 
 from hri_env.cell import CellSpec
 from hri_env.cell.pfl import effective_mass_kg
@@ -71,6 +71,7 @@ from hri_env.policies.spec import policy_path
 from hri_env.robot.command import ActionKind, SpeedCommand, regime_within
 from hri_env.standard.pfl import max_relative_speed
 from hri_env.standard.ssm import iso13855_separation_m
+from hri_env.type_aliases import BoolArray, FloatArray
 
 KEYPOINT_REGIONS: dict[str, tuple[str, ...]] = {
     "nose": ("face",),
@@ -262,7 +263,7 @@ class DynamicSSMPolicy:
             robot = np.maximum(self._levels, fraction)[:, None, None] * self._robot_speed_mps
             relative = robot + human_mps[None]
             admissible |= relative <= self.pfl_limit_mps[rows][None, :, None]
-        ok = admissible.reshape(len(self._levels), -1).all(axis=1)
+        ok = cast(BoolArray, admissible.reshape(len(self._levels), -1).all(axis=1))  # (levels,)
         ok[0] = True
         return float(self._levels[np.nonzero(ok)[0][-1]])
 
@@ -287,7 +288,9 @@ class DynamicSSMPolicy:
         )
 
 
-def _unpack(observation: Observation) -> tuple[NDArray, ...]:
+def _unpack(
+    observation: Observation,
+) -> tuple[FloatArray, BoolArray, FloatArray, FloatArray, FloatArray, FloatArray, float]:
     """The arrays the policy reads, reshaped and checked."""
     shapes = {
         "distances_m": (PAIR_SHAPE[0] * PAIR_SHAPE[1],),

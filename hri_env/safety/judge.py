@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -442,7 +442,7 @@ class SafetyJudge:
             pfl_fails, relative_pairs = self._pfl_fails(sample, ssm_fails, floor, human)
             violating_pairs[ssm_fails] = pfl_fails
             np.fmax.at(relative, np.nonzero(ssm_fails)[1], relative_pairs)
-        violating = violating_pairs.any(axis=0)
+        violating = cast(BoolArray, violating_pairs.any(axis=0))  # (P,): an array, not a scalar
         violation = bool(violating.any())
         names = self.part_names
         violating_parts = tuple(names[i] for i in np.flatnonzero(violating)) if violation else ()

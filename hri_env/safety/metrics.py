@@ -182,7 +182,10 @@ class EpisodeMetrics:
 def _regime_name(regime: str | int) -> str:
     if isinstance(regime, str) and regime in REGIMES:
         return regime
-    is_index = isinstance(regime, int | np.integer) and not isinstance(regime, bool)
-    if is_index and 0 <= regime < len(REGIMES):
+    if (
+        isinstance(regime, int | np.integer)
+        and not isinstance(regime, bool)
+        and 0 <= regime < len(REGIMES)
+    ):
         return REGIMES[int(regime)]
     raise ValueError(f"unknown regime {regime!r}: expected one of {', '.join(REGIMES)} or 0/1/2")
