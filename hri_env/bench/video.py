@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, SupportsFloat, cast
 
 import gymnasium as gym
 
@@ -21,6 +21,9 @@ from hri_env.bench.runner import BenchmarkConfig, env_id_for, run_episode, watch
 from hri_env.cell import load_cell
 from hri_env.policies.loading import load_shielded
 from hri_env.sim.video import DEFAULT_SIZE, DEFAULT_STRIDE, EpisodeVideo, FrameOverlay
+
+if TYPE_CHECKING:
+    from hri_env.envs.cell_env import IiwaCellEnv
 
 REPLAY_KEYS: tuple[str, ...] = ("task_time_s", "violation_time_s", "violations", "contacts")
 """Metrics the replayed episode must reproduce exactly."""
@@ -63,14 +66,14 @@ class VideoRecorder(gym.Wrapper):
         self._offer(info)
         return obs, info
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env and offer the frame."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._offer(info)
         return obs, reward, terminated, truncated, info
 
     def _offer(self, info: dict[str, Any]) -> None:
-        sim = self.env.unwrapped.sim
+        sim = _cell_env(self.env).sim
         frame = sim.last
         overlay = FrameOverlay.of(
             frame,
@@ -80,6 +83,11 @@ class VideoRecorder(gym.Wrapper):
             unsafe_contacts=info["unsafe_contacts"],
         )
         self.video.add(frame, sim.body.capsules(frame.true_keypoints_m), overlay)
+
+
+def _cell_env(env: gym.Env) -> IiwaCellEnv:
+    """The cell env under ``env``'s wrappers (what the benchmark's env ids make)."""
+    return cast("IiwaCellEnv", env.unwrapped)
 
 
 def record_episode(
@@ -109,7 +117,7 @@ def record_episode(
     env_id = env_id_for(policy)
     env = gym.make(env_id, disable_env_checker=True, **config.env_kwargs())
     video = EpisodeVideo(
-        cell, size=size, stride=stride, frame_rate_hz=env.unwrapped.sim.config.frame_rate_hz
+        cell, size=size, stride=stride, frame_rate_hz=_cell_env(env).sim.config.frame_rate_hz
     )
     try:
         record, _ = run_episode(

@@ -255,13 +255,13 @@ class TableLayout:
     size_xy_m: tuple[float, ...]
 
     @property
-    def x_range_m(self) -> tuple[float, ...]:
+    def x_range_m(self) -> tuple[float, float]:
         """(min, max) x of the table top."""
         half = self.size_xy_m[0] / 2.0
         return (self.center_xy_m[0] - half, self.center_xy_m[0] + half)
 
     @property
-    def y_range_m(self) -> tuple[float, ...]:
+    def y_range_m(self) -> tuple[float, float]:
         """(min, max) y of the table top."""
         half = self.size_xy_m[1] / 2.0
         return (self.center_xy_m[1] - half, self.center_xy_m[1] + half)

@@ -51,7 +51,7 @@ from hri_env.bench.runner import (
     model_metadata,
     run_benchmark,
 )
-from hri_env.cell import CellSpec, load_cell
+from hri_env.cell import DEFAULT_CELL_PATH, CellSpec, load_cell
 from hri_env.commands.arguments import (
     add_out_argument,
     add_scene_arguments,
@@ -320,7 +320,7 @@ def _journal(out: Path, config: BenchmarkConfig, labels: dict[str, str]) -> RunJ
     """
     identity = {
         "operator": config.operator,
-        "cell": journal_file.digest(config.cell),
+        "cell": journal_file.digest(config.cell or DEFAULT_CELL_PATH),  # load_cell's default
         "sensor": config.sensor,
         "cycles": config.cycles,
     }

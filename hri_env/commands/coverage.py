@@ -19,6 +19,7 @@ from hri_env.commands.arguments import display_path
 
 if TYPE_CHECKING:
     from hri_env.human.body import BodyModel
+    from hri_env.type_aliases import FloatArray
 
 DEFAULT_HEIGHT_M = 1.75
 
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def coverage_report(
-    body: BodyModel, keypoints: Sequence[str], radii_m: Sequence[float]
+    body: BodyModel, keypoints: Sequence[str], radii_m: Sequence[float] | FloatArray
 ) -> dict[str, Any]:
     """The report as JSON-ready data: the inputs, then per region and per part.
 

@@ -17,6 +17,7 @@ the codec's own. Exit status: 0; 1 when a fuzz input escaped; 2 for bad argument
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
@@ -106,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
                 cpu=args.cpu,
                 realtime=args.realtime,
                 spin_s=args.spin_us * 1e-6,
-                progress=lambda elapsed, bar=bar: _advance(bar, min(round(elapsed), bar.total)),
+                progress=functools.partial(_advance_seconds, bar),
             )
         entry = result_dict(result)
         if not args.no_plot:
@@ -131,6 +132,11 @@ def run(args: argparse.Namespace) -> int:
 def _advance(bar, done: int) -> None:
     """Move a tqdm bar to ``done``."""
     bar.update(done - bar.n)
+
+
+def _advance_seconds(bar, elapsed_s: float) -> None:
+    """Move a tqdm bar of seconds to the whole seconds elapsed (at most its total)."""
+    _advance(bar, min(round(elapsed_s), bar.total))
 
 
 def _line(result) -> str:

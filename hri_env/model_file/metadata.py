@@ -13,6 +13,7 @@ import zipfile
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from datetime import UTC, datetime
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Literal
 
@@ -71,9 +72,11 @@ class ObservationNormalization:
         object.__setattr__(self, "var", {k: np.asarray(v, np.float64) for k, v in self.var.items()})
         if set(self.mean) != set(self.var):
             raise ValueError("mean and var must have the same keys")
+
+    @cached_property
+    def _std(self) -> dict[str, np.ndarray]:
         # VecNormalize's divisor, computed once (the same operations, so the same bits).
-        std = {k: np.sqrt(v + self.epsilon) for k, v in self.var.items()}
-        object.__setattr__(self, "_std", std)
+        return {k: np.sqrt(v + self.epsilon) for k, v in self.var.items()}
 
     @classmethod
     def from_vec_normalize(cls, vec_normalize: Any) -> ObservationNormalization | None:

@@ -28,6 +28,7 @@ from bisect import bisect_right
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -162,7 +163,7 @@ class JointPath:
         return self._curvature.copy()
 
     def _pieces(
-        self, s: ArrayLike, side: str = "right"
+        self, s: ArrayLike, side: Literal["left", "right"] = "right"
     ) -> tuple[FloatArray, NDArray[np.intp], FloatArray]:
         s_arr = np.asarray(s, dtype=np.float64)
         if not np.isfinite(s_arr).all():
@@ -186,7 +187,7 @@ class JointPath:
             + across[..., None] * self._normal[index]
         )
 
-    def tangents(self, s: ArrayLike, side: str = "right") -> FloatArray:
+    def tangents(self, s: ArrayLike, side: Literal["left", "right"] = "right") -> FloatArray:
         """dq/ds(s): (..., nq), unit length.
 
         Args:
@@ -291,7 +292,7 @@ class SpeedProfile:
 
     def sdot_max(self, s: ArrayLike) -> FloatArray:
         """Maximum path speed (rad/s) at ``s`` (linear interpolation of sdot^2)."""
-        return np.sqrt(np.interp(s, self.s_grid, self.sdot_sq))
+        return np.sqrt(np.interp(np.asarray(s, dtype=np.float64), self.s_grid, self.sdot_sq))
 
     def duration_s(self) -> float:
         """Time to run the whole path on the profile (constant acceleration per cell)."""

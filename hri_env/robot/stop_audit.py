@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -175,7 +176,7 @@ def summarize(points: Sequence[AuditPoint], link_names: Sequence[str]) -> dict[s
             "segment": point.segment,
         }
 
-    links = {}
+    links: dict[str, dict[str, Any]] = {}
     for i, name in enumerate(link_names):
         margins = [p.bound_travel_m[i] - p.real_travel_m[i] for p in points]
         worst = int(np.argmin(margins))
@@ -189,8 +190,8 @@ def summarize(points: Sequence[AuditPoint], link_names: Sequence[str]) -> dict[s
         }
     time_margins = [p.bound_time_s - p.real_time_s for p in points]
     worst_time = int(np.argmin(time_margins))
-    moving = [name for name in links if float(links[name]["max_real_travel_m"]) > 0.0]
-    worst_link = min(moving or links, key=lambda name: float(links[name]["min_margin_m"]))
+    moving_links = [name for name in links if float(links[name]["max_real_travel_m"]) > 0.0]
+    worst_link = min(moving_links or links, key=lambda name: float(links[name]["min_margin_m"]))
     return {
         "triggers": len(points),
         "min_travel_margin_m": links[worst_link]["min_margin_m"],

@@ -184,7 +184,8 @@ def draw_overlay(image: NDArray[np.uint8], overlay: FrameOverlay) -> NDArray[np.
     height, width = image.shape[:2]
     picture = Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8))
     draw = ImageDraw.Draw(picture)
-    font = ImageFont.load_default(size=max(9, height // 20))
+    font_px = max(9, height // 20)
+    font = ImageFont.load_default(size=font_px)  # FreeTypeFont: its size is font_px
     line_px = max(2, height // 120)
     if overlay.pair_points_m is not None:
         (x0, y0), (x1, y1) = project_px(overlay.pair_points_m, width, height)
@@ -193,7 +194,7 @@ def draw_overlay(image: NDArray[np.uint8], overlay: FrameOverlay) -> NDArray[np.
             for x, y in ((x0, y0), (x1, y1)):
                 r = line_px + 1
                 draw.ellipse([x - r, y - r, x + r, y + r], fill=PAIR_RGB, outline=(0, 0, 0))
-    step = font.size + 2
+    step = font_px + 2
     x, y = BORDER_PX + 3, BORDER_PX + 2
     regime_rgb = REGIME_RGB.get(overlay.regime, (255, 255, 255))
     draw.text(

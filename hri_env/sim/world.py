@@ -329,9 +329,9 @@ class BulletWorld:
         orientation = _z_to_direction_quaternions(axis, length).tolist()
         reset = pybullet.resetBasePositionAndOrientation
         cid = self._client_id
-        for i in np.flatnonzero(present).tolist():
-            body = self._bodies[HUMAN_PREFIX + self._human_parts[i]]
-            reset(body, centre[i], orientation[i], physicsClientId=cid)
+        for index in np.flatnonzero(present).tolist():
+            body = self._bodies[HUMAN_PREFIX + self._human_parts[index]]
+            reset(body, centre[index], orientation[index], physicsClientId=cid)
 
     def _rebuild_part(self, index: int, radius_m: float, length_m: float) -> None:
         client = self._raw_client
