@@ -45,9 +45,11 @@ test-all: $(STAMP)
 test-wheel: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m expensive tests/test_wheel.py
 
+# ruff, then mypy on hri_env/ ([tool.mypy] in pyproject.toml).
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 
 format: $(STAMP)
 	$(BIN)/ruff check --fix .
@@ -68,13 +70,15 @@ lock:
 
 # Regenerate the FRI messages module from its .proto. grpcio-tools is only the
 # generator (its protoc 35.1 writes gencode for protobuf 7.35, which the pinned
-# runtime 7.x accepts); it lives in a scratch venv, never in .venv.
+# runtime 7.x accepts); mypy-protobuf's protoc-gen-mypy writes the type stub
+# messages_pb2.pyi beside it. Both live in a scratch venv, never in .venv.
 PROTO := hri_env/hardware/fri/messages.proto
 PROTOC_VENV := build/protoc-venv
 proto:
 	test -x $(PROTOC_VENV)/bin/python || $(PYTHON) -m venv $(PROTOC_VENV)
-	$(PROTOC_VENV)/bin/pip install $(PIP_QUIET) 'grpcio-tools==1.86.0'
-	$(PROTOC_VENV)/bin/python -m grpc_tools.protoc -I . --python_out=. $(PROTO)
+	$(PROTOC_VENV)/bin/pip install $(PIP_QUIET) 'grpcio-tools==1.86.0' 'mypy-protobuf==5.1.0'
+	PATH=$(PROTOC_VENV)/bin:$$PATH $(PROTOC_VENV)/bin/python -m grpc_tools.protoc -I . \
+	  --python_out=. --mypy_out=. $(PROTO)
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache .mypy_cache
