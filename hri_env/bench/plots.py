@@ -92,7 +92,7 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     ax.bar(x, means, color=[OUTCOME_COLORS[o] for o in outcomes], edgecolor="black", lw=0.6)
     ax.errorbar(x, means, yerr=errors, fmt="none", ecolor="black", capsize=4, lw=1)
     top = float(np.max(means + errors[1])) if len(names) else 1.0
-    for xi, name in zip(x, names, strict=True):
+    for xi, name in enumerate(names):
         summary = summaries[name]
         lines = [
             f"{label} {summary.stats[key].format(COUNT)}"
