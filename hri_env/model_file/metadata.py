@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field, replace
 from datetime import UTC, datetime
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast, overload
 
 import numpy as np
 
@@ -212,9 +212,10 @@ class ModelMetadata:
             algorithm=table.string("algorithm", choices=ALGORITHMS),
             env_id=table.string("env_id"),
             observation_keys=keys,
-            action_type=table.string("action_type", choices=ACTION_TYPES),  # type: ignore[arg-type]
+            # string() checked it is one of ACTION_TYPES, the values of ActionType
+            action_type=cast(ActionType, table.string("action_type", choices=ACTION_TYPES)),
             training_seed=_integer(table, "training_seed", optional=True),
-            timesteps=_integer(table, "timesteps"),  # type: ignore[arg-type]
+            timesteps=_integer(table, "timesteps"),
             cell_file=table.string("cell_file"),
             created=table.string("created"),
             hri_env_version=table.string("hri_env_version"),
@@ -262,6 +263,10 @@ def _shield(table: Table) -> dict[str, Any] | None:
     return {"mode": "min", **value}  # models from before the modes: min
 
 
+@overload
+def _integer(table: Table, name: str) -> int: ...
+@overload
+def _integer(table: Table, name: str, *, optional: bool) -> int | None: ...
 def _integer(table: Table, name: str, *, optional: bool = False) -> int | None:
     value = table.raw(name, _ABSENT if optional else None)
     if optional and (value is None or value is _ABSENT):
