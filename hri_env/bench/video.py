@@ -53,7 +53,7 @@ class VideoRecorder(gym.Wrapper):
     """Offers every frame of the wrapped cell env to an :class:`EpisodeVideo`.
 
     The overlay shows what the env reports in ``info`` (regime, the judge's violation,
-    contacts and unsafe contacts); the frame is the env's simulation's last one.
+    contacts and unsafe contacts); the frame is the env's last one.
     """
 
     def __init__(self, env: gym.Env, video: EpisodeVideo) -> None:
@@ -73,8 +73,8 @@ class VideoRecorder(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
     def _offer(self, info: dict[str, Any]) -> None:
-        sim = _cell_env(self.env).sim
-        frame = sim.last
+        env = _cell_env(self.env)
+        frame = env.last_frame
         overlay = FrameOverlay.of(
             frame,
             info["regime"],
@@ -82,7 +82,7 @@ class VideoRecorder(gym.Wrapper):
             contacts=info["contacts"],
             unsafe_contacts=info["unsafe_contacts"],
         )
-        self.video.add(frame, sim.body.capsules(frame.true_keypoints_m), overlay)
+        self.video.add(frame, env.human_capsules(frame), overlay)
 
 
 def _cell_env(env: gym.Env) -> IiwaCellEnv:
@@ -116,9 +116,7 @@ def record_episode(
     policy = load_shielded(policy_arg, config.shield, cell)
     env_id = env_id_for(policy)
     env = gym.make(env_id, disable_env_checker=True, **config.env_kwargs())
-    video = EpisodeVideo(
-        cell, size=size, stride=stride, frame_rate_hz=_cell_env(env).sim.config.frame_rate_hz
-    )
+    video = EpisodeVideo(cell, size=size, stride=stride, frame_rate_hz=_cell_env(env).frame_rate_hz)
     try:
         record, _ = run_episode(
             VideoRecorder(env, video),
