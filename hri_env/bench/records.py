@@ -150,7 +150,9 @@ class Timeline:
         starts = np.flatnonzero(~padded[:-1] & padded[1:])
         ends = np.flatnonzero(padded[:-1] & ~padded[1:]) - 1
         t = self.time_s
-        return [(float(t[max(s - 1, 0)]), float(t[e])) for s, e in zip(starts, ends, strict=True)]
+        return [
+            (float(t[max(int(s) - 1, 0)]), float(t[e])) for s, e in zip(starts, ends, strict=True)
+        ]
 
 
 def without_flicker(

@@ -67,7 +67,7 @@ class Stat:
     interval: str = "t"
 
     @classmethod
-    def of(cls, values: Sequence[float]) -> Stat:
+    def of(cls, values: Sequence[float] | NDArray[np.float64]) -> Stat:
         """Statistics of ``values`` (non-empty) with a Student-t interval on the mean.
 
         Raises:
@@ -130,7 +130,7 @@ class Stat:
         return f"{self.mean:{spec}} ± {spread:{spec}}"
 
 
-def _values(values: Sequence[float]) -> NDArray[np.float64]:
+def _values(values: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
     """``values`` as a float array; ValueError when there are none."""
     if len(values) == 0:
         raise ValueError("cannot summarize an empty sequence of values")

@@ -24,14 +24,14 @@ A part whose keypoints are missing (NaN) is absent: its end points are NaN.
 from __future__ import annotations
 
 import math
-from typing import Final
+from typing import Final, cast
 
 import numpy as np
 
 from hri_env.geometry import CapsuleSet
 from hri_env.human.anthropometry import Anthropometry
 from hri_env.keypoints import COCO18, COCO18_INDEX
-from hri_env.type_aliases import FloatArray
+from hri_env.type_aliases import BoolArray, FloatArray
 
 PART_NAMES: Final[tuple[str, ...]] = (
     "skull",
@@ -260,7 +260,7 @@ class BodyModel:
         keypoints it has, and a forearm without its elbow gives a zero vector (the
         hand becomes a sphere at the wrist).
         """
-        missing = ~np.isfinite(kp).all(axis=1)
+        missing = ~cast(BoolArray, np.isfinite(kp).all(axis=1))  # (18,), not a scalar
         filled = np.where(missing[:, None], 0.0, kp)
         ends = self._weights @ filled
         bad = (self._support @ missing) > 0
@@ -325,4 +325,5 @@ def grasp_points(keypoints_m: FloatArray, body: Anthropometry) -> FloatArray:
 
 def present_parts(capsules: CapsuleSet) -> np.ndarray:
     """Boolean mask of the parts that are present (finite end points)."""
-    return np.isfinite(capsules.start_m).all(axis=1) & np.isfinite(capsules.end_m).all(axis=1)
+    starts = cast(BoolArray, np.isfinite(capsules.start_m).all(axis=1))  # (P,), not a scalar
+    return starts & np.isfinite(capsules.end_m).all(axis=1)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final, Protocol, runtime_checkable
+from typing import Final, Protocol, cast, runtime_checkable
 
 import numpy as np
 
@@ -19,7 +19,7 @@ from hri_env.geometry import CapsuleSet
 from hri_env.human.anthropometry import REFERENCE_HEIGHT_M
 from hri_env.human.body import BodyModel
 from hri_env.keypoints import COCO18
-from hri_env.type_aliases import FloatArray
+from hri_env.type_aliases import BoolArray, FloatArray
 
 KEYPOINT_SHAPE: Final = (len(COCO18), 3)
 
@@ -163,4 +163,4 @@ class HumanState:
     @property
     def present(self) -> np.ndarray:
         """(18,) mask of the keypoints that exist."""
-        return np.isfinite(self.keypoints_m).all(axis=1)
+        return cast(BoolArray, np.isfinite(self.keypoints_m).all(axis=1))  # (18,), not a scalar

@@ -31,7 +31,7 @@ import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 
@@ -249,8 +249,9 @@ def save_recording(path: str | Path, recording: Recording) -> None:
         path: Destination; written exactly there (no suffix is added).
         recording: What to write.
     """
+    arrays: dict[str, Any] = recording.arrays()  # numpy's stub reads ** as allow_pickle too
     with atomic_path(path) as temp, temp.open("wb") as f:
-        np.savez_compressed(f, **recording.arrays())
+        np.savez_compressed(f, **arrays)
 
 
 class KeypointRecorder:

@@ -359,9 +359,11 @@ def synthesize_skeleton(
     angles = p[..., _ANGLES]
     c = list(np.moveaxis(np.cos(angles), -1, 0))
     s = list(np.moveaxis(np.sin(angles), -1, 0))
-    lateral, forward = 0.5 * p[..., FOOT_SPREAD], 0.5 * p[..., STRIDE]
-    drop = np.sqrt(np.maximum(d.leg_sq - lateral * lateral - forward * forward, 0.0))
-    coords = _skeleton(list(np.moveaxis(p, -1, 0)), c, s, drop, d, floor_z_m)
+    half_spread, half_stride = 0.5 * p[..., FOOT_SPREAD], 0.5 * p[..., STRIDE]
+    drops = np.sqrt(
+        np.maximum(d.leg_sq - half_spread * half_spread - half_stride * half_stride, 0.0)
+    )
+    coords = _skeleton(list(np.moveaxis(p, -1, 0)), c, s, drops, d, floor_z_m)
     return np.stack(coords, axis=-1).reshape((*p.shape[:-1], len(COCO18), 3))
 
 
