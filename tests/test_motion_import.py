@@ -12,6 +12,7 @@ from hri_env.human import Anthropometry
 from hri_env.human.motion_import import (
     SYNTHESIZED,
     SYNTHESIZED_MASK,
+    ImplausibleMotionError,
     Placement,
     euler_matrices,
     heading_rad,
@@ -124,7 +125,7 @@ def test_euler_conventions_against_hand_rotations():
 
 def test_reads_a_hand_made_file_in_metres_z_up(tmp_path):
     path = write_bvh(tmp_path / "a.bvh", [((0, 1000, 0), {}), ((100, 1000, 200), {})])
-    clip = read_clip(path)
+    clip = read_clip(path, repair=False)  # a 22 m/s step: the repair would refuse it
     assert clip.frames == 2 and clip.frame_time_s == pytest.approx(0.01)
     assert not clip.mirrored
     # BVH (x, y, z) -> cell (z, x, y); mm -> m
@@ -212,7 +213,7 @@ def test_retarget_uses_the_body_model_lengths(tmp_path):
 
 def test_a_lower_pelvis_bends_the_knees_forward(tmp_path):
     frames = [((0, 1000, 0), {}), ((0, 1000, 0), {}), ((0, 1000, 0), {}), ((0, 900, 0), {})]
-    clip = read_clip(write_bvh(tmp_path / "a.bvh", frames))
+    clip = read_clip(write_bvh(tmp_path / "a.bvh", frames, frame_time=0.1))  # 1 m/s
     body = Anthropometry(1.75)
     kp = retarget(clip, 1.75)
     scale = 1.75 / clip.stature_m
@@ -234,7 +235,7 @@ def test_a_lower_pelvis_bends_the_knees_forward(tmp_path):
 )
 def test_place_faces_the_table_from_the_side(tmp_path, side, facing):
     frames = [((x, 1000, 0), {"hip": (0, 0, 30)}) for x in (0, 100, 200, 300)]
-    clip = read_clip(write_bvh(tmp_path / "a.bvh", frames))
+    clip = read_clip(write_bvh(tmp_path / "a.bvh", frames, frame_time=0.1))  # 1 m/s
     kp = retarget(clip, 1.7)
     placement = Placement(
         side=side, edge_m=1.3 if side == "+x" else (0.6 if side == "+y" else -0.6), floor_z_m=-0.75
@@ -282,14 +283,49 @@ def test_plausibility_flags_fast_hands(tmp_path):
     assert checks["hand speed, maximum"].value == pytest.approx(10.0)
 
 
+REFUSED = {
+    # clip: (point, time span, fastest step) of the first run it cannot repair
+    "PickPlaceCloseHuman/1.bvh": ("r_wrist", "4.11-4.15 s", "5.7 m/s"),
+    "PickPlaceCloseHuman/2.bvh": ("r_elbow", "12.23-12.32 s", "12.1 m/s"),
+    "PickPlaceCloseHuman/5.bvh": ("r_wrist", "3.52-3.61 s", "5.2 m/s"),
+    "PickPlaceCloseHuman/6.bvh": ("r_wrist", "3.89-3.99 s", "5.1 m/s"),
+}
+"""The clips of ``shared/motions`` with an arm faster than 4 m/s for 0.05-0.3 s in a
+smooth sweep (no jump away and back): motion, not a glitch, so refused."""
+
+
+def _name(path):
+    return f"{path.parent.name}/{path.name}"
+
+
 def _real_clips():
     clips = sorted(ASSETS.rglob("*.bvh"))
     for folder in sorted(SHARED.glob("*")) if SHARED.is_dir() else ():
-        clips += sorted(folder.glob("*.bvh"))[:2]
+        clips += [c for c in sorted(folder.glob("*.bvh")) if _name(c) not in REFUSED][:2]
     return clips
 
 
-@pytest.mark.parametrize("path", _real_clips(), ids=lambda p: f"{p.parent.name}/{p.name}")
+@pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/motions")
+def test_shared_clips_are_clean_or_refused_by_name():
+    paths = sorted(SHARED.rglob("*.bvh"))
+    assert len(paths) == 21
+    refused = {}
+    for path in paths:
+        try:
+            clip = read_clip(path)
+        except ImplausibleMotionError as exc:
+            refused[_name(path)] = str(exc)
+            continue
+        assert clip.repair.frames_repaired == 0, _name(path)  # no glitch anywhere
+        assert clip.repair.max_speed_after_mps <= 3.3
+    assert set(refused) == set(REFUSED)
+    for name, (point, span, speed) in REFUSED.items():
+        message = refused[name]
+        assert message.startswith(str(SHARED / name) + ": implausible motion, cannot repair")
+        assert f"{point} at {span} reaches {speed}" in message
+
+
+@pytest.mark.parametrize("path", _real_clips(), ids=_name)
 @pytest.mark.parametrize("height_m", [1.6, 1.9])
 def test_real_clips_import_plausibly(path, height_m):
     """No clip-specific tuning: every clip, any stature, the same checks."""
@@ -323,7 +359,9 @@ VICON_FRAME_1100_MM = {
 
 
 def _vicon_errors_mm(convention):
-    clip = read_clip(ASSETS / "PickPlaceCloseHuman" / "0.bvh", convention=convention, mirror=False)
+    clip = read_clip(
+        ASSETS / "PickPlaceCloseHuman" / "0.bvh", convention=convention, mirror=False, repair=False
+    )
     errors = {}
     for role, (x, y, z) in VICON_FRAME_1100_MM.items():
         expected = np.array([-y, x, z]) / 1000.0  # Vicon (x, y, z) -> BVH (x, z, -y) -> cell
@@ -342,12 +380,24 @@ def test_zxy_extrinsic_reproduces_the_vicon_positions():
 
 
 def test_import_motion_strict_and_mirror(tmp_path, capsys):
-    fast = write_bvh(tmp_path / "fast.bvh", [((100.0 * k, 1000, 0), {}) for k in range(5)])
-    argv = ["import-motion", str(fast), "--out", str(tmp_path / "f.npz"), "--json"]
-    assert main(argv) == 0  # 10 m/s of the whole body: written, check failed
+    # 2.4 m/s of the whole body (under the 2.5 m/s body limit), performer 1.66 m
+    fast = write_bvh(tmp_path / "fast.bvh", [((24.0 * k, 1000, 0), {}) for k in range(50)])
+    out = tmp_path / "f.npz"
+    argv = ["import-motion", str(fast), "--out", str(out), "--height", "2.3", "--json"]
+    assert main(argv) == 0  # scaled to 2.3 m: 3.3 m/s hands, written, check failed
     report = json.loads(capsys.readouterr().out)
-    assert not {c["name"]: c for c in report["checks"]}["hand speed, maximum"]["ok"]
+    p99 = {c["name"]: c for c in report["checks"]}["hand speed, 99th percentile"]
+    assert not p99["ok"] and p99["value"] == pytest.approx(2.4 * 2.3 / (0.55 / 0.332))
+    assert report["repair"]["frames_repaired"] == 0
     assert main([*argv, "--strict"]) == 1
     capsys.readouterr()
     assert main([*argv, "--mirror", "yes"]) == 0
     assert json.loads(capsys.readouterr().out)["mirrored_input"] is True
+    # 10 m/s of the whole body is no person: refused, nothing written
+    out.unlink()
+    faster = write_bvh(tmp_path / "faster.bvh", [((100.0 * k, 1000, 0), {}) for k in range(5)])
+    assert main(["import-motion", str(faster), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{faster}: implausible motion, cannot repair: pelvis at 0.00-0.04 s" in err
+    assert "reaches 10.0 m/s (human limit 2.5 m/s)" in err
+    assert not out.exists()

@@ -5,9 +5,12 @@ body model for a stature (hips, legs and face points synthesized and marked so),
 places it in the cell (on the floor, facing the table from one side), writes the
 replay format (``--operator FILE.npz`` plays it) and prints plausibility checks:
 shoulder width and arm lengths for the stature, standing eye height, hand speeds.
+Before retargeting, every tracked point's speed is checked per frame against a
+human limit: short marker glitches are interpolated over (reported), and a clip
+with faster motion that is no glitch is refused.
 Mapping and placement: docs/operators.md ("Recorded motion").
 Exit status: 0 when written (1 with ``--strict`` if a check fails), 2 with a
-message on stderr for bad arguments or an unreadable clip.
+message on stderr for bad arguments, an unreadable clip or one it cannot repair.
 """
 
 from __future__ import annotations
@@ -144,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError, OSError) as exc:
         print(f"hri-env import-motion: error: {exc}", file=sys.stderr)
         return 2
-    assert recording.height_m is not None
+    assert recording.height_m is not None and clip.repair is not None
     checks = plausibility(
         recording.t_s, recording.keypoints_m, recording.height_m, layout.floor_z_m
     )
@@ -158,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
         "mirrored_input": clip.mirrored,
         "side": side,
         "synthesized": list(SYNTHESIZED),
+        "repair": clip.repair.as_dict(),
         "checks": [
             {
                 "name": c.name,
@@ -184,6 +188,12 @@ def render(data: dict[str, Any]) -> str:
         f"imported at {data['height_m']:.2f} m, side {data['side']}"
         + (", input mirrored (labels contradicted the geometry)" if data["mirrored_input"] else ""),
         f"synthesized: {', '.join(data['synthesized'])}",
+        f"repair: {data['repair']['summary']}",
+        *(
+            f"  {g['point']} {g['start_s']:.2f}-{g['end_s']:.2f} s ({g['frames']} frames, "
+            f"{g['speed_mps']:.1f} m/s): interpolated"
+            for g in data["repair"]["glitches"]
+        ),
         "checks:",
     ]
     for c in data["checks"]:

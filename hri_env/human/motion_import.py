@@ -8,7 +8,10 @@ collar, upper_arm, forearm, hand. The import has three steps:
    ours, because these files do not follow the BVH rotation convention (see
    ``EULER_CONVENTIONS``). Positions are converted to metres and to a z-up frame
    (a cyclic permutation of the axes, so no mirror), and a clip whose left/right
-   labels contradict its geometry is mirrored (see :func:`read_clip`).
+   labels contradict its geometry is mirrored (see :func:`read_clip`). Every
+   tracked point's speed is checked per frame against a human limit
+   (:func:`repair_glitches`): short glitches are interpolated over, a clip with
+   faster motion that is no glitch is refused (:class:`ImplausibleMotionError`).
 2. **Retarget** (:func:`retarget`): the clip gives *directions* (trunk, shoulder
    line, upper arms, forearms, neck) and the pelvis trajectory; the body model
    gives the *lengths* for the chosen stature (``Anthropometry``). So the shoulder
@@ -31,7 +34,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Final
 
@@ -123,6 +126,7 @@ class MocapClip:
         rest_m: Role -> (3,) joint positions in the rest pose (all rotations zero).
         pelvis_rotation: (T, 3, 3) world rotation of the pelvis joint, relative to rest.
         mirrored: Whether the input was mirrored to make its labels match its geometry.
+        repair: What :func:`repair_glitches` changed in ``positions_m`` (None: not checked).
     """
 
     name: str
@@ -131,6 +135,7 @@ class MocapClip:
     rest_m: Mapping[str, FloatArray]
     pelvis_rotation: FloatArray
     mirrored: bool
+    repair: RepairReport | None = field(default=None, compare=False)
 
     @property
     def frames(self) -> int:
@@ -246,6 +251,237 @@ def handedness_score(positions_m: Mapping[str, FloatArray]) -> float:
     return float(np.mean(scores))
 
 
+ARM_POINT_SPEED_MAX_MPS: Final = 4.0
+"""Fastest plausible elbow or wrist, per frame.
+
+Peak wrist speeds of fast, targeted human reaching are about 3-4 m/s (the
+fastest clips of ``shared/motions`` that are not in doubt peak at 3.3 m/s);
+ISO 13855's 2.0 m/s (``anthropometry.MAX_HAND_SPEED_MPS``) is a design speed
+for a hand's approach, not a peak. 4.0 m/s is also the bound on any body part
+that the ground truth's contact detection assumes
+(``hri_env.sim.ground_truth.DEFAULT_HUMAN_SPEED_BOUND_MPS``), so a clip within
+it keeps that assumption true. The faster runs in ``shared/motions`` reach 5-12 m/s."""
+
+BODY_POINT_SPEED_MAX_MPS: Final = 2.5
+"""Fastest plausible pelvis, neck, head or shoulder, per frame.
+
+People change from walking to running at about 2.0 m/s (the walk-run transition
+speed of gait studies, e.g. Hreljac 1993) and the ISO 13855 walking speed is
+1.6 m/s; a person at a workbench does not run. The 0.5 m/s on top covers the
+head and shoulders moving with the trunk's turning and bending (at most 1.9 m/s
+in ``shared/motions``)."""
+
+ARM_POINTS: Final = frozenset({"r_elbow", "r_wrist", "l_elbow", "l_wrist"})
+"""Points held to ``ARM_POINT_SPEED_MAX_MPS``; the others to ``BODY_POINT_SPEED_MAX_MPS``."""
+
+MAX_GLITCH_S: Final = 0.1
+"""Longest run of frames a point may be off by and still be repaired (10 frames at 100 Hz)."""
+
+
+def point_speed_limit_mps(point: str) -> float:
+    """The human speed limit of a tracked point (a role of ``DEFAULT_JOINTS``)."""
+    return ARM_POINT_SPEED_MAX_MPS if point in ARM_POINTS else BODY_POINT_SPEED_MAX_MPS
+
+
+class ImplausibleMotionError(ValueError):
+    """A tracked point moves faster than a person can, and not as a short glitch."""
+
+
+@dataclass(frozen=True)
+class Repair:
+    """One glitch interpolated over.
+
+    Attributes:
+        point: The tracked point (a role of ``DEFAULT_JOINTS``).
+        first_frame: First frame replaced.
+        last_frame: Last frame replaced (inclusive).
+        speed_mps: The point's fastest step over the glitch, before the repair.
+    """
+
+    point: str
+    first_frame: int
+    last_frame: int
+    speed_mps: float
+
+    @property
+    def frames(self) -> int:
+        """Number of frames replaced."""
+        return self.last_frame - self.first_frame + 1
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    """What :func:`repair_glitches` did to a clip.
+
+    Attributes:
+        frames: Frames in the clip.
+        frame_time_s: Time between frames.
+        repairs: Every glitch repaired, in point then frame order.
+        max_speed_before_mps: Fastest step of any point before the repair, and
+        max_speed_before_point: the point making it.
+        max_speed_after_mps: Fastest step of any point after the repair, and
+        max_speed_after_point: the point making it.
+    """
+
+    frames: int
+    frame_time_s: float
+    repairs: tuple[Repair, ...]
+    max_speed_before_mps: float
+    max_speed_before_point: str
+    max_speed_after_mps: float
+    max_speed_after_point: str
+
+    @property
+    def frames_repaired(self) -> int:
+        """Frames in which at least one point was replaced."""
+        touched = {f for r in self.repairs for f in range(r.first_frame, r.last_frame + 1)}
+        return len(touched)
+
+    @property
+    def points_repaired(self) -> tuple[str, ...]:
+        """The points with a repair, sorted."""
+        return tuple(sorted({r.point for r in self.repairs}))
+
+    def summary(self) -> str:
+        """One line: what was repaired and the fastest step before and after."""
+        what = (
+            f"{len(self.repairs)} glitch(es) repaired in {self.frames_repaired} of "
+            f"{self.frames} frames ({', '.join(self.points_repaired)})"
+            if self.repairs
+            else f"no glitch: 0 of {self.frames} frames repaired"
+        )
+        return (
+            f"{what}; fastest point {self.max_speed_before_mps:.2f} m/s "
+            f"({self.max_speed_before_point}) before, {self.max_speed_after_mps:.2f} m/s "
+            f"({self.max_speed_after_point}) after"
+        )
+
+    def as_dict(self) -> dict[str, object]:
+        """A JSON-ready form (times in seconds from the first frame)."""
+        dt = self.frame_time_s
+        return {
+            "summary": self.summary(),
+            "frames_repaired": self.frames_repaired,
+            "points_repaired": list(self.points_repaired),
+            "max_speed_before_mps": self.max_speed_before_mps,
+            "max_speed_before_point": self.max_speed_before_point,
+            "max_speed_after_mps": self.max_speed_after_mps,
+            "max_speed_after_point": self.max_speed_after_point,
+            "glitches": [
+                {
+                    "point": r.point,
+                    "start_s": r.first_frame * dt,
+                    "end_s": r.last_frame * dt,
+                    "frames": r.frames,
+                    "speed_mps": r.speed_mps,
+                }
+                for r in self.repairs
+            ],
+        }
+
+
+def _step_speeds(p: FloatArray, frame_time_s: float) -> FloatArray:
+    return np.linalg.norm(np.diff(p, axis=0), axis=1) / frame_time_s
+
+
+def _fastest(speeds: Mapping[str, FloatArray]) -> tuple[float, str]:
+    point = max(speeds, key=lambda k: float(speeds[k].max(initial=0.0)))
+    return float(speeds[point].max(initial=0.0)), point
+
+
+def repair_glitches(
+    positions_m: Mapping[str, FloatArray], frame_time_s: float, *, source: str = "clip"
+) -> tuple[dict[str, FloatArray], RepairReport]:
+    """Tracked points with their marker glitches interpolated over, and what was done.
+
+    A step (frame to frame) faster than the point's limit (:func:`point_speed_limit_mps`)
+    is suspect. Suspect steps of one point at most ``MAX_GLITCH_S`` apart form one
+    run; the frames between the run's first and last suspect step are a glitch when
+    there are at most ``MAX_GLITCH_S`` of them and the point, crossing them in a
+    straight line from the good frame before to the good frame after, stays within
+    its limit: it jumped away and came back. Those frames are replaced by that linear
+    interpolation (linear, not cubic: it cannot overshoot, so the repaired steps are
+    never faster than the two good frames' distance over their time). Pure: the
+    input is not changed.
+
+    Args:
+        positions_m: Point -> (T, 3) positions (roles of ``DEFAULT_JOINTS``).
+        frame_time_s: Time between frames.
+        source: Names the clip in error messages.
+
+    Returns:
+        The repaired positions (new arrays) and the report.
+
+    Raises:
+        ImplausibleMotionError: A run that is no glitch: longer than ``MAX_GLITCH_S``,
+            or one the point does not come back from (a fast motion, a jump, or a
+            glitch at the clip's start or end, with no good frame on one side).
+            The message names the point, the time span and the speed.
+
+    >>> x = np.zeros((6, 3))
+    >>> x[:, 0] = np.arange(6) * 0.01  # 1 m/s along x, 100 Hz
+    >>> x[3, 2] = 0.2  # frame 3 jumps 20 cm up and back: 20 m/s
+    >>> fixed, report = repair_glitches({"r_wrist": x}, 0.01)
+    >>> fixed["r_wrist"][3].round(6).tolist()
+    [0.03, 0.0, 0.0]
+    >>> [(r.point, r.first_frame, r.last_frame) for r in report.repairs]
+    [('r_wrist', 3, 3)]
+    >>> round(report.max_speed_before_mps, 1), round(report.max_speed_after_mps, 1)
+    (20.0, 1.0)
+    """
+    max_frames = max(1, math.floor(MAX_GLITCH_S / frame_time_s + 1e-9))
+    out = {point: np.array(p, dtype=float) for point, p in positions_m.items()}
+    before = {point: _step_speeds(p, frame_time_s) for point, p in out.items()}
+    repairs: list[Repair] = []
+    failures: list[tuple[float, str]] = []
+    for point, p in out.items():
+        limit = point_speed_limit_mps(point)
+        speed = before[point]
+        suspect = np.flatnonzero(speed > limit)
+        if not len(suspect):
+            continue
+        for run in np.split(suspect, np.flatnonzero(np.diff(suspect) > max_frames) + 1):
+            a, b = int(run[0]), int(run[-1]) + 1  # the good frames either side
+            fastest = float(speed[a:b].max())
+            chord = float(np.linalg.norm(p[b] - p[a])) / ((b - a) * frame_time_s)
+            if b - a - 1 > max_frames:
+                reason = (
+                    f"over the limit for {(b - a) * frame_time_s:.2f} s, "
+                    f"longer than a {MAX_GLITCH_S:.2f} s glitch"
+                )
+            elif chord > limit:
+                edge = ""
+                if a < max_frames or b > len(p) - 1 - max_frames:
+                    edge = ", and a glitch this close to the clip's ends may have no good side"
+                reason = (
+                    "a fast motion or a jump, not a glitch that comes back (the good frames "
+                    f"either side are {chord * (b - a) * frame_time_s:.2f} m apart: "
+                    f"{chord:.1f} m/s){edge}"
+                )
+            else:
+                w = np.arange(1, b - a)[:, None] / (b - a)
+                p[a + 1 : b] = (1.0 - w) * p[a] + w * p[b]
+                repairs.append(Repair(point, a + 1, b - 1, fastest))
+                continue
+            failures.append(
+                (
+                    a * frame_time_s,
+                    f"{point} at {a * frame_time_s:.2f}-{b * frame_time_s:.2f} s reaches "
+                    f"{fastest:.1f} m/s (human limit {limit:.1f} m/s): {reason}",
+                )
+            )
+    if failures:
+        failures.sort(key=lambda f: f[0])  # by time, then in the order of the points
+        more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
+        raise ImplausibleMotionError(
+            f"{source}: implausible motion, cannot repair: {failures[0][1]}{more}"
+        )
+    after = {point: _step_speeds(p, frame_time_s) for point, p in out.items()}
+    frames = len(next(iter(out.values()))) if out else 0
+    report = RepairReport(frames, frame_time_s, tuple(repairs), *_fastest(before), *_fastest(after))
+    return out, report
+
+
 def read_clip(
     path: str | Path,
     *,
@@ -254,8 +490,9 @@ def read_clip(
     up_axis: str = "y",
     joints: Mapping[str, str] = DEFAULT_JOINTS,
     mirror: bool | None = None,
+    repair: bool = True,
 ) -> MocapClip:
-    """Read a BVH clip: forward kinematics, metres, z up, labels made consistent.
+    """Read a BVH clip: forward kinematics, metres, z up, glitches repaired, labels made consistent.
 
     Args:
         path: The BVH file.
@@ -265,8 +502,12 @@ def read_clip(
         joints: Role -> BVH joint name (every role of ``DEFAULT_JOINTS``).
         mirror: Mirror the clip (swap the geometry's sides); None decides from
             :func:`handedness_score` (mirror when it is below ``MIRROR_BELOW``).
+        repair: Check every tracked point's speed and repair short glitches
+            (:func:`repair_glitches`; the report is ``MocapClip.repair``).
 
     Raises:
+        ImplausibleMotionError: With ``repair``, motion faster than a person's that
+            is no short glitch (a ``ValueError``).
         ValueError: Not a readable BVH file, a missing joint, unknown options, or
             non-finite values.
     """
@@ -315,6 +556,9 @@ def read_clip(
     positions = {role: world_pos[name] @ to_up.T for role, name in joints.items()}
     rest = {role: to_up @ rest_pos[name] for role, name in joints.items()}
     pelvis_rot = to_up @ world_rot[joints["pelvis"]] @ to_up.T
+    report = None
+    if repair:
+        positions, report = repair_glitches(positions, float(bvh.frame_time), source=str(path))
     if mirror is None:
         mirror = handedness_score(positions) < MIRROR_BELOW
     if mirror:
@@ -322,7 +566,9 @@ def read_clip(
         positions = {role: p @ m for role, p in positions.items()}
         rest = {role: m @ p for role, p in rest.items()}
         pelvis_rot = m @ pelvis_rot @ m
-    return MocapClip(path.name, float(bvh.frame_time), positions, rest, pelvis_rot, bool(mirror))
+    return MocapClip(
+        path.name, float(bvh.frame_time), positions, rest, pelvis_rot, bool(mirror), report
+    )
 
 
 def _min_rotation_apply(a: FloatArray, b: FloatArray, v: FloatArray) -> FloatArray:
@@ -627,14 +873,20 @@ def plausibility(
 
 
 __all__ = [
+    "ARM_POINT_SPEED_MAX_MPS",
+    "BODY_POINT_SPEED_MAX_MPS",
     "BVH_UNITS_M",
     "DEFAULT_JOINTS",
     "EULER_CONVENTIONS",
+    "MAX_GLITCH_S",
     "SIDES",
     "SYNTHESIZED",
     "Check",
+    "ImplausibleMotionError",
     "MocapClip",
     "Placement",
+    "Repair",
+    "RepairReport",
     "euler_matrices",
     "handedness_score",
     "heading_rad",
@@ -642,7 +894,9 @@ __all__ = [
     "mirror_keypoints",
     "place",
     "plausibility",
+    "point_speed_limit_mps",
     "read_clip",
+    "repair_glitches",
     "retarget",
     "wrist_speeds_mps",
 ]
