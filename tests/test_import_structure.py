@@ -19,17 +19,27 @@ PACKAGE_DIR = Path(__file__).resolve().parents[1] / "hri_env"
 
 LAYERS: dict[str, int] = {
     **dict.fromkeys(
-        ["type_aliases", "config", "fileio", "resources", "geometry", "keypoints", "presets"], 0
+        [
+            "keypoints",
+            "config",
+            "geometry",
+            "observation",
+            "type_aliases",
+            "resources",
+            "presets",
+            "fileio",
+        ],
+        0,
     ),
-    "standard": 0,
-    "cell": 1,
-    **dict.fromkeys(["robot", "human", "perception", "observation", "model_file"], 2),
-    **dict.fromkeys(["sim", "safety"], 3),
-    **dict.fromkeys(["envs", "policies"], 4),
-    **dict.fromkeys(["hardware", "bench", "training"], 5),
-    **dict.fromkeys(["commands", "cli"], 6),
+    "standard": 1,
+    "cell": 2,
+    **dict.fromkeys(["robot", "human", "perception", "model_file"], 3),
+    **dict.fromkeys(["sim", "safety"], 4),
+    **dict.fromkeys(["envs", "policies"], 5),
+    **dict.fromkeys(["bench", "hardware", "training"], 6),
+    **dict.fromkeys(["commands", "cli"], 7),
 }
-"""docs/architecture.md's layers: a module may import its own layer and those below."""
+"""docs/architecture.md's layers L0-L7: a module imports its own layer and those below."""
 
 
 def _modules() -> dict[str, tuple[Path, bool]]:
