@@ -14,6 +14,7 @@ from hri_env.human import Anthropometry, Recording, load_recording, make_operato
 from hri_env.human.motion_import import SYNTHESIZED, SYNTHESIZED_MASK
 from hri_env.human.motions import MotionOperator, palindrome
 from hri_env.keypoints import COCO18, COCO18_INDEX
+from tests.test_motion_import import write_bvh
 
 IDX = COCO18_INDEX
 ASSETS = Path(__file__).resolve().parents[1] / "assets" / "motions"
@@ -171,3 +172,53 @@ def test_import_motion_bad_input_exits_2(tmp_path, capsys, argv, message):
         assert main(["import-motion", *argv]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()
+
+
+def _sway(spike=False, jump=False):
+    """A hand-made clip: 2 s of slow swaying, the root 15 cm up for 30 ms (spike) or
+    thrown 30 cm sideways for good (jump)."""
+    frames = []
+    for k in range(200):
+        x = 100.0 * np.sin(k / 50.0) + (300.0 if jump and k >= 100 else 0.0)
+        y = 1000.0 + (150.0 if spike and 100 <= k < 103 else 0.0)
+        frames.append(((x, y, 0.0), {"right_forearm": (0.0, 20.0 * np.sin(k / 40.0), 0.0)}))
+    return frames
+
+
+def test_the_operator_plays_repaired_clips_and_leaves_out_the_rest(tmp_path):
+    write_bvh(tmp_path / "a.bvh", _sway(spike=True))
+    write_bvh(tmp_path / "b.bvh", _sway(jump=True))
+    with pytest.warns(UserWarning, match=r"left out: .*b\.bvh: implausible motion, cannot repair"):
+        op = make_operator(f"motions:{tmp_path}", **LAYOUT)
+    assert [c.name for c in op.clips] == ["a.bvh"] and list(op.rejected) == ["b.bvh"]
+    assert "pelvis at 0.99-1.00 s reaches 29.9 m/s (human limit 2.5 m/s)" in op.rejected["b.bvh"]
+    assert op.clips[0].repair.frames_repaired == 3
+    for seed in range(3):  # the spike is gone from every episode: 15 cm in 10 ms was 15 m/s
+        kp = trajectory(op, seed, np.arange(0.0, 6.0, 0.01))
+        steps = np.linalg.norm(np.diff(kp, axis=0), axis=2) / 0.01
+        assert steps.max() < 2.0
+    (tmp_path / "a.bvh").unlink()
+    with pytest.warns(UserWarning), pytest.raises(ValueError, match="no plausible clip"):
+        make_operator(f"motions:{tmp_path}", **LAYOUT)
+
+
+def test_the_shipped_clips_need_no_repair(op):
+    assert op.rejected == {}
+    assert [c.repair.frames_repaired for c in op.clips] == [0, 0]
+
+
+def test_import_motion_reports_the_repair(tmp_path, capsys):
+    clip = write_bvh(tmp_path / "spike.bvh", _sway(spike=True))
+    out = tmp_path / "s.npz"
+    assert main(["import-motion", str(clip), "--out", str(out), "--json"]) == 0
+    repair = json.loads(capsys.readouterr().out)["repair"]
+    assert repair["frames_repaired"] == 3 and len(repair["points_repaired"]) == 9
+    assert repair["max_speed_before_mps"] > 15.0 and repair["max_speed_after_mps"] < 1.0
+    assert main(["import-motion", str(clip), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "repair: 9 glitch(es) repaired in 3 of 200 frames" in text
+    assert "  head 1.00-1.02 s (3 frames, 15.0 m/s): interpolated" in text
+    assert main(["import-motion", str(FOLDER / "4.bvh"), "--out", str(out)]) == 0
+    assert "repair: no glitch: 0 of 1020 frames repaired; fastest point 2.95 m/s" in (
+        capsys.readouterr().out
+    )

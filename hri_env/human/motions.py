@@ -9,12 +9,19 @@ edge (``ALONG_RANGE_M``, kept inside the table's extent) and away from it
 imported (:mod:`hri_env.human.motion_import`) for that stature and placement and
 played by :class:`~hri_env.human.replay.ReplayOperator` as a loop that runs the
 clip forward and then backward (a palindrome: no jump where it wraps).
+
+Clips are read as ``hri-env import-motion`` reads them: their glitches repaired
+(:func:`~hri_env.human.motion_import.repair_glitches`, deterministic). A clip
+that cannot be repaired (motion faster than a person's, not a short glitch) is
+left out with a warning and listed in :attr:`MotionOperator.rejected`; a folder
+with no plausible clip is refused.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import warnings
 from pathlib import Path
 from typing import Final
 
@@ -22,6 +29,7 @@ import numpy as np
 
 from hri_env.human.motion_import import (
     SYNTHESIZED_MASK,
+    ImplausibleMotionError,
     MocapClip,
     Placement,
     mirror_keypoints,
@@ -60,15 +68,35 @@ def clip_files(folder: str | Path) -> tuple[Path, ...]:
 
 
 @functools.lru_cache(maxsize=8)
-def _load(files: tuple[Path, ...], stamps: tuple[int, ...]) -> tuple[MocapClip, ...]:
+def _load(
+    files: tuple[Path, ...], stamps: tuple[int, ...]
+) -> tuple[tuple[MocapClip, ...], tuple[tuple[str, str], ...]]:
     del stamps  # part of the cache key only: a changed file is read again
-    return tuple(read_clip(f) for f in files)
+    clips, rejected = [], []
+    for f in files:
+        try:
+            clips.append(read_clip(f))
+        except ImplausibleMotionError as exc:
+            rejected.append((f.name, str(exc)))
+    return tuple(clips), tuple(rejected)
+
+
+def read_clips(folder: str | Path) -> tuple[tuple[MocapClip, ...], dict[str, str]]:
+    """Every clip of a folder, glitches repaired, and the clips refused (name -> why).
+
+    Cached per file version.
+
+    Raises:
+        ValueError: Not a folder, no ``.bvh`` file, or an unreadable clip.
+    """
+    files = clip_files(folder)
+    clips, rejected = _load(files, tuple(f.stat().st_mtime_ns for f in files))
+    return clips, dict(rejected)
 
 
 def load_clips(folder: str | Path) -> tuple[MocapClip, ...]:
-    """Read every clip of a folder (cached per file version)."""
-    files = clip_files(folder)
-    return _load(files, tuple(f.stat().st_mtime_ns for f in files))
+    """The plausible clips of a folder (see :func:`read_clips`)."""
+    return read_clips(folder)[0]
 
 
 def palindrome(t_s: FloatArray, keypoints_m: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -89,8 +117,12 @@ class MotionOperator:
         height_range_m: (min, max) stature.
         **_other: Other layout keys of the scripted operators (ignored).
 
+    Attributes:
+        clips: The clips played, glitches repaired (``clip.repair`` says what was done).
+        rejected: Clip name -> why it was left out (motion it could not repair).
+
     Raises:
-        ValueError: No clip in the folder, an unreadable clip or a bad range.
+        ValueError: No plausible clip in the folder, an unreadable clip or a bad range.
     """
 
     def __init__(
@@ -103,7 +135,13 @@ class MotionOperator:
         **_other: object,
     ) -> None:
         self.folder = Path(folder)
-        self.clips = load_clips(self.folder)
+        self.clips, self.rejected = read_clips(self.folder)
+        for why in self.rejected.values():
+            warnings.warn(f"motions: clip left out: {why}", UserWarning, stacklevel=2)
+        if not self.clips:
+            raise ValueError(
+                f"motions: no plausible clip in {self.folder}: {'; '.join(self.rejected.values())}"
+            )
         low, high = (float(v) for v in height_range_m)
         if not (math.isfinite(low) and math.isfinite(high) and 0 < low <= high):
             raise ValueError(
