@@ -20,7 +20,7 @@ from collections.abc import Callable, Collection, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -39,6 +39,9 @@ from hri_env.policies import Policy, load_policy_spec, policy_kind, resolve
 from hri_env.policies.loading import NO_SHIELD, is_model_path, load_shielded
 from hri_env.policies.shield import ShieldedPolicy
 from hri_env.robot.command import ActionKind, Regime, encode_action
+
+if TYPE_CHECKING:
+    from hri_env.envs.cell_env import IiwaCellEnv
 
 DISCRETE_ENV_ID = "hri_env/IiwaCell-v2"
 """Env for policies that command a regime (``Discrete(3)``)."""
@@ -287,7 +290,7 @@ def run_episode(
         TypeError: If the policy's command does not fit the env.
     """
     start = time.perf_counter()
-    kind = env.unwrapped.action_kind
+    kind = cast("IiwaCellEnv", env.unwrapped).action_kind
     policy.reset(seed)
     obs, info = env.reset(seed=seed)
     distances, visible = [], []
@@ -482,9 +485,13 @@ def run_benchmark(
 
     def finish(task: tuple[str, int], result: Result) -> None:
         keep = timeline_seeds is None or task[1] in timeline_seeds
-        results[task] = result if keep or isinstance(result, RunFailure) else (result[0], None)
         failed = isinstance(result, RunFailure)
-        item = result if failed else result[0]
+        item: RunRecord | RunFailure
+        if isinstance(result, RunFailure):
+            results[task] = item = result
+        else:
+            results[task] = result if keep else (result[0], None)
+            item = result[0]
         bar.set_postfix_str(f"{task[0]} seed {task[1]}{' FAILED' if failed else ''}")
         bar.update()
         if on_run is not None:

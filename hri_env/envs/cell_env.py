@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -130,7 +130,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         self.render_mode = render_mode
         self.render_camera = render_camera
         self.metadata = {**self.metadata, "render_fps": round(frame_rate_hz)}
-        self.observation_space = observation_space()
+        self.observation_space = cast("gym.spaces.Space[Observation]", observation_space())
         self.action_space = self._make_action_space()
         self.frame_judge = FrameJudge(self.sim)
         self._world: Any = None

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, cast
 
 import gymnasium as gym
 import numpy as np
@@ -154,11 +154,14 @@ class IiwaOperatorEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.person = ControlledOperator(name=f"{kind}", **operator_layout(self.cell))
         self.frame_s = 1.0 / frame_rate_hz
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
-        self.observation_space = gym.spaces.Dict(
-            {
-                key: gym.spaces.Box(-np.inf, np.inf, shape, np.float32)
-                for key, shape in observation_shapes().items()
-            }
+        self.observation_space = cast(
+            "gym.spaces.Space[dict[str, np.ndarray]]",
+            gym.spaces.Dict(
+                {
+                    key: gym.spaces.Box(-np.inf, np.inf, shape, np.float32)
+                    for key, shape in observation_shapes().items()
+                }
+            ),
         )
         self._robot_obs: Any = None
         self._separation_m = 0.0

@@ -15,7 +15,7 @@ contact) is left as it is, so evaluation and logging see the true cost.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, SupportsFloat, cast
 
 import gymnasium as gym
 
@@ -35,6 +35,9 @@ from hri_env.robot.command import (
     decode_action,
     encode_action,
 )
+
+if TYPE_CHECKING:
+    from hri_env.envs.cell_env import IiwaCellEnv
 
 
 def dual_ascent(multiplier: float, episode_cost: float, budget: float, lr: float) -> float:
@@ -75,7 +78,7 @@ class CostShaping(gym.Wrapper):
         super().__init__(env)
         self.weight = float(weight)
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env and subtract ``weight * info["cost"]`` from the reward."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         return obs, float(reward) - self.weight * float(info["cost"]), terminated, truncated, info
@@ -114,7 +117,7 @@ class LagrangianPenalty(gym.Wrapper):
             raise ValueError(f"the multiplier must be >= 0, got {value!r}")
         self.multiplier = float(value)
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env and subtract ``multiplier * info["cost"]`` from the reward."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         penalty = self.multiplier * float(info["cost"])
@@ -142,7 +145,7 @@ class ContinuingTask(gym.Wrapper):
         ((False, True), 1)
     """
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env; a terminal end becomes a truncation."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         return obs, reward, False, terminated or truncated, info
@@ -209,7 +212,7 @@ class OperatorMix(gym.Env):
         obs, info = self.env.reset(seed=inner_seed, options=options)
         return obs, {**info, "operator": self.operator}
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env."""
         return self.env.step(action)
 
@@ -256,9 +259,10 @@ class ShieldAction(gym.Wrapper):
         super().__init__(env)
         self.shield = shield
         self.mode = check_shield_mode(mode)
-        self.kind = ActionKind(env.unwrapped.action_kind)
+        cell_env = cast("IiwaCellEnv", env.unwrapped)
+        self.kind = ActionKind(cell_env.action_kind)
         if reduced_fraction is None:
-            reduced_fraction = reduced_fraction_of(env.unwrapped.cell)
+            reduced_fraction = reduced_fraction_of(cell_env.cell)
         self.reduced_fraction = reduced_fraction
         self._observation: Observation | None = None
         self._reset_counts()
@@ -278,7 +282,7 @@ class ShieldAction(gym.Wrapper):
         self._reset_counts()
         return obs, info
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env with the shielded action; see the class docstring for ``info``."""
         if self._observation is None:
             raise RuntimeError("reset() must be called before step()")

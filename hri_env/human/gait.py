@@ -27,7 +27,7 @@ progress in one), as feet do in walking.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Final
 
 import numpy as np
@@ -80,6 +80,10 @@ class Gait:
     lift_m: float
     thigh_m: float
     shank_m: float
+    _starts: list[list[list[float]]] = field(init=False, repr=False, compare=False)
+    """``starts`` as nested lists: per step, per foot, x y z."""
+    _landings: list[list[float]] = field(init=False, repr=False, compare=False)
+    """``landings`` as nested lists: per step, x y z."""
 
     def __post_init__(self) -> None:
         # Python floats for the per-call arithmetic (cheaper than numpy on 3-vectors).
@@ -110,7 +114,7 @@ class Gait:
         for row in _UPPER_ROWS:
             out[row][2] -= sink
         swing = j % 2
-        starts, landing = self._starts[j], self._landings[j]  # type: ignore[attr-defined]
+        starts, landing = self._starts[j], self._landings[j]
         along = _min_jerk(u)
         lift = self.lift_m * 16.0 * u * u * (1.0 - u) * (1.0 - u)
         cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)

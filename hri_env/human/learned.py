@@ -16,13 +16,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, Unpack
 
 import numpy as np
 
 from hri_env.config import ConfigError
 from hri_env.human.controlled import ACTION_SIZE, ControlledOperator, observation_shapes
-from hri_env.human.operator import RobotView
+from hri_env.human.operator import OperatorLayout, RobotView
 from hri_env.model_file import ModelMetadata, action_type_of, import_sb3, read_metadata
 from hri_env.type_aliases import FloatArray
 
@@ -60,8 +60,10 @@ class LearnedOperator(ControlledOperator):
         **layout: The cell layout (``ControlledOperator``'s arguments).
     """
 
-    def __init__(self, controller: Controller, name: str = "learned", **layout: object) -> None:
-        super().__init__(name=name, **layout)  # type: ignore[arg-type]
+    def __init__(
+        self, controller: Controller, name: str = "learned", **layout: Unpack[OperatorLayout]
+    ) -> None:
+        super().__init__(name=name, **layout)
         self.controller = controller
 
     def observe_robot(self, view: RobotView) -> None:
@@ -70,7 +72,7 @@ class LearnedOperator(ControlledOperator):
         self.set_command(np.asarray(self.controller(self.observation()), dtype=float))
 
 
-def learned_operator(spec: str, **layout: object) -> LearnedOperator:
+def learned_operator(spec: str, **layout: Unpack[OperatorLayout]) -> LearnedOperator:
     """The learned operator of a ``learned:PATH`` specification placed in a layout.
 
     Raises:

@@ -769,7 +769,7 @@ def import_clip(
         float(np.clip(clip.stature_m, MIN_HEIGHT_M, MAX_HEIGHT_M)) if height_m is None else height_m
     )
     keypoints = place(retarget(clip, height), height, placement)
-    t = np.arange(clip.frames) * clip.frame_time_s
+    t = np.arange(clip.frames, dtype=np.float64) * clip.frame_time_s
     return Recording(
         t,
         keypoints,

@@ -23,7 +23,7 @@ import functools
 import math
 import warnings
 from pathlib import Path
-from typing import Final
+from typing import Final, Unpack
 
 import numpy as np
 
@@ -37,6 +37,7 @@ from hri_env.human.motion_import import (
     read_clip,
     retarget,
 )
+from hri_env.human.operator import OperatorLayout
 from hri_env.human.replay import Recording, ReplayOperator
 from hri_env.type_aliases import FloatArray
 
@@ -189,7 +190,7 @@ class MotionOperator:
             yaw_rad=yaw,
         )
         keypoints = place(keypoints, height, placement)
-        t = np.arange(clip.frames) * clip.frame_time_s / warp
+        t = np.arange(clip.frames, dtype=np.float64) * clip.frame_time_s / warp
         times, samples = palindrome(t, keypoints)
         recording = Recording(
             times,
@@ -220,8 +221,8 @@ class MotionOperator:
         return self._replay.keypoints_at(t_s)
 
 
-def motion_operator(spec: str, **layout: object) -> MotionOperator:
+def motion_operator(spec: str, **layout: Unpack[OperatorLayout]) -> MotionOperator:
     """The operator of a ``motions:DIR`` specification (layout as for scripted operators)."""
     if not is_motions(spec):
         raise ValueError(f"not a motions specification: {spec!r} (expected '{PREFIX}DIR')")
-    return MotionOperator(spec[len(PREFIX) :], **layout)  # type: ignore[arg-type]
+    return MotionOperator(spec[len(PREFIX) :], **layout)

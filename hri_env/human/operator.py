@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final, Protocol, cast, runtime_checkable
+from typing import Final, Protocol, TypedDict, cast, runtime_checkable
 
 import numpy as np
 
@@ -22,6 +22,22 @@ from hri_env.keypoints import COCO18
 from hri_env.type_aliases import BoolArray, FloatArray
 
 KEYPOINT_SHAPE: Final = (len(COCO18), 3)
+
+
+class OperatorLayout(TypedDict):
+    """Where a cell puts its person: the keywords every operator kind takes.
+
+    ``sim.cell_sim.operator_layout`` reads them from a cell; the scripted, recorded,
+    controlled and learned operators take them as keyword arguments.
+    """
+
+    object_positions_m: FloatArray
+    standby_xy_m: FloatArray
+    standby_radius_m: float
+    table_edge_x_m: float
+    table_y_range_m: tuple[float, float]
+    floor_z_m: float
+    height_range_m: tuple[float, float]
 
 
 @runtime_checkable

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -25,7 +26,13 @@ from hri_env.cell import CellSpec
 from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
 from hri_env.human.factory import make_operator
-from hri_env.human.operator import Operator, RobotView, reacts_to_robot
+from hri_env.human.operator import (
+    Operator,
+    OperatorLayout,
+    ReactiveOperator,
+    RobotView,
+    reacts_to_robot,
+)
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
 from hri_env.observation import Observation, StopData, make_observation
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
@@ -136,8 +143,8 @@ class FrameResult:
     finished: bool
 
 
-def operator_layout(cell: CellSpec) -> dict[str, object]:
-    """Keyword arguments that place a scripted operator in ``cell``'s layout."""
+def operator_layout(cell: CellSpec) -> OperatorLayout:
+    """Keyword arguments that place an operator in ``cell``'s layout."""
     layout = cell.layout
     return {
         "object_positions_m": np.array(layout.objects.positions_m),
@@ -153,7 +160,11 @@ def operator_layout(cell: CellSpec) -> dict[str, object]:
 def sensor_camera(cell: CellSpec) -> PinholeCamera:
     """The cell's RealSense D435 at its calibrated pose."""
     camera = cell.layout.camera
-    return PinholeCamera(CameraIntrinsics.d435(), camera.position_m, camera.look_at_m)
+    return PinholeCamera(
+        CameraIntrinsics.d435(),
+        np.asarray(camera.position_m, dtype=np.float64),
+        np.asarray(camera.look_at_m, dtype=np.float64),
+    )
 
 
 class CellSimulation:
@@ -347,7 +358,7 @@ class CellSimulation:
     ) -> None:
         """Show a reacting operator the robot at a frame end, before its keypoints there."""
         if self._reactive:
-            self.operator.observe_robot(  # type: ignore[attr-defined]
+            cast(ReactiveOperator, self.operator).observe_robot(
                 RobotView(
                     state.t_s, robot_keypoints, robot_caps, state.ee_speed_mps, state.speed_fraction
                 )

@@ -201,7 +201,7 @@ class EvaluationCallback(BaseCallback):
         make_policy: Callable[[], Policy],
         seeds: tuple[int, ...],
         cycles: int,
-        save_best: Callable[[dict[str, float]], None],
+        save_best: Callable[[dict[str, float]], object],
         history_path: Path,
         history: list[dict[str, Any]] | None = None,
         best_key: Callable[[dict[str, Any]], tuple[float, ...]] = safety_key,

@@ -23,6 +23,7 @@ from typing import Any
 from hri_env import ENV_IDS, OPERATOR_ENV_ID
 from hri_env.cell.tables import root_table, sub_table
 from hri_env.config import ConfigError, Table, read_toml
+from hri_env.model_file import ActionType
 from hri_env.presets import OPERATOR_NAMES, SENSOR_PRESETS
 
 DISCRETE_ALGORITHMS: tuple[str, ...] = ("A2C", "DQN", "PPO")
@@ -34,7 +35,7 @@ CONTINUOUS_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "PPO", "SAC", "TD3")
 TRAIN_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "DQN", "PPO", "SAC", "TD3")
 """Every algorithm a training config may name."""
 
-ENV_ACTION_TYPE: dict[str, str] = {
+ENV_ACTION_TYPE: dict[str, ActionType] = {
     ENV_IDS[0]: "discrete",
     ENV_IDS[1]: "continuous",
     OPERATOR_ENV_ID: "operator",
@@ -173,7 +174,7 @@ class TrainConfig:
     source: str = "<memory>"
 
     @property
-    def action_type(self) -> str:
+    def action_type(self) -> ActionType:
         """``discrete`` or ``continuous``: what the env's actions are."""
         return ENV_ACTION_TYPE[self.env_id]
 
@@ -405,7 +406,7 @@ def _cost(table: Table) -> CostConfig:
 
 def _evaluation(table: Table) -> EvaluationConfig:
     seeds = table.raw("seeds", [100_000, 100_001])
-    ok = isinstance(seeds, list) and seeds
+    ok = isinstance(seeds, list) and len(seeds) > 0
     ok = ok and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
     if not ok or len(set(seeds)) != len(seeds):
         raise table.error(

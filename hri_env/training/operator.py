@@ -19,7 +19,7 @@ the judge's metrics).
 from __future__ import annotations
 
 import functools
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -187,7 +187,7 @@ class OperatorTrainer(Trainer):
         self._robot_policy: Policy | None = None
 
     def _build_vec_env(self) -> Any:
-        factories = [
+        factories: list[Callable[[], gym.Env]] = [
             functools.partial(make_operator_env, self.operator_config)
             for _ in range(self.config.n_envs)
         ]
@@ -206,8 +206,12 @@ class OperatorTrainer(Trainer):
     def _controller(self) -> OperatorController:
         return OperatorController(self.model, self.metadata())
 
-    def _eval_env(self, env_id: str | None = None) -> gym.Env:
-        """A robot env whose operator is the model in training."""
+    def _eval_env(self, env_id: str | None = None, *, shielded: bool = True) -> gym.Env:
+        """A robot env whose operator is the model in training.
+
+        ``shielded`` is the robot trainer's: the robot policy here is fixed, with
+        whatever shield its own file names.
+        """
         cell = load_cell(self.cell_file)
         if self._robot_policy is None:
             self._robot_policy = load(self.operator_config.against, cell)

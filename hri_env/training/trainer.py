@@ -20,9 +20,10 @@ import inspect
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import stable_baselines3 as sb3
@@ -41,6 +42,7 @@ from hri_env.envs.wrappers import (
 )
 from hri_env.fileio import atomic_write
 from hri_env.model_file import ModelMetadata, ObservationNormalization, save_with_metadata
+from hri_env.policies import Policy
 from hri_env.policies.loading import load, shield_record
 from hri_env.policies.sb3 import SB3Policy
 from hri_env.training.callbacks import (
@@ -52,6 +54,9 @@ from hri_env.training.callbacks import (
     safety_key,
 )
 from hri_env.training.config import NO_SHIELD, TrainConfig
+
+if TYPE_CHECKING:
+    from hri_env.envs.cell_env import IiwaCellEnv
 
 POLICY = "MultiInputPolicy"
 """The SB3 policy class: the observation is a Dict."""
@@ -114,7 +119,8 @@ def build_env(
     if operator is None and config.continuing:
         env = ContinuingTask(env)
     if shielded and config.shield != NO_SHIELD:
-        env = ShieldAction(env, load(config.shield, env.unwrapped.cell), mode=config.shield_mode)
+        cell = cast("IiwaCellEnv", env.unwrapped).cell
+        env = ShieldAction(env, load(config.shield, cell), mode=config.shield_mode)
     if operator is None and config.cost.mode == "shaping":
         env = CostShaping(env, config.cost.weight)
     elif operator is None and config.cost.mode == "lagrangian":
@@ -124,7 +130,9 @@ def build_env(
 
 def build_vec_env(config: TrainConfig) -> Any:
     """``n_envs`` training envs (subprocesses when asked or ``auto`` with n_envs > 1)."""
-    factories = [functools.partial(build_env, config) for _ in range(config.n_envs)]
+    factories: list[Callable[[], gym.Env]] = [
+        functools.partial(build_env, config) for _ in range(config.n_envs)
+    ]
     subproc = config.vec_env == "subproc" or (config.vec_env == "auto" and config.n_envs > 1)
     vec_env = SubprocVecEnv(factories) if subproc else DummyVecEnv(factories)
     return VecMonitor(vec_env)
@@ -193,7 +201,7 @@ class Trainer:
             algorithm=self.config.algorithm,
             env_id=self.config.env_id,
             observation_keys=tuple(self.model.observation_space.spaces),
-            action_type=self.config.action_type,  # type: ignore[arg-type]
+            action_type=self.config.action_type,
             training_seed=self.config.seed,
             timesteps=int(self.model.num_timesteps),
             cell_file=self.cell_file,
@@ -298,7 +306,7 @@ class Trainer:
         """The full-speed baseline's env: the discrete one, unshielded, as in the benchmark."""
         return self._eval_env(ENV_IDS[0], shielded=False)
 
-    def _eval_policy(self) -> SB3Policy:
+    def _eval_policy(self) -> Policy:
         return SB3Policy.from_model(
             self.model,
             self.metadata(),
