@@ -21,7 +21,7 @@ import os
 import sys
 from pathlib import Path
 
-from hri_env.bench.results import Timeline, without_flicker
+from hri_env.bench.records import Timeline, without_flicker
 from hri_env.bench.runner import BenchmarkConfig, run_benchmark
 from hri_env.cli import main
 from hri_env.commands.arguments import seed_list

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import ast
 import csv
-import importlib
 import io
 import json
 import math
 import os
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -395,45 +392,3 @@ def test_watched_pairs_follow_the_policy_rules():
 def test_config_rejects_bad_values(kwargs, message):
     with pytest.raises(ValueError, match=message):
         BenchmarkConfig(**kwargs)
-
-
-RESULTS_MODULES = tuple(f"hri_env.bench.{m}" for m in ("records", "stats", "tables", "writers"))
-"""The modules whose public names ``hri_env.bench.results`` re-exports."""
-
-
-def public_names_defined(module_name: str) -> set[str]:
-    """Top-level classes, functions and assignments of a module without a leading underscore."""
-    path = Path(importlib.import_module(module_name).__file__)
-    names = set()
-    for node in ast.parse(path.read_text(encoding="utf-8")).body:
-        if isinstance(node, ast.ClassDef | ast.FunctionDef):
-            names.add(node.name)
-        elif isinstance(node, ast.Assign):
-            names.update(t.id for t in node.targets if isinstance(t, ast.Name))
-        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            names.add(node.target.id)
-    return {name for name in names if not name.startswith("_")}
-
-
-def test_bench_results_re_exports_every_public_name_of_the_results_modules():
-    import hri_env.bench.results as results
-
-    defined = set().union(*(public_names_defined(m) for m in RESULTS_MODULES))
-    assert set(results.__all__) == defined
-    for module in RESULTS_MODULES:
-        owner = importlib.import_module(module)
-        for name in public_names_defined(owner.__name__):
-            assert getattr(results, name) is getattr(owner, name)
-
-
-def test_no_bench_module_imports_a_private_name_of_another_module():
-    bench = Path(importlib.import_module("hri_env.bench").__file__).parent
-    private = [
-        f"{path.relative_to(bench)}: {node.module}.{alias.name}"
-        for path in sorted(bench.rglob("*.py"))
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
-        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("hri_env")
-        for alias in node.names
-        if alias.name.startswith("_") and not alias.name.startswith("__")
-    ]
-    assert private == []

@@ -13,8 +13,9 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-from hri_env.bench.results import summarize, summary_table
 from hri_env.bench.runner import BenchmarkConfig, run_benchmark
+from hri_env.bench.stats import summarize
+from hri_env.bench.tables import summary_table
 from hri_env.cell import load_cell
 from hri_env.cli import main
 from hri_env.config import ConfigError
@@ -182,7 +183,7 @@ def test_benchmark_shield_counts_interventions_in_record_results_and_table(tmp_p
 
 
 def test_table_without_shield_has_no_shield_column():
-    from hri_env.bench.results import RunRecord
+    from hri_env.bench.records import RunRecord
 
     plain = summarize([RunRecord("full", 0, {"task_time_s": 10.0})])
     assert "shielded" not in summary_table(plain)

@@ -11,7 +11,6 @@
 - :mod:`~hri_env.bench.tables`: the summary as an aligned text or markdown table.
 - :mod:`~hri_env.bench.writers`: the atomic ``results.json`` and the ``results.csv`` /
   ``results.md`` texts.
-- :mod:`~hri_env.bench.results`: every public name of those four, re-exported.
 - :mod:`~hri_env.bench.plots`: the task-time and timeline figures.
 - :mod:`~hri_env.bench.video`: each policy's worst run, run again and written as a video.
 """

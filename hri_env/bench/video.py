@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, SupportsFloat, cast
 
 import gymnasium as gym
 
-from hri_env.bench.results import RunRecord
+from hri_env.bench.records import RunRecord
 from hri_env.bench.runner import BenchmarkConfig, env_id_for, run_episode, watched_pairs
 from hri_env.cell import load_cell
 from hri_env.policies.loading import load_shielded

@@ -30,16 +30,7 @@ from typing import Any
 from hri_env import __version__
 from hri_env.bench import journal as journal_file
 from hri_env.bench.journal import RunJournal
-from hri_env.bench.results import (
-    RunRecord,
-    Timeline,
-    csv_text,
-    markdown_report,
-    results_document,
-    summarize,
-    summary_table,
-    write_json,
-)
+from hri_env.bench.records import RunRecord, Timeline
 from hri_env.bench.runner import (
     CONTINUOUS_ENV_ID,
     DEFAULT_POLICIES,
@@ -51,6 +42,9 @@ from hri_env.bench.runner import (
     model_metadata,
     run_benchmark,
 )
+from hri_env.bench.stats import summarize
+from hri_env.bench.tables import summary_table
+from hri_env.bench.writers import csv_text, markdown_report, results_document, write_json
 from hri_env.cell import DEFAULT_CELL_PATH, CellSpec, load_cell
 from hri_env.commands.arguments import (
     add_out_argument,

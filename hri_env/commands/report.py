@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from hri_env.bench.plots import plot_timeline, threshold_ranges
-    from hri_env.bench.results import jsonable
+    from hri_env.bench.writers import jsonable
     from hri_env.cell import load_cell
     from hri_env.config import ConfigError
     from hri_env.hardware.log import read_log

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from hri_env.bench.results import Timeline
+from hri_env.bench.records import Timeline
 from hri_env.cell import load_cell
 from hri_env.envs.judging import FrameJudge
 from hri_env.hardware.log import parse_command_value, read_log

@@ -74,7 +74,7 @@ class CycleLog:
 
 def write_document(folder: str | Path, name: str, document: dict[str, Any]) -> Path:
     """Write ``run.json`` or ``summary.json`` atomically (NaN and inf as null)."""
-    from hri_env.bench.results import jsonable
+    from hri_env.bench.writers import jsonable
 
     text = json.dumps(jsonable(document), indent=2, allow_nan=False)
     return atomic_write(Path(folder) / name, text + "\n")

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from hri_env.bench.results import RunRecord
+from hri_env.bench.records import RunRecord
 from hri_env.hardware.judge_log import JudgedRun, judge_log
 from hri_env.hardware.log import SUMMARY_FILE, read_log, write_document
 from hri_env.policies.shield import shield_metrics
