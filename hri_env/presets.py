@@ -21,5 +21,14 @@ SCRIPTED_VARIANTS: Final[tuple[str, ...]] = (
 OPERATOR_NAMES: Final[tuple[str, ...]] = (*SCRIPTED_VARIANTS, "none")
 """Operator names accepted by ``make_operator`` (besides the path of a recording)."""
 
-SENSOR_PRESETS: Final[tuple[str, ...]] = ("perfect", "nominal")
-"""Sensor presets of ``hri_env.sim.cell_sim.SimulationConfig``."""
+SENSOR_PRESETS: Final[tuple[str, ...]] = (
+    "perfect",
+    "nominal",
+    "dropout_50",
+    "dropout_90",
+    "dropout_99",
+    "laggy",
+    "noisy",
+)
+"""Sensor presets (``hri_env.perception.sensor_file.sensor_model``): ``perfect`` and
+``nominal`` are ``SensorConfig``'s, the others the shipped ``assets/sensors/<name>.toml``."""

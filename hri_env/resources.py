@@ -1,4 +1,4 @@
-"""Where the files shipped with the package are: cells, URDFs and policy files.
+"""Where the files shipped with the package are: cells, URDFs, sensors and policy files.
 
 The repository keeps them at its top (``assets/``, ``policies/``);
 ``hri_env/_data/`` holds a symlink to each, and the wheel carries copies in
@@ -36,6 +36,9 @@ CELL_DIR: Path = _shipped("assets", "cells")
 
 URDF_DIR: Path = _shipped("assets", "urdf")
 """Shipped URDFs: robot, table, object, camera mount."""
+
+SENSOR_DIR: Path = _shipped("assets", "sensors")
+"""Shipped sensor files (``*.toml``): the degraded sensor presets."""
 
 POLICY_DIR: Path = _shipped("policies")
 """Shipped policy files (``*.toml``); bare policy names are looked up here."""

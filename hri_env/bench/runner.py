@@ -38,6 +38,7 @@ from hri_env.observation import closest_pair, pair_matrix
 from hri_env.policies import Policy, load_policy_spec, policy_kind, resolve
 from hri_env.policies.loading import NO_SHIELD, is_model_path, load_shielded
 from hri_env.policies.shield import ShieldedPolicy
+from hri_env.presets import SENSOR_PRESETS
 from hri_env.robot.command import ActionKind, Regime, encode_action
 
 if TYPE_CHECKING:
@@ -60,8 +61,8 @@ DEFAULT_POLICIES: tuple[str, ...] = (
 )
 """The two baselines and the method's five scenarios."""
 
-SENSORS: tuple[str, ...] = ("nominal", "perfect")
-"""Sensor presets of the env."""
+SENSORS: tuple[str, ...] = SENSOR_PRESETS
+"""Sensor presets of the env (besides them, the path of a sensor file)."""
 
 DEFAULT_TIMELINE_POINTS = 1000
 """About how many steps a timeline keeps."""
@@ -77,7 +78,7 @@ class BenchmarkConfig:
         cycles: Task cycles per episode.
         operator: Operator name (``hri_env.human.OPERATOR_NAMES``), ``motions:DIR``,
             ``learned:MODEL.zip`` or a recording file.
-        sensor: Sensor preset, one of :data:`SENSORS`.
+        sensor: Sensor preset (one of :data:`SENSORS`) or the path of a sensor file.
         cell: Cell file; the default cell when None.
         jobs: Worker processes (1 runs in this process).
         timeline_points: About how many steps each timeline keeps.
@@ -86,7 +87,8 @@ class BenchmarkConfig:
 
     Raises:
         ValueError: For an empty policy or seed list, a duplicate seed, cycles, jobs or
-            timeline_points < 1, an unknown sensor or operator.
+            timeline_points < 1, an unknown sensor or operator; ConfigError (a
+            ValueError) for an invalid sensor file.
     """
 
     policies: tuple[str, ...] = DEFAULT_POLICIES
@@ -110,8 +112,9 @@ class BenchmarkConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if self.sensor not in SENSORS:
-            raise ValueError(f"unknown sensor '{self.sensor}'; choose one of {', '.join(SENSORS)}")
+        from hri_env.perception.sensor_file import sensor_model  # filterpy: not to parse
+
+        sensor_model(self.sensor)  # a bad preset name or sensor file fails here
         if is_motions(self.operator):
             clip_files(self.operator[len(MOTIONS_PREFIX) :])
         elif is_learned(self.operator):

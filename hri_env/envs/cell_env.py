@@ -68,7 +68,9 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             ``walk_past``, ``none``, ...), ``motions:DIR`` (BVH clips of a folder),
             ``learned:PATH`` (a ``train-operator`` model) or a recording file; a reset
             option switches it (:meth:`reset`).
-        sensor: ``"nominal"`` or ``"perfect"``.
+        sensor: A sensor preset (``hri_env.presets.SENSOR_PRESETS``: ``"nominal"``,
+            ``"perfect"``, ``"dropout_90"``, ...) or the path of a sensor file (TOML,
+            ``docs/perception.md``).
         frame_rate_hz: Perception frames (env steps) per second.
         control_period_s: Executor period inside a step.
         max_episode_time_s: Truncate after this simulated time (default: 60 s per cycle).

@@ -25,7 +25,8 @@ from hri_env.geometry import CapsuleSet
 from hri_env.hardware.keypoint_stream import KeypointSender, replay_datagrams
 from hri_env.human.body import BodyModel
 from hri_env.human.factory import make_operator
-from hri_env.perception.sensor import KeypointFrame, KeypointSensor, SensorConfig
+from hri_env.perception.sensor import KeypointFrame, KeypointSensor
+from hri_env.perception.sensor_file import sensor_model
 from hri_env.robot.model import RobotModel
 from hri_env.sim.cell_sim import operator_layout, sensor_camera
 from hri_env.type_aliases import FloatArray
@@ -51,7 +52,8 @@ class SimulatedOperator:
         cell: The cell (layout, camera pose).
         operator: An operator name, ``motions:DIR`` or a recording file.
         seed: Seeds the operator and the sensor as ``np.random.default_rng(seed)``.
-        sensor: ``"nominal"`` or ``"perfect"``.
+        sensor: A sensor preset or the path of a sensor file
+            (:func:`~hri_env.perception.sensor_file.sensor_model`).
         frame_rate_hz: Capture rate.
     """
 
@@ -64,8 +66,7 @@ class SimulatedOperator:
         sensor: str = "nominal",
         frame_rate_hz: float = 30.0,
     ) -> None:
-        base = SensorConfig.perfect() if sensor == "perfect" else SensorConfig.nominal()
-        config = replace(base, frame_rate_hz=frame_rate_hz)
+        config = replace(sensor_model(sensor), frame_rate_hz=frame_rate_hz)
         self.camera = sensor_camera(cell)
         self.sensor = KeypointSensor(config, self.camera)
         self.operator = make_operator(operator, **operator_layout(cell))
@@ -261,7 +262,7 @@ class SourceProcess:
         cell_path: The cell file.
         operator: Operator name.
         seed: Seeds the operator and the sensor.
-        sensor: Sensor preset.
+        sensor: Sensor preset or sensor file.
         encoding: Datagram encoding.
         duration_s: Seconds to stream once started.
     """

@@ -37,8 +37,9 @@ from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
 from hri_env.observation import Observation, StopData, make_observation
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
 from hri_env.perception.sensor import KeypointSensor, SensorConfig
+from hri_env.perception.sensor_file import sensor_model
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
-from hri_env.presets import OPERATOR_NAMES, SENSOR_PRESETS
+from hri_env.presets import OPERATOR_NAMES
 from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
@@ -60,7 +61,10 @@ class SimulationConfig:
         cycles: Task cycles of an episode (>= 1).
         operator: An operator name (``OPERATOR_NAMES``), ``motions:DIR`` or a recording
             file path.
-        sensor: ``"perfect"``, ``"nominal"`` or a :class:`SensorConfig`.
+        sensor: A sensor preset (``SENSOR_PRESETS``: ``"perfect"``, ``"nominal"``, the
+            degraded ``"dropout_90"``, ...), the path of a sensor file or a
+            :class:`SensorConfig` (:func:`~hri_env.perception.sensor_file.sensor_model`);
+            its ``frame_rate_hz`` is replaced by this configuration's.
         frame_rate_hz: Perception frames per second (one env step per frame).
         control_period_s: Executor period (5 ms in simulation; 1 ms works for FRI).
     """
@@ -82,10 +86,7 @@ class SimulationConfig:
                 f"control_period_s must be in (0, 1/frame_rate_hz = {1 / self.frame_rate_hz:g}],"
                 f" got {period!r}"
             )
-        if isinstance(self.sensor, str) and self.sensor not in SENSOR_PRESETS:
-            raise ValueError(
-                f"unknown sensor {self.sensor!r}: expected one of {', '.join(SENSOR_PRESETS)}"
-            )
+        sensor_model(self.sensor)  # a bad preset name or sensor file fails here
 
     @property
     def frame_period_s(self) -> float:
@@ -103,11 +104,8 @@ class SimulationConfig:
         return self.sensor_config().latency_s + self.frame_period_s
 
     def sensor_config(self) -> SensorConfig:
-        """The sensor settings, at this configuration's frame rate."""
-        base = self.sensor
-        if isinstance(base, str):
-            base = SensorConfig.perfect() if base == "perfect" else SensorConfig.nominal()
-        return replace(base, frame_rate_hz=self.frame_rate_hz)
+        """The sensor settings, at this configuration's frame rate (a file is read again)."""
+        return replace(sensor_model(self.sensor), frame_rate_hz=self.frame_rate_hz)
 
 
 @dataclass(frozen=True, eq=False)

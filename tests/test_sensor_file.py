@@ -1,0 +1,185 @@
+"""Sensor files: the format, the presets, and ``--sensor FILE`` wherever a sensor is taken."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from hri_env import resources
+from hri_env.bench.runner import BenchmarkConfig
+from hri_env.config import ConfigError
+from hri_env.keypoints import COCO18, COCO18_INDEX
+from hri_env.perception.sensor import SensorConfig
+from hri_env.perception.sensor_file import (
+    BUILT_IN,
+    SENSOR_FILE_KEYS,
+    load_sensor_file,
+    parse_sensor_data,
+    preset_path,
+    sensor_fields,
+    sensor_model,
+)
+from hri_env.presets import SENSOR_PRESETS
+from hri_env.sim.cell_sim import SimulationConfig
+
+NOMINAL = SensorConfig.nominal()
+
+
+def write(folder: Path, text: str, name: str = "sensor.toml") -> Path:
+    path = folder / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# --- the format ------------------------------------------------------------------------
+
+
+def test_a_file_without_keys_is_the_nominal_sensor(tmp_path):
+    assert load_sensor_file(write(tmp_path, "# nothing set\n")) == NOMINAL
+
+
+def test_a_key_overrides_that_field_only(tmp_path):
+    config = load_sensor_file(write(tmp_path, "dropout_probability = 0.99\n"))
+    assert config == dataclasses.replace(NOMINAL, dropout_probability=0.99)
+
+
+def test_every_kind_of_field_is_read(tmp_path):
+    text = (
+        "latency_s = 0\n"  # an integer for a float field
+        "pixel_noise_px = 4.5\n"
+        "occlusion = false\n"
+        "[base_confidence]\n"
+        "r_wrist = 0.5\n"
+        "l_wrist = 1\n"
+    )
+    config = load_sensor_file(write(tmp_path, text))
+    confidence = list(NOMINAL.base_confidence)
+    confidence[COCO18_INDEX["r_wrist"]] = 0.5
+    confidence[COCO18_INDEX["l_wrist"]] = 1.0
+    expected = dataclasses.replace(
+        NOMINAL,
+        latency_s=0.0,
+        pixel_noise_px=4.5,
+        occlusion=False,
+        base_confidence=tuple(confidence),
+    )
+    assert config == expected
+    assert isinstance(config.latency_s, float)
+
+
+def test_an_unknown_key_names_the_file_and_the_allowed_keys(tmp_path):
+    path = write(tmp_path, "dropout = 0.5\n")
+    with pytest.raises(ConfigError) as exc:
+        load_sensor_file(path)
+    assert exc.value.key == "dropout"
+    message = str(exc.value)
+    assert str(path) in message
+    assert f"unknown key; allowed: {', '.join(SENSOR_FILE_KEYS)}" in message
+    assert "dropout_probability" in message and "frame_rate_hz" not in message
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "message"),
+    [
+        ("dropout_probability = 1.5", "dropout_probability", "must be within [0, 1], got 1.5"),
+        ("latency_s = -0.1", "latency_s", "must be >= 0, got -0.1"),
+        ("pixel_noise_px = 'two'", "pixel_noise_px", "must be a finite number, got 'two'"),
+        ("pixel_noise_px = nan", "pixel_noise_px", "must be a finite number"),
+        ("latency_s = true", "latency_s", "must be a finite number, got True"),
+        ("occlusion = 1", "occlusion", "must be True or False, got 1"),
+        ("far_start_m = 0.0", "far_start_m", "must be > 0"),
+        ("frame_rate_hz = 15.0", "frame_rate_hz", "is set by the simulation"),
+        ("base_confidence = [0.5]", "base_confidence", "must be a table by COCO-18 keypoint"),
+        ("[base_confidence]\nr_wrist = 1.5", "base_confidence.r_wrist", "must be <= 1, got 1.5"),
+        ("[base_confidence]\nwrist = 0.5", "base_confidence.wrist", "allowed: nose, neck"),
+    ],
+)
+def test_a_bad_value_names_its_key(tmp_path, text, key, message):
+    path = write(tmp_path, text + "\n")
+    with pytest.raises(ConfigError) as exc:
+        load_sensor_file(path)
+    assert exc.value.key == key
+    assert str(exc.value).startswith(f"{path}: key '{key}': ")
+    assert message in str(exc.value)
+
+
+def test_a_missing_or_broken_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="file not found"):
+        load_sensor_file(tmp_path / "none.toml")
+    with pytest.raises(ConfigError, match="invalid TOML"):
+        load_sensor_file(write(tmp_path, "latency_s = = 1\n"))
+
+
+@pytest.mark.parametrize("name", SENSOR_PRESETS)
+def test_sensor_fields_written_back_give_the_same_sensor(name):
+    config = sensor_model(name)
+    fields = sensor_fields(config)
+    assert tuple(fields) == SENSOR_FILE_KEYS
+    assert list(fields["base_confidence"]) == list(COCO18)
+    assert parse_sensor_data(json.loads(json.dumps(fields))) == config
+
+
+# --- presets and specs -----------------------------------------------------------------
+
+
+def test_the_degraded_presets_are_the_shipped_files():
+    shipped = sorted(p.stem for p in resources.SENSOR_DIR.glob("*.toml"))
+    assert shipped == sorted(set(SENSOR_PRESETS) - set(BUILT_IN))
+    repo = Path(__file__).resolve().parents[1]
+    assert repo / "assets" / "sensors" == resources.SENSOR_DIR
+
+
+def test_the_built_in_presets_are_the_sensor_configs_own():
+    assert sensor_model("nominal") == SensorConfig.nominal()
+    assert sensor_model("perfect") == SensorConfig.perfect()
+    assert preset_path("nominal") is None
+
+
+@pytest.mark.parametrize(
+    ("name", "changes"),
+    [
+        ("dropout_50", {"dropout_probability": 0.5}),
+        ("dropout_90", {"dropout_probability": 0.9}),
+        ("dropout_99", {"dropout_probability": 0.99}),
+        ("laggy", {"latency_s": 0.15}),
+        ("noisy", {"pixel_noise_px": 6.0}),
+    ],
+)
+def test_a_degraded_preset_is_nominal_but_its_fields(name, changes):
+    assert sensor_model(name) == dataclasses.replace(NOMINAL, **changes)
+    assert load_sensor_file(preset_path(name)) == sensor_model(name)
+
+
+def test_a_spec_is_a_preset_a_file_or_a_sensor_config(tmp_path):
+    path = write(tmp_path, "latency_s = 0.1\n")
+    assert sensor_model(str(path)).latency_s == 0.1
+    config = dataclasses.replace(NOMINAL, latency_s=0.2)
+    assert sensor_model(config) is config
+    with pytest.raises(ValueError, match=r"unknown sensor 'lidar': expected a preset \(perfect, "):
+        sensor_model("lidar")
+
+
+def test_the_simulation_takes_a_sensor_file_at_its_own_frame_rate(tmp_path):
+    path = write(tmp_path, "latency_s = 0.1\ndropout_probability = 0.5\n")
+    config = SimulationConfig(sensor=str(path), frame_rate_hz=15.0)
+    expected = dataclasses.replace(
+        NOMINAL, latency_s=0.1, dropout_probability=0.5, frame_rate_hz=15.0
+    )
+    assert config.sensor_config() == expected
+    assert config.reaction_time_s == pytest.approx(0.1 + 1 / 15)
+    with pytest.raises(ConfigError, match="latency_s"):
+        SimulationConfig(sensor=str(write(tmp_path, "latency_s = -1\n", "bad.toml")))
+    with pytest.raises(ValueError, match="unknown sensor"):
+        BenchmarkConfig(sensor=str(tmp_path / "missing.toml"))
+
+
+def test_the_deployed_simulated_source_uses_the_file(tmp_path):
+    from hri_env.cell import load_cell
+    from hri_env.hardware.sim_source import SimulatedOperator
+
+    path = write(tmp_path, "dropout_probability = 0.5\n")
+    source = SimulatedOperator(load_cell(), "none", sensor=str(path))
+    assert source.sensor.config == dataclasses.replace(NOMINAL, dropout_probability=0.5)
