@@ -31,7 +31,7 @@ def parse(*argv: str) -> argparse.Namespace:
         (["--jobs", "0"], "--jobs: must be an integer >= 1, got 0"),
         (["--jobs", "two"], "--jobs: must be an integer >= 1, got 'two'"),
         (["--cycles", "-3"], "--cycles: must be an integer >= 1, got -3"),
-        (["--sensor", "lidar"], "invalid choice: 'lidar'"),
+        (["--sensor", "lidar"], "--sensor: 'lidar' is neither a sensor preset"),
     ],
 )
 def test_bad_numbers_and_choices_exit_2(argv, message, capsys):

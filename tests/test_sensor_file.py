@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 from pathlib import Path
@@ -10,6 +11,8 @@ import pytest
 
 from hri_env import resources
 from hri_env.bench.runner import BenchmarkConfig
+from hri_env.commands import audit_judge, benchmark, deploy, simulate
+from hri_env.commands.arguments import sensor_spec
 from hri_env.config import ConfigError
 from hri_env.keypoints import COCO18, COCO18_INDEX
 from hri_env.perception.sensor import SensorConfig
@@ -24,6 +27,7 @@ from hri_env.perception.sensor_file import (
 )
 from hri_env.presets import SENSOR_PRESETS
 from hri_env.sim.cell_sim import SimulationConfig
+from hri_env.training.config import parse_train_config
 
 NOMINAL = SensorConfig.nominal()
 
@@ -183,3 +187,63 @@ def test_the_deployed_simulated_source_uses_the_file(tmp_path):
     path = write(tmp_path, "dropout_probability = 0.5\n")
     source = SimulatedOperator(load_cell(), "none", sensor=str(path))
     assert source.sensor.config == dataclasses.replace(NOMINAL, dropout_probability=0.5)
+
+
+# --- command lines ---------------------------------------------------------------------
+
+
+def parser_of(module) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"hri-env {module.__name__}")
+    module.add_arguments(parser)
+    return parser
+
+
+def test_the_argument_type_takes_presets_and_valid_files(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write(tmp_path, "dropout_probability = 0.9\n")
+    assert sensor_spec("dropout_90") == "dropout_90"
+    assert sensor_spec("sensor.toml") == str(tmp_path / "sensor.toml")  # absolute
+    with pytest.raises(argparse.ArgumentTypeError, match="neither a sensor preset"):
+        sensor_spec("lidar")
+    write(tmp_path, "dropout_probability = 2\n", "bad.toml")
+    with pytest.raises(argparse.ArgumentTypeError, match="key 'dropout_probability'"):
+        sensor_spec("bad.toml")
+
+
+@pytest.mark.parametrize("module", [benchmark, simulate, deploy, audit_judge])
+def test_every_sensor_option_takes_a_file(tmp_path, module, capsys):
+    parser = parser_of(module)
+    path = write(tmp_path, "latency_s = 0.1\n")
+    assert parser.parse_args(["--sensor", str(path)]).sensor == str(path)
+    assert parser.parse_args([]).sensor == "nominal"
+    assert parser.parse_args(["--sensor", "dropout_99"]).sensor == "dropout_99"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--sensor", str(write(tmp_path, "latency = 1\n", "bad.toml"))])
+    assert "unknown key; allowed: latency_s" in capsys.readouterr().err
+    help_text = " ".join(parser.format_help().split())
+    assert "perfect, nominal, dropout_50, dropout_90, dropout_99, laggy, noisy" in help_text
+
+
+def test_a_training_config_takes_a_preset_or_a_file_beside_it(tmp_path):
+    config_path = tmp_path / "train.toml"
+    assert parse_train_config({"sensor": "laggy"}, config_path).sensor == "laggy"
+    write(tmp_path, "latency_s = 0.1\n")
+    config = parse_train_config({"sensor": "sensor.toml"}, config_path)
+    assert config.sensor == str(tmp_path / "sensor.toml")
+    assert config.env_kwargs("none")["sensor"] == config.sensor
+    write(tmp_path, "latency_s = -1\n", "bad.toml")
+    with pytest.raises(ConfigError) as exc:
+        parse_train_config({"sensor": "bad.toml"}, config_path)
+    assert exc.value.key == "sensor"
+    assert "bad.toml: key 'latency_s': must be >= 0" in str(exc.value)
+    with pytest.raises(ConfigError, match="key 'sensor': unknown sensor 'lidar'"):
+        parse_train_config({"sensor": "lidar"}, config_path)
+
+
+def test_simulate_runs_under_a_sensor_file(tmp_path, capsys):
+    path = write(tmp_path, "latency_s = 0.1\n")
+    args = ["--cycles", "1", "--operator", "none", "--json", "--sensor", str(path)]
+    assert simulate.run(parser_of(simulate).parse_args(args)) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["sensor"] == str(path)
+    assert data["judge_reaction_time_s"] == pytest.approx(0.1 + 1 / 30)

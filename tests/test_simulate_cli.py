@@ -109,7 +109,7 @@ def test_text_output(capsys):
         (["--speed", "stop"], "invalid choice: 'stop'"),
         (["--cycles", "0"], "--cycles: must be an integer >= 1, got 0"),
         (["--seed", "-1"], "--seed: must be an integer >= 0, got -1"),
-        (["--sensor", "lidar"], "invalid choice: 'lidar'"),
+        (["--sensor", "lidar"], "--sensor: 'lidar' is neither a sensor preset"),
     ],
 )
 def test_bad_arguments_exit_2(argv, message, capsys):

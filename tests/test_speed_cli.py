@@ -75,7 +75,7 @@ def test_defaults():
     [
         (["--repeats", "0"], "--repeats: must be an integer >= 1, got 0"),
         (["--cycles", "x"], "--cycles: must be an integer >= 1, got 'x'"),
-        (["--sensor", "lidar"], "invalid choice: 'lidar'"),
+        (["--sensor", "lidar"], "--sensor: 'lidar' is neither a sensor preset"),
     ],
 )
 def test_bad_numbers_exit_2(argv, message, capsys):

@@ -116,6 +116,46 @@ def seed_list(text: str) -> tuple[int, ...]:
     return tuple(seeds)
 
 
+def sensor_spec(text: str) -> str:
+    """An argparse ``type`` for ``--sensor``: a preset name, or a sensor file it validates.
+
+    A file comes back as its absolute path, so that workers, logs and a later judge of
+    the run read the same file. Only a file loads the sensor model's modules.
+    """
+    if text in SENSOR_PRESETS:
+        return text
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(
+            f"'{text}' is neither a sensor preset ({', '.join(SENSOR_PRESETS)}) nor a "
+            "sensor file (TOML)"
+        )
+    from hri_env.perception.sensor_file import load_sensor_file  # numpy: only for a file
+
+    try:
+        load_sensor_file(path)
+    except ValueError as exc:  # ConfigError: names the file and the key
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return str(path.resolve())
+
+
+def add_sensor_argument(parser: argparse.ArgumentParser, what: str = "sensor") -> None:
+    """Register ``--sensor NAME|FILE`` (default ``nominal``), see :func:`sensor_spec`.
+
+    Args:
+        parser: The command's parser.
+        what: What the sensor is for, the start of the help.
+    """
+    parser.add_argument(
+        "--sensor",
+        type=sensor_spec,
+        default="nominal",
+        metavar="NAME|FILE",
+        help=f"{what}: a preset ({', '.join(SENSOR_PRESETS)}) or a sensor file (TOML: "
+        "SensorConfig fields, the rest nominal; docs/perception.md) (default: %(default)s)",
+    )
+
+
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     """Register ``--operator``, ``--sensor`` and ``--cell``, shared by every run command."""
     parser.add_argument(
@@ -126,12 +166,7 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
         "of a folder, randomized per episode, or learned:MODEL.zip for an operator trained by "
         "hri-env train-operator (default: %(default)s)",
     )
-    parser.add_argument(
-        "--sensor",
-        choices=SENSOR_PRESETS,
-        default="nominal",
-        help="sensor preset (default: %(default)s)",
-    )
+    add_sensor_argument(parser)
     add_cell_argument(parser)
 
 

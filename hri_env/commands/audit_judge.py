@@ -17,9 +17,12 @@ import json
 import sys
 from typing import Any
 
-from hri_env.commands.arguments import add_cell_argument, display_path, positive_int
-
-SENSORS = ("nominal", "perfect")
+from hri_env.commands.arguments import (
+    add_cell_argument,
+    add_sensor_argument,
+    display_path,
+    positive_int,
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,12 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="trigger points per segment kind and command (default: %(default)s)",
     )
-    parser.add_argument(
-        "--sensor",
-        choices=SENSORS,
-        default="nominal",
-        help="sensor preset whose latency sets the reaction time (default: %(default)s)",
-    )
+    add_sensor_argument(parser, "sensor whose latency sets the reaction time")
     parser.add_argument(
         "--frame-rate-hz",
         type=float,
@@ -51,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def audit(cell_path: str | None, points: int, sensor: str, frame_rate_hz: float) -> dict[str, Any]:
     """Run the audit and return its JSON-ready summary."""
     from hri_env.cell import load_cell
-    from hri_env.perception.sensor import SensorConfig
+    from hri_env.perception.sensor_file import sensor_model
     from hri_env.robot.model import RobotModel
     from hri_env.robot.stop_audit import AUDIT_COMMANDS, audit_stops, command_label, summarize
     from hri_env.robot.stop_bound import StopBound
@@ -63,8 +61,7 @@ def audit(cell_path: str | None, points: int, sensor: str, frame_rate_hz: float)
     model = RobotModel(cell.robot.urdf_path)
     task = PickPlaceTask.from_cell(cell, model, cycles=2)
     bound = StopBound(task.timing, model, control_period_s=0.005)
-    preset = SensorConfig.perfect() if sensor == "perfect" else SensorConfig.nominal()
-    reaction_s = preset.latency_s + 1.0 / frame_rate_hz
+    reaction_s = sensor_model(sensor).latency_s + 1.0 / frame_rate_hz
     planning_s = cell.timing.planning_time_s
     results = audit_stops(
         task, bound, reaction_time_s=reaction_s, planning_time_s=planning_s, points=points

@@ -25,7 +25,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hri_env.commands.arguments import non_negative_int, positive_int
+from hri_env.commands.arguments import add_sensor_argument, non_negative_int, positive_int
 
 DEFAULT_LOG = Path("results/deploy")
 
@@ -74,7 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cycles", type=positive_int, default=20, help="task cycles (20)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="operator seed (0)")
     parser.add_argument("--operator", default="replace_object", help="simulated operator")
-    parser.add_argument("--sensor", choices=("nominal", "perfect"), default="nominal")
+    add_sensor_argument(parser, "sensor of the simulated keypoint source (sim, --dry-run)")
     parser.add_argument(
         "--missing-frames",
         type=positive_int,

@@ -24,7 +24,7 @@ from hri_env import ENV_IDS, OPERATOR_ENV_ID
 from hri_env.cell.tables import root_table, sub_table
 from hri_env.config import ConfigError, Table, read_toml
 from hri_env.model_file import ActionType
-from hri_env.presets import OPERATOR_NAMES, SENSOR_PRESETS
+from hri_env.presets import OPERATOR_NAMES
 
 DISCRETE_ALGORITHMS: tuple[str, ...] = ("A2C", "DQN", "PPO")
 """stable-baselines3 algorithms that train on the discrete env (``Discrete(3)``)."""
@@ -126,7 +126,7 @@ class TrainConfig:
         env_id: ``hri_env/IiwaCell-v2`` or ``hri_env/IiwaCellContinuous-v2``.
         env: Further keyword arguments of the env (cycles, frame_rate_hz, ...).
         cell: Cell file; None is the paper cell.
-        sensor: Sensor preset.
+        sensor: Sensor preset, or the absolute path of a sensor file.
         operators: Operators; each training episode draws one of them.
         shield: The shield the agent learns under: a policy name or file
             (``policies.load`` loads it), or ``none``.
@@ -284,7 +284,7 @@ def parse_train_config(
         env_id=env_id,
         env=_env_kwargs(env, root.raw("env", {})),
         cell=_relative_to(cell, path),
-        sensor=root.string("sensor", "nominal", choices=SENSOR_PRESETS),
+        sensor=_sensor(root, path),
         operators=tuple(operators),
         shield=_shield(root, path, cell),
         shield_mode=_shield_mode(root, action_type),
@@ -332,6 +332,21 @@ def _check_operator(table: Table, key: str, name: str) -> None:
             f"unknown operator '{name}'; allowed: {', '.join(OPERATOR_NAMES)}, motions:DIR, "
             "learned:MODEL.zip (an existing file) or a recording file",
         )
+
+
+def _sensor(root: Table, path: str | Path) -> str:
+    """The sensor: a preset, or a sensor file that loads (a relative file: beside the config)."""
+    from hri_env.perception.sensor_file import is_preset, sensor_model
+
+    name = root.string("sensor", "nominal")
+    if is_preset(name):
+        return name
+    name = _relative_to(name, path) or name
+    try:
+        sensor_model(name)
+    except ValueError as exc:  # ConfigError too: names the sensor file and its key
+        raise root.error("sensor", str(exc)) from None
+    return str(Path(name).resolve())
 
 
 def _shield(root: Table, path: str | Path, cell: str | None) -> str:
