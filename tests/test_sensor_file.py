@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from hri_env import resources
+from hri_env.bench import journal as journal_file
 from hri_env.bench.runner import BenchmarkConfig
 from hri_env.commands import audit_judge, benchmark, deploy, simulate
 from hri_env.commands.arguments import sensor_spec
@@ -247,3 +248,50 @@ def test_simulate_runs_under_a_sensor_file(tmp_path, capsys):
     data = json.loads(capsys.readouterr().out)
     assert data["sensor"] == str(path)
     assert data["judge_reaction_time_s"] == pytest.approx(0.1 + 1 / 30)
+
+
+# --- what results record ---------------------------------------------------------------
+
+
+def test_a_sweep_keys_a_sensor_file_by_its_contents(tmp_path):
+    path = write(tmp_path, "dropout_probability = 0.5\n")
+    config = BenchmarkConfig(policies=("full",), sensor=str(path))
+    journal = benchmark._journal(tmp_path, config, {"full": "full"})
+    assert journal.identity["sensor"] == journal_file.digest(path)
+    preset = dataclasses.replace(config, sensor="dropout_50")
+    assert benchmark._journal(tmp_path, preset, {"full": "full"}).identity["sensor"] == "dropout_50"
+
+
+def test_benchmark_results_record_the_file_and_its_fields(tmp_path):
+    path = write(tmp_path, "dropout_probability = 0.9\nlatency_s = 0.1\n")
+    out = tmp_path / "out"
+    argv = ["--policies", "full", "--seeds", "1", "--cycles", "1", "--jobs", "1"]
+    args = parser_of(benchmark).parse_args([*argv, "--sensor", str(path), "--out", str(out)])
+    assert benchmark.run(args) == 0
+    config = json.loads((out / "results.json").read_text())["config"]
+    assert config["sensor"] == str(path)
+    model = dataclasses.replace(NOMINAL, dropout_probability=0.9, latency_s=0.1)
+    assert config["sensor_model"] == json.loads(json.dumps(sensor_fields(model)))
+    assert parse_sensor_data(config["sensor_model"]) == model
+    assert config["judge_reaction_time_s"] == pytest.approx(0.1 + 1 / 30)
+    assert f"sensor `{path}`" in (out / "results.md").read_text()
+
+
+def test_a_dry_runs_log_records_the_file_and_its_fields(tmp_path):
+    from hri_env.hardware.dry_run import DryRunConfig, dry_run
+    from hri_env.hardware.log import read_log
+
+    path = write(tmp_path, "dropout_probability = 0.5\n")
+    config = DryRunConfig(
+        policy="full",
+        sensor=str(path),
+        cycles=1,
+        duration_s=1.0,
+        send_period_ms=10,
+        emulator_in_thread=True,
+    )
+    dry_run(config, tmp_path / "log")
+    run, _ = read_log(tmp_path / "log")
+    assert run["sensor"] == str(path)
+    model = dataclasses.replace(NOMINAL, dropout_probability=0.5)
+    assert parse_sensor_data(run["sensor_model"]) == model

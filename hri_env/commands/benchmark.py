@@ -309,13 +309,17 @@ def _backend(args: argparse.Namespace, stack: contextlib.ExitStack) -> tuple[Bac
 def _journal(out: Path, config: BenchmarkConfig, labels: dict[str, str]) -> RunJournal:
     """The sweep's ``runs.jsonl``: runs are keyed by policy, seed and these settings.
 
-    The cell and each policy (with its shield) are keyed by their files' contents, not
-    their paths: a moved checkout resumes, and an edited file runs again.
+    The cell, a sensor file and each policy (with its shield) are keyed by their files'
+    contents, not their paths: a moved checkout resumes, and an edited file runs again.
+    A sensor preset is keyed by its name.
     """
+    from hri_env.perception.sensor_file import is_preset
+
+    sensor = config.sensor if is_preset(config.sensor) else journal_file.digest(config.sensor)
     identity = {
         "operator": config.operator,
         "cell": journal_file.digest(config.cell or DEFAULT_CELL_PATH),  # load_cell's default
-        "sensor": config.sensor,
+        "sensor": sensor,
         "cycles": config.cycles,
     }
     shield = [] if config.shield == NO_SHIELD else [policy_path(config.shield)]
@@ -449,8 +453,10 @@ def _with_failures(
 def _config_document(
     config: BenchmarkConfig, labels: dict[str, str], outcome: BenchmarkOutcome, started: str
 ) -> dict[str, Any]:
+    from hri_env.perception.sensor_file import sensor_fields
     from hri_env.sim.cell_sim import SimulationConfig  # loaded only to run
 
+    simulation = SimulationConfig(sensor=config.sensor)
     sim_s = sum(float(r.metrics.get("task_time_s", 0.0)) for r in outcome.records)
     run_wall_s = sum(r.wall_time_s for r in outcome.records)
     return {
@@ -460,10 +466,11 @@ def _config_document(
         "cycles": config.cycles,
         "operator": config.operator,
         "sensor": config.sensor,
+        "sensor_model": sensor_fields(simulation.sensor_config()),
         "cell": config.cell,
         "shield": config.shield,
         "env_ids": {"discrete": DISCRETE_ENV_ID, "continuous": CONTINUOUS_ENV_ID},
-        "judge_reaction_time_s": SimulationConfig(sensor=config.sensor).reaction_time_s,
+        "judge_reaction_time_s": simulation.reaction_time_s,
         "jobs": config.jobs,
         "hri_env_version": __version__,
         "started_utc": started,

@@ -40,6 +40,7 @@ from hri_env.hardware.sim_source import (
 )
 from hri_env.hardware.task_motion import TaskMotion
 from hri_env.observation import StopData
+from hri_env.perception.sensor_file import sensor_fields
 from hri_env.policies import load
 from hri_env.policies.loading import NO_SHIELD, load_shielded, shielded
 from hri_env.policies.shield import ShieldedPolicy
@@ -67,7 +68,8 @@ class DryRunConfig:
         cell: Cell file (None: the paper cell).
         operator: Operator of the simulated source.
         seed: Seeds the operator and the sensor (as the benchmark's episode seed).
-        sensor: ``"nominal"`` or ``"perfect"``.
+        sensor: A sensor preset or the path of a sensor file (``run.json`` records it
+            and, as ``sensor_model``, its resolved fields).
         cycles: Task cycles.
         duration_s: Longest run.
         version: FRI dialect.
@@ -290,6 +292,7 @@ def dry_run(
         "operator": operator if kind == "sim" else None,
         "seed": config.seed,
         "sensor": config.sensor,
+        "sensor_model": sensor_fields(source.sensor.config),
         "cycles": config.cycles,
         "keypoints": config.keypoints,
         "keypoints_kind": kind,
