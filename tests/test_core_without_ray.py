@@ -13,7 +13,7 @@ class BlockRay:  # ray unimportable, as without the [ray] extra
         return None
 
 sys.meta_path.insert(0, BlockRay())
-from hri_env.bench import journal, ray_backend, records, runner, stats, tables, writers  # noqa: F401
+from hri_env.bench import journal, ray_backend, records, runner, writers  # noqa: F401
 from hri_env.cli import main
 status = main(['benchmark', '--policies', 'full', '--episodes', '1', '--cycles', '1',
                '--backend', 'ray', '--out', sys.argv[1]])
