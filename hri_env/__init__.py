@@ -9,12 +9,21 @@ import gymnasium as gym
 __version__ = "0.1.0"
 
 _ENVS: dict[str, str] = {
-    "IiwaCell-v2": "hri_env.envs.cell_env:IiwaCellEnv",
-    "IiwaCellContinuous-v2": "hri_env.envs.cell_env:IiwaCellContinuousEnv",
+    "IiwaCell-v3": "hri_env.envs.cell_env:IiwaCellEnv",
+    "IiwaCellContinuous-v3": "hri_env.envs.cell_env:IiwaCellContinuousEnv",
 }
 """Env name -> entry point; bump vN on any change that can change results."""
 
+_LEGACY_ENVS: dict[str, str] = {
+    "IiwaCell-v2": "hri_env.envs.cell_env:IiwaCellEnv",
+    "IiwaCellContinuous-v2": "hri_env.envs.cell_env:IiwaCellContinuousEnv",
+}
+"""Version 2 (a keypoint the tracker lost is nobody): kept for the models trained on it."""
+
 ENV_IDS: tuple[str, ...] = tuple(f"hri_env/{name}" for name in _ENVS)
+"""The robot's envs, discrete then continuous."""
+LEGACY_ENV_IDS: tuple[str, ...] = tuple(f"hri_env/{name}" for name in _LEGACY_ENVS)
+"""The version-2 ids of the same envs, discrete then continuous."""
 
 OPERATOR_ENV_ID = "hri_env/IiwaCellOperator-v1"
 """The env in which the person is the agent (``hri-env train-operator``); not in
@@ -23,7 +32,12 @@ OPERATOR_ENV_ID = "hri_env/IiwaCellOperator-v1"
 for _name, _entry_point in _ENVS.items():
     if f"hri_env/{_name}" not in gym.registry:
         gym.register(id=f"hri_env/{_name}", entry_point=_entry_point)
+for _name, _entry_point in _LEGACY_ENVS.items():
+    if f"hri_env/{_name}" not in gym.registry:
+        gym.register(
+            id=f"hri_env/{_name}", entry_point=_entry_point, kwargs={"lost_keypoints": False}
+        )
 if OPERATOR_ENV_ID not in gym.registry:
     gym.register(id=OPERATOR_ENV_ID, entry_point="hri_env.envs.operator_env:IiwaOperatorEnv")
 
-__all__ = ["ENV_IDS", "OPERATOR_ENV_ID", "__version__"]
+__all__ = ["ENV_IDS", "LEGACY_ENV_IDS", "OPERATOR_ENV_ID", "__version__"]

@@ -25,6 +25,14 @@ checker) expect 1-D vectors; the layout is fixed and named in the env metadata.
 - ``stop_travel_m`` (99,) float32: (11, 9) row-major, the matching bound on the
   path of the robot's surface near each robot keypoint until then.
 - ``time_s`` (1,) float32: seconds since reset (policies use it for hold times).
+- ``keypoint_age_s`` (12,) float32: seconds since each human keypoint was last measured
+  (the box's top when never); in envs of version 3 and later.
+
+A keypoint the tracker has lost is not "nobody there" (envs of version 3 and later,
+:class:`WorstPoints`): its rows hold the distance to the worst (closest) point of the set
+it may be in, and its closing speed the speed that set grows at plus the robot's share
+toward that point; ``visible`` stays 0. Rows of keypoints never measured, or of a person
+gone (:mod:`hri_env.perception.lost_keypoints`), hold the sentinel.
 
 Where the stop data is unknown (:meth:`StopData.unknown`), both hold the
 largest values of their boxes: a policy reading them assumes the worst.
@@ -68,6 +76,9 @@ COLUMNS: tuple[str, ...] = ROBOT_KEYPOINTS
 
 Observation = dict[str, NDArray]
 
+AGE_KEY = "keypoint_age_s"
+"""The key of the keypoints' ages (envs of version 3 and later)."""
+
 PAIR_SHAPE: tuple[int, int] = (len(ROWS), len(COLUMNS))
 
 STOP_SHAPE: tuple[int, int] = (len(OVERRIDE_LEVELS), len(COLUMNS))
@@ -77,6 +88,25 @@ STOP_KEYS: tuple[str, ...] = ("stop_time_s", "stop_travel_m")
 
 ROBOT_MOTION_KEYS: tuple[str, ...] = ("closing_speed_mps", "robot_closing_speed_mps")
 """The keys that depend on the robot keypoints' velocities."""
+
+
+@dataclass(frozen=True, eq=False)
+class WorstPoints:
+    """The worst point of each lost human keypoint's set, per robot keypoint.
+
+    Attributes:
+        distance_m: (12, 9) distance from each robot keypoint to the set's closest point;
+            NaN on rows that are not lost (tracked, never measured, or gone).
+        offset_m: (12, 9, 3) vector from the robot keypoint to that point (zero where the
+            robot keypoint is inside the set); NaN like ``distance_m``.
+        lost: (12,) rows that hold a set.
+        growth_mps: (12,) speed at which each row's set grows (its approach speed).
+    """
+
+    distance_m: NDArray
+    offset_m: NDArray
+    lost: NDArray[np.bool_]
+    growth_mps: NDArray
 
 
 @dataclass(frozen=True)
@@ -175,9 +205,14 @@ def closest_pair(
     return best, human, robot
 
 
-def observation_space() -> gym.spaces.Dict:
-    """The Gymnasium space of :func:`make_observation`'s result."""
+def observation_space(with_age: bool = True) -> gym.spaces.Dict:
+    """The Gymnasium space of :func:`make_observation`'s result.
+
+    Args:
+        with_age: Include ``keypoint_age_s`` (envs of version 3 and later).
+    """
     n_h, n_r = len(ROWS), len(COLUMNS)
+    age = {AGE_KEY: gym.spaces.Box(0.0, MAX_TIME_S, (n_h,), np.float32)} if with_age else {}
     return gym.spaces.Dict(
         {
             "distances_m": gym.spaces.Box(0.0, DISTANCE_SENTINEL_M, (n_h * n_r,), np.float32),
@@ -194,6 +229,7 @@ def observation_space() -> gym.spaces.Dict:
                 0.0, MAX_STOP_TRAVEL_M, (STOP_SHAPE[0] * STOP_SHAPE[1],), np.float32
             ),
             "time_s": gym.spaces.Box(0.0, MAX_TIME_S, (1,), np.float32),
+            **age,
         }
     )
 
@@ -206,6 +242,8 @@ def make_observation(
     robot_speed_fraction: float,
     time_s: float,
     stop: StopData | None = None,
+    lost: WorstPoints | None = None,
+    age_s: NDArray | None = None,
 ) -> Observation:
     """Build an observation from keypoints in the robot base frame.
 
@@ -219,6 +257,10 @@ def make_observation(
         robot_speed_fraction: Current path speed over the full-speed path speed.
         time_s: Seconds since reset.
         stop: The robot's stop data now; None: unknown (:meth:`StopData.unknown`).
+        lost: The worst points of the lost keypoints' sets (their rows replace the
+            sentinel); None: lost keypoints are nobody (envs of version 2).
+        age_s: (12,) seconds since each keypoint was measured (``keypoint_age_s``);
+            None: the observation has no such key (envs of version 2).
 
     Returns:
         The observation dict, every value inside :func:`observation_space`.
@@ -246,7 +288,8 @@ def make_observation(
     fraction = min(max(float(robot_speed_fraction), 0.0), 1.0)
     stop = _UNKNOWN_STOP if stop is None else stop
     if not visible.any():  # nobody tracked: every pair at the sentinel, no closing speed
-        return _observation(_FAR, visible, _STILL, _STILL, fraction, stop, time_s)
+        observation = _observation(_FAR, visible, _STILL, _STILL, fraction, stop, time_s)
+        return _with_lost(observation, lost, robot_v, age_s)
     offset = human_p[:, None, :] - robot_p[None, :, :]
     distance = np.sqrt(np.einsum("hrk,hrk->hr", offset, offset))
     if not math.isfinite(human_v.sum()):  # a keypoint without a finite velocity moves at 0
@@ -263,7 +306,37 @@ def make_observation(
     distance = np.fmin(distance, DISTANCE_SENTINEL_M, out=distance)
     for speed in (closing, robot_share):
         np.clip(speed, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS, out=speed)
-    return _observation(distance, visible, closing, robot_share, fraction, stop, time_s)
+    observation = _observation(distance, visible, closing, robot_share, fraction, stop, time_s)
+    return _with_lost(observation, lost, robot_v, age_s)
+
+
+def _with_lost(
+    observation: Observation, lost: WorstPoints | None, robot_v: NDArray, age_s: NDArray | None
+) -> Observation:
+    """``observation`` with the lost keypoints' rows and the ages (when given)."""
+    if lost is not None and lost.lost.any():
+        rows = np.flatnonzero(lost.lost)
+        offset = lost.offset_m[rows]  # (L, 9, 3), robot keypoint -> worst point
+        norm = np.linalg.norm(offset, axis=-1)
+        toward = np.einsum("lrk,rk->lr", offset, robot_v)
+        robot_share = np.divide(toward, norm, out=np.zeros_like(toward), where=norm > 0.0)
+        closing = lost.growth_mps[rows][:, None] + robot_share
+        for key, values in (
+            ("distances_m", np.minimum(lost.distance_m[rows], DISTANCE_SENTINEL_M)),
+            ("closing_speed_mps", np.clip(closing, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS)),
+            (
+                "robot_closing_speed_mps",
+                np.clip(robot_share, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS),
+            ),
+        ):
+            matrix = observation[key].reshape(PAIR_SHAPE)
+            matrix[rows] = values
+    if age_s is not None:
+        age = np.minimum(
+            np.nan_to_num(np.asarray(age_s, dtype=np.float64), nan=MAX_TIME_S), MAX_TIME_S
+        )
+        observation[AGE_KEY] = np.maximum(age, 0.0).astype(np.float32)
+    return observation
 
 
 _FAR = np.full(PAIR_SHAPE, DISTANCE_SENTINEL_M)

@@ -19,13 +19,25 @@ def _action(env_id: str, k: int):
     return [2, 1, 2, 0][k % 4]
 
 
+ALL_IDS = hri_env.ENV_IDS + hri_env.LEGACY_ENV_IDS
+
+
 def test_env_ids_are_registered():
-    assert hri_env.ENV_IDS == ("hri_env/IiwaCell-v2", "hri_env/IiwaCellContinuous-v2")
-    for env_id in hri_env.ENV_IDS:
+    assert hri_env.ENV_IDS == ("hri_env/IiwaCell-v3", "hri_env/IiwaCellContinuous-v3")
+    assert hri_env.LEGACY_ENV_IDS == ("hri_env/IiwaCell-v2", "hri_env/IiwaCellContinuous-v2")
+    for env_id in ALL_IDS:
         assert env_id in gym.registry
 
 
-@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
+def test_version_3_carries_the_ages_and_version_2_does_not():
+    v3 = gym.make("hri_env/IiwaCell-v3", **FAST)
+    v2 = gym.make("hri_env/IiwaCell-v2", **FAST)
+    assert "keypoint_age_s" in v3.observation_space.spaces
+    assert "keypoint_age_s" not in v2.observation_space.spaces
+    assert "keypoint_age_s" in v3.reset(seed=0)[0] and "keypoint_age_s" not in v2.reset(seed=0)[0]
+
+
+@pytest.mark.parametrize("env_id", ALL_IDS)
 def test_gymnasium_check_env_passes_without_warnings(env_id):
     env = gym.make(env_id, **FAST).unwrapped
     with warnings.catch_warnings():
@@ -34,7 +46,7 @@ def test_gymnasium_check_env_passes_without_warnings(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
+@pytest.mark.parametrize("env_id", ALL_IDS)
 def test_sb3_check_env_passes_without_warnings(env_id):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     env = gym.make(env_id, **FAST).unwrapped

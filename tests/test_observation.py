@@ -33,7 +33,7 @@ def test_distances_and_closing_speeds_by_hand():
     np.testing.assert_array_equal(distance[1:], DISTANCE_SENTINEL_M)
     np.testing.assert_array_equal(closing[1:], 0.0)
     assert obs["visible"].tolist() == [1] + [0] * 11
-    assert observation_space().contains(obs)
+    assert observation_space(with_age=False).contains(obs)
 
 
 def test_nobody_visible_gives_the_sentinel_everywhere():
@@ -44,7 +44,7 @@ def test_nobody_visible_gives_the_sentinel_everywhere():
     np.testing.assert_array_equal(obs["closing_speed_mps"], 0.0)
     assert not obs["visible"].any()
     assert obs["robot_speed_fraction"][0] == 1.0 and obs["time_s"][0] == 0.0
-    assert observation_space().contains(obs)
+    assert observation_space(with_age=False).contains(obs)
     obs["distances_m"][0] = 0.0  # the caller owns the arrays
     again = make_observation(np.full((12, 3), np.nan), np.zeros((12, 3)), ROBOT, ROBOT, 0.5, 1.0)
     assert again["distances_m"][0] == np.float32(DISTANCE_SENTINEL_M)
@@ -84,7 +84,7 @@ def test_infinite_velocity_of_a_visible_keypoint_stays_inside_the_space():
     velocity = np.zeros((12, 3))
     velocity[0] = [np.inf, 0.0, 0.0]
     obs = make_observation(human, velocity, np.zeros((9, 3)), np.zeros((9, 3)), 0.5, 1.0)
-    assert observation_space().contains(obs)
+    assert observation_space(with_age=False).contains(obs)
     assert np.isfinite(obs["closing_speed_mps"]).all()
 
 
@@ -102,7 +102,7 @@ def test_the_closing_speed_splits_into_the_robots_share_and_the_humans():
     hidden[3] = np.nan
     obs = make_observation(hidden, velocity, np.zeros((9, 3)), robot_v, 1.0, 0.0)
     assert (obs["robot_closing_speed_mps"].reshape(12, 9)[3] == 0.0).all()
-    assert observation_space().contains(obs)
+    assert observation_space(with_age=False).contains(obs)
 
 
 def test_stop_data_is_checked_and_unknown_is_the_worst_case():

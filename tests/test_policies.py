@@ -32,6 +32,7 @@ def observation(time_s: float = 0.0, seed: int = 0) -> dict[str, np.ndarray]:
         np.zeros((N_R, 3)),
         1.0,
         time_s,
+        age_s=np.zeros(N_H),  # every keypoint just measured (an env of version 3)
     )
 
 
@@ -128,7 +129,7 @@ def test_unknown_policy_name_lists_the_available_ones():
 
 
 def test_rule_policy_options_are_validated():
-    with pytest.raises(ValueError, match="on_missing must be one of ignore, hold"):
+    with pytest.raises(ValueError, match="on_missing must be one of worst, ignore, hold"):
         load("scenario3", on_missing="forget")  # type: ignore[arg-type]
     assert isinstance(load("scenario3", on_missing="hold"), RulePolicy)
 

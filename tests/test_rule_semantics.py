@@ -105,14 +105,15 @@ def test_nothing_visible_gives_the_default_regime():
         assert first_command(name, {}) is FULL
 
 
-def test_invisible_keypoints_are_ignored_even_with_small_distances():
+def test_invisible_keypoints_count_by_default_and_are_ignored_as_the_method_does():
     observation = obs({"neck": ("j4", 3.0)})
     observation["distances_m"].reshape(12, 9)[ROWS.index("r_wrist")] = (
-        0.05  # a bad row, but not visible
+        0.05  # a lost keypoint whose set comes within 5 cm (not visible)
     )
-    assert load("scenario4").act(observation) is FULL
+    assert load("scenario4").act(observation) is STOP  # on_missing = "worst"
+    assert load("scenario4", on_missing="ignore").act(observation) is FULL
     observation["visible"][ROWS.index("r_wrist")] = 1
-    assert load("scenario4").act(observation) is STOP
+    assert load("scenario4", on_missing="ignore").act(observation) is STOP
 
 
 # --- hold time -----------------------------------------------------------------------------

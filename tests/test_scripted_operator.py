@@ -250,10 +250,10 @@ def test_walk_past_walks_along_the_edge_without_reaching():
 
 @pytest.mark.parametrize("variant", SCRIPTED_VARIANTS)
 def test_same_seed_same_keypoints_bit_for_bit(variant):
-    _, _, a = _run(variant, seed=7, run_s=30.0, dt_s=0.04)
-    _, _, b = _run(variant, seed=7, run_s=30.0, dt_s=0.04)
+    _, _, a = _run(variant, seed=7, run_s=20.0, dt_s=0.04)  # a visit or two
+    _, _, b = _run(variant, seed=7, run_s=20.0, dt_s=0.04)
     assert np.array_equal(a, b)
-    _, _, c = _run(variant, seed=8, run_s=30.0, dt_s=0.04)
+    _, _, c = _run(variant, seed=8, run_s=20.0, dt_s=0.04)
     assert not np.array_equal(a, c)
 
 

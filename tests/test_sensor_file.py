@@ -7,6 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hri_env import resources
@@ -122,7 +123,8 @@ def test_a_missing_or_broken_file_is_a_config_error(tmp_path):
 def test_sensor_fields_written_back_give_the_same_sensor(name):
     config = sensor_model(name)
     fields = sensor_fields(config)
-    assert tuple(fields) == SENSOR_FILE_KEYS
+    never_fails = tuple(k for k in SENSOR_FILE_KEYS if k != "failure_time_s")
+    assert tuple(fields) == never_fails  # a sensor that never fails has no failure time
     assert list(fields["base_confidence"]) == list(COCO18)
     assert parse_sensor_data(json.loads(json.dumps(fields))) == config
 
@@ -295,3 +297,22 @@ def test_a_dry_runs_log_records_the_file_and_its_fields(tmp_path):
     assert run["sensor"] == str(path)
     model = dataclasses.replace(NOMINAL, dropout_probability=0.5)
     assert parse_sensor_data(run["sensor_model"]) == model
+
+
+def test_a_failure_time_reads_back_and_a_failed_sensor_queues_no_frame(tmp_path):
+    from hri_env.cell import load_cell
+    from hri_env.perception.sensor import KeypointSensor
+    from hri_env.sim.cell_sim import sensor_camera
+
+    config = load_sensor_file(write(tmp_path, "failure_time_s = 0.5\n"))
+    assert config.failure_time_s == 0.5
+    assert parse_sensor_data(sensor_fields(config)) == config
+    with pytest.raises(ConfigError, match="failure_time_s"):
+        load_sensor_file(write(tmp_path, "failure_time_s = -1.0\n"))
+    sensor = KeypointSensor(config, sensor_camera(load_cell()))
+    sensor.reset(np.random.default_rng(0))
+    person = np.full((18, 3), 1.0)
+    for k in range(30):
+        sensor.capture(k / 30, person)
+    available = sensor.pop_available(2.0)
+    assert [f.t_capture_s for f in available] == [k / 30 for k in range(15)]  # before 0.5 s

@@ -43,7 +43,7 @@ def test_shipped_configs_load():
     ("text", "key", "message"),
     [
         ("algoritm = 'PPO'", "algoritm", "unknown key; allowed: algorithm, env_id"),
-        ("algorithm = 'SAC'", "algorithm", "SAC does not train on hri_env/IiwaCell-v2"),
+        ("algorithm = 'SAC'", "algorithm", "SAC does not train on hri_env/IiwaCell-v3"),
         (
             "algorithm = 'DQN'\nenv_id = 'hri_env/IiwaCellContinuous-v2'",
             "algorithm",

@@ -44,10 +44,10 @@ from hri_env.robot.command import ActionKind, Regime, encode_action
 if TYPE_CHECKING:
     from hri_env.envs.cell_env import IiwaCellEnv
 
-DISCRETE_ENV_ID = "hri_env/IiwaCell-v2"
+DISCRETE_ENV_ID = "hri_env/IiwaCell-v3"
 """Env for policies that command a regime (``Discrete(3)``)."""
 
-CONTINUOUS_ENV_ID = "hri_env/IiwaCellContinuous-v2"
+CONTINUOUS_ENV_ID = "hri_env/IiwaCellContinuous-v3"
 """Env for policies that command a speed override in [0, 1]."""
 
 DEFAULT_POLICIES: tuple[str, ...] = (

@@ -11,7 +11,7 @@ which on a loaded machine can make it share the busy one.
   wall second, from reset to the last frame (construction is reported apart);
 - baseline: the same with operator "none" and the perfect sensor, the cheapest
   configuration; the simulation's real-time factor is also given relative to it;
-- env: ``gymnasium.make("hri_env/IiwaCell-v2")`` with the same settings driven by the
+- env: ``gymnasium.make("hri_env/IiwaCell-v3")`` with the same settings driven by the
   scenario4 rule policy (observation, policy and judge included): steps per wall second.
 
 With --profile FILE, one simulation run is profiled with cProfile (FILE gets the raw
@@ -48,7 +48,7 @@ from hri_env.robot.command import Regime
 if TYPE_CHECKING:
     from hri_env.sim.cell_sim import SimulationConfig
 
-ENV_ID = "hri_env/IiwaCell-v2"
+ENV_ID = "hri_env/IiwaCell-v3"
 ENV_POLICY = "scenario4"
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 PROFILE_TOP = 15

@@ -17,7 +17,7 @@ episode and the following ones; the only option (:data:`RESET_OPTIONS`).
 Example:
     >>> import gymnasium as gym
     >>> import hri_env
-    >>> env = gym.make("hri_env/IiwaCell-v2", cycles=1, sensor="perfect")
+    >>> env = gym.make("hri_env/IiwaCell-v3", cycles=1, sensor="perfect")
     >>> obs, info = env.reset(seed=0)
     >>> obs["distances_m"].shape  # 12 human x 9 robot keypoints, row-major
     (108,)
@@ -76,6 +76,9 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         max_episode_time_s: Truncate after this simulated time (default: 60 s per cycle).
         render_mode: None or ``"rgb_array"`` (TinyRenderer, from the overview pose).
         render_camera: ``"overview"`` or ``"sensor"``.
+        lost_keypoints: Keypoints the tracker has lost are kept as the sets they may be
+            in, and the observation carries ``keypoint_age_s`` (version 3; the ``-v2``
+            ids register False: a lost keypoint is nobody).
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012 (Gymnasium convention)
@@ -96,6 +99,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         max_episode_time_s: float | None = None,
         render_mode: str | None = None,
         render_camera: str = "overview",
+        lost_keypoints: bool = True,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -114,6 +118,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             max_episode_time_s=max_episode_time_s,
             render_mode=render_mode,
             render_camera=render_camera,
+            lost_keypoints=lost_keypoints,
         )
         self.cell = cell if isinstance(cell, CellSpec) else load_cell(cell)
         config = SimulationConfig(
@@ -122,6 +127,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             sensor=sensor,
             frame_rate_hz=frame_rate_hz,
             control_period_s=control_period_s,
+            lost_keypoints=lost_keypoints,
         )
         self.sim = CellSimulation(self.cell, config)
         if max_episode_time_s is None:
@@ -132,7 +138,9 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         self.render_mode = render_mode
         self.render_camera = render_camera
         self.metadata = {**self.metadata, "render_fps": round(frame_rate_hz)}
-        self.observation_space = cast("gym.spaces.Space[Observation]", observation_space())
+        self.observation_space = cast(
+            "gym.spaces.Space[Observation]", observation_space(with_age=lost_keypoints)
+        )
         self.action_space = self._make_action_space()
         self.frame_judge = FrameJudge(self.sim)
         self._world: Any = None
@@ -241,6 +249,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         cost_contact = judgement.cost_contact if judgement else 0.0
         return {
             "time_s": frame.t_s,
+            "sensor_fault": frame.sensor_fault,
             "cost": cost_violation + cost_contact,
             "cost_violation": cost_violation,
             "cost_contact": cost_contact,

@@ -136,7 +136,7 @@ class ContinuingTask(gym.Wrapper):
 
     Example:
         >>> import hri_env
-        >>> cell = gym.make("hri_env/IiwaCell-v2", cycles=1, operator="none", sensor="perfect")
+        >>> cell = gym.make("hri_env/IiwaCell-v3", cycles=1, operator="none", sensor="perfect")
         >>> env = ContinuingTask(cell)
         >>> _ = env.reset(seed=0)
         >>> while not any((step := env.step(2))[2:4]):  # full speed to the end
@@ -168,7 +168,7 @@ class OperatorMix(gym.Env):
     Example:
         >>> import hri_env
         >>> mix = OperatorMix(
-        ...     lambda op: gym.make("hri_env/IiwaCell-v2", operator=op, cycles=1),
+        ...     lambda op: gym.make("hri_env/IiwaCell-v3", operator=op, cycles=1),
         ...     ["lean_in", "walk_past"],
         ... )
         >>> _ = mix.reset(seed=3)

@@ -40,6 +40,7 @@ from hri_env.hardware.sim_source import (
 )
 from hri_env.hardware.task_motion import TaskMotion
 from hri_env.observation import StopData
+from hri_env.perception.lost_keypoints import lost_keypoints_for
 from hri_env.perception.sensor_file import sensor_fields
 from hri_env.policies import load
 from hri_env.policies.loading import NO_SHIELD, load_shielded, shielded
@@ -338,6 +339,7 @@ def dry_run(
         config.watchdogs,
         log=log,
         stop_data=task_stop_data(task, model, cell, config.watchdogs.max_age_s, sample_s),
+        lost_keypoints=lost_keypoints_for(cell, source.camera, source.sensor.config),
     )
     if stop_requested is not None:
         runner.stop_requested = stop_requested

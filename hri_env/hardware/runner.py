@@ -37,6 +37,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -55,12 +56,14 @@ from hri_env.observation import (
     make_observation,
 )
 from hri_env.perception.camera import PinholeCamera
+from hri_env.perception.lost_keypoints import LostKeypoints
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.policies.base import Policy, observation_keys
 from hri_env.policies.shield import ShieldedPolicy
 from hri_env.robot.command import SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
+from hri_env.type_aliases import BoolArray
 
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
 _ROBOT_STILL = np.zeros((len(ROBOT_KEYPOINTS), 3))
@@ -140,6 +143,9 @@ class DeployRunner:
             the age of the frame decided on (:func:`~hri_env.hardware.dry_run.task_stop_data`);
             None, or a robot off the task path: unknown, the worst case
             (:meth:`StopData.unknown`).
+        lost_keypoints: The sets of the keypoints the tracker has lost (as in the
+            simulation, :mod:`~hri_env.perception.lost_keypoints`); None: a lost keypoint
+            is nobody (the envs of version 2).
     """
 
     def __init__(
@@ -154,6 +160,7 @@ class DeployRunner:
         log: CycleLog | None = None,
         on_active: Callable[[float], None] | None = None,
         stop_data: Callable[[JointState, float], StopData] | None = None,
+        lost_keypoints: LostKeypoints | None = None,
     ) -> None:
         if not isinstance(client.motion, TaskMotion):
             raise TypeError("the client's motion must be a TaskMotion")
@@ -166,6 +173,9 @@ class DeployRunner:
         self.log = log
         self.on_active = on_active
         self.stop_data = stop_data
+        self.lost_keypoints = lost_keypoints
+        if lost_keypoints is not None:
+            lost_keypoints.reset()
         policy.reset()
         self.worker = PolicyWorker(policy, config.policy_deadline_s)
         self._shielded = policy if isinstance(policy, ShieldedPolicy) else None
@@ -215,8 +225,18 @@ class DeployRunner:
             return  # a capture time that went back (a new sender clock): missing
         tracker.ingest(frame)
         now = time.time() - t0
-        human_p, human_v = tracker.positions_at(max(now, frame.t_capture_s), _OBSERVED)
+        t_estimate = max(now, frame.t_capture_s)
+        human_p, human_v = tracker.positions_at(t_estimate, _OBSERVED)
         q, qdot, state = robot
+        robot_p = self.model.keypoint_positions(q)
+        lost, age = None, None
+        if self.lost_keypoints is not None:
+            tracked = cast(BoolArray, np.isfinite(human_p).all(axis=1))  # (12,)
+            self.lost_keypoints.update(
+                t_estimate, human_p, tracked, tracker.last_measured_s(_OBSERVED)
+            )
+            lost = self.lost_keypoints.worst(t_estimate, tracked, robot_p)
+            age = self.lost_keypoints.age_s(t_estimate)
         stop_data, on_task = self.stop_data, not self.motion.off_task
         stop = (
             stop_data(state, now - frame.t_capture_s)
@@ -226,11 +246,13 @@ class DeployRunner:
         observation = make_observation(
             human_p,
             human_v,
-            self.model.keypoint_positions(q),
+            robot_p,
             self.model.keypoint_velocities(q, qdot) if self._reads_robot_motion else _ROBOT_STILL,
             state.speed_fraction if state is not None else 0.0,
             max(now, 0.0),
             stop=stop,
+            lost=lost,
+            age_s=age,
         )
         policy_ns = time.perf_counter_ns()
         command = self.worker.decide(observation)

@@ -53,6 +53,7 @@ points are found more reliably than the distal limb points."""
 _BOOL_FIELDS: Final = ("field_of_view", "occlusion", "occluder_depth_at_edges", "confidence_model")
 _NON_NEGATIVE_FIELDS: Final = (
     "latency_s",
+    "failure_time_s",
     "pixel_noise_px",
     "depth_noise_per_m",
     "occlusion_margin_m",
@@ -97,6 +98,8 @@ class SensorConfig:
         dropout_probability: Chance that a seen keypoint is missed anyway.
         confidence_threshold: Detections below this confidence are dropped (0.6 in the
             method); 0 keeps everything.
+        failure_time_s: From this time on the sensor delivers no frame at all (a failed
+            camera: a fault, not "nobody there"); None: it never fails.
     """
 
     frame_rate_hz: float = 30.0
@@ -117,10 +120,13 @@ class SensorConfig:
     far_confidence_factor: float = 0.8
     dropout_probability: float = 0.02
     confidence_threshold: float = 0.6
+    failure_time_s: float | None = None
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "failure_time_s" and value is None:
+                continue
             if f.name in _BOOL_FIELDS:
                 if not isinstance(value, bool):
                     raise ValueError(f"SensorConfig.{f.name} must be True or False, got {value!r}")
@@ -138,7 +144,7 @@ class SensorConfig:
         if self.far_start_m <= 0:
             raise ValueError(f"SensorConfig.far_start_m must be > 0, got {self.far_start_m}")
         for name in _NON_NEGATIVE_FIELDS:
-            if getattr(self, name) < 0:
+            if getattr(self, name) is not None and getattr(self, name) < 0:
                 raise ValueError(f"SensorConfig.{name} must be >= 0, got {getattr(self, name)}")
         for name in _UNIT_FIELDS:
             if not _in_unit(getattr(self, name)):
@@ -337,6 +343,8 @@ class KeypointSensor:
         # leaves the random numbers of the others unchanged.
         normals = rng.standard_normal((4, NUM_KEYPOINTS))
         uniforms = rng.random(NUM_KEYPOINTS)
+        if cfg.failure_time_s is not None and t_s >= cfg.failure_time_s:
+            return self._queue_frame(t_s, np.full((NUM_KEYPOINTS, 3), np.nan), None)
 
         pc = (kp - cam.position_m) @ cam.rotation
         z = pc[:, 2]
@@ -399,21 +407,26 @@ class KeypointSensor:
         self,
         t_s: float,
         positions: FloatArray,
-        detected: BoolArray,
+        detected: BoolArray | None,
         confidence: FloatArray | None = None,
         std: FloatArray | None = None,
     ) -> KeypointFrame:
-        """Queue a captured frame and move the frame clock on (None: nothing detected)."""
+        """Queue a captured frame and move the frame clock on.
+
+        ``detected`` None: a failed sensor's capture, which is not queued (no frame ever
+        becomes available); ``confidence`` or ``std`` None: nothing detected.
+        """
         t_capture_s = float(t_s)
         frame = KeypointFrame(
             t_capture_s=t_capture_s,
             t_available_s=t_capture_s + self.config.latency_s,
             positions_m=positions,
             confidence=np.zeros(NUM_KEYPOINTS) if confidence is None else confidence,
-            detected=detected,
+            detected=np.zeros(NUM_KEYPOINTS, dtype=bool) if detected is None else detected,
             measurement_std_m=np.full(NUM_KEYPOINTS, np.nan) if std is None else std,
         )
-        self._queue.append(frame)
+        if detected is not None:
+            self._queue.append(frame)
         # This capture takes the clock tick nearest to it (callers may capture a little
         # early or late); the next one is due a period later.
         period = self._period_s

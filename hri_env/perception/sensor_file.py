@@ -131,7 +131,11 @@ def sensor_fields(config: SensorConfig) -> dict[str, Any]:
     Written as TOML it is a sensor file of the same sensor (at any frame rate); the
     benchmark records it as ``sensor_model``.
     """
-    data: dict[str, Any] = {name: getattr(config, name) for name in SENSOR_FILE_KEYS}
+    data: dict[str, Any] = {
+        name: getattr(config, name)
+        for name in SENSOR_FILE_KEYS
+        if getattr(config, name) is not None  # TOML has no null: left out is never
+    }
     data["base_confidence"] = dict(zip(COCO18, config.base_confidence, strict=True))
     return data
 

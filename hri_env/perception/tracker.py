@@ -332,6 +332,11 @@ class KeypointTracker:
             velocities[lost] = np.nan
         return positions, velocities
 
+    def last_measured_s(self, rows: NDArray[np.intp] | None = None) -> FloatArray:
+        """Per keypoint (of ``rows``; all when None), when it was last measured (-inf: never)."""
+        times = self._last_measured_s if rows is None else self._last_measured_s[rows]
+        return times.copy()
+
     def _predict_state(self, dt: float) -> None:
         """Advance every track by ``dt`` (x = F x, P = F P F^T + Q)."""
         q00, q01, q11 = self.process_noise(dt)

@@ -44,7 +44,7 @@ def load(
     name_or_path: str | Path,
     cell: CellSpec | str | Path | None = None,
     *,
-    on_missing: OnMissing = "ignore",
+    on_missing: OnMissing = "worst",
     shield: bool = True,
 ) -> Policy:
     """Load a policy by name or path.

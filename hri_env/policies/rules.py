@@ -1,7 +1,9 @@
 """Rule policies: the method's scenarios, built from policy files.
 
-Each step, a regime is *triggered* when a visible human keypoint i of one of its rules is
-strictly closer than the pair threshold T[i, j] to one of the rule's robot keypoints j. The
+Each step, a regime is *triggered* when a human keypoint i of one of its rules is strictly
+closer than the pair threshold T[i, j] to one of the rule's robot keypoints j: a visible
+keypoint by its distance, a lost one (envs of version 3) by the distance to the worst point
+of the set it may be in (``on_missing = "worst"``, the default). The
 most restrictive triggered regime is the target, the policy's default regime when nothing
 triggers. A :class:`ReleaseFilter` then lets a more restrictive target act at once and a
 less restrictive one only after it has held for ``hold_time_s``.
@@ -23,8 +25,8 @@ from hri_env.observation import COLUMNS, ROWS, Observation
 from hri_env.policies.spec import ResolvedPolicy
 from hri_env.robot.command import ActionKind, Regime
 
-OnMissing = Literal["ignore", "hold"]
-ON_MISSING: tuple[str, ...] = ("ignore", "hold")
+OnMissing = Literal["worst", "ignore", "hold"]
+ON_MISSING: tuple[str, ...] = ("worst", "ignore", "hold")
 
 TIME_TOLERANCE_S = 1.0e-6
 """Slack on hold-time comparisons, so float32 time stamps do not add a frame of delay."""
@@ -100,10 +102,13 @@ class RulePolicy:
 
     Args:
         resolved: The policy file resolved against a cell (thresholds in metres).
-        on_missing: What a keypoint that is not visible does. "ignore" (default, the
-            method): only visible keypoints count; the tracker already predicts through
-            short dropouts. "hold": a keypoint that was triggering when it disappeared
-            keeps triggering its last regime until it has been missing for the hold time.
+        on_missing: What a keypoint that is not visible does. "worst" (default, fail
+            safe): its row counts as the observation gives it, the distance to the worst
+            point of the set a lost keypoint may be in (the sentinel for nobody), and a
+            NaN counts as 0. "ignore" (the method): only visible keypoints count, so a
+            lost keypoint is nobody. "hold": as "ignore", but a keypoint that was
+            triggering when it disappeared keeps triggering its last regime until it has
+            been missing for the hold time.
         hold_time_s: Overrides the policy file's hold time.
 
     Raises:
@@ -117,7 +122,7 @@ class RulePolicy:
         self,
         resolved: ResolvedPolicy,
         *,
-        on_missing: OnMissing = "ignore",
+        on_missing: OnMissing = "worst",
         hold_time_s: float | None = None,
     ) -> None:
         if on_missing not in ON_MISSING:
@@ -161,10 +166,13 @@ class RulePolicy:
                 (fail safe).
         """
         distances, visible, time_s = _unpack(observation)
-        try:
-            masked = distances + _HIDE_M[visible]  # rows not visible -> +inf; NaN stays NaN
-        except IndexError:
-            raise ValueError("observation visible must hold 0 or 1 per keypoint") from None
+        if self.on_missing == "worst":
+            masked = distances  # every row counts; NaN stays NaN (close where watched)
+        else:
+            try:
+                masked = distances + _HIDE_M[visible]  # rows not visible -> +inf
+            except IndexError:
+                raise ValueError("observation visible must hold 0 or 1 per keypoint") from None
         # NaN compares False, so a pair that is not `beyond` is close or NaN. Regimes are
         # stacked most restrictive first, so the first such pair gives the target.
         beyond = masked >= self._limits

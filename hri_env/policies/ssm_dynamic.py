@@ -11,8 +11,10 @@ the observation says now (the method's "future work"):
   human's (``robot_closing_speed_mps``);
 - the PFL limit of the body region each human keypoint stands for.
 
-For each override level of :data:`~hri_env.observation.OVERRIDE_LEVELS` and each visible
-pair (human keypoint i, robot keypoint j) the level is admissible when
+For each override level of :data:`~hri_env.observation.OVERRIDE_LEVELS` and each pair
+(human keypoint i, robot keypoint j) of a visible keypoint or a lost one that may be near
+(its row holds the worst point of its set and the speed the set grows at, envs of version
+3) the level is admissible when
 
 - SSM: ``d_ij - h_i - r_j - margin - max(closing_ij, 0) * lookahead >= S_ij`` with
   ``S_ij = max(ISO 13855's K T, v_h T) + R_j + C + Z_d + Z_r`` (T, R_j the stop time and
@@ -26,7 +28,8 @@ pair (human keypoint i, robot keypoint j) the level is admissible when
 The override is the fastest admissible level (a stop is always admissible), held for
 ``hold_time_s`` before a faster one applies. The discrete variant (``action =
 "discrete"``) gives the fastest regime not faster than that override. Non-finite values
-on a visible row, or unknown stop data (the worst case of the boxes), give a stop.
+on a counted row (a NaN distance counts), or unknown stop data (the worst case of the
+boxes), give a stop.
 
 Example:
     >>> from hri_env.cell import load_cell
@@ -60,6 +63,7 @@ from hri_env.config import ConfigError, read_toml
 from hri_env.keypoints import HUMAN_KEYPOINTS
 from hri_env.observation import (
     COLUMNS,
+    DISTANCE_SENTINEL_M,
     MAX_STOP_TIME_S,
     OVERRIDE_LEVELS,
     PAIR_SHAPE,
@@ -243,9 +247,12 @@ class DynamicSSMPolicy:
         distance, visible, closing, robot_closing, stop_time, travel, fraction = _unpack(
             observation
         )
-        if not visible.any():
+        # Rows that count: visible ones, and lost ones that may be near (below the sentinel,
+        # or NaN: unknown is near).
+        counted = visible | ~(distance >= DISTANCE_SENTINEL_M).all(axis=1)
+        if not counted.any():
             return 1.0
-        rows = np.nonzero(visible)[0]
+        rows = np.nonzero(counted)[0]
         pairs = (distance[rows], closing[rows], robot_closing[rows])
         if not all(np.isfinite(p).all() for p in pairs) or (stop_time >= MAX_STOP_TIME_S).any():
             return 0.0

@@ -34,21 +34,24 @@ from hri_env.human.operator import (
     reacts_to_robot,
 )
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
-from hri_env.observation import Observation, StopData, make_observation
+from hri_env.observation import Observation, StopData, WorstPoints, make_observation
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
+from hri_env.perception.lost_keypoints import lost_keypoints_for
 from hri_env.perception.sensor import KeypointSensor, SensorConfig
 from hri_env.perception.sensor_file import sensor_model
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.presets import OPERATOR_NAMES
-from hri_env.robot.command import SpeedCommand
+from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound, keypoint_links
 from hri_env.robot.task import PickPlaceTask
 from hri_env.sim.ground_truth import GroundTruth, GroundTruthSample
-from hri_env.type_aliases import FloatArray
+from hri_env.type_aliases import BoolArray, FloatArray
 
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
+SENSOR_FAULT_FRAMES = 3
+"""Frame periods past the sensor's latency without a frame after which it is a fault."""
 _FRAMES_AHEAD = 32
 """Frame ends whose operator keypoints and body parts are evaluated in one batch."""
 
@@ -67,6 +70,9 @@ class SimulationConfig:
             its ``frame_rate_hz`` is replaced by this configuration's.
         frame_rate_hz: Perception frames per second (one env step per frame).
         control_period_s: Executor period (5 ms in simulation; 1 ms works for FRI).
+        lost_keypoints: Keep the keypoints the tracker has lost as the sets they may be
+            in (:mod:`~hri_env.perception.lost_keypoints`; envs of version 3 and later);
+            False: a lost keypoint is nobody (version 2).
     """
 
     cycles: int = 20
@@ -74,6 +80,7 @@ class SimulationConfig:
     sensor: str | SensorConfig = "nominal"
     frame_rate_hz: float = 30.0
     control_period_s: float = 0.005
+    lost_keypoints: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
@@ -120,6 +127,12 @@ class FrameResult:
         robot_keypoint_velocities_mps: (9, 3) their velocities.
         human_keypoints_m: (12, 3) tracked human keypoints (observation order), NaN when lost.
         human_velocities_mps: (12, 3) their velocity estimates.
+        lost: The worst points of the lost keypoints' sets at the frame's end, or None
+            (:attr:`SimulationConfig.lost_keypoints` off).
+        keypoint_age_s: (12,) seconds since each keypoint was measured, or None (off).
+        sensor_fault: The sensor delivered no frame for longer than
+            :data:`SENSOR_FAULT_FRAMES` frame periods past its latency: a fault; the next
+            frame runs under a stop, whatever the policy commands.
         true_keypoints_m: (18, 3) the operator's true COCO-18 keypoints.
         ground_truth: Ground-truth samples of the frame (the frame's end last).
         cycles_completed: Task cycles completed so far.
@@ -139,6 +152,9 @@ class FrameResult:
     cycles_completed: int
     progress: float
     finished: bool
+    lost: WorstPoints | None = None
+    keypoint_age_s: FloatArray | None = None
+    sensor_fault: bool = False
 
 
 def operator_layout(cell: CellSpec) -> OperatorLayout:
@@ -204,6 +220,11 @@ class CellSimulation:
         self._operators: dict[str, Operator] = {str(config.operator): self.operator}
         self.sensor = KeypointSensor(config.sensor_config(), sensor_camera(cell))
         self.tracker = KeypointTracker(TrackerConfig())
+        self.lost_keypoints = (
+            lost_keypoints_for(cell, sensor_camera(cell), config.sensor_config())
+            if config.lost_keypoints
+            else None
+        )
         self.body = BodyModel(1.75)
         self.ground_truth = GroundTruth(self.model, BodyModel.names, BodyModel.regions)
         self.stop_bound = StopBound(
@@ -213,6 +234,7 @@ class CellSimulation:
         self.keypoint_links = keypoint_links(self.model, cell.robot.radii_m)
         """(9, L) the capsules each robot keypoint's stop travel is taken over."""
         self._t_s = 0.0
+        self._newest_capture_s = 0.0
         self._frame_index = 0
         self._tracked: tuple[FloatArray, FloatArray] | None = None
         self._last: FrameResult | None = None
@@ -280,6 +302,8 @@ class CellSimulation:
             frame.robot.speed_fraction,
             frame.t_s,
             stop=self.stop_data(frame.robot),
+            lost=frame.lost,
+            age_s=frame.keypoint_age_s,
         )
 
     def reset(self, rng: np.random.Generator) -> FrameResult:
@@ -292,6 +316,9 @@ class CellSimulation:
         self.body = BodyModel(self.operator.height_m)
         self.sensor.reset(rng)
         self.tracker.reset()
+        self._newest_capture_s = 0.0  # the camera streams from t = 0
+        if self.lost_keypoints is not None:
+            self.lost_keypoints.reset()
         self._ahead = {}
         state = self.executor.reset()
         self._t_s = 0.0
@@ -322,7 +349,8 @@ class CellSimulation:
         """
         if self._last is None:
             raise RuntimeError("CellSimulation.reset must be called first")
-        self.executor.set_command(command)
+        # A sensor that delivers no frames is a fault: the robot stops (as deployed).
+        self.executor.set_command(Regime.STOP if self._last.sensor_fault else command)
         self._frame_index += 1
         t_end = self._frame_index * self.config.frame_period_s
         states: list[JointState] = []
@@ -415,7 +443,14 @@ class CellSimulation:
             )
         for frame in self.sensor.pop_available(t_s):
             self.tracker.ingest(frame)
+            self._newest_capture_s = frame.t_capture_s
         self._tracked = self.tracker.positions_at(t_s, _OBSERVED)
+        if self.lost_keypoints is not None:
+            positions = self._tracked[0]
+            tracked = cast(BoolArray, np.isfinite(positions).all(axis=1))  # (12,)
+            self.lost_keypoints.update(
+                t_s, positions, tracked, self.tracker.last_measured_s(_OBSERVED)
+            )
 
     def _result(
         self,
@@ -427,6 +462,13 @@ class CellSimulation:
     ) -> FrameResult:
         assert self._tracked is not None
         task = self.task
+        lost, age = None, None
+        if self.lost_keypoints is not None:
+            tracked = cast(BoolArray, np.isfinite(self._tracked[0]).all(axis=1))  # (12,)
+            lost = self.lost_keypoints.worst(state.t_s, tracked, robot_keypoints)
+            age = self.lost_keypoints.age_s(state.t_s)
+        sensor = self.sensor.config
+        silent_s = state.t_s - self._newest_capture_s - sensor.latency_s
         return FrameResult(
             t_s=state.t_s,
             robot=state,
@@ -442,4 +484,7 @@ class CellSimulation:
             cycles_completed=task.cycles_completed(state),
             progress=task.total_progress(state),
             finished=self.executor.finished,
+            lost=lost,
+            keypoint_age_s=age,
+            sensor_fault=silent_s > SENSOR_FAULT_FRAMES * sensor.period_s + 1e-9,
         )

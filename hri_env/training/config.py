@@ -9,7 +9,7 @@ Example:
     >>> apply_overrides(data, ["cost.mode='shaping'", "cost.weight=2"], "x.toml")
     >>> config = parse_train_config(data, "x.toml")
     >>> config.cost.mode, config.cost.weight, config.env_id
-    ('shaping', 2.0, 'hri_env/IiwaCell-v2')
+    ('shaping', 2.0, 'hri_env/IiwaCell-v3')
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hri_env import ENV_IDS, OPERATOR_ENV_ID
+from hri_env import ENV_IDS, LEGACY_ENV_IDS, OPERATOR_ENV_ID
 from hri_env.cell.tables import root_table, sub_table
 from hri_env.config import ConfigError, Table, read_toml
 from hri_env.model_file import ActionType
@@ -38,6 +38,8 @@ TRAIN_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "DQN", "PPO", "SAC", "TD3")
 ENV_ACTION_TYPE: dict[str, ActionType] = {
     ENV_IDS[0]: "discrete",
     ENV_IDS[1]: "continuous",
+    LEGACY_ENV_IDS[0]: "discrete",
+    LEGACY_ENV_IDS[1]: "continuous",
     OPERATOR_ENV_ID: "operator",
 }
 """Env id -> the action type of its models (``operator``: ``hri-env train-operator``)."""
@@ -123,7 +125,7 @@ class TrainConfig:
 
     Attributes:
         algorithm: stable-baselines3 class name.
-        env_id: ``hri_env/IiwaCell-v2`` or ``hri_env/IiwaCellContinuous-v2``.
+        env_id: ``hri_env/IiwaCell-v3``, ``hri_env/IiwaCellContinuous-v3`` or their ``-v2``.
         env: Further keyword arguments of the env (cycles, frame_rate_hz, ...).
         cell: Cell file; None is the paper cell.
         sensor: Sensor preset, or the absolute path of a sensor file.
@@ -245,7 +247,7 @@ def parse_train_config(
     data: Mapping[str, Any],
     path: str | Path = "<memory>",
     *,
-    env_ids: tuple[str, ...] = ENV_IDS,
+    env_ids: tuple[str, ...] = ENV_IDS + LEGACY_ENV_IDS,
     root_keys: tuple[str, ...] = ROOT_KEYS,
 ) -> TrainConfig:
     """Validate parsed TOML into a :class:`TrainConfig`.

@@ -1,0 +1,405 @@
+"""Where a keypoint the tracker has lost may be: a reachable set that outlives detections.
+
+A keypoint that is not measured any more is not "nobody there": it is somewhere its
+last measurement, the time since and a speed bound allow. Every observed keypoint k last
+measured at ``p_k`` ``a_k`` seconds ago lies within ``v_k a_k`` of ``p_k``, where ``v_k``
+is the approach speed of ISO 13855 (:data:`APPROACH_SPEEDS_MPS`): a ball that grows
+until the keypoint is measured again (a reachable set, as SaRA bounds occluded humans).
+Two facts bound it further:
+
+- **While the person is seen** (some observed keypoint is tracked), every other keypoint,
+  measured before or not, is also within the skeleton's reach of each tracked one
+  (:func:`body_bounds_m`): the farthest of those worst points bounds it.
+- **Once the person is lost** (no observed keypoint tracked) for longer than the sensor's
+  detection time (a person in seen space is detected within it, :class:`LostConfig`),
+  they are not in seen space: they are on an unseen floor cell
+  (:class:`~hri_env.perception.floor_view.FloorView`) they could have walked to from
+  where they stepped off seen space, within ``v_k a_k`` of ``p_k``, no closer to the
+  robot's base than they were (people enter and approach the cell only through seen
+  space: its guarding), at any height a person's keypoint can have. When no such cell
+  is left they are gone; a keypoint never measured is nobody.
+
+:meth:`LostKeypoints.worst` gives, per observed keypoint and robot keypoint, the
+distance to the worst (closest) point of the keypoint's set and the direction to it
+(for the robot's share of the closing speed); tracked keypoints are not its business.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from hri_env.cell import CellSpec
+from hri_env.human.anthropometry import (
+    FOREARM_FRACTION,
+    SHOULDER_WIDTH_FRACTION,
+    UPPER_ARM_FRACTION,
+)
+from hri_env.keypoints import HUMAN_KEYPOINTS
+from hri_env.observation import WorstPoints
+from hri_env.perception.camera import PinholeCamera
+from hri_env.perception.floor_view import IN_VIEW_KEYPOINTS, FloorView
+from hri_env.perception.sensor import SensorConfig
+from hri_env.type_aliases import BoolArray, FloatArray
+
+_ARM_POINTS: Final = frozenset({"r_elbow", "r_wrist", "l_elbow", "l_wrist"})
+APPROACH_SPEEDS_MPS: Final = np.array(
+    [2.0 if name in _ARM_POINTS else 1.6 for name in HUMAN_KEYPOINTS]
+)
+"""Per observed keypoint, ISO 13855's approach speed K: 2.0 m/s for the hands and arms,
+1.6 m/s for the body (walking)."""
+TALLEST_M: Final = 2.0
+"""Stature the body bounds are taken at (the cells' operators are at most 1.95 m)."""
+_LINKS: Final = (
+    ("neck", "nose", 0.15),  # shoulder level 0.818 H to the nose, 0.06 H in front
+    ("nose", "r_eye", 0.04),
+    ("nose", "l_eye", 0.04),
+    ("nose", "r_ear", 0.09),
+    ("nose", "l_ear", 0.09),
+    ("neck", "r_shoulder", SHOULDER_WIDTH_FRACTION / 2),
+    ("neck", "l_shoulder", SHOULDER_WIDTH_FRACTION / 2),
+    ("r_shoulder", "r_elbow", UPPER_ARM_FRACTION),
+    ("l_shoulder", "l_elbow", UPPER_ARM_FRACTION),
+    ("r_elbow", "r_wrist", FOREARM_FRACTION),
+    ("l_elbow", "l_wrist", FOREARM_FRACTION),
+)
+"""The observed keypoints' skeleton: links and their lengths as fractions of stature
+(anthropometry's segment fractions; the head's from its keypoint offsets, rounded up)."""
+_SLACK: Final = 1.1
+
+
+def body_bounds_m(stature_m: float = TALLEST_M) -> FloatArray:
+    """(12, 12) bound on the distance between two observed keypoints of one person.
+
+    The shortest path between them along the skeleton's links (no segment stretches),
+    with 10 % slack.
+
+    Example:
+        >>> d = body_bounds_m()
+        >>> i, j = HUMAN_KEYPOINTS.index("r_wrist"), HUMAN_KEYPOINTS.index("l_wrist")
+        >>> round(float(d[i, j]), 2)  # arm span of a 2 m person, with the slack
+        2.03
+    """
+    n = len(HUMAN_KEYPOINTS)
+    bound = np.full((n, n), np.inf)
+    np.fill_diagonal(bound, 0.0)
+    for a, b, fraction in _LINKS:
+        i, j = HUMAN_KEYPOINTS.index(a), HUMAN_KEYPOINTS.index(b)
+        bound[i, j] = bound[j, i] = fraction * stature_m * _SLACK
+    for k in range(n):  # Floyd-Warshall
+        bound = np.minimum(bound, bound[:, k : k + 1] + bound[k : k + 1, :])
+    return bound
+
+
+KEYPOINT_HEIGHT_RANGE_M: Final = (0.0, 2.5)
+"""Heights above the floor a person's keypoint can have (a raised wrist of a tall person)."""
+MISS_PROBABILITY: Final = 1e-6
+"""A person in seen space goes undetected for the detection time with at most this chance."""
+
+
+@dataclass(frozen=True)
+class LostConfig:
+    """Bounds of a lost keypoint's whereabouts.
+
+    Attributes:
+        detection_time_s: A person standing in seen space is detected within this time
+            (the sensor's latency plus enough frames that a detection is all but certain:
+            :meth:`for_sensor`). Until then a lost person may still be in seen space.
+        approach_speeds_mps: (12,) per observed keypoint, the speed its set grows at.
+    """
+
+    detection_time_s: float
+    approach_speeds_mps: tuple[float, ...] = tuple(APPROACH_SPEEDS_MPS.tolist())
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.detection_time_s) and self.detection_time_s >= 0.0):
+            raise ValueError(
+                f"LostConfig.detection_time_s must be a finite number >= 0, "
+                f"got {self.detection_time_s!r}"
+            )
+        speeds = self.approach_speeds_mps
+        if len(speeds) != len(HUMAN_KEYPOINTS) or not all(
+            math.isfinite(v) and v > 0.0 for v in speeds
+        ):
+            raise ValueError(
+                f"LostConfig.approach_speeds_mps must be {len(HUMAN_KEYPOINTS)} speeds > 0, "
+                f"got {speeds!r}"
+            )
+
+    @classmethod
+    def for_sensor(
+        cls, latency_s: float, frame_rate_hz: float, dropout_probability: float
+    ) -> LostConfig:
+        """The detection time of a sensor: latency plus the frames it may miss a person for.
+
+        A person in view shows at least :data:`IN_VIEW_KEYPOINTS` keypoints, each missed
+        with ``dropout_probability``; the frames until all of them were missed in a row
+        with at most :data:`MISS_PROBABILITY` chance, and one more for the capture.
+
+        Example:
+            >>> round(LostConfig.for_sensor(0.067, 30.0, 0.02).detection_time_s, 3)
+            0.134
+            >>> round(LostConfig.for_sensor(0.067, 30.0, 0.9).detection_time_s, 2)
+            0.83
+        """
+        frames: float
+        if dropout_probability <= 0.0:
+            frames = 1
+        elif dropout_probability >= 1.0:
+            frames = math.inf
+        else:
+            per_frame = IN_VIEW_KEYPOINTS * math.log(dropout_probability)
+            frames = 1 + max(math.ceil(math.log(MISS_PROBABILITY) / per_frame), 1)
+        detection = latency_s + frames / frame_rate_hz
+        return cls(detection_time_s=min(detection, 1.0e6))
+
+
+class LostKeypoints:
+    """The reachable sets of the observed keypoints the tracker has lost.
+
+    Args:
+        config: Speeds, body span and the sensor's detection time.
+        view: The layout's seen and unseen floor; None when the cell has no such model
+            (a lost person is then kept as the growing balls, never dropped).
+        floor_z_m: Height of the floor (for the unseen cells' height range).
+    """
+
+    def __init__(self, config: LostConfig, view: FloorView | None, floor_z_m: float) -> None:
+        self.config = config
+        self.view = view
+        self._speeds = np.asarray(config.approach_speeds_mps, dtype=float)
+        self._body = body_bounds_m()
+        z0, z1 = KEYPOINT_HEIGHT_RANGE_M
+        self._z_range = (floor_z_m + z0, floor_z_m + z1)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every measurement (a new episode)."""
+        n = len(HUMAN_KEYPOINTS)
+        self._last_m = np.full((n, 3), np.nan)
+        self._last_s = np.full(n, -np.inf)
+        self._person_seen_s = -np.inf
+        self._exit: _ExitCells | None = None
+
+    def update(
+        self, t_s: float, positions_m: FloatArray, tracked: BoolArray, measured_s: FloatArray
+    ) -> None:
+        """Note the keypoints tracked at ``t_s``.
+
+        Args:
+            t_s: Now.
+            positions_m: (12, 3) the tracker's estimates (rows of tracked keypoints count).
+            tracked: (12,) the keypoints the tracker tracks now.
+            measured_s: (12,) when each keypoint was last measured (-inf: never). A lost
+                keypoint's set grows from then, around its last tracked estimate.
+        """
+        self._last_s = np.array(measured_s, dtype=float)
+        if tracked.any():
+            self._last_m[tracked] = positions_m[tracked]
+            # The person was last seen at their latest measurement (a track coasts on).
+            self._person_seen_s = float(self._last_s[tracked].max())
+
+    def age_s(self, t_s: float) -> FloatArray:
+        """(12,) seconds since each keypoint was last tracked (inf: never)."""
+        return t_s - self._last_s
+
+    def worst(self, t_s: float, tracked: BoolArray, robot_m: FloatArray) -> WorstPoints:
+        """The worst point of each lost keypoint's set, seen from each robot keypoint.
+
+        Args:
+            t_s: Now (not before the last :meth:`update`).
+            tracked: (12,) the keypoints tracked now (their rows are not lost).
+            robot_m: (R, 3) robot keypoints.
+        """
+        n, r = len(HUMAN_KEYPOINTS), len(robot_m)
+        distance = np.full((n, r), np.nan)
+        offset = np.full((n, r, 3), np.nan)
+        measured = np.isfinite(self._last_s)
+        if tracked.any():  # the person is seen: every other keypoint is within the body span
+            lost = ~tracked
+            radius = self._speeds * (t_s - self._last_s)
+            own = lost & measured
+            if own.any():
+                self._balls(own, self._last_m, radius, robot_m, distance, offset)
+            self._bounded_by_body(lost, tracked, robot_m, distance, offset)
+            return WorstPoints(distance, offset, lost, self._speeds)
+        lost = measured.copy()
+        if not lost.any():
+            return WorstPoints(distance, offset, lost, self._speeds)
+        radius = self._speeds * (t_s - self._last_s)
+        if t_s - self._person_seen_s <= self.config.detection_time_s or self.view is None:
+            self._balls(lost, self._last_m, radius, robot_m, distance, offset)
+        elif not self._unseen_cells(lost, radius, robot_m, distance, offset):
+            lost[:] = False  # no unseen cell they could be on: gone (or never there)
+        return WorstPoints(distance, offset, lost, self._speeds)
+
+    @staticmethod
+    def _balls(
+        rows: BoolArray,
+        centres_m: FloatArray,
+        radius_m: FloatArray,
+        robot_m: FloatArray,
+        distance: FloatArray,
+        offset: FloatArray,
+    ) -> None:
+        """Write the worst points of balls around ``centres_m`` into the ``rows``."""
+        to_centre = centres_m[rows][:, None, :] - robot_m[None, :, :]
+        centre_distance = np.linalg.norm(to_centre, axis=-1)
+        worst = np.maximum(centre_distance - radius_m[rows][:, None], 0.0)
+        scale = np.divide(worst, centre_distance, out=np.zeros_like(worst), where=worst > 0)
+        distance[rows] = worst
+        offset[rows] = to_centre * scale[..., None]
+
+    def _bounded_by_body(
+        self,
+        lost: BoolArray,
+        tracked: BoolArray,
+        robot_m: FloatArray,
+        distance: FloatArray,
+        offset: FloatArray,
+    ) -> None:
+        """Raise the lost rows' worst distances to the body bounds around tracked keypoints.
+
+        A lost keypoint k lies within :func:`body_bounds_m` ``[k, j]`` of every tracked
+        keypoint j (and in its own ball, when it was measured), so the farthest of those
+        worst points bounds it.
+        """
+        anchors = self._last_m[tracked]
+        columns = np.arange(len(robot_m))
+        every = np.ones(len(anchors), dtype=bool)
+        for k in np.flatnonzero(lost):
+            ball_d = np.empty((len(anchors), len(robot_m)))
+            ball_o = np.empty((len(anchors), len(robot_m), 3))
+            self._balls(every, anchors, self._body[k, tracked], robot_m, ball_d, ball_o)
+            farthest = ball_d.argmax(axis=0)
+            body_d, body_o = ball_d[farthest, columns], ball_o[farthest, columns]
+            own = np.where(np.isnan(distance[k]), -np.inf, distance[k])
+            farther = body_d > own
+            distance[k] = np.where(farther, body_d, own)
+            offset[k] = np.where(farther[:, None], body_o, offset[k])
+
+    def _unseen_cells(
+        self,
+        lost: BoolArray,
+        radius_m: FloatArray,
+        robot_m: FloatArray,
+        distance: FloatArray,
+        offset: FloatArray,
+    ) -> bool:
+        """Write the lost rows' worst points over the unseen cells the person can be on.
+
+        One set for the person: the unseen cells they can be on (:meth:`_exit_cells`)
+        within the largest keypoint ball of where they were last seen; every lost row gets
+        its worst point (the keypoints' heights over a cell are unknown). False when there
+        is no such cell. ``robot_m[0]`` is the robot's base.
+        """
+        view = self.view
+        assert view is not None
+        # Where the person was last seen: the keypoints measured up to the detection
+        # time before that (older ones were superseded by later sightings).
+        recent = lost & (self._person_seen_s - self._last_s <= self.config.detection_time_s)
+        last = np.flatnonzero(recent)
+        cells = self._exit_cells(last, robot_m[0, :2])
+        radius = float(radius_m[last].max())
+        count = int(np.searchsorted(cells.reach_m, radius, side="right"))
+        if count == 0:
+            return False
+        # The closest point of the set to a point outside it is on the set's border: the
+        # region's own, or the rim the growing ball cuts.
+        rim = cells.reach_m[:count] > radius - 1.5 * view.cell_m
+        near = cells.centres_m[:count][cells.border[:count] | rim]
+        horizontal = near[:, None, :] - robot_m[None, :, :2]  # (N, R, 2)
+        z_low, z_high = self._z_range
+        dz = np.clip(robot_m[:, 2], z_low, z_high) - robot_m[:, 2]  # (R,)
+        squared = np.einsum("nrc,nrc->nr", horizontal, horizontal) + dz * dz
+        best = squared.argmin(axis=0)
+        columns = np.arange(len(robot_m))
+        # A person anywhere on the cell: its centre's distance less half its diagonal.
+        half_diagonal = view.cell_m * math.sqrt(0.5)
+        worst = np.maximum(np.sqrt(squared[best, columns]) - half_diagonal, 0.0)
+        step = horizontal[best, columns]
+        i, j, on = view.cells_of(robot_m)
+        over = on & (cells.reach_grid_m[i, j] <= radius)  # a robot point above the set
+        worst[over], step[over] = 0.0, 0.0
+        rows = np.flatnonzero(lost)
+        distance[rows] = worst
+        offset[rows, :, :2] = step
+        offset[rows, :, 2] = np.where(over, 0.0, dz)
+        return True
+
+    def _exit_cells(self, rows: NDArray[np.intp], origin_xy_m: FloatArray) -> _ExitCells:
+        """The unseen cells the person can be on, once per loss, by reach from their exit.
+
+        They stepped off seen space within the distance a keypoint covers from its last
+        measurement until the detection time ran out, and are no closer to the robot's
+        base than their closest keypoint was, less that distance (they do not approach
+        unseen: the cell's guarding, ``floor_view``).
+        """
+        view = self.view
+        assert view is not None
+        key = float(self._person_seen_s)
+        if self._exit is None or self._exit.key != key:
+            radii = self._speeds[rows] * (
+                self._person_seen_s - self._last_s[rows] + self.config.detection_time_s
+            )
+            exits = self._last_m[rows, :2]
+            from_base = np.linalg.norm(exits - np.asarray(origin_xy_m)[:2], axis=1)
+            mask = view.reachable_unseen(
+                exits, radii, origin_xy_m, float((from_base - radii).min())
+            )
+            step = view.centres_m[:, :, None, :] - exits[None, None, :, :]
+            reach = np.sqrt(np.einsum("ijkc,ijkc->ijk", step, step)).min(axis=2)
+            reach_grid = np.where(mask, reach, np.inf)
+            border = mask & ~ndimage.binary_erosion(mask, np.ones((3, 3), dtype=bool))
+            order = np.argsort(reach[mask], kind="stable")
+            self._exit = _ExitCells(
+                key,
+                view.centres_m[mask][order],
+                reach[mask][order],
+                border[mask][order],
+                reach_grid,
+            )
+        return self._exit
+
+
+@dataclass(frozen=True, eq=False)
+class _ExitCells:
+    """The unseen cells a lost person can be on, sorted by reach from where they left.
+
+    Attributes:
+        key: The loss they belong to (when the person was last seen).
+        centres_m: (N, 2) the cells' centres, nearest to the exit first.
+        reach_m: (N,) each cell's distance from the nearest exit point (sorted).
+        border: (N,) cells with a neighbour outside the set.
+        reach_grid_m: (nx, ny) the same reach per grid cell, inf off the set.
+    """
+
+    key: float
+    centres_m: FloatArray
+    reach_m: FloatArray
+    border: BoolArray
+    reach_grid_m: FloatArray
+
+
+def lost_keypoints_for(
+    cell: CellSpec, camera: PinholeCamera, sensor: SensorConfig
+) -> LostKeypoints:
+    """The lost-keypoint sets of a cell seen by ``camera`` through ``sensor``."""
+    layout = cell.layout
+    view = FloorView(
+        camera,
+        layout.floor_z_m,
+        layout.table.x_range_m,
+        layout.table.y_range_m,
+        field_of_view=sensor.field_of_view,
+        border_px=sensor.border_margin_px if sensor.confidence_model else 0.0,
+    )
+    limits = LostConfig.for_sensor(
+        sensor.latency_s, sensor.frame_rate_hz, sensor.dropout_probability
+    )
+    return LostKeypoints(limits, view, layout.floor_z_m)
