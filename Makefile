@@ -33,7 +33,8 @@ test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 	$(BIN)/ruff check .
 
-# The tests of the optional stacks: local Ray clusters, rl-zoo3, SB3 training runs.
+# Integration runs of the optional stacks: local Ray clusters, rl-zoo3, SB3 training,
+# real-time FRI and deploy sessions (one dry run stays in make test).
 test-extras: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m extras
 

@@ -45,6 +45,7 @@ def _emulator(port: int, duration_s: float) -> subprocess.Popen:
     )  # fmt: skip
 
 
+@pytest.mark.extras
 def test_deploy_against_the_emulator_command_then_report(tmp_path, capsys):
     port = free_port()
     emulator = _emulator(port, 9.0)
@@ -75,6 +76,7 @@ def test_deploy_against_the_emulator_command_then_report(tmp_path, capsys):
     assert json.loads((tmp_path / "summary.json").read_text())["row"] == row
 
 
+@pytest.mark.extras
 def test_deploy_from_a_replayed_recording_is_not_judged(tmp_path, capsys, paper_cell):
     from hri_env.hardware.sim_source import SimulatedOperator
 

@@ -141,6 +141,7 @@ def test_policy_worker_deadline_and_failures(paper_cell):
         PolicyWorker(Nonsense(9)).decide(observation)
 
 
+@pytest.mark.extras
 def test_dry_run_of_a_model_trained_under_a_shield_names_that_shield(tmp_path):
     """The shipped model carries ssm_dynamic: the run's file and summary say so."""
     pytest.importorskip("stable_baselines3")
@@ -155,6 +156,7 @@ def test_dry_run_of_a_model_trained_under_a_shield_names_that_shield(tmp_path):
     assert summarize_log(tmp_path)["shield"] == "ssm_dynamic"
 
 
+@pytest.mark.extras
 def test_dry_run_under_a_shield_sends_the_shielded_commands_and_counts_them(tmp_path):
     """full under the constant reduced policy as shield: every decision is overridden."""
     from hri_env.hardware.summary import summarize_log
@@ -191,6 +193,7 @@ class _Reads:
         return Regime.FULL
 
 
+@pytest.mark.extras
 @pytest.mark.parametrize("keys", [None, frozenset({"distances_m", "visible", "time_s"})])
 def test_the_runner_skips_what_no_key_the_policy_reads_needs(tmp_path, keys):
     """A rule reads distances only: no stop data, no robot velocities (about 0.4 ms cold)."""
@@ -267,6 +270,7 @@ def _delayed_from(first: int, seen: dict):
     return frames
 
 
+@pytest.mark.extras
 @pytest.mark.parametrize(
     ("fault", "reason"),
     [
@@ -295,6 +299,7 @@ def _mangled(index: int, data: bytes) -> list[bytes]:
     return [data]
 
 
+@pytest.mark.extras
 def test_malformed_nan_and_duplicated_frames_are_missing_not_a_stop(tmp_path):
     session = dry_run(_config(), tmp_path, frame_filter=_mangled)
     assert session.outcome.stop_reason is None, session.outcome.events
@@ -319,6 +324,7 @@ def test_reordered_frames_are_dropped(tmp_path):
     assert session.outcome.decisions >= 50
 
 
+@pytest.mark.extras
 def test_hanging_policy_stops_in_time(tmp_path, paper_cell):
     policy = _Hangs(40)
     seen: dict = {}
@@ -336,6 +342,7 @@ def test_hanging_policy_stops_in_time(tmp_path, paper_cell):
     _assert_stopped_in_time(tmp_path, seen["t"], paper_cell.timing.reaction_time_s)
 
 
+@pytest.mark.extras
 def test_stop_request_stops_then_exits(tmp_path, paper_cell):
     stop = threading.Event()
     seen: dict = {}

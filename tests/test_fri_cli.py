@@ -18,6 +18,7 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
+@pytest.mark.extras
 def test_emulator_and_client_commands_run_a_session(capsys):
     port = free_port()
     client = subprocess.Popen(
@@ -46,6 +47,7 @@ def test_emulator_and_client_commands_run_a_session(capsys):
     assert "IDLE" in out  # the emulator ended the session
 
 
+@pytest.mark.extras
 def test_bench_command_writes_results_and_a_plot(tmp_path, capsys):
     status = main(
         ["fri-bench", "--duration", "1.5", "--send-period-ms", "5", "--fuzz", "20000",

@@ -375,6 +375,7 @@ def test_faults_are_seeded_and_independent():
     )
 
 
+@pytest.mark.extras
 def test_real_time_threads_reach_commanding_active(model, cell, home):
     emulator, client = make_pair(model, cell, home, period_ms=5, timeout_s=0.2)
     with emulator, client:
