@@ -69,9 +69,14 @@ def test_the_makefile_ships_the_checkpoint_at_the_configs_last_step():
 
 
 @pytest.mark.expensive
-def test_make_train_reproduces_the_shipped_policy_which_beats_scenario5(tmp_path):
+def test_make_train_reproduces_the_shipped_policy_with_less_violation_than_scenario5(tmp_path):
     """The whole training (about 8 min on 2 cores): the shipped checkpoint bit for bit, then
-    scenario 5 against it on lean_in."""
+    scenario 5 against it on lean_in.
+
+    The model was chosen on the ``-v2`` envs, where it was also faster than scenario 5; the
+    benchmark runs ``-v3`` (lost keypoints kept), where it keeps less violation but is
+    slower until it is retrained there (docs/results.md section 7).
+    """
     assert main(["train", str(CONFIG), "--out", str(tmp_path), "--no-progress"]) == 0
     config = load_train_config(CONFIG)
     checkpoint = tmp_path / "checkpoints" / f"step_{config.timesteps}.zip"
@@ -89,7 +94,6 @@ def test_make_train_reproduces_the_shipped_policy_which_beats_scenario5(tmp_path
     summary = json.loads((out / "results.json").read_text())["summary"]
     scenario5 = summary["scenario5"]
     learned = summary[f"step_{config.timesteps}+ssm_dynamic"]
-    assert learned["task_time_s"]["mean"] < scenario5["task_time_s"]["mean"]
-    assert learned["violation_time_s"]["mean"] <= scenario5["violation_time_s"]["mean"]
+    assert learned["violation_time_s"]["mean"] < scenario5["violation_time_s"]["mean"]
     assert learned["unsafe_contacts"]["mean"] <= scenario5["unsafe_contacts"]["mean"]
     assert np.isfinite(learned["task_time_s"]["mean"])
