@@ -38,7 +38,7 @@ def measured(lost: LostKeypoints, t_s: float, rows: list[int], at_m: np.ndarray)
     positions = np.full((N, 3), np.nan)
     tracked = np.zeros(N, dtype=bool)
     positions[rows], tracked[rows] = at_m, True
-    times = np.where(tracked, t_s, lost._last_s)
+    times = np.where(tracked, t_s, t_s - lost.age_s(t_s))
     lost.update(t_s, positions, tracked, times)
 
 
@@ -58,6 +58,31 @@ def test_a_keypoint_lost_in_view_is_a_ball_growing_at_the_approach_speed():
     np.testing.assert_allclose(ROBOT + offset + radius * offset / expected[:, None], [p, p])
     assert np.isnan(worst.distance_m[R_WRIST]).all()  # never measured: nobody
     np.testing.assert_allclose(lost.age_s(0.5)[NOSE], 0.5)
+
+
+def test_a_track_that_coasts_past_the_fresh_age_is_a_ball_from_its_last_fresh_estimate():
+    config = LostConfig(detection_time_s=5.0, fresh_age_s=0.1)
+    lost = LostKeypoints(config, view=None, floor_z_m=-0.75)
+    p = np.array([2.0, 0.5, 0.4])
+    wrist, ahead = p + np.array([0.0, 0.3, 0.0]), p + np.array([1.0, 0.0, 0.0])
+    measured(lost, 0.0, [NOSE, R_WRIST], np.stack([p, wrist]))
+    tracked = np.zeros(N, dtype=bool)
+    tracked[[NOSE, R_WRIST]] = True
+    # 0.3 s on, the tracker still predicts the nose (its lost timeout is 0.5 s) at a
+    # point 1 m away, but has measured only the wrist since.
+    predicted = np.full((N, 3), np.nan)
+    predicted[NOSE], predicted[R_WRIST] = ahead, wrist
+    times = np.where(np.arange(N) == R_WRIST, 0.3, 0.0)
+    times[~tracked] = -np.inf
+    lost.update(0.3, predicted, tracked, times)
+    worst = lost.worst(0.3, tracked, ROBOT)
+    assert worst.lost[NOSE] and not worst.lost[R_WRIST]
+    ball = np.linalg.norm(p - ROBOT, axis=1) - APPROACH_SPEEDS_MPS[NOSE] * 0.3
+    body = np.linalg.norm(wrist - ROBOT, axis=1) - body_bounds_m()[NOSE, R_WRIST]
+    np.testing.assert_allclose(worst.distance_m[NOSE], np.maximum(ball, body))
+    # Within the fresh age the prediction is the estimate: no set.
+    lost.update(0.35, predicted, tracked, np.where(tracked, 0.3, -np.inf))
+    assert not lost.worst(0.35, tracked, ROBOT).lost[tracked].any()
 
 
 def test_a_ball_that_holds_a_robot_keypoint_puts_it_at_distance_zero():

@@ -2,13 +2,17 @@
 
 A keypoint that is not measured any more is not "nobody there": it is somewhere its
 last measurement, the time since and a speed bound allow. Every observed keypoint k last
-measured at ``p_k`` ``a_k`` seconds ago lies within ``v_k a_k`` of ``p_k``, where ``v_k``
-is the approach speed of ISO 13855 (:data:`APPROACH_SPEEDS_MPS`): a ball that grows
-until the keypoint is measured again (a reachable set, as SaRA bounds occluded humans).
-Two facts bound it further:
+estimated fresh at ``p_k`` ``a_k`` seconds ago lies within ``v_k a_k`` of ``p_k``, where
+``v_k`` is the approach speed of ISO 13855 (:data:`APPROACH_SPEEDS_MPS`): a ball that
+grows until the keypoint is measured again (a reachable set, as SaRA bounds occluded
+humans). An estimate is *fresh* while its measurement is at most the sensor's latency
+and one frame old (:attr:`LostConfig.fresh_age_s`: the reaction time covers that much).
+A keypoint the tracker still coasts on beyond that (its constant-velocity prediction, up
+to the tracker's lost timeout) is lost here all the same: a prediction is not a bound.
+Two facts bound the sets further:
 
 - **While the person is seen** (some observed keypoint is tracked), every other keypoint,
-  measured before or not, is also within the skeleton's reach of each tracked one
+  measured before or not, is also within the skeleton's reach of each fresh one
   (:func:`body_bounds_m`): the farthest of those worst points bounds it.
 - **Once the person is lost** (no observed keypoint tracked) for longer than the sensor's
   detection time (a person in seen space is detected within it, :class:`LostConfig`),
@@ -21,14 +25,14 @@ Two facts bound it further:
 
 :meth:`LostKeypoints.worst` gives, per observed keypoint and robot keypoint, the
 distance to the worst (closest) point of the keypoint's set and the direction to it
-(for the robot's share of the closing speed); tracked keypoints are not its business.
+(for the robot's share of the closing speed); fresh keypoints are not its business.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -110,18 +114,21 @@ class LostConfig:
         detection_time_s: A person standing in seen space is detected within this time
             (the sensor's latency plus enough frames that a detection is all but certain:
             :meth:`for_sensor`). Until then a lost person may still be in seen space.
+        fresh_age_s: A tracked keypoint whose measurement is older than this is coasting:
+            its set grows from its last fresh estimate (the sensor's latency and one
+            frame period, which the reaction time covers; :meth:`for_sensor`).
         approach_speeds_mps: (12,) per observed keypoint, the speed its set grows at.
     """
 
     detection_time_s: float
+    fresh_age_s: float = 0.1
     approach_speeds_mps: tuple[float, ...] = tuple(APPROACH_SPEEDS_MPS.tolist())
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.detection_time_s) and self.detection_time_s >= 0.0):
-            raise ValueError(
-                f"LostConfig.detection_time_s must be a finite number >= 0, "
-                f"got {self.detection_time_s!r}"
-            )
+        for name in ("detection_time_s", "fresh_age_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"LostConfig.{name} must be a finite number >= 0, got {value!r}")
         speeds = self.approach_speeds_mps
         if len(speeds) != len(HUMAN_KEYPOINTS) or not all(
             math.isfinite(v) and v > 0.0 for v in speeds
@@ -139,13 +146,17 @@ class LostConfig:
 
         A person in view shows at least :data:`IN_VIEW_KEYPOINTS` keypoints, each missed
         with ``dropout_probability``; the frames until all of them were missed in a row
-        with at most :data:`MISS_PROBABILITY` chance, and one more for the capture.
+        with at most :data:`MISS_PROBABILITY` chance, and one more for the capture. A
+        measurement is fresh for the latency and one frame period (and half a frame of
+        clock jitter).
 
         Example:
             >>> round(LostConfig.for_sensor(0.067, 30.0, 0.02).detection_time_s, 3)
             0.134
             >>> round(LostConfig.for_sensor(0.067, 30.0, 0.9).detection_time_s, 2)
             0.83
+            >>> round(LostConfig.for_sensor(0.067, 30.0, 0.02).fresh_age_s, 3)
+            0.117
         """
         frames: float
         if dropout_probability <= 0.0:
@@ -156,7 +167,9 @@ class LostConfig:
             per_frame = IN_VIEW_KEYPOINTS * math.log(dropout_probability)
             frames = 1 + max(math.ceil(math.log(MISS_PROBABILITY) / per_frame), 1)
         detection = latency_s + frames / frame_rate_hz
-        return cls(detection_time_s=min(detection, 1.0e6))
+        return cls(
+            detection_time_s=min(detection, 1.0e6), fresh_age_s=latency_s + 1.5 / frame_rate_hz
+        )
 
 
 class LostKeypoints:
@@ -183,6 +196,7 @@ class LostKeypoints:
         n = len(HUMAN_KEYPOINTS)
         self._last_m = np.full((n, 3), np.nan)
         self._last_s = np.full(n, -np.inf)
+        self._measured_s = np.full(n, -np.inf)
         self._person_seen_s = -np.inf
         self._exit: _ExitCells | None = None
 
@@ -195,25 +209,32 @@ class LostKeypoints:
             t_s: Now.
             positions_m: (12, 3) the tracker's estimates (rows of tracked keypoints count).
             tracked: (12,) the keypoints the tracker tracks now.
-            measured_s: (12,) when each keypoint was last measured (-inf: never). A lost
-                keypoint's set grows from then, around its last tracked estimate.
+            measured_s: (12,) when each keypoint was last measured (-inf: never). A
+                keypoint's set grows from its last fresh estimate, around it.
         """
-        self._last_s = np.array(measured_s, dtype=float)
-        if tracked.any():
-            self._last_m[tracked] = positions_m[tracked]
-            # The person was last seen at their latest measurement (a track coasts on).
-            self._person_seen_s = float(self._last_s[tracked].max())
+        self._measured_s = np.array(measured_s, dtype=float)
+        fresh = self._fresh(t_s, tracked)
+        if fresh.any():
+            self._last_m[fresh] = positions_m[fresh]
+            self._last_s[fresh] = t_s
+            self._person_seen_s = t_s
+
+    def _fresh(self, t_s: float, tracked: BoolArray) -> BoolArray:
+        """(12,) tracked keypoints measured at most :attr:`LostConfig.fresh_age_s` ago."""
+        age = t_s - self._measured_s
+        return cast(BoolArray, tracked & (age <= self.config.fresh_age_s + 1e-9))
 
     def age_s(self, t_s: float) -> FloatArray:
-        """(12,) seconds since each keypoint was last tracked (inf: never)."""
-        return t_s - self._last_s
+        """(12,) seconds since each keypoint was last measured (inf: never)."""
+        return t_s - self._measured_s
 
     def worst(self, t_s: float, tracked: BoolArray, robot_m: FloatArray) -> WorstPoints:
         """The worst point of each lost keypoint's set, seen from each robot keypoint.
 
         Args:
             t_s: Now (not before the last :meth:`update`).
-            tracked: (12,) the keypoints tracked now (their rows are not lost).
+            tracked: (12,) the keypoints tracked now (the rows of fresh ones are not lost;
+                coasting ones are).
             robot_m: (R, 3) robot keypoints.
         """
         n, r = len(HUMAN_KEYPOINTS), len(robot_m)
@@ -221,12 +242,16 @@ class LostKeypoints:
         offset = np.full((n, r, 3), np.nan)
         measured = np.isfinite(self._last_s)
         if tracked.any():  # the person is seen: every other keypoint is within the body span
-            lost = ~tracked
+            fresh = self._fresh(t_s, tracked)
+            lost = ~fresh
             radius = self._speeds * (t_s - self._last_s)
             own = lost & measured
             if own.any():
                 self._balls(own, self._last_m, radius, robot_m, distance, offset)
-            self._bounded_by_body(lost, tracked, robot_m, distance, offset)
+            if fresh.any():
+                self._bounded_by_body(lost, fresh, robot_m, distance, offset)
+            else:
+                lost = own  # only coasting tracks: their own balls
             return WorstPoints(distance, offset, lost, self._speeds)
         lost = measured.copy()
         if not lost.any():
@@ -258,24 +283,24 @@ class LostKeypoints:
     def _bounded_by_body(
         self,
         lost: BoolArray,
-        tracked: BoolArray,
+        fresh: BoolArray,
         robot_m: FloatArray,
         distance: FloatArray,
         offset: FloatArray,
     ) -> None:
-        """Raise the lost rows' worst distances to the body bounds around tracked keypoints.
+        """Raise the lost rows' worst distances to the body bounds around fresh keypoints.
 
-        A lost keypoint k lies within :func:`body_bounds_m` ``[k, j]`` of every tracked
+        A lost keypoint k lies within :func:`body_bounds_m` ``[k, j]`` of every fresh
         keypoint j (and in its own ball, when it was measured), so the farthest of those
         worst points bounds it.
         """
-        anchors = self._last_m[tracked]
+        anchors = self._last_m[fresh]
         columns = np.arange(len(robot_m))
         every = np.ones(len(anchors), dtype=bool)
         for k in np.flatnonzero(lost):
             ball_d = np.empty((len(anchors), len(robot_m)))
             ball_o = np.empty((len(anchors), len(robot_m), 3))
-            self._balls(every, anchors, self._body[k, tracked], robot_m, ball_d, ball_o)
+            self._balls(every, anchors, self._body[k, fresh], robot_m, ball_d, ball_o)
             farthest = ball_d.argmax(axis=0)
             body_d, body_o = ball_d[farthest, columns], ball_o[farthest, columns]
             own = np.where(np.isnan(distance[k]), -np.inf, distance[k])
