@@ -14,10 +14,12 @@ from typing import Any
 
 from hri_env.cell.spec import (
     APPROACH_SIDES,
+    JUDGE_COMMAND_MODES,
     TRANSITIONS,
     CameraLayout,
     CellSpec,
     HumanSpec,
+    JudgeSpec,
     LayoutSpec,
     MeasuredStopping,
     ObjectsLayout,
@@ -63,7 +65,7 @@ _SSM_KEYS = (
     "full_to_reduced_m",
     "reduced_to_stop_m",
 )
-_ROOT_KEYS = ("robot", "human", "timing", "ssm", "pfl", "layout", "stopping_measured")
+_ROOT_KEYS = ("robot", "human", "timing", "ssm", "pfl", "layout", "stopping_measured", "judge")
 _N_JOINTS = 7
 
 
@@ -86,7 +88,13 @@ def load_cell(path: str | Path | None = None) -> CellSpec:
         sub_table(
             root,
             "timing",
-            ("reaction_time_s", "computation_time_s", "planning_time_s", "grasp_dwell_s"),
+            (
+                "reaction_time_s",
+                "computation_time_s",
+                "planning_time_s",
+                "grasp_dwell_s",
+                "reaction_jitter_s",
+            ),
         )
     )
     measured = _measured(root) if root.has("stopping_measured") else None
@@ -101,6 +109,16 @@ def load_cell(path: str | Path | None = None) -> CellSpec:
             sub_table(root, "layout", ("floor_z_m", "table", "objects", "camera", "operator"))
         ),
         stopping_measured=measured,
+        judge=_judge(root),
+    )
+
+
+def _judge(root: Table) -> JudgeSpec:
+    if not root.has("judge"):
+        return JudgeSpec()
+    table = sub_table(root, "judge", ("commands",))
+    return JudgeSpec(
+        commands=table.string("commands", default="issued", choices=JUDGE_COMMAND_MODES)
     )
 
 
@@ -188,6 +206,11 @@ def _timing(table: Table) -> TimingSpec:
         planning_time_s=table.number("planning_time_s", min_value=0.0),
         grasp_dwell_s=(
             table.number("grasp_dwell_s", min_value=0.0) if table.has("grasp_dwell_s") else 0.0
+        ),
+        reaction_jitter_s=(
+            table.number("reaction_jitter_s", min_value=0.0)
+            if table.has("reaction_jitter_s")
+            else TimingSpec.reaction_jitter_s
         ),
     )
 

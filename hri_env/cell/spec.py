@@ -143,12 +143,41 @@ class TimingSpec:
         planning_time_s: t_calc, worst-case time to plan a new trajectory.
         grasp_dwell_s: The robot rests this long at each grasp and release of the task
             (gripper closing or opening); 0 without the key.
+        reaction_jitter_s: How much later than the reaction time a stop may begin (the
+            decision chain's jitter); the judge's bound includes it. Default 10 ms, about
+            three times the p99 decision latency deploy measured on a busy machine.
     """
 
     reaction_time_s: float
     computation_time_s: float
     planning_time_s: float
     grasp_dwell_s: float = 0.0
+    reaction_jitter_s: float = 0.010
+
+
+JUDGE_COMMAND_MODES: tuple[str, ...] = ("issued", "any")
+"""What the judge assumes the robot is commanded between a hazard and its stop."""
+
+
+@dataclass(frozen=True)
+class JudgeSpec:
+    """How the judge bounds the robot's stop (the ``[judge]`` table).
+
+    Attributes:
+        commands: ``"issued"``: the commands the policy actually issued until the stop
+            takes effect (a sample's verdict may be revised by later ones); ``"any"``:
+            any command (full speed) until then, which judges the cell independently of
+            the policy.
+    """
+
+    commands: str = "issued"
+
+    def __post_init__(self) -> None:
+        if self.commands not in JUDGE_COMMAND_MODES:
+            raise ValueError(
+                f"JudgeSpec.commands must be one of {', '.join(JUDGE_COMMAND_MODES)}, "
+                f"got {self.commands!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -351,6 +380,7 @@ class CellSpec:
         pfl: Power and force limiting inputs.
         layout: Cell geometry.
         stopping_measured: Measured transitions, or None when the file has none.
+        judge: How the judge bounds the robot's stop.
     """
 
     path: Path
@@ -361,3 +391,4 @@ class CellSpec:
     pfl: PflSpec
     layout: LayoutSpec
     stopping_measured: MeasuredStopping | None
+    judge: JudgeSpec = JudgeSpec()
