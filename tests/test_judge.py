@@ -143,13 +143,31 @@ def test_part_speeds_are_asked_for_only_where_they_can_decide() -> None:
             return super().human_toward(mask)
 
     speeds = Counting(np.array([[0.0, 0.3, 2.0]]), np.array([[0.0, 0.3, 0.0]]))
-    base = sample([0.1, 0.1, 0.1], [0.0, 0.0, 0.0], human_speed_mps=[0.0, 0.4, 0.0])
-    verdict = judge().assess(dataclasses.replace(base, pair_speeds=speeds))
+    base = sample([0.1, 0.1, 0.1], [0.0, 0.0, 0.0])
+    bound = np.array([0.0, 0.4, 0.0])  # the parts' point speeds now
+    verdict = judge().assess(
+        dataclasses.replace(base, pair_speeds=speeds, part_point_speed_bound_mps=bound)
+    )
     # skull: robot 0 + part at most 0 -> decided; hand: robot 2.0 > limit -> decided;
     # chest: robot 0.3 + part up to 0.4 could exceed 0.5004 -> asked (0.3 more: 0.6).
     assert asked == [1]
     assert verdict.violating_parts == ("chest", "r_hand")
     assert verdict.relative_speed_mps[1] == pytest.approx(0.6)
+
+
+def test_pfl_takes_the_instantaneous_part_speed_not_the_windowed_one() -> None:
+    # The chest averaged 0.1 m/s over the S_h window but moves 0.3 m/s toward the robot
+    # now: robot 0.3 + 0.3 > 0.5004. The windowed speed must not skip the question.
+    speeds = FixedPairSpeeds(np.array([[0.0, 0.3, 0.0]]), np.array([[0.0, 0.3, 0.0]]))
+    base = sample([0.1, 0.1, 0.1], [0.0, 0.0, 0.0], human_speed_mps=[0.0, 0.1, 0.0])
+    verdict = judge().assess(dataclasses.replace(base, pair_speeds=speeds))
+    assert verdict.violating_parts == ("chest",)
+    assert verdict.relative_speed_mps[1] == pytest.approx(0.6)
+    # With the point-speed bound of that instant (0.35 m/s) it is asked, and fails, too.
+    bounded = dataclasses.replace(
+        base, pair_speeds=speeds, part_point_speed_bound_mps=np.array([0.0, 0.35, 0.0])
+    )
+    assert judge().assess(bounded).violating_parts == ("chest",)
 
 
 def test_pfl_on_the_relative_speed_by_hand() -> None:

@@ -46,7 +46,8 @@ def test_reaction_time_comes_from_the_sensor_in_use(sim):
     perfect = CellSimulation(CELL, SimulationConfig(cycles=1, sensor="perfect"), model=sim.model)
     assert sim.reaction_time_s == pytest.approx(0.067 + 1 / 30)  # nominal latency + a frame
     assert perfect.reaction_time_s == pytest.approx(1 / 30)
-    assert FrameJudge(sim).follow_time_s == pytest.approx(0.067 + 1 / 30 + 0.02)  # + t_calc
+    # + t_calc and the cell's reaction jitter
+    assert FrameJudge(sim).follow_time_s == pytest.approx(0.067 + 1 / 30 + 0.02 + 0.010)
 
 
 def test_every_pair_gets_its_robot_and_human_speed(sim, human):
@@ -126,7 +127,7 @@ def test_frame_judge_scores_a_run_and_counts_cycles(sim):
         judgement = judge.judge(frame, "full")
         total += judgement.cost_violation
         assert len(judgement.verdicts) == len(frame.ground_truth)
-    metrics = judge.metrics.as_dict()
+    metrics = judge.finish().as_dict()
     assert metrics["cycles"] == 1
     assert metrics["task_time_s"] == pytest.approx(frame.t_s)
     assert metrics["violation_time_s"] == pytest.approx(total)
@@ -156,3 +157,53 @@ def test_part_speeds_are_measured_over_a_quarter_second(sim):
         np.linalg.norm(sample.human.end_m - body_ref.end_m, axis=1),
     )
     np.testing.assert_allclose(speeds, shift / (sample.t_s - t_ref), rtol=1e-12)
+
+
+def closed_loop(cell=None, seed=0):
+    """A 1-cycle episode under a seeded random regime schedule: per-step infos, metrics."""
+    import gymnasium as gym
+
+    env = gym.make(
+        "hri_env/IiwaCell-v3", cycles=1, sensor="perfect", operator="reach_into_path", cell=cell
+    )
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    action, actions, infos = 2, [], []
+    while True:
+        if rng.random() < 0.2:
+            action = int(rng.integers(0, 3))
+        _, _, terminated, truncated, info = env.step(action)
+        actions.append(action)
+        infos.append(info)
+        if terminated or truncated:
+            env.close()
+            return actions, infos, info["episode_metrics"]
+
+
+@pytest.fixture(scope="module")
+def issued_run():
+    return closed_loop()
+
+
+def test_a_later_command_revises_a_sample_and_its_cost_lands_on_that_step(issued_run):
+    actions, infos, metrics = issued_run
+    revising = [i for i, info in enumerate(infos) if info["revised_samples"]]
+    assert revising, "the schedule raises the speed near the person: some sample is revised"
+    for i in revising:
+        # Only a new, faster command can raise an open sample's bound.
+        assert actions[i] > actions[i - 1]
+        assert infos[i]["violation"]
+    # Each violated sample counts once: the steps' costs add up to the episode's time.
+    charged = sum(info["cost_violation"] for info in infos)
+    assert charged == pytest.approx(metrics["violation_time_s"], abs=1e-9)
+
+
+def test_the_any_command_mode_bounds_the_issued_one_and_never_revises(issued_run, tmp_path):
+    text = CELL.path.read_text()
+    assert 'urdf = "../urdf/iiwa7.urdf"' in text
+    text = text.replace('urdf = "../urdf/iiwa7.urdf"', f'urdf = "{CELL.robot.urdf_path}"')
+    cell = tmp_path / "any.toml"
+    cell.write_text(text + '\n[judge]\ncommands = "any"\n')
+    _, infos, metrics = closed_loop(cell)
+    assert not any(info["revised_samples"] for info in infos)
+    assert metrics["violation_time_s"] >= issued_run[2]["violation_time_s"] > 0.0

@@ -138,6 +138,7 @@ def simulate(
                 recorder.record(frame.t_s, frame.true_keypoints_m)
             bar.update(frame.cycles_completed - bar.n)
             if frame.finished or frame.t_s >= limit_s:
+                frame_judge.finish()
                 return trace
             command: SpeedCommand = regime
             if shielded is not None:  # on the env's observation of the frame

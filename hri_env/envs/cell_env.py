@@ -233,7 +233,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         obs = self.sim.observation_of(frame)
         info = self._info(frame, obs, regime, judgement)
         if terminated or truncated:
-            info["episode_metrics"] = self.frame_judge.metrics.as_dict()
+            info["episode_metrics"] = self.frame_judge.finish().as_dict()
         return obs, float(reward), terminated, truncated, info
 
     def _info(
@@ -254,6 +254,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             "cost_violation": cost_violation,
             "cost_contact": cost_contact,
             "violation": judgement.violation if judgement else False,
+            "revised_samples": judgement.revised if judgement else 0,
             "unsafe_contacts": judgement.unsafe_contacts if judgement else 0,
             "contacts": sum(len(v.contacts) for v in judgement.verdicts) if judgement else 0,
             "regime": regime,

@@ -1,22 +1,35 @@
 """The frame judge: every ground-truth sample of a simulated frame, judged and scored.
 
 One :class:`FrameJudge` serves the env, ``hri-env simulate`` and the benchmark (through
-the env), and later the hardware runner's dry run: it maps each sample (which carries its
+the env), and the hardware runner's judged logs: it maps each sample (which carries its
 own joint state) onto the judge's input, with the stop bound of that state for every
 link, and adds the verdicts to the episode's metrics.
+
+A stop triggered by a hazard at a sample takes effect a follow time later (reaction,
+planning, the cell's reaction jitter and a control period). Until then the robot follows
+whatever it is commanded, and in closed loop the policy keeps commanding, on frames older
+than the hazard. So a sample's bound covers the commands in force or pending at any
+state of that window (the cell's ``[judge] commands = "issued"``, the default), or any
+command at all (``"any"``: full speed, which judges the cell independently of the
+policy). A sample is judged when it arrives with the commands known so far; a later
+frame's command that raises its bound revises the verdict, and the cost of the revision
+lands on that frame (the step whose command caused it). The episode's metrics take each
+sample once, with its final verdict, when its window has closed: :meth:`FrameJudge.finish`
+closes the last ones at the episode's end.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hri_env.geometry import CapsuleSet
 from hri_env.human.coverage import untracked_regions
 from hri_env.keypoints import HUMAN_KEYPOINTS
+from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound
@@ -38,11 +51,14 @@ class FrameJudgement:
     """The judge's findings over one frame.
 
     Attributes:
-        verdicts: One verdict per ground-truth sample, in time order.
-        cost_violation: Violation time of the frame (the judge's violation cost).
+        verdicts: One verdict per ground-truth sample, in time order, with the commands
+            known at the frame's end.
+        cost_violation: Violation time charged to the frame: its violated samples' and
+            that of earlier samples its commands revised to violated.
         cost_contact: Cost of the contact episodes that became unsafe in the frame.
-        violation: Whether any sample was violated.
+        violation: Whether any sample of the frame was violated, or revised to violated.
         unsafe_contacts: Unsafe contacts seen in the frame.
+        revised: Earlier samples the frame's commands revised to violated.
     """
 
     verdicts: tuple[Verdict, ...]
@@ -50,6 +66,7 @@ class FrameJudgement:
     cost_contact: float
     violation: bool
     unsafe_contacts: int
+    revised: int = 0
 
     @property
     def cost(self) -> float:
@@ -74,8 +91,8 @@ class FrameJudge:
         >>> judge = FrameJudge(sim)
         >>> judge.reset(sim.reset(np.random.default_rng(0)))
         >>> judgement = judge.judge(sim.step(Regime.FULL), "full")
-        >>> judgement.violation, round(judge.follow_time_s, 4)  # 1/30 s frame + 20 ms t_calc
-        (False, 0.0533)
+        >>> judgement.violation, round(judge.follow_time_s, 4)  # frame, t_calc, 10 ms jitter
+        (False, 0.0633)
     """
 
     def __init__(self, sim: CellSimulation) -> None:
@@ -83,13 +100,19 @@ class FrameJudge:
         names, regions = sim.body.names, sim.body.regions
         self.safety_judge = SafetyJudge(sim.cell, names, regions)
         self.metrics = EpisodeMetrics(names, regions, untracked_regions(sim.body, HUMAN_KEYPOINTS))
+        """The episode's metrics: samples whose window closed (all after :meth:`finish`)."""
         self.follow_time_s = sim.follow_time_s
-        """Hazard to the start of the stop: sensor latency + one frame + t_calc."""
+        """Hazard to the start of the stop: latency + one frame + t_calc + the jitter."""
+        self.any_command = sim.cell.judge.commands == "any"
+        """Whether a sample's bound assumes any command until its stop (else the issued)."""
         self._bound: StopBound = sim.stop_bound
         self._model: RobotModel = sim.model
+        self._window_s = self.follow_time_s + self._bound.control_period_s
         self._last_t_s = 0.0
         self._cycles = 0
         self._history: deque[tuple[float, CapsuleSet]] = deque()
+        self._open: deque[_OpenSample] = deque()
+        self._last_commands: tuple[SpeedCommand, ...] = ()
 
     def reset(self, frame: FrameResult) -> None:
         """Start an episode at the simulation's first frame (not judged: it spans no time)."""
@@ -98,37 +121,85 @@ class FrameJudge:
         self._last_t_s = frame.t_s
         self._cycles = frame.cycles_completed
         self._history = deque((s.t_s, s.human) for s in frame.ground_truth)
+        self._open = deque()
+        self._last_commands = ()
 
     def judge(self, frame: FrameResult, regime: str) -> FrameJudgement:
-        """Judge every ground-truth sample of ``frame`` and add them to the metrics.
+        """Judge every ground-truth sample of ``frame``; revise the open ones it affects.
 
         Args:
             frame: The frame, after the previous one judged.
             regime: The regime the frame counts as (``stop``, ``reduced`` or ``full``).
         """
-        verdicts = []
+        entries: list[_OpenSample] = []
         cost_violation = cost_contact = 0.0
-        unsafe = 0
+        unsafe = revised = 0
         for sample in frame.ground_truth:
+            state = _state_of(sample)
+            self._close_before(sample.t_s - self._window_s)
+            commands = (state.command, *state.pending)
+            if commands != self._last_commands:  # a new command enters the open windows
+                self._last_commands = commands
+                for entry in self._open:
+                    revision = self._revise(entry, commands)
+                    if revision:
+                        revised += 1
+                        cost_violation += revision
             dt_s = sample.t_s - self._last_t_s
-            verdict = self.safety_judge.assess(self.judge_input(sample, dt_s, self._reference()))
+            judge_input = self.judge_input(sample, dt_s, self._reference())
+            verdict = self.safety_judge.assess(judge_input)
             self._last_t_s = sample.t_s
             self._remember(sample)
-            self.metrics.record(verdict, regime)
-            verdicts.append(verdict)
+            entry = _OpenSample(sample, judge_input, verdict, regime, self._cap_sq(state, commands))
+            self._open.append(entry)
+            entries.append(entry)
             cost_violation += verdict.violation_cost
             cost_contact += verdict.contact_cost
             unsafe += len(verdict.unsafe_contacts)
         if frame.cycles_completed > self._cycles:
             self.metrics.complete_cycle(frame.cycles_completed - self._cycles)
             self._cycles = frame.cycles_completed
+        final = tuple(entry.verdict for entry in entries)  # as revised by the later states
         return FrameJudgement(
-            verdicts=tuple(verdicts),
+            verdicts=final,
             cost_violation=cost_violation,
             cost_contact=cost_contact,
-            violation=any(v.violation for v in verdicts),
+            violation=revised > 0 or any(v.violation for v in final),
             unsafe_contacts=unsafe,
+            revised=revised,
         )
+
+    def finish(self) -> EpisodeMetrics:
+        """Close every open sample (the episode ended): the metrics are then complete."""
+        self._close_before(math.inf)
+        return self.metrics
+
+    def _close_before(self, t_s: float) -> None:
+        """Record the open samples older than ``t_s`` (their window has passed)."""
+        while self._open and self._open[0].sample.t_s < t_s:
+            entry = self._open.popleft()
+            self.metrics.record(entry.verdict, entry.regime)
+
+    def _cap_sq(self, state: JointState, commands: tuple[SpeedCommand, ...]) -> float:
+        """The follow phase's speed cap at ``state`` under ``commands`` (and any, in that mode)."""
+        if self.any_command:
+            commands = (Regime.FULL, *commands)
+        return self._bound.speed_cap_sq(state, commands, self.follow_time_s)
+
+    def _revise(self, entry: _OpenSample, commands: tuple[SpeedCommand, ...]) -> float:
+        """Raise an open sample's bound to ``commands`` too; the violation time it adds."""
+        state = _state_of(entry.sample)
+        cap_sq = max(entry.cap_sq, self._cap_sq(state, commands))
+        if cap_sq <= entry.cap_sq:
+            return 0.0
+        entry.cap_sq = cap_sq
+        travel = self._bound.travel_under_cap(state, cap_sq, self.follow_time_s)
+        entry.judge_input = replace(
+            entry.judge_input, robot_travel_m=travel.link_travel_m, stop_time_s=travel.time_s
+        )
+        was = entry.verdict.violation
+        entry.verdict = self.safety_judge.reassess(entry.judge_input, entry.verdict)
+        return entry.verdict.violation_cost if entry.verdict.violation and not was else 0.0
 
     def _reference(self) -> tuple[float, CapsuleSet] | None:
         """The oldest body kept: at least :data:`PART_SPEED_WINDOW_S` back once there is one."""
@@ -157,10 +228,9 @@ class FrameJudge:
         Raises:
             ValueError: If the sample carries no joint state.
         """
-        state = sample.state
-        if state is None:
-            raise ValueError("FrameJudge needs ground-truth samples that carry their joint state")
-        travel = self._bound.travel(state, (state.command, *state.pending), self.follow_time_s)
+        state = _state_of(sample)
+        cap_sq = self._cap_sq(state, (state.command, *state.pending))
+        travel = self._bound.travel_under_cap(state, cap_sq, self.follow_time_s)
         moving = state.sdot_radps > 0.0
         present = sample.min_distance_m != math.inf
         return JudgeInput(
@@ -171,6 +241,7 @@ class FrameJudge:
             stop_time_s=travel.time_s,
             robot_max_point_speed_mps=_max_point_speed(sample, state) if moving else 0.0,
             human_speed_mps=part_speeds_mps(sample, reference) if present else None,
+            part_point_speed_bound_mps=part_speeds_mps(sample) if present else None,
             pair_speeds=SamplePairSpeeds(self._model, sample, state)
             if moving and present
             else None,
@@ -184,6 +255,31 @@ class FrameJudge:
                 for c in sample.contacts
             ),
         )
+
+
+@dataclass(slots=True, eq=False)
+class _OpenSample:
+    """A judged sample whose stop window is open: later commands may revise its verdict.
+
+    Attributes:
+        sample: The ground-truth sample.
+        judge_input: The judge's input, with the bound of the commands known so far.
+        verdict: The verdict on it.
+        regime: The regime its frame counts as.
+        cap_sq: The follow phase's squared speed cap the bound was taken at.
+    """
+
+    sample: GroundTruthSample
+    judge_input: JudgeInput
+    verdict: Verdict
+    regime: str
+    cap_sq: float
+
+
+def _state_of(sample: GroundTruthSample) -> JointState:
+    if sample.state is None:
+        raise ValueError("FrameJudge needs ground-truth samples that carry their joint state")
+    return sample.state
 
 
 def _max_point_speed(sample: GroundTruthSample, state: JointState) -> float:

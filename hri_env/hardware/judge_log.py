@@ -168,13 +168,13 @@ def judge_log(folder: str | Path) -> JudgedRun:
         unsafe.append(judgement.unsafe_contacts)
         if done > cycles:
             cycles = done
-            task_time_s = judge.metrics.task_time_s
+            task_time_s = end.t_s - first.t_s  # the judged time so far
         times.append(end.t_s)
         regimes.append(_REGIMES.index(regime))
         separation.append(samples[-1].min_distance_m)
         speed.append(end.speed_fraction)
         start = stop
-    metrics = judge.metrics.as_dict()
+    metrics = judge.finish().as_dict()
     judged = float(metrics["task_time_s"])
     finished = any(r["k"] == "e" and r["what"] == "task finished" for r in records)
     # As the benchmark: the episode's time when every cycle is done (the last dwell

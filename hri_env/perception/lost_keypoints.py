@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final, cast
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -222,7 +222,8 @@ class LostKeypoints:
     def _fresh(self, t_s: float, tracked: BoolArray) -> BoolArray:
         """(12,) tracked keypoints measured at most :attr:`LostConfig.fresh_age_s` ago."""
         age = t_s - self._measured_s
-        return cast(BoolArray, tracked & (age <= self.config.fresh_age_s + 1e-9))
+        fresh: BoolArray = tracked & (age <= self.config.fresh_age_s + 1e-9)
+        return fresh
 
     def age_s(self, t_s: float) -> FloatArray:
         """(12,) seconds since each keypoint was last measured (inf: never)."""

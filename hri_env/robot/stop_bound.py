@@ -183,11 +183,41 @@ class StopBound:
             ValueError: On a negative follow time or a state off the path.
         """
         s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
+        return self._capped_travel(
+            s0, follow, s1_profile, self._speed_cap_sq(state, commands, s0, s1_profile)
+        )
+
+    def speed_cap_sq(
+        self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
+    ) -> float:
+        """The squared path-speed cap of the follow phase under ``commands`` (rad^2/s^2).
+
+        The fastest of the robot's speed now and the commands' profiles over the stretch
+        it can reach: :meth:`travel` is :meth:`travel_under_cap` of it, and a larger cap
+        never gives a smaller bound (so a caller can tell whether more commands matter).
+        """
+        s0, _, s1_profile = self._follow_phase(state, follow_time_s)
+        return self._speed_cap_sq(state, commands, s0, s1_profile)
+
+    def travel_under_cap(
+        self, state: JointState, cap_sq: float, follow_time_s: float
+    ) -> StopTravel:
+        """:meth:`travel` for a speed cap from :meth:`speed_cap_sq` (of any commands)."""
+        s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
+        return self._capped_travel(s0, follow, s1_profile, max(cap_sq, state.sdot_radps**2))
+
+    def _speed_cap_sq(
+        self,
+        state: JointState,
+        commands: Iterable[SpeedCommand],
+        s0: float,
+        s1_profile: float,
+    ) -> float:
         v0 = state.sdot_radps
         cap_sq = v0 * v0
         for command in commands:
             cap_sq = max(cap_sq, self._command_max_sq(command, s0, s1_profile))
-        return self._capped_travel(s0, follow, s1_profile, cap_sq)
+        return cap_sq
 
     def _follow_phase(self, state: JointState, follow_time_s: float) -> tuple[float, float, float]:
         """The follow phase: ``(s0, follow, s1_profile)``.

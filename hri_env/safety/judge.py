@@ -131,6 +131,10 @@ class JudgeInput:
         robot_max_point_speed_mps: Largest speed of any robot point (standstill detection).
         human_speed_mps: Optional (P,) measured speed of each part (NaN where unknown);
             used for S_h where it exceeds the ISO 13855 approach speed.
+        part_point_speed_bound_mps: Optional (P,) bound on the speed of any point of each
+            part at this instant (NaN where unknown): PFL skips asking for the part's
+            normal speed where even this bound cannot tip a pair. None: it asks for
+            every pair the robot's speed alone does not fail.
         pair_speeds: Speeds of the pairs the PFL check needs; None only while the robot is
             at standstill.
         contacts: Actual contacts at this instant.
@@ -146,6 +150,7 @@ class JudgeInput:
     stop_time_s: float
     robot_max_point_speed_mps: float
     human_speed_mps: FloatArray | None = None
+    part_point_speed_bound_mps: FloatArray | None = None
     pair_speeds: PairSpeeds | None = None
     contacts: Sequence[ContactInput] = ()
     robot_effective_mass_kg: FloatArray | None = None
@@ -422,6 +427,32 @@ class SafetyJudge:
                 stop time, travel or speed, missing pair speeds while the robot moves,
                 or an unknown contact part or region.
         """
+        verdict = self._separation_verdict(sample)
+        contacts, charged = self._contacts(
+            sample.contacts, verdict.moving, sample.robot_effective_mass_kg
+        )
+        verdict.contacts = contacts
+        verdict.contact_cost = self.unsafe_contact_cost * charged
+        verdict.cost = verdict.violation_cost + verdict.contact_cost
+        return verdict
+
+    def reassess(self, sample: JudgeInput, previous: Verdict) -> Verdict:
+        """Judge a sample again (e.g. with a larger stop bound), keeping its contacts.
+
+        SSM and PFL are judged anew; the contacts and their cost are ``previous``'s (the
+        contact episodes do not advance: a sample's contacts are judged once).
+
+        Raises:
+            ValueError: As :meth:`assess`.
+        """
+        verdict = self._separation_verdict(sample)
+        verdict.contacts = previous.contacts
+        verdict.contact_cost = previous.contact_cost
+        verdict.cost = verdict.violation_cost + verdict.contact_cost
+        return verdict
+
+    def _separation_verdict(self, sample: JudgeInput) -> Verdict:
+        """The verdict's SSM and PFL part (no contacts yet)."""
         d, travel, human = self._check(sample)
         owner = "JudgeInput"
         dt_s = _number(owner, "dt_s", sample.dt_s)
@@ -439,16 +470,15 @@ class SafetyJudge:
         relative = np.full(n, np.nan)
         ssm_fails = d < required  # False for absent parts: d is NaN
         if moving and ssm_fails.any():
-            pfl_fails, relative_pairs = self._pfl_fails(sample, ssm_fails, floor, human)
+            point_bound = self._point_speed_bound(sample)
+            pfl_fails, relative_pairs = self._pfl_fails(sample, ssm_fails, floor, point_bound)
             violating_pairs[ssm_fails] = pfl_fails
             np.fmax.at(relative, np.nonzero(ssm_fails)[1], relative_pairs)
         violating = cast(BoolArray, violating_pairs.any(axis=0))  # (P,): an array, not a scalar
         violation = bool(violating.any())
         names = self.part_names
         violating_parts = tuple(names[i] for i in np.flatnonzero(violating)) if violation else ()
-        contacts, charged = self._contacts(sample.contacts, moving, sample.robot_effective_mass_kg)
         violation_cost = dt_s if violation else 0.0
-        contact_cost = self.unsafe_contact_cost * charged
         return Verdict(
             t_s=float(sample.t_s),
             dt_s=dt_s,
@@ -463,11 +493,24 @@ class SafetyJudge:
             relative_speed_mps=relative,
             pfl_limit_mps=limit,
             human_speed_mps=np.full(n, np.nan) if human is None else human,
-            contacts=contacts,
+            contacts=(),
             violation_cost=violation_cost,
-            contact_cost=contact_cost,
-            cost=violation_cost + contact_cost,
+            contact_cost=0.0,
+            cost=violation_cost,
         )
+
+    def _point_speed_bound(self, sample: JudgeInput) -> FloatArray | None:
+        """The sample's (P,) bound on the parts' point speeds, validated (None: none)."""
+        bound = sample.part_point_speed_bound_mps
+        if bound is None:
+            return None
+        bound = np.asarray(bound, dtype=np.float64)
+        if bound.shape != (len(self.part_names),):
+            raise ValueError(
+                f"JudgeInput.part_point_speed_bound_mps must have shape "
+                f"({len(self.part_names)},), got {bound.shape}"
+            )
+        return bound
 
     @staticmethod
     def _pfl_fails(
@@ -477,8 +520,9 @@ class SafetyJudge:
 
         The robot's speed toward the part decides alone where it exceeds the limit; the
         part's speed toward the robot is asked for only where it can tip the balance:
-        its measured speed (a bound on its speed along any normal) is unknown or large
-        enough. Elsewhere the relative speed is reported as the robot's alone.
+        the bound on its points' speed now (a bound on its speed along any normal) is
+        unknown or large enough. Elsewhere the relative speed is reported as the
+        robot's alone.
         """
         speeds = sample.pair_speeds
         if speeds is None:

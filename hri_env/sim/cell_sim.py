@@ -230,7 +230,9 @@ class CellSimulation:
         self.stop_bound = StopBound(
             self.task.timing, self.model, control_period_s=config.control_period_s
         )
-        self._follow_time_s = config.reaction_time_s + self.executor.planning_time_s
+        self._follow_time_s = (
+            config.reaction_time_s + self.executor.planning_time_s + cell.timing.reaction_jitter_s
+        )
         self.keypoint_links = keypoint_links(self.model, cell.robot.radii_m)
         """(9, L) the capsules each robot keypoint's stop travel is taken over."""
         self._t_s = 0.0
@@ -285,7 +287,11 @@ class CellSimulation:
 
     @property
     def follow_time_s(self) -> float:
-        """Hazard to the start of the stop: reaction time plus the planning time t_calc."""
+        """Hazard to the start of the stop at the latest: reaction, t_calc and the jitter.
+
+        The reaction time, the planning time t_calc and the cell's reaction jitter
+        (``timing.reaction_jitter_s``).
+        """
         return self._follow_time_s
 
     def stop_data(self, state: JointState) -> StopData:
