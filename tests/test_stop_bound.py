@@ -1,19 +1,14 @@
 """robot.stop_bound: the judge's bound on the remaining motion, against hand calculations and
-real stops rolled out with the executor (robot.stop_audit, the `audit-judge` command)."""
+real stops rolled out with the executor (the closed-loop audit is in test_stop_audit.py)."""
 
-import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from hri_env.cell import load_cell
 from hri_env.robot.command import Regime
-from hri_env.robot.model import RobotModel
 from hri_env.robot.path import acceleration_bounds
-from hri_env.robot.stop_audit import SEGMENT_KINDS, audit_stops, summarize
 from hri_env.robot.stop_bound import StopBound
 from hri_env.robot.task import PickPlaceTask
 
@@ -88,46 +83,6 @@ def test_link_travel_is_additive_and_zero_for_the_base(bound):
     # 1.0 is not on the table's grid: the cell holding it counts in both parts.
     assert (parts >= whole).all() and (parts - whole).max() < 0.02
     assert whole[0] == 0.0 and (whole[1:] > 0).all()  # the fixed base never moves
-
-
-@pytest.mark.parametrize("cell", ["assets/cells/paper.toml", "assets/cells/paper_measured.toml"])
-def test_real_stops_stay_within_the_bound(cell):
-    loaded = load_cell(cell)
-    model = RobotModel(loaded.robot.urdf_path)
-    task = PickPlaceTask.from_cell(loaded, model, cycles=2)
-    bound = StopBound(task.timing, model, control_period_s=0.005)
-    points = audit_stops(task, bound, reaction_time_s=0.067 + 1 / 30, planning_time_s=0.02,
-                         points=3)  # fmt: skip
-    summary = summarize(points, model.link_names)
-    assert summary["per_kind"] == dict.fromkeys(SEGMENT_KINDS, 15)  # 3 points x 5 commands
-    assert summary["min_travel_margin_m"] >= 0.0 and summary["min_time_margin_s"] >= 0.0
-    for point in points:
-        assert (point.bound_travel_m >= point.real_travel_m).all(), point
-        assert point.bound_time_s >= point.real_time_s, point
-    # The old stopping time max_j |qdot_j| / a_j + t_calc is not a bound: some real stop
-    # (the follow phase included) outlasts it by more than the follow phase.
-    assert summary["max_real_time_s"] > 0.9
-
-
-def test_audit_judge_command_json(robot_model):
-    out = subprocess.run(
-        [sys.executable, "-m", "hri_env.cli", "audit-judge", "--points", "2", "--json"],
-        capture_output=True, text=True, check=False,
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr
-    data = json.loads(out.stdout)
-    assert data["reaction_time_s"] == pytest.approx(0.067 + 1 / 30)
-    assert data["min_travel_margin_m"] >= 0 and data["min_time_margin_s"] >= 0
-    assert set(data["links"]) == set(robot_model.link_names)
-    assert math.isfinite(data["links"]["iiwa_link_7"]["median_bound_over_real"])
-
-
-def test_audit_judge_rejects_bad_input():
-    out = subprocess.run(
-        [sys.executable, "-m", "hri_env.cli", "audit-judge", "--cell", "nope.toml"],
-        capture_output=True, text=True, check=False,
-    )  # fmt: skip
-    assert out.returncode == 2 and "hri-env audit-judge:" in out.stderr
 
 
 def test_full_profile_time_is_exact_inside_a_cell(task, bound):
