@@ -16,6 +16,7 @@ import multiprocessing
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Collection, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -40,6 +41,7 @@ from hri_env.policies.loading import NO_SHIELD, is_model_path, load_shielded
 from hri_env.policies.shield import ShieldedPolicy
 from hri_env.presets import SENSOR_PRESETS
 from hri_env.robot.command import ActionKind, Regime, encode_action
+from hri_env.robot.stop_data import StaleStopDataWarning
 
 if TYPE_CHECKING:
     from hri_env.envs.cell_env import IiwaCellEnv
@@ -423,8 +425,12 @@ def init_worker(config: BenchmarkConfig) -> None:
     """Build this process's worker state (a pool initializer, a Ray actor's constructor).
 
     Remembers the traceback if it could not be built; :func:`run_in_worker` returns it.
+    A worker does not repeat the warning of a cell's knowingly stated stop data: it is
+    the starting process's to give (``hri-env benchmark`` builds a simulation on the
+    cell first), once, not once per worker; stale stop data still fail every run.
     """
     global _WORKER, _WORKER_ERROR
+    warnings.filterwarnings("ignore", category=StaleStopDataWarning)
     try:
         _WORKER = _Worker(config)
     except Exception:

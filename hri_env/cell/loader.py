@@ -15,6 +15,7 @@ from typing import Any
 from hri_env.cell.spec import (
     APPROACH_SIDES,
     JUDGE_COMMAND_MODES,
+    STOP_DATA,
     TRANSITIONS,
     CameraLayout,
     CellSpec,
@@ -64,6 +65,7 @@ _SSM_KEYS = (
     "deceleration_mps2",
     "full_to_reduced_m",
     "reduced_to_stop_m",
+    "stop_data",
 )
 _ROOT_KEYS = ("robot", "human", "timing", "ssm", "pfl", "layout", "stopping_measured", "judge")
 _N_JOINTS = 7
@@ -271,6 +273,7 @@ def _ssm(table: Table, timing: TimingSpec, robot: RobotSpec, has_measured: bool)
         reduced_to_stop_m=table.optional_number(
             "reduced_to_stop_m", min_value=0.0, min_exclusive=True
         ),
+        stop_data=table.string("stop_data", default="measured", choices=STOP_DATA),
     )
 
 

@@ -180,6 +180,10 @@ class JudgeSpec:
             )
 
 
+STOP_DATA: tuple[str, ...] = ("measured", "stated")
+"""What a cell's stopping figures claim: to be the robot's (``measured``) or only stated."""
+
+
 @dataclass(frozen=True)
 class SsmSpec:
     """Speed and separation monitoring inputs.
@@ -198,6 +202,11 @@ class SsmSpec:
         full_to_reduced_m: Stated separation for slowing from full to reduced speed.
         reduced_to_stop_m: Stated separation for stopping from reduced speed; None
             when ``stopping_time_reduced_s`` is given instead.
+        stop_data: ``"measured"`` (default): the stopping figures claim to be what the
+            robot does, so a stopping time or distance below what the executor does on
+            the cell is an error where an executor is built for it; ``"stated"``: the
+            figures are knowingly stated (e.g. a method's published ones), and the
+            same finding is a warning.
     """
 
     stopping_model: StoppingModel
@@ -210,6 +219,13 @@ class SsmSpec:
     deceleration_mps2: float | None
     full_to_reduced_m: float
     reduced_to_stop_m: float | None
+    stop_data: str = "measured"
+
+    def __post_init__(self) -> None:
+        if self.stop_data not in STOP_DATA:
+            raise ValueError(
+                f"SsmSpec.stop_data must be one of {', '.join(STOP_DATA)}, got {self.stop_data!r}"
+            )
 
 
 @dataclass(frozen=True)

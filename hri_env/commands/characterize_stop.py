@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         cell = load_cell(args.cell)
-        task = PickPlaceTask.from_cell(cell, cycles=1)
+        task = PickPlaceTask.from_cell(cell, cycles=1, check_stops=False)  # measures them
         result = characterize_stops(
             task.timing,
             control_period_s=args.control_period_s,

@@ -183,7 +183,8 @@ def _make_emulator(
 ) -> FriEmulator:
     cell = load_cell(cell_path)
     model = RobotModel(cell.robot.urdf_path)
-    home = PickPlaceTask.from_cell(cell, model, cycles=1).path.positions(0.0)
+    # The emulator stands in for the robot: it needs the home pose, not the stop data.
+    home = PickPlaceTask.from_cell(cell, model, cycles=1, check_stops=False).path.positions(0.0)
     return FriEmulator(client_address, config, model=model, home_q_rad=home)
 
 
@@ -272,7 +273,9 @@ def dry_run(
     kind, argument = parse_keypoints(config.keypoints)
     cell = load_cell(config.cell)
     model = RobotModel(cell.robot.urdf_path)
-    task = PickPlaceTask.from_cell(cell, model, cycles=config.cycles)
+    task = PickPlaceTask.from_cell(
+        cell, model, cycles=config.cycles, control_period_s=config.send_period_ms / 1000.0
+    )
     if policy is None:
         chosen = load_shielded(config.policy, config.shield, cell)
     elif config.shield != NO_SHIELD:

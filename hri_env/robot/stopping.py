@@ -83,7 +83,8 @@ class StoppingCharacterization:
         path_length_rad: Length of the path in s.
         control_period_s: The executor's control period.
         planning_time_s: The executor's planning delay t_calc.
-        transitions: Name -> samples, for every name in TRANSITIONS.
+        transitions: Name -> samples, for every transition triggered (all of
+            TRANSITIONS unless :func:`characterize_stops` was asked for fewer).
     """
 
     path_length_rad: float
@@ -92,7 +93,14 @@ class StoppingCharacterization:
     transitions: dict[str, TransitionSamples]
 
     def measured(self, source: str = "") -> MeasuredStopping:
-        """The worst cases as the cell's measured stopping data (max time, max EE distance)."""
+        """The worst cases as the cell's measured stopping data (max time, max EE distance).
+
+        Raises:
+            ValueError: when not every transition of TRANSITIONS was triggered.
+        """
+        missing = [name for name in TRANSITIONS if name not in self.transitions]
+        if missing:
+            raise ValueError(f"not characterized: {', '.join(missing)}")
         stops = {
             name: StopMeasurement(
                 time_s=float(samples.time_s.max()), distance_m=float(samples.ee_distance_m.max())
@@ -118,6 +126,7 @@ def characterize_stops(
     control_period_s: float = 0.005,
     planning_time_s: float = 0.02,
     points: int = 200,
+    transitions: tuple[str, ...] = TRANSITIONS,
 ) -> StoppingCharacterization:
     """Trigger every transition at ``points`` evenly spaced points of the path.
 
@@ -126,12 +135,18 @@ def characterize_stops(
         control_period_s: Executor control period.
         planning_time_s: Executor planning delay t_calc (counted in the times).
         points: Number of trigger points, at s = (k + 1/2) L / points.
+        transitions: The transitions to trigger (names in TRANSITIONS); all by default.
 
     Raises:
-        ValueError: on points < 1 or invalid executor settings.
+        ValueError: on points < 1, an unknown transition or invalid executor settings.
     """
     if isinstance(points, bool) or not isinstance(points, int) or points < 1:
         raise ValueError(f"points must be an integer >= 1, got {points!r}")
+    unknown = [name for name in transitions if name not in _PLAN]
+    if unknown or not transitions:
+        raise ValueError(
+            f"transitions must name some of {', '.join(TRANSITIONS)}, got {list(transitions)}"
+        )
     executor = SpeedExecutor(
         timing, control_period_s=control_period_s, planning_time_s=planning_time_s
     )
@@ -139,14 +154,16 @@ def characterize_stops(
     trigger = (np.arange(points) + 0.5) * length / points
     cell_ee = 0.5 * (timing.ee_gain[:-1] + timing.ee_gain_arriving[1:]) * np.diff(timing.s_grid)
     ee_arc = np.concatenate(([0.0], np.cumsum(cell_ee)))
-    transitions = {}
+    samples = {}
     for name in TRANSITIONS:
+        if name not in transitions:
+            continue
         initial, target = _PLAN[name]
         rows = [_trigger(executor, timing, s, initial, target) for s in trigger]
         time_s, start_s, end_s = (np.array(column) for column in zip(*rows, strict=True))
         start_profile = timing.full if initial is Regime.FULL else timing.reduced
         gain = np.interp(trigger, timing.s_grid, timing.ee_gain)
-        transitions[name] = TransitionSamples(
+        samples[name] = TransitionSamples(
             name=name,
             trigger_s_rad=trigger,
             initial_ee_speed_mps=start_profile.sdot_max(trigger) * gain,
@@ -159,7 +176,7 @@ def characterize_stops(
         path_length_rad=length,
         control_period_s=executor.control_period_s,
         planning_time_s=executor.planning_time_s,
-        transitions=transitions,
+        transitions=samples,
     )
 
 

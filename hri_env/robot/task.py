@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike
 from hri_env.robot.model import FLANGE_DOWN_ROTATION, READY_CONFIGURATION_RAD, RobotModel
 from hri_env.robot.motion import JointState, SpeedExecutor
 from hri_env.robot.path import JointPath, PathTiming
+from hri_env.robot.stop_data import check_stop_data
 from hri_env.type_aliases import FloatArray
 
 if TYPE_CHECKING:
@@ -135,14 +136,34 @@ class PickPlaceTask:
 
     @classmethod
     def from_cell(
-        cls, cell: CellSpec, model: RobotModel | None = None, *, cycles: int = 20
+        cls,
+        cell: CellSpec,
+        model: RobotModel | None = None,
+        *,
+        cycles: int = 20,
+        control_period_s: float = 0.005,
+        check_stops: bool = True,
     ) -> PickPlaceTask:
         """The task of a cell: its two objects, speeds, stop and motion acceleration limits.
+
+        Every executor built for a cell (simulation, benchmark, deploy) runs a task built
+        here, so here the cell's stated stopping figures are checked against what an
+        executor does on the task (:func:`hri_env.robot.stop_data.check_stop_data`,
+        cached per process).
 
         Args:
             cell: A loaded cell (:func:`hri_env.cell.load_cell`).
             model: The robot model; built from the cell's URDF when omitted.
             cycles: Number of cycles.
+            control_period_s: Control period of the executors that will run the task.
+            check_stops: Check the cell's stop data; False where no executor is built
+                for the cell, or where the stop data are being measured
+                (``characterize-stop``).
+
+        Raises:
+            StaleStopDataError: when the cell states a stopping time or distance below
+                the executor's (a :class:`~hri_env.robot.stop_data.StaleStopDataWarning`
+                instead where the file says ``stop_data = "stated"``).
         """
         robot = cell.robot
         objects = cell.layout.objects.positions_m
@@ -150,7 +171,7 @@ class PickPlaceTask:
             raise ValueError(
                 f"{cell.path}: the pick-and-place task needs exactly 2 objects, got {len(objects)}"
             )
-        return cls(
+        task = cls(
             RobotModel(robot.urdf_path) if model is None else model,
             objects,
             full_speed_mps=robot.full_speed_mps,
@@ -160,6 +181,9 @@ class PickPlaceTask:
             cycles=cycles,
             grasp_dwell_s=cell.timing.grasp_dwell_s,
         )
+        if check_stops:
+            check_stop_data(cell, task.timing, control_period_s=control_period_s)
+        return task
 
     @property
     def cycle_length_rad(self) -> float:

@@ -206,7 +206,9 @@ class CellSimulation:
         self.config = config = SimulationConfig() if config is None else config
         self.model = RobotModel(cell.robot.urdf_path) if model is None else model
         self.task = (
-            PickPlaceTask.from_cell(cell, self.model, cycles=config.cycles)
+            PickPlaceTask.from_cell(
+                cell, self.model, cycles=config.cycles, control_period_s=config.control_period_s
+            )
             if task is None
             else task
         )

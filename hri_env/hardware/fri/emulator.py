@@ -660,5 +660,5 @@ def home_position(cell_path: str | None = None, model: RobotModel | None = None)
     from hri_env.robot.task import PickPlaceTask
 
     cell = load_cell(cell_path)
-    task = PickPlaceTask.from_cell(cell, model, cycles=1)
+    task = PickPlaceTask.from_cell(cell, model, cycles=1, check_stops=False)  # no executor
     return task.path.positions(0.0)
