@@ -453,10 +453,12 @@ def _with_failures(
 def _config_document(
     config: BenchmarkConfig, labels: dict[str, str], outcome: BenchmarkOutcome, started: str
 ) -> dict[str, Any]:
+    from hri_env.cell import load_cell
     from hri_env.perception.sensor_file import sensor_fields
     from hri_env.sim.cell_sim import SimulationConfig  # loaded only to run
 
     simulation = SimulationConfig(sensor=config.sensor)
+    cell = load_cell(config.cell)
     sim_s = sum(float(r.metrics.get("task_time_s", 0.0)) for r in outcome.records)
     run_wall_s = sum(r.wall_time_s for r in outcome.records)
     return {
@@ -471,6 +473,8 @@ def _config_document(
         "shield": config.shield,
         "env_ids": {"discrete": DISCRETE_ENV_ID, "continuous": CONTINUOUS_ENV_ID},
         "judge_reaction_time_s": simulation.reaction_time_s,
+        "judge_reaction_jitter_s": cell.timing.reaction_jitter_s,
+        "judge_commands": cell.judge.commands,
         "jobs": config.jobs,
         "hri_env_version": __version__,
         "started_utc": started,

@@ -281,7 +281,9 @@ def document(
         **summary.as_dict(),
         "separation": "min_distance_m: surface distance between robot and body capsules",
         **{key: metrics[key] for key in JUDGE_KEYS},
-        "judge_reaction_time_s": judge.follow_time_s - judge.sim.executor.planning_time_s,
+        "judge_reaction_time_s": judge.sim.reaction_time_s,
+        "judge_reaction_jitter_s": judge.sim.cell.timing.reaction_jitter_s,
+        "judge_commands": judge.sim.cell.judge.commands,
         **shield,
         "plot": args.plot,
         "record": args.record,
@@ -306,7 +308,8 @@ def render(data: dict[str, Any]) -> str:
         f"{data['time_inside_protective_separation_s']:.2f} s",
         f"judge: violation          {data['violation_time_s']:.2f} s in {data['violations']} "
         f"events; {data['unsafe_contacts']} unsafe of {data['contacts']} contacts "
-        f"(reaction {data['judge_reaction_time_s']:.3f} s)",
+        f"(reaction {data['judge_reaction_time_s']:.3f} s + jitter "
+        f"{data['judge_reaction_jitter_s']:.3f} s, {data['judge_commands']} commands)",
     ]
     if "shield" in data:
         lines.append(
