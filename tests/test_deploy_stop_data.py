@@ -26,7 +26,8 @@ def setup(paper_cell, robot_model):
     deployed = task_stop_data(task, robot_model, paper_cell, MAX_AGE_S, PERIOD_S)
     bound = StopBound(task.timing, robot_model, control_period_s=PERIOD_S)
     links = keypoint_links(robot_model, paper_cell.robot.radii_m)
-    beyond_s = 1.0 / DEPLOY_FRAME_RATE_HZ + paper_cell.timing.planning_time_s
+    timing = paper_cell.timing
+    beyond_s = 1.0 / DEPLOY_FRAME_RATE_HZ + timing.planning_time_s + timing.reaction_jitter_s
     return states[::40], deployed, bound, links, beyond_s
 
 
@@ -34,7 +35,7 @@ def setup(paper_cell, robot_model):
     ("age_s", "used_s"),
     [(0.067, 0.067), (0.0, 0.0), (-0.01, 0.0), (0.4, MAX_AGE_S), (math.nan, MAX_AGE_S)],
 )
-def test_follow_time_is_the_frame_age_plus_a_frame_and_the_planning_time(setup, age_s, used_s):
+def test_follow_time_is_the_frame_age_a_frame_t_calc_and_the_jitter(setup, age_s, used_s):
     states, deployed, bound, links, beyond_s = setup
     for state in states:
         got = deployed(state, age_s)

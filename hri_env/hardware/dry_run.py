@@ -128,13 +128,16 @@ def task_stop_data(
     The returned function takes the executor's state and the age of the keypoint frame
     the decision rests on (now minus its capture time). The hazard reaches the stop
     command within that age, one frame period of the sensor (30 Hz: a hazard shows in
-    the next frame) and the planning time, as the simulation's follow time is its
-    sensor's latency, a frame period and the planning time. The age is clamped to
-    [0, ``max_age_s``]: the receiver drops older frames.
+    the next frame), the planning time and the cell's reaction jitter, as the
+    simulation's follow time is its sensor's latency, a frame period, the planning time
+    and the jitter. The age is clamped to [0, ``max_age_s``]: the receiver drops older
+    frames.
     """
     bound = StopBound(task.timing, model, control_period_s=period_s)
     links = keypoint_links(model, cell.robot.radii_m)
-    beyond_age_s = 1.0 / DEPLOY_FRAME_RATE_HZ + cell.timing.planning_time_s
+    beyond_age_s = (
+        1.0 / DEPLOY_FRAME_RATE_HZ + cell.timing.planning_time_s + cell.timing.reaction_jitter_s
+    )
 
     def stop_data(state: JointState, frame_age_s: float) -> StopData:
         age_s = min(max(frame_age_s, 0.0), max_age_s) if math.isfinite(frame_age_s) else max_age_s
