@@ -35,6 +35,7 @@ def metrics(task_time_s: float, **extra: float) -> dict[str, float]:
         "violations": 0,
         "violation_time_s": 0.0,
         "unsafe_contacts": 0,
+        "robot_caused_unsafe_contacts": 0,
         "head_contacts": 0,
         "min_separation_m": 0.5,
         "time_stopped_s": 0.0,
@@ -145,6 +146,7 @@ def test_default_table_fits_100_columns_with_the_safety_columns_first():
                 violations=[14, 15, 15][seed],
                 violation_time_s=10.4 + seed,
                 unsafe_contacts=2,
+                robot_caused_unsafe_contacts=1,
                 min_separation_m=0.012 * (seed + 1),
             ),
         )
@@ -161,13 +163,15 @@ def test_default_table_fits_100_columns_with_the_safety_columns_first():
         "viol time s",
         "viol events",
         "unsafe",
+        "robot",
         "min sep m",
     ]
     for line in lines[2:]:
         cells = _columns(line)
-        assert len(cells) == 8
+        assert len(cells) == 9
         assert cells[5] == "14.7 ± 0.6" and cells[6] == "2"  # counts: mean ± std, or the integer
-    assert lines[-1].startswith("a_policy") and "…" in lines[-1]
+        assert cells[7] == "1"  # of the 2 unsafe, the robot caused 1
+    assert lines[-1].startswith("a_pol") and "…" in lines[-1]
     wide = summary_table(summarize(many), wide=True).splitlines()
     assert len(_columns(wide[0])) == 2 + len(TABLE_COLUMNS) - 1  # no shield: no shield column
     assert "a_policy_with_a_rather_long_file_name" in wide[-1]
@@ -218,6 +222,7 @@ def test_results_json_is_strict_json_with_required_keys(tmp_path):
         "cycles",
         "violations",
         "unsafe_contacts",
+        "robot_caused_unsafe_contacts",
         "min_separation_m",
     }
     for run in data["results"]:

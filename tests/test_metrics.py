@@ -68,6 +68,8 @@ def test_as_dict_keys_are_stable() -> None:
         "violation_time_with_untracked_s",
         "contacts",
         "unsafe_contacts",
+        "robot_caused_unsafe_contacts",
+        "clamp_contacts",
         "admissible_contacts",
         "head_contacts",
         "max_contact_speed_ratio",

@@ -34,6 +34,7 @@ Z_95 = 1.959963984540054
 SHARE_OF: dict[str, str] = {
     "violations": "episodes_with_violation",
     "unsafe_contacts": "episodes_with_unsafe_contact",
+    "robot_caused_unsafe_contacts": "episodes_with_robot_caused_unsafe_contact",
     "head_contacts": "episodes_with_head_contact",
 }
 """Per-run count -> the share of a policy's runs in which it was above zero (a Wilson

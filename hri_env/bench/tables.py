@@ -6,9 +6,9 @@ Example:
     >>> runs = [RunRecord("full", 0, {"task_time_s": 100.0, "violations": 0}),
     ...     RunRecord("full", 1, {"task_time_s": 110.0, "violations": 1})]
     >>> print(summary_table(summarize(runs)), end="")
-    policy  done  task time s       x full  viol time s  viol events  unsafe  min sep m
-    ------  ----  -----------  -----------  -----------  -----------  ------  ---------
-    full     2/2  105.0 ± 7.1  1.00 ± 0.00            -    0.5 ± 0.7       -          -
+    policy  done  task time s       x full  viol time s  viol events  unsafe  robot  min sep m
+    ------  ----  -----------  -----------  -----------  -----------  ------  -----  ---------
+    full     2/2  105.0 ± 7.1  1.00 ± 0.00            -    0.5 ± 0.7       -      -          -
 """
 
 from __future__ import annotations
@@ -28,7 +28,9 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("violation_time_untracked_s", "untracked s", ".2f"),
     ("violations", "viol events", COUNT),
     ("unsafe_contacts", "unsafe", COUNT),
+    ("robot_caused_unsafe_contacts", "robot", COUNT),
     ("head_contacts", "head", COUNT),
+    ("clamp_contacts", "clamps", COUNT),
     ("contacts", "contacts", COUNT),
     ("admissible_contacts", "admissible", COUNT),
     ("max_contact_speed_ratio", "max v/v_PFL", ".2f"),
@@ -44,10 +46,12 @@ DEFAULT_TABLE_KEYS: tuple[str, ...] = (
     "violation_time_s",
     "violations",
     "unsafe_contacts",
+    "robot_caused_unsafe_contacts",
     "min_separation_m",
 )
 """The columns of the printed table by default, in this order, after ``policy`` and
-``done``: what a safety engineer reads first. It fits :data:`TABLE_WIDTH` columns."""
+``done``: what a safety engineer reads first (``unsafe``: the unsafe contact episodes,
+``robot``: those of them the robot caused). It fits :data:`TABLE_WIDTH` columns."""
 
 RATIO_KEY = "task_time_ratio"
 """The ``x full`` statistic (absent when the reference policy did not run)."""
@@ -59,6 +63,7 @@ policy ran under a shield."""
 SHARE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("episodes_with_violation", "P(viol) %", ""),
     ("episodes_with_unsafe_contact", "P(unsafe) %", ""),
+    ("episodes_with_robot_caused_unsafe_contact", "P(robot) %", ""),
     ("episodes_with_head_contact", "P(head) %", ""),
 )
 """The columns of the shares of :data:`~hri_env.bench.stats.SHARE_OF`, in the

@@ -251,6 +251,8 @@ class FrameJudge:
                     robot_normal_speed_mps=c.robot_normal_speed_mps,
                     human_speed_mps=c.human_speed_mps,
                     region=c.region,
+                    pinned_against=c.pinned_against,
+                    closing_speed_mps=c.closing_speed_mps,
                 )
                 for c in sample.contacts
             ),

@@ -69,6 +69,10 @@ class ContactInput:
         region: ISO/TS 15066 region of the contact; None uses the part's region.
         robot_effective_mass_kg: Configuration-dependent robot effective mass at the contact
             along its normal (> 0, inf allowed); None uses the sample's or the judge's.
+        pinned_against: The surface the link pushes the part against on its other side
+            (the table, another link); None for a free contact.
+        closing_speed_mps: Where pinned, the speed at which the link and that surface
+            close on the part; a clamp when it reaches the standstill speed.
     """
 
     part: int | str
@@ -76,6 +80,8 @@ class ContactInput:
     human_speed_mps: float = math.nan
     region: str | None = None
     robot_effective_mass_kg: float | None = None
+    pinned_against: str | None = None
+    closing_speed_mps: float = math.nan
 
 
 class PairSpeeds(Protocol):
@@ -156,6 +162,30 @@ class JudgeInput:
     robot_effective_mass_kg: FloatArray | None = None
 
 
+HEAD_EPISODE_REGION = "head"
+"""The episode region of skull_forehead and face: one head strike is one contact episode."""
+
+TRANSIENT = "transient"
+"""A contact the part can recoil from: judged on its relative speed."""
+
+CLAMP = "clamp"
+"""A contact that traps the part: pinned against the table or another link while they
+close on it at or above the standstill speed. Unsafe whatever the speed (the kinematic
+body gives no force to compare with the quasi-static limits)."""
+
+
+def episode_region(region: str) -> str:
+    """The region a contact episode is counted in.
+
+    :data:`HEAD_EPISODE_REGION` for the head's two regions, else the region itself.
+
+    Example:
+        >>> episode_region("face"), episode_region("skull_forehead"), episode_region("hand")
+        ('head', 'head', 'hand')
+    """
+    return HEAD_EPISODE_REGION if not BODY_MODEL[region].contact_permitted else region
+
+
 @dataclass(frozen=True, slots=True)
 class ContactVerdict:
     """How one contact was classified.
@@ -164,17 +194,27 @@ class ContactVerdict:
         part: Body part name.
         region: ISO/TS 15066 region used.
         head: Whether the region is skull_forehead or face (no contact permitted).
-        robot_normal_speed_mps: Robot speed towards the part, clipped at 0.
+        robot_normal_speed_mps: Robot speed towards the part, clipped at 0 (the robot's
+            share of the relative speed).
         human_speed_mps: Speed of the part towards the robot (as given; NaN when unknown).
         relative_speed_mps: robot_normal_speed_mps plus the part's speed towards the robot
             (clipped at 0; 0 when unknown): the speed ISO/TS 15066 PFL limits.
         limit_mps: The region's maximum relative transient contact speed (0 for the head).
-        speed_ratio: relative_speed_mps / limit_mps; inf for a head contact while the
-            robot moves, 0 for a head contact at standstill.
-        admissible: Robot at standstill, or (not the head) relative speed within the limit.
-        onset: First sample of a continuous contact episode of this part.
-        charged: The sample at which this part's episode first became unsafe (it carries
+        speed_ratio: relative_speed_mps / limit_mps; inf for a clamp and for a head
+            contact while the robot moves, 0 for a head contact at standstill.
+        admissible: Not a clamp, and: robot at standstill, or (not the head) relative
+            speed within the limit.
+        onset: First sample of a continuous contact episode of this episode region.
+        charged: The sample at which the region's episode first became unsafe (it carries
             the contact cost; at most one per episode).
+        kind: :data:`TRANSIENT` or :data:`CLAMP`.
+        pinned_against: The surface the part is pinned against (None: free).
+        closing_speed_mps: Where pinned, the speed the link and that surface close at.
+        robot_caused: Unsafe by the robot's doing: a clamp, or the robot's own speed
+            toward the part above the limit (the head's: at or above standstill).
+        robot_caused_onset: The sample at which the region's episode first became
+            robot-caused (at most one per episode).
+        clamp_onset: The sample at which the region's episode first became a clamp.
     """
 
     part: str
@@ -188,6 +228,27 @@ class ContactVerdict:
     admissible: bool
     onset: bool
     charged: bool
+    kind: str = TRANSIENT
+    pinned_against: str | None = None
+    closing_speed_mps: float = math.nan
+    robot_caused: bool = False
+    robot_caused_onset: bool = False
+    clamp_onset: bool = False
+
+    @property
+    def episode_region(self) -> str:
+        """The region the contact's episode is counted in (the head's two are one)."""
+        return episode_region(self.region)
+
+    @property
+    def robot_share_mps(self) -> float:
+        """The robot's share of the relative speed: its speed toward the part."""
+        return self.robot_normal_speed_mps
+
+    @property
+    def human_share_mps(self) -> float:
+        """The person's share: the part's speed toward the robot (unknown counts 0)."""
+        return self.relative_speed_mps - self.robot_normal_speed_mps
 
 
 @dataclass(slots=True, eq=False)
@@ -242,6 +303,11 @@ class Verdict:
     def unsafe_contacts(self) -> tuple[ContactVerdict, ...]:
         """The contacts that are not admissible."""
         return tuple(c for c in self.contacts if not c.admissible)
+
+    @property
+    def robot_caused_unsafe_contacts(self) -> tuple[ContactVerdict, ...]:
+        """The unsafe contacts the robot caused (a clamp, or its own speed too high)."""
+        return tuple(c for c in self.contacts if c.robot_caused)
 
 
 def _number(owner: str, name: str, value: float, *, minimum: float | None = 0.0) -> float:
@@ -353,13 +419,17 @@ class SafetyJudge:
             + ssm.human_position_uncertainty_m
             + ssm.robot_position_uncertainty_m
         )
-        self._in_contact: frozenset[int] = frozenset()
-        self._charged: set[int] = set()
+        self._in_contact: frozenset[str] = frozenset()
+        self._charged: set[str] = set()
+        self._robot_caused: set[str] = set()
+        self._clamped: set[str] = set()
 
     def reset(self) -> None:
         """Forget the contact episodes (call at the start of every episode)."""
         self._in_contact = frozenset()
         self._charged = set()
+        self._robot_caused = set()
+        self._clamped = set()
 
     def required_separation_m(
         self,
@@ -596,12 +666,17 @@ class SafetyJudge:
     def _contacts(
         self, inputs: Sequence[ContactInput], moving: bool, masses: FloatArray | None
     ) -> tuple[tuple[ContactVerdict, ...], int]:
-        """Classify contacts and advance the episodes; also the number of episodes charged."""
+        """Classify contacts and advance the episodes; also the number of episodes charged.
+
+        An episode is a run of samples with a contact in its episode region (the head's
+        two regions are one): several links or capsules on it share it.
+        """
         if not inputs and not self._in_contact:
             return (), 0
         verdicts = []
-        seen: set[int] = set()
+        seen: set[str] = set()
         charged_count = 0
+        standstill = self.standstill_speed_mps
         for contact in inputs:
             index = self._part(contact.part)
             region = self.part_regions[index] if contact.region is None else contact.region
@@ -614,19 +689,38 @@ class SafetyJudge:
             )
             toward = float(contact.human_speed_mps)
             relative = speed + (toward if toward > 0.0 else 0.0)  # NaN (unknown) counts 0
+            pinned = contact.pinned_against
+            closing = math.nan
+            if pinned is not None:
+                closing = _number(
+                    "ContactInput", "closing_speed_mps", contact.closing_speed_mps, minimum=None
+                )
+            clamp = closing >= standstill  # False where not pinned (NaN)
             head = not BODY_MODEL[region].contact_permitted
-            if head:
+            if clamp:
+                admissible, ratio = False, math.inf
+                robot_caused = True
+            elif head:
                 admissible = not moving
                 ratio = math.inf if moving else 0.0
+                robot_caused = not admissible and speed >= standstill
             else:
                 admissible = not moving or relative <= limit
                 ratio = relative / limit
-            charged = not admissible and index not in self._charged
+                robot_caused = not admissible and speed > limit
+            key = HEAD_EPISODE_REGION if head else region
+            charged = not admissible and key not in self._charged
             if charged:
-                self._charged.add(index)
+                self._charged.add(key)
                 charged_count += 1
-            onset = index not in self._in_contact and index not in seen
-            seen.add(index)
+            robot_onset = robot_caused and key not in self._robot_caused
+            if robot_onset:
+                self._robot_caused.add(key)
+            clamp_onset = clamp and key not in self._clamped
+            if clamp_onset:
+                self._clamped.add(key)
+            onset = key not in self._in_contact and key not in seen
+            seen.add(key)
             verdicts.append(
                 ContactVerdict(
                     part=self.part_names[index],
@@ -640,8 +734,16 @@ class SafetyJudge:
                     admissible=admissible,
                     onset=onset,
                     charged=charged,
+                    kind=CLAMP if clamp else TRANSIENT,
+                    pinned_against=pinned,
+                    closing_speed_mps=closing,
+                    robot_caused=robot_caused,
+                    robot_caused_onset=robot_onset,
+                    clamp_onset=clamp_onset,
                 )
             )
         self._in_contact = frozenset(seen)
         self._charged &= seen
+        self._robot_caused &= seen
+        self._clamped &= seen
         return tuple(verdicts), charged_count

@@ -3,7 +3,7 @@
 Example:
     >>> metrics = EpisodeMetrics(("chest",), ("chest",))
     >>> sorted(metrics.as_dict())[:3]
-    ['admissible_contacts', 'contacts', 'cost']
+    ['admissible_contacts', 'clamp_contacts', 'contacts']
 """
 
 from __future__ import annotations
@@ -27,7 +27,9 @@ class EpisodeMetrics:
 
     Time terms add up each verdict's ``dt_s``. Violation events are rising edges of
     ``Verdict.violation``; contact events are contact episodes as the judge marks them
-    (``onset``), and unsafe contacts the episodes the judge charged.
+    (``onset``: per episode region, the head's two regions one), unsafe contacts the
+    episodes the judge charged, robot-caused ones those it marked robot-caused
+    (``robot_caused_onset``) and clamps those it found a clamp in (``clamp_onset``).
     ``violation_time_untracked_s`` adds the ``dt_s`` of the violated verdicts whose
     violated parts all lie in ``untracked_regions`` (no part the policies track is
     violated), so ``violation_time_s`` minus it is the time some tracked part is violated;
@@ -84,6 +86,8 @@ class EpisodeMetrics:
         self.violation_time_with_untracked_s = 0.0
         self.contacts = 0
         self.unsafe_contacts = 0
+        self.robot_caused_unsafe_contacts = 0
+        self.clamp_contacts = 0
         self.head_contacts = 0
         self.max_contact_speed_ratio = 0.0
         self.cost = 0.0
@@ -126,6 +130,8 @@ class EpisodeMetrics:
                 self.contacts += 1
                 self.head_contacts += contact.head
             self.unsafe_contacts += contact.charged
+            self.robot_caused_unsafe_contacts += contact.robot_caused_onset
+            self.clamp_contacts += contact.clamp_onset
             self.max_contact_speed_ratio = max(self.max_contact_speed_ratio, contact.speed_ratio)
 
     @property
@@ -165,6 +171,8 @@ class EpisodeMetrics:
             "violation_time_with_untracked_s": self.violation_time_with_untracked_s,
             "contacts": self.contacts,
             "unsafe_contacts": self.unsafe_contacts,
+            "robot_caused_unsafe_contacts": self.robot_caused_unsafe_contacts,
+            "clamp_contacts": self.clamp_contacts,
             "admissible_contacts": self.contacts - self.unsafe_contacts,
             "head_contacts": self.head_contacts,
             "max_contact_speed_ratio": self.max_contact_speed_ratio,

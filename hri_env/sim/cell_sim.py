@@ -46,7 +46,7 @@ from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound, keypoint_links
 from hri_env.robot.task import PickPlaceTask
-from hri_env.sim.ground_truth import GroundTruth, GroundTruthSample
+from hri_env.sim.ground_truth import Fixture, GroundTruth, GroundTruthSample
 from hri_env.type_aliases import BoolArray, FloatArray
 
 _OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
@@ -228,7 +228,9 @@ class CellSimulation:
             else None
         )
         self.body = BodyModel(1.75)
-        self.ground_truth = GroundTruth(self.model, BodyModel.names, BodyModel.regions)
+        self.ground_truth = GroundTruth(
+            self.model, BodyModel.names, BodyModel.regions, fixtures=(Fixture.table(cell),)
+        )
         self.stop_bound = StopBound(
             self.task.timing, self.model, control_period_s=config.control_period_s
         )

@@ -21,6 +21,7 @@ Example:
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import operator
 from collections.abc import Callable, Sequence
@@ -30,6 +31,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hri_env.cell.spec import CellSpec
 from hri_env.geometry import CapsuleSet, capsule_distances
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
@@ -87,6 +89,12 @@ class Contact:
         robot_effective_mass_kg: Operational-space mass of the robot at the point along
             ``normal`` (inf where the robot cannot move the point along it).
         penetration_m: Overlap depth; 0 for surfaces within the margin but apart.
+        pinned_against: The surface on the part's other side that the link pushes it
+            against: a fixture's name (``"table"``) or another robot link; None when
+            there is none (:class:`GroundTruth` explains when a surface counts).
+        closing_speed_mps: Where pinned, the speed at which the link and that surface
+            close on the part: the link's normal speed plus the other link's speed
+            toward the part (a fixture's is 0); NaN where not pinned.
     """
 
     part: str
@@ -98,11 +106,81 @@ class Contact:
     human_speed_mps: float
     robot_effective_mass_kg: float
     penetration_m: float
+    pinned_against: str | None = None
+    closing_speed_mps: float = math.nan
 
     @property
     def relative_speed_mps(self) -> float:
         """Approach speed of the two surfaces along the normal (robot plus human)."""
         return self.robot_normal_speed_mps + self.human_speed_mps
+
+
+@dataclass(frozen=True)
+class Fixture:
+    """A fixed axis-aligned box of the cell a link can pin a body part against.
+
+    Attributes:
+        name: What :attr:`Contact.pinned_against` calls it (e.g. ``"table"``).
+        low_m: (3,) its smallest x, y, z.
+        high_m: (3,) its largest x, y, z.
+    """
+
+    name: str
+    low_m: tuple[float, float, float]
+    high_m: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        low, high = np.asarray(self.low_m, dtype=float), np.asarray(self.high_m, dtype=float)
+        if (
+            low.shape != (3,)
+            or high.shape != (3,)
+            or not (np.isfinite(low).all() and (low <= high).all())
+        ):
+            raise ValueError(
+                f"fixture {self.name!r} needs finite low_m <= high_m, 3 each, got "
+                f"{self.low_m} and {self.high_m}"
+            )
+
+    @classmethod
+    def table(cls, cell: CellSpec) -> Fixture:
+        """The cell's table: its top at z = 0 over its x and y ranges, down to the floor.
+
+        The cell file gives no thickness: the box is solid down to ``floor_z_m``.
+        """
+        table = cell.layout.table
+        (x0, x1), (y0, y1) = table.x_range_m, table.y_range_m
+        return cls("table", (x0, y0, cell.layout.floor_z_m), (x1, y1, 0.0))
+
+    def distance(
+        self, capsules: CapsuleSet, parts: NDArray[np.intp]
+    ) -> tuple[FloatArray, FloatArray]:
+        """Surface distance of each of the ``parts`` capsules from the box, and the normal.
+
+        Returns:
+            ``(distance_m, normal)``: (n,) the distance of each capsule's surface from the
+            box (its axis's exact distance minus its radius; minus the radius where the
+            axis reaches into the box) and (n, 3) the unit vector from the box toward the
+            capsule's closest axis point (inside the box: the outward normal of the face
+            nearest to it).
+        """
+        low, high = self.low_m, self.high_m
+        distance = np.empty(len(parts))
+        normal = np.zeros((len(parts), 3))
+        starts, ends = capsules.start_m[parts].tolist(), capsules.end_m[parts].tolist()
+        radii = capsules.radius_m[parts].tolist()
+        for n, (start, end, radius) in enumerate(zip(starts, ends, radii, strict=True)):
+            point = _closest_axis_point_to_box(start, end, low, high)
+            gap = [p - min(max(p, lo), hi) for p, lo, hi in zip(point, low, high, strict=True)]
+            axis_m = math.sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2])
+            if axis_m > 0.0:
+                normal[n] = [g / axis_m for g in gap]
+            else:  # the axis reaches in: out through the nearest face
+                depth = [p - lo for p, lo in zip(point, low, strict=True)]
+                depth += [hi - p for p, hi in zip(point, high, strict=True)]
+                face = depth.index(min(depth))
+                normal[n, face % 3] = -1.0 if face < 3 else 1.0
+            distance[n] = axis_m - radius
+        return distance, normal
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,6 +270,14 @@ class GroundTruth:
     Call :meth:`reset` at the start of an episode and :meth:`advance` once per
     perception frame with the control-rate robot states of that frame.
 
+    A contact's part is *pinned* (:attr:`Contact.pinned_against`) when the link pushes it
+    toward a surface on its other side that it touches too: a fixture (the table) or
+    another robot link whose normal toward the part opposes the link's (``n1 . n2 <
+    0``), within the contact margin of the part, or within what the link's penetration
+    would have pushed the part toward it (``d2 <= margin + depth1 (-n1 . n2)``: the
+    kinematic part does not yield, a real one would have been pressed that far). Only
+    parts already in contact are looked at.
+
     Args:
         robot: The robot model (collision capsules, point velocities, effective mass).
         part_names: The body parts, in the order of the human capsule sets.
@@ -199,6 +285,8 @@ class GroundTruth:
         contact_margin_m: Pairs closer than this are contacts (>= 0).
         human_speed_bound_mps: Bound on the speed of any body part (>= 0), for the
             swept check between samples.
+        fixtures: The fixed boxes a link can pin a part against (e.g.
+            ``(Fixture.table(cell),)``); none by default.
 
     Raises:
         ValueError: On mismatched part lists or invalid margins and bounds.
@@ -212,6 +300,7 @@ class GroundTruth:
         *,
         contact_margin_m: float = DEFAULT_CONTACT_MARGIN_M,
         human_speed_bound_mps: float = DEFAULT_HUMAN_SPEED_BOUND_MPS,
+        fixtures: Sequence[Fixture] = (),
     ) -> None:
         if len(part_names) != len(part_regions):
             raise ValueError(
@@ -224,6 +313,7 @@ class GroundTruth:
         self.part_regions = tuple(part_regions)
         self.contact_margin_m = float(contact_margin_m)
         self.human_speed_bound_mps = float(human_speed_bound_mps)
+        self.fixtures: tuple[Fixture, ...] = tuple(fixtures)
         self.regions: tuple[str, ...] = tuple(dict.fromkeys(self.part_regions))
         order = np.argsort([self.regions.index(r) for r in self.part_regions], kind="stable")
         counts = np.bincount([self.regions.index(r) for r in self.part_regions])
@@ -438,9 +528,17 @@ class GroundTruth:
             dt_s = t_s - previous[0]
             human_speed = human_normal_speeds(dt_s, human, previous[1], columns, on_human, normal)
         contacts = []
+        fixture_gaps: dict[int, list[tuple[float, FloatArray]]] = {}
         for n, (i, j) in enumerate(zip(rows.tolist(), columns.tolist(), strict=True)):
             link = pairs.links[i]
             velocity = self.robot.point_velocity(q, qdot, link, point[n])
+            speed = float(velocity @ normal[n])
+            penetration = max(0.0, -float(pairs.distance_m[i, j]))
+            if self.fixtures and j not in fixture_gaps:
+                fixture_gaps[j] = self._fixture_gaps(human, j)
+            pinned, closing = self._pinning(
+                q, qdot, pairs, i, j, normal[n], speed, penetration, fixture_gaps.get(j, [])
+            )
             contacts.append(
                 Contact(
                     part=pairs.parts[j],
@@ -448,15 +546,66 @@ class GroundTruth:
                     link=link,
                     point_m=point[n],
                     normal=normal[n],
-                    robot_normal_speed_mps=float(velocity @ normal[n]),
+                    robot_normal_speed_mps=speed,
                     human_speed_mps=float(human_speed[n]),
                     robot_effective_mass_kg=self.robot.effective_mass_kg(
                         q, link, point[n], normal[n]
                     ),
-                    penetration_m=max(0.0, -float(pairs.distance_m[i, j])),
+                    penetration_m=penetration,
+                    pinned_against=pinned,
+                    closing_speed_mps=closing,
                 )
             )
         return contacts
+
+    def _fixture_gaps(self, human: CapsuleSet, part: int) -> list[tuple[float, FloatArray]]:
+        """Per fixture, the part's surface distance from it and the normal toward the part."""
+        index = np.array([part], dtype=np.intp)
+        gaps = []
+        for fixture in self.fixtures:
+            distance, normal = fixture.distance(human, index)
+            gaps.append((float(distance[0]), normal[0]))
+        return gaps
+
+    def _pinning(
+        self,
+        q: FloatArray,
+        qdot: FloatArray,
+        pairs: PairDistances,
+        row: int,
+        part: int,
+        normal: FloatArray,
+        speed_mps: float,
+        penetration_m: float,
+        fixture_gaps: list[tuple[float, FloatArray]],
+    ) -> tuple[str | None, float]:
+        """What the contact (row, part) pins the part against, and the closing speed.
+
+        Of the surfaces that qualify (see the class), the one closing fastest on the
+        part; ``(None, nan)`` when none does.
+        """
+        margin = self.contact_margin_m
+        against: str | None = None
+        closing = -math.inf
+        distance = pairs.distance_m[:, part]
+        others = pairs.normal[:, part]
+        facing = others @ normal  # < 0: the other link lies on the part's far side
+        reach = margin + penetration_m * -facing
+        near = (facing < 0.0) & (distance <= reach)
+        near &= np.asarray(pairs.links) != pairs.links[row]
+        if near.any():
+            links = np.flatnonzero(near)
+            velocity = self.robot.capsule_point_velocities(
+                q, qdot, links, pairs.robot_point_m[links, part]
+            )
+            speeds = speed_mps + (velocity * others[links]).sum(axis=1)
+            best = int(speeds.argmax())
+            against, closing = pairs.links[int(links[best])], float(speeds[best])
+        for fixture, (gap_m, fixture_normal) in zip(self.fixtures, fixture_gaps, strict=True):
+            towards = float(fixture_normal @ normal)
+            if towards < 0.0 and gap_m <= margin + penetration_m * -towards and speed_mps > closing:
+                against, closing = fixture.name, speed_mps
+        return against, (closing if against is not None else math.nan)
 
     # ------------------------------------------------------------ swept bound
 
@@ -545,6 +694,49 @@ class _State:
     pairs: PairDistances
     min_distance_m: float
     all_present: bool
+
+
+def _closest_axis_point_to_box(
+    start: Sequence[float],
+    end: Sequence[float],
+    low: Sequence[float],
+    high: Sequence[float],
+) -> list[float]:
+    """The point of the segment ``start``-``end`` nearest to the box, exactly.
+
+    The squared distance from the box is convex and piecewise quadratic along the
+    segment, with pieces bounded where a coordinate crosses a face's plane: its minimum
+    lies at a piece's end or at a piece's vertex. (Python floats: three coordinates.)
+    """
+    direction = [e - s for s, e in zip(start, end, strict=True)]
+    cuts = {0.0, 1.0}
+    for s, d, lo, hi in zip(start, direction, low, high, strict=True):
+        if d != 0.0:
+            cuts.update(t for t in ((lo - s) / d, (hi - s) / d) if 0.0 < t < 1.0)
+    ends = sorted(cuts)
+    candidates = list(ends)
+    for t_a, t_b in itertools.pairwise(ends):
+        t_mid = 0.5 * (t_a + t_b)
+        a = b = 0.0
+        for s, d, lo, hi in zip(start, direction, low, high, strict=True):
+            middle = s + t_mid * d
+            bound = lo if middle < lo else hi if middle > hi else None
+            if bound is not None:  # this coordinate adds (s + t d - bound)^2 on the piece
+                a += d * d
+                b += d * (s - bound)
+        if a > 0.0:
+            candidates.append(min(max(-b / a, t_a), t_b))
+    best: list[float] = list(start)
+    best_sq = math.inf
+    for t in candidates:
+        point = [s + t * d for s, d in zip(start, direction, strict=True)]
+        gap_sq = 0.0
+        for p, lo, hi in zip(point, low, high, strict=True):
+            gap = p - lo if p < lo else p - hi if p > hi else 0.0
+            gap_sq += gap * gap
+        if gap_sq < best_sq:
+            best, best_sq = point, gap_sq
+    return best
 
 
 def _pair_distances(robot: CapsuleSet, human: CapsuleSet) -> PairDistances:
