@@ -23,7 +23,7 @@ bench: $(STAMP)
 # its checkpoint at SHIPPED_STEP copied to policies/ppo_shielded.zip: the one that met
 # issue 11's bar on held-out seeds (card: policies/ppo_shielded.md).
 TRAIN_OUT := results/train/ppo_shielded
-SHIPPED_STEP := 95000
+SHIPPED_STEP := 100000
 train: $(STAMP)
 	rm -rf $(TRAIN_OUT)
 	MPLBACKEND=Agg $(BIN)/hri-env train configs/ppo_shielded.toml --out $(TRAIN_OUT)

@@ -28,6 +28,7 @@ from matplotlib.ticker import FuncFormatter
 
 from hri_env.cli import main
 from hri_env.fileio import atomic_write
+from hri_env.training.config import load_train_config
 
 CONFIG = Path(__file__).parent.parent / "configs" / "ppo_discrete.toml"
 
@@ -91,7 +92,8 @@ def plot_curves(args: argparse.Namespace, path: Path) -> Path:
     for ax in (violation, speed):
         ax.grid(alpha=0.3)
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k"))
-    figure.suptitle("PPO on IiwaCell-v2: evaluations during training")
+    env = load_train_config(CONFIG).env_id.removeprefix("hri_env/")
+    figure.suptitle(f"PPO on {env}: evaluations during training")
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)
     return path

@@ -5,8 +5,8 @@
 The deploy runner's decision path (``DeployRunner._decide``) stage by stage on datagrams
 of the simulated operator and sensor (nominal, ``replace_object``) while the executor runs
 the task at full speed, reduced speed and stopped in turn (2 s, 2 s, 1 s): decode,
-camera to base, tracker ingest and prediction, robot keypoints, the stop data, the
-observation, the policy. No FRI loop and no other thread
+camera to base, tracker ingest and prediction, robot keypoints, the lost keypoints' sets,
+the stop data, the observation, the policy. No FRI loop and no other thread
 compete here, so this is the chain's own cost; ``hri-env deploy`` and ``report`` measure
 the same span inside a live run (``latency_p50_us``/``latency_p99_us``), where the
 scheduler and the FRI loop add theirs. ``--period-ms 33`` pauses after each datagram as a
@@ -31,6 +31,7 @@ from hri_env.hardware.runner import WatchdogConfig
 from hri_env.hardware.sim_source import SimulatedOperator
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX, ROBOT_KEYPOINTS
 from hri_env.observation import ROBOT_MOTION_KEYS, STOP_KEYS, make_observation
+from hri_env.perception.lost_keypoints import lost_keypoints_for
 from hri_env.perception.sensor import SensorConfig
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.policies import load
@@ -54,6 +55,7 @@ STAGES = (
     "tracker_ingest",
     "tracker_predict",
     "robot_keypoints",
+    "lost_keypoints",
     "stop_data",
     "observation",
     "policy",
@@ -116,6 +118,8 @@ class Chain:
         self.reads_stop = not keys.isdisjoint(STOP_KEYS)
         self.reads_robot_motion = not keys.isdisjoint(ROBOT_MOTION_KEYS)
         self.tracker = KeypointTracker(TrackerConfig())
+        self.lost = lost_keypoints_for(cell, camera, SensorConfig.nominal())
+        self.lost.reset()
         self.camera = camera
         self.stages: dict[str, list[float]] = {name: [] for name in STAGES}
 
@@ -129,7 +133,8 @@ class Chain:
         marks.append(clock())
         self.tracker.ingest(frame)
         marks.append(clock())
-        human_p, human_v = self.tracker.positions_at(frame.t_capture_s + FRAME_AGE_S, OBSERVED)
+        t_estimate = frame.t_capture_s + FRAME_AGE_S
+        human_p, human_v = self.tracker.positions_at(t_estimate, OBSERVED)
         marks.append(clock())
         robot_p = self.model.keypoint_positions(state.q_rad)
         robot_v = (
@@ -138,10 +143,23 @@ class Chain:
             else ROBOT_STILL
         )
         marks.append(clock())
+        tracked = np.isfinite(human_p).all(axis=1)
+        self.lost.update(t_estimate, human_p, tracked, self.tracker.last_measured_s(OBSERVED))
+        lost = self.lost.worst(t_estimate, tracked, robot_p)
+        age = self.lost.age_s(t_estimate)
+        marks.append(clock())
         stop = self.stop_data(state, FRAME_AGE_S) if self.reads_stop else None
         marks.append(clock())
         observation = make_observation(
-            human_p, human_v, robot_p, robot_v, state.speed_fraction, state.t_s, stop=stop
+            human_p,
+            human_v,
+            robot_p,
+            robot_v,
+            state.speed_fraction,
+            state.t_s,
+            stop=stop,
+            lost=lost,
+            age_s=age,
         )
         marks.append(clock())
         self.policy.act(observation)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import gymnasium as gym
 
-import hri_env  # noqa: F401 (registers the envs)
+import hri_env  # registers the envs
 from hri_env.training.config import load_train_config
 from hri_env.training.trainer import Trainer
 
@@ -24,7 +24,7 @@ CONFIG = Path(__file__).parent.parent / "configs" / "ppo_discrete.toml"
 
 
 def bare_env(steps: int) -> float:
-    env = gym.make("hri_env/IiwaCell-v2", cycles=2, disable_env_checker=True)
+    env = gym.make(hri_env.ENV_IDS[0], cycles=2, disable_env_checker=True)
     env.reset(seed=0)
     env.action_space.seed(0)
     start = time.perf_counter()

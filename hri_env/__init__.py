@@ -14,16 +14,16 @@ _ENVS: dict[str, str] = {
 }
 """Env name -> entry point; bump vN on any change that can change results."""
 
-_LEGACY_ENVS: dict[str, str] = {
-    "IiwaCell-v2": "hri_env.envs.cell_env:IiwaCellEnv",
-    "IiwaCellContinuous-v2": "hri_env.envs.cell_env:IiwaCellContinuousEnv",
-}
-"""Version 2 (a keypoint the tracker lost is nobody): kept for the models trained on it."""
-
 ENV_IDS: tuple[str, ...] = tuple(f"hri_env/{name}" for name in _ENVS)
 """The robot's envs, discrete then continuous."""
-LEGACY_ENV_IDS: tuple[str, ...] = tuple(f"hri_env/{name}" for name in _LEGACY_ENVS)
-"""The version-2 ids of the same envs, discrete then continuous."""
+
+REMOVED_ENV_IDS: dict[str, str] = {
+    "hri_env/IiwaCell-v2": ENV_IDS[0],
+    "hri_env/IiwaCellContinuous-v2": ENV_IDS[1],
+}
+"""Env ids no longer registered -> the env that replaces each (version 2: a keypoint the
+tracker lost was nobody). A model or training config that names one is an error that
+says to retrain on the replacement."""
 
 OPERATOR_ENV_ID = "hri_env/IiwaCellOperator-v1"
 """The env in which the person is the agent (``hri-env train-operator``); not in
@@ -32,12 +32,7 @@ OPERATOR_ENV_ID = "hri_env/IiwaCellOperator-v1"
 for _name, _entry_point in _ENVS.items():
     if f"hri_env/{_name}" not in gym.registry:
         gym.register(id=f"hri_env/{_name}", entry_point=_entry_point)
-for _name, _entry_point in _LEGACY_ENVS.items():
-    if f"hri_env/{_name}" not in gym.registry:
-        gym.register(
-            id=f"hri_env/{_name}", entry_point=_entry_point, kwargs={"lost_keypoints": False}
-        )
 if OPERATOR_ENV_ID not in gym.registry:
     gym.register(id=OPERATOR_ENV_ID, entry_point="hri_env.envs.operator_env:IiwaOperatorEnv")
 
-__all__ = ["ENV_IDS", "LEGACY_ENV_IDS", "OPERATOR_ENV_ID", "__version__"]
+__all__ = ["ENV_IDS", "OPERATOR_ENV_ID", "REMOVED_ENV_IDS", "__version__"]

@@ -26,13 +26,13 @@ checker) expect 1-D vectors; the layout is fixed and named in the env metadata.
   path of the robot's surface near each robot keypoint until then.
 - ``time_s`` (1,) float32: seconds since reset (policies use it for hold times).
 - ``keypoint_age_s`` (12,) float32: seconds since each human keypoint was last measured
-  (the box's top when never); in envs of version 3 and later.
+  (the box's top when never).
 
-A keypoint the tracker has lost is not "nobody there" (envs of version 3 and later,
-:class:`WorstPoints`): its rows hold the distance to the worst (closest) point of the set
-it may be in, and its closing speed the speed that set grows at plus the robot's share
-toward that point; ``visible`` stays 0. Rows of keypoints never measured, or of a person
-gone (:mod:`hri_env.perception.lost_keypoints`), hold the sentinel.
+A keypoint the tracker has lost is not "nobody there" (:class:`WorstPoints`): its rows
+hold the distance to the worst (closest) point of the set it may be in, and its closing
+speed the speed that set grows at plus the robot's share toward that point; ``visible``
+stays 0. Rows of keypoints never measured, or of a person gone
+(:mod:`hri_env.perception.lost_keypoints`), hold the sentinel.
 
 Where the stop data is unknown (:meth:`StopData.unknown`), both hold the
 largest values of their boxes: a policy reading them assumes the worst.
@@ -205,14 +205,9 @@ def closest_pair(
     return best, human, robot
 
 
-def observation_space(with_age: bool = True) -> gym.spaces.Dict:
-    """The Gymnasium space of :func:`make_observation`'s result.
-
-    Args:
-        with_age: Include ``keypoint_age_s`` (envs of version 3 and later).
-    """
+def observation_space() -> gym.spaces.Dict:
+    """The Gymnasium space of :func:`make_observation`'s result (given the ages)."""
     n_h, n_r = len(ROWS), len(COLUMNS)
-    age = {AGE_KEY: gym.spaces.Box(0.0, MAX_TIME_S, (n_h,), np.float32)} if with_age else {}
     return gym.spaces.Dict(
         {
             "distances_m": gym.spaces.Box(0.0, DISTANCE_SENTINEL_M, (n_h * n_r,), np.float32),
@@ -229,7 +224,7 @@ def observation_space(with_age: bool = True) -> gym.spaces.Dict:
                 0.0, MAX_STOP_TRAVEL_M, (STOP_SHAPE[0] * STOP_SHAPE[1],), np.float32
             ),
             "time_s": gym.spaces.Box(0.0, MAX_TIME_S, (1,), np.float32),
-            **age,
+            AGE_KEY: gym.spaces.Box(0.0, MAX_TIME_S, (n_h,), np.float32),
         }
     )
 
@@ -258,9 +253,10 @@ def make_observation(
         time_s: Seconds since reset.
         stop: The robot's stop data now; None: unknown (:meth:`StopData.unknown`).
         lost: The worst points of the lost keypoints' sets (their rows replace the
-            sentinel); None: lost keypoints are nobody (envs of version 2).
+            sentinel); None: no sets (a keypoint that is not visible holds the sentinel).
         age_s: (12,) seconds since each keypoint was measured (``keypoint_age_s``);
-            None: the observation has no such key (envs of version 2).
+            None: the observation has no such key (the envs, the benchmark and deploy
+            always give both).
 
     Returns:
         The observation dict, every value inside :func:`observation_space`.

@@ -17,7 +17,7 @@ import gymnasium as gym
 import hri_env
 from hri_env.policies import load
 from hri_env.bench import runner  # noqa: F401
-env = gym.make('hri_env/IiwaCell-v2', cycles=1, operator='none', sensor='perfect')
+env = gym.make('hri_env/IiwaCell-v3', cycles=1, operator='none', sensor='perfect')
 policy = load('scenario4')
 obs, _ = env.reset(seed=0)
 obs, reward, terminated, truncated, info = env.step(int(policy.act(obs)))

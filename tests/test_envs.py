@@ -19,25 +19,31 @@ def _action(env_id: str, k: int):
     return [2, 1, 2, 0][k % 4]
 
 
-ALL_IDS = hri_env.ENV_IDS + hri_env.LEGACY_ENV_IDS
-
-
-def test_env_ids_are_registered():
+def test_env_ids_are_registered_and_the_removed_ones_are_not():
     assert hri_env.ENV_IDS == ("hri_env/IiwaCell-v3", "hri_env/IiwaCellContinuous-v3")
-    assert hri_env.LEGACY_ENV_IDS == ("hri_env/IiwaCell-v2", "hri_env/IiwaCellContinuous-v2")
-    for env_id in ALL_IDS:
+    for env_id in hri_env.ENV_IDS:
         assert env_id in gym.registry
+    assert hri_env.REMOVED_ENV_IDS == {
+        "hri_env/IiwaCell-v2": "hri_env/IiwaCell-v3",
+        "hri_env/IiwaCellContinuous-v2": "hri_env/IiwaCellContinuous-v3",
+    }
+    for removed, replacement in hri_env.REMOVED_ENV_IDS.items():
+        assert removed not in gym.registry
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # Gymnasium's "out of date"
+            with pytest.raises(gym.error.DeprecatedEnv, match=f"Please use `{replacement}`"):
+                gym.make(removed)
 
 
-def test_version_3_carries_the_ages_and_version_2_does_not():
-    v3 = gym.make("hri_env/IiwaCell-v3", **FAST)
-    v2 = gym.make("hri_env/IiwaCell-v2", **FAST)
-    assert "keypoint_age_s" in v3.observation_space.spaces
-    assert "keypoint_age_s" not in v2.observation_space.spaces
-    assert "keypoint_age_s" in v3.reset(seed=0)[0] and "keypoint_age_s" not in v2.reset(seed=0)[0]
+@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
+def test_the_envs_carry_the_keypoint_ages(env_id):
+    env = gym.make(env_id, **FAST)
+    assert "keypoint_age_s" in env.observation_space.spaces
+    assert "keypoint_age_s" in env.reset(seed=0)[0]
+    env.close()
 
 
-@pytest.mark.parametrize("env_id", ALL_IDS)
+@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
 def test_gymnasium_check_env_passes_without_warnings(env_id):
     env = gym.make(env_id, **FAST).unwrapped
     with warnings.catch_warnings():
@@ -46,7 +52,7 @@ def test_gymnasium_check_env_passes_without_warnings(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ALL_IDS)
+@pytest.mark.parametrize("env_id", hri_env.ENV_IDS)
 def test_sb3_check_env_passes_without_warnings(env_id):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     env = gym.make(env_id, **FAST).unwrapped
@@ -86,8 +92,8 @@ def test_same_seed_same_rollout_bit_for_bit(env_id):
 
 
 def test_different_seeds_give_different_operators():
-    _, infos_a = _rollout("hri_env/IiwaCell-v2", seed=1, steps=60)
-    _, infos_b = _rollout("hri_env/IiwaCell-v2", seed=2, steps=60)
+    _, infos_a = _rollout("hri_env/IiwaCell-v3", seed=1, steps=60)
+    _, infos_b = _rollout("hri_env/IiwaCell-v3", seed=2, steps=60)
     separations_a = [info[2] for info in infos_a]
     separations_b = [info[2] for info in infos_b]
     assert separations_a != separations_b
@@ -127,28 +133,28 @@ def test_the_operator_reset_option_gives_the_episodes_of_an_env_built_with_it(op
     from hri_env.human import make_operator
     from hri_env.sim.cell_sim import operator_layout
 
-    env = gym.make("hri_env/IiwaCell-v2", **FAST)
+    env = gym.make("hri_env/IiwaCell-v3", **FAST)
     option = operator
     if operator == "object":
         operator = "reach_across"
         option = make_operator(operator, **operator_layout(env.unwrapped.cell))
-    own = _episodes(gym.make("hri_env/IiwaCell-v2", operator=operator, **FAST), [{"seed": 4}, {}])
+    own = _episodes(gym.make("hri_env/IiwaCell-v3", operator=operator, **FAST), [{"seed": 4}, {}])
     switched = [{"seed": 4, "options": {"operator": option}}, {}]  # it stays for the next
     assert _episodes(env, switched) == own
     assert env.unwrapped.operator.name == operator
-    none = _episodes(gym.make("hri_env/IiwaCell-v2", operator="none", **FAST), [{"seed": 4}])
+    none = _episodes(gym.make("hri_env/IiwaCell-v3", operator="none", **FAST), [{"seed": 4}])
     assert _episodes(env, [{"seed": 4, "options": {"operator": "none"}}]) == none != own[:1]
     env.close()
 
 
 def test_reset_options_are_checked():
-    env = gym.make("hri_env/IiwaCell-v2", **FAST)
+    env = gym.make("hri_env/IiwaCell-v3", **FAST)
     with pytest.raises(
         ValueError, match=r"unknown reset option\(s\) 'operators': expected operator"
     ):
         env.reset(seed=0, options={"operators": "lean_in"})
     with pytest.raises(ValueError, match="unknown operator 'nobody'") as built:
-        gym.make("hri_env/IiwaCell-v2", operator="nobody", **FAST)
+        gym.make("hri_env/IiwaCell-v3", operator="nobody", **FAST)
     with pytest.raises(ValueError, match="unknown operator 'nobody'") as reset:
         env.reset(seed=0, options={"operator": "nobody"})
     assert str(reset.value) == str(built.value)
@@ -158,13 +164,13 @@ def test_reset_options_are_checked():
 
 
 def test_metadata_names_rows_and_columns():
-    env = gym.make("hri_env/IiwaCell-v2", **FAST)
+    env = gym.make("hri_env/IiwaCell-v3", **FAST)
     assert env.unwrapped.metadata["observation_rows"] == HUMAN_KEYPOINTS
     assert env.unwrapped.metadata["observation_columns"] == ROBOT_KEYPOINTS
 
 
 def test_full_episode_rewards_sum_to_cycles_and_reports_metrics():
-    env = gym.make("hri_env/IiwaCell-v2", cycles=1, operator="none", sensor="perfect")
+    env = gym.make("hri_env/IiwaCell-v3", cycles=1, operator="none", sensor="perfect")
     env.reset(seed=0)
     total = 0.0
     while True:
@@ -183,7 +189,7 @@ def test_full_episode_rewards_sum_to_cycles_and_reports_metrics():
 
 
 def test_stop_forever_truncates_at_the_time_limit():
-    env = gym.make("hri_env/IiwaCell-v2", cycles=1, operator="none", max_episode_time_s=1.0)
+    env = gym.make("hri_env/IiwaCell-v3", cycles=1, operator="none", max_episode_time_s=1.0)
     env.reset(seed=0)
     for _ in range(100):
         _, reward, terminated, truncated, info = env.step(0)
@@ -197,16 +203,16 @@ def test_stop_forever_truncates_at_the_time_limit():
 @pytest.mark.parametrize(
     ("env_id", "action"),
     [
-        ("hri_env/IiwaCell-v2", 3),
-        ("hri_env/IiwaCell-v2", -1),
-        ("hri_env/IiwaCell-v2", 1.5),
-        ("hri_env/IiwaCell-v2", 2.9),
-        ("hri_env/IiwaCell-v2", True),
-        ("hri_env/IiwaCell-v2", "2"),
-        ("hri_env/IiwaCell-v2", float("nan")),
-        ("hri_env/IiwaCell-v2", np.float32(0.7)),
-        ("hri_env/IiwaCellContinuous-v2", np.array([np.nan], dtype=np.float32)),
-        ("hri_env/IiwaCellContinuous-v2", np.array([1.5], dtype=np.float32)),
+        ("hri_env/IiwaCell-v3", 3),
+        ("hri_env/IiwaCell-v3", -1),
+        ("hri_env/IiwaCell-v3", 1.5),
+        ("hri_env/IiwaCell-v3", 2.9),
+        ("hri_env/IiwaCell-v3", True),
+        ("hri_env/IiwaCell-v3", "2"),
+        ("hri_env/IiwaCell-v3", float("nan")),
+        ("hri_env/IiwaCell-v3", np.float32(0.7)),
+        ("hri_env/IiwaCellContinuous-v3", np.array([np.nan], dtype=np.float32)),
+        ("hri_env/IiwaCellContinuous-v3", np.array([1.5], dtype=np.float32)),
     ],
 )
 def test_invalid_actions_raise_and_do_not_move_the_robot(env_id, action):
@@ -222,15 +228,15 @@ def test_invalid_keyword_arguments_are_rejected():
     with pytest.raises(ValueError, match="render_mode"):
         IiwaCellEnv(render_mode="human")
     with pytest.raises(ValueError, match="max_episode_time_s"):
-        gym.make("hri_env/IiwaCell-v2", max_episode_time_s=-1.0)
+        gym.make("hri_env/IiwaCell-v3", max_episode_time_s=-1.0)
     with pytest.raises(ValueError, match="cycles"):
-        gym.make("hri_env/IiwaCell-v2", cycles=0)
+        gym.make("hri_env/IiwaCell-v3", cycles=0)
     with pytest.raises(ValueError, match="sensor"):
-        gym.make("hri_env/IiwaCell-v2", sensor="blurry")
+        gym.make("hri_env/IiwaCell-v3", sensor="blurry")
 
 
 def test_rgb_array_render():
-    env = gym.make("hri_env/IiwaCell-v2", render_mode="rgb_array", **FAST)
+    env = gym.make("hri_env/IiwaCell-v3", render_mode="rgb_array", **FAST)
     env.reset(seed=0)
     image = env.render()
     assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3

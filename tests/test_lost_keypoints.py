@@ -195,8 +195,8 @@ def test_the_observation_puts_the_worst_point_in_a_lost_row():
     np.testing.assert_allclose(pair_matrix(obs["closing_speed_mps"])[NOSE], 1.6 + toward, rtol=1e-5)
     assert obs["visible"].sum() == 0
     assert obs[AGE_KEY][NOSE] == pytest.approx(0.5) and obs[AGE_KEY][R_WRIST] == 1.0e6
-    legacy = make_observation(nobody, nobody, robot, robot_v, 1.0, 0.5)
-    assert AGE_KEY not in legacy and (legacy["distances_m"] == DISTANCE_SENTINEL_M).all()
+    without = make_observation(nobody, nobody, robot, robot_v, 1.0, 0.5)  # no sets, no ages
+    assert AGE_KEY not in without and (without["distances_m"] == DISTANCE_SENTINEL_M).all()
 
 
 def test_a_sensor_that_delivers_no_frame_stops_the_robot(tmp_path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 import zipfile
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -58,7 +59,7 @@ def test_bare_model_save_zip_loads_with_inferred_metadata_and_a_warning(
         assert command == pytest.approx(float(expected[0]), abs=1e-6)
 
 
-def rl_zoo_run(tmp_path):
+def rl_zoo_run(tmp_path, env: str = "hri_env-IiwaCell-v3"):
     """An rl-zoo3 run folder as rl-zoo3 writes it: the zip, and ENV/vecnormalize.pkl."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -73,10 +74,10 @@ def rl_zoo_run(tmp_path):
         batch["distances_m"] = batch["distances_m"] * rng.uniform(0.5, 2.0)
         venv.obs_rms["distances_m"].update(batch["distances_m"])
     model = sb3.PPO("MultiInputPolicy", venv, n_steps=8, batch_size=8, seed=1)
-    run = tmp_path / "logs" / "ppo" / "hri_env-IiwaCell-v2_1"
-    (run / "hri_env-IiwaCell-v2").mkdir(parents=True)
-    model.save(run / "hri_env-IiwaCell-v2.zip")
-    venv.save(str(run / "hri_env-IiwaCell-v2" / "vecnormalize.pkl"))
+    run = tmp_path / "logs" / "ppo" / f"{env}_1"
+    (run / env).mkdir(parents=True)
+    model.save(run / f"{env}.zip")
+    venv.save(str(run / env / "vecnormalize.pkl"))
     return run, model, venv
 
 
@@ -84,8 +85,8 @@ def test_rl_zoo3_folder_loads_with_its_vecnormalize_statistics(tmp_path):
     run, model, venv = rl_zoo_run(tmp_path)
     with pytest.warns(ModelMetadataWarning, match="vecnormalize.pkl"):
         policy = load(run)
-    assert policy.name == "hri_env-IiwaCell-v2_1"
-    assert policy.model_path.name == "hri_env-IiwaCell-v2.zip"
+    assert policy.name == "hri_env-IiwaCell-v3_1"
+    assert policy.model_path.name == "hri_env-IiwaCell-v3.zip"
     assert policy.metadata.normalization is not None
     venv.training = False
     for i in range(15):
@@ -95,14 +96,30 @@ def test_rl_zoo3_folder_loads_with_its_vecnormalize_statistics(tmp_path):
         assert policy.act(o) is Regime(int(expected))
     # The zip alone finds the statistics in the folder beside it, too.
     with pytest.warns(ModelMetadataWarning):
-        alone = load(run / "hri_env-IiwaCell-v2.zip")
+        alone = load(run / "hri_env-IiwaCell-v3.zip")
     assert alone.metadata.normalization is not None
+
+
+def test_an_rl_zoo3_run_of_a_removed_env_id_is_an_error_that_says_to_retrain(tmp_path):
+    run, _, _ = rl_zoo_run(tmp_path, "hri_env-IiwaCell-v2")
+    message = (
+        r"hri_env-IiwaCell-v2\.zip: key '<file>': an rl-zoo3 run \(by its name\): the model "
+        r"was trained on hri_env/IiwaCell-v2, which is removed .*retrain it on hri_env/IiwaCell-v3"
+    )
+    with pytest.raises(ConfigError, match=message):
+        load(run)
+    best = run / "best_model.zip"  # another zip of the run: the folder's name says it
+    (run / "hri_env-IiwaCell-v2.zip").rename(best)
+    with pytest.raises(
+        ConfigError, match=r"best_model\.zip: .*hri_env/IiwaCell-v2, which is removed"
+    ):
+        load(best)
 
 
 def metadata(cell_file: str) -> ModelMetadata:
     return ModelMetadata(
         algorithm="PPO",
-        env_id="hri_env/IiwaCell-v2",
+        env_id="hri_env/IiwaCell-v3",
         observation_keys=tuple(TinyEnv(gym.spaces.Discrete(3)).observation_space.spaces),
         action_type="discrete",
         training_seed=0,
@@ -121,6 +138,32 @@ def test_metadata_lives_inside_the_zip_and_another_cell_warns(tmp_path):
         load(path, CELL_DIR / "paper.toml")
     with pytest.warns(CellMismatchWarning, match=r"trained on cell .*paper\.toml .*paper_measured"):
         load(path, CELL_DIR / "paper_measured.toml")
+
+
+@pytest.mark.parametrize(
+    ("removed", "replacement"),
+    [
+        ("hri_env/IiwaCell-v2", "hri_env/IiwaCell-v3"),
+        ("hri_env/IiwaCellContinuous-v2", "hri_env/IiwaCellContinuous-v3"),
+    ],
+)
+def test_a_model_of_a_removed_env_id_is_an_error_that_says_to_retrain(
+    tmp_path, removed, replacement
+):
+    trained = replace(metadata(str(CELL_DIR / "paper.toml")), env_id=removed)
+    path = save_with_metadata(tiny(), tmp_path / "old", trained)  # as such a model was saved
+    message = (
+        rf"old\.zip:hri_env_metadata\.json: key 'env_id': the model was trained on {removed}, "
+        rf"which is removed .*: retrain it on {replacement} \(hri-env train with env_id = "
+        rf'"{replacement}"\)'
+    )
+    with pytest.raises(ConfigError, match=message):
+        load(path)
+    with zipfile.ZipFile(path) as archive:  # the older layout: a side-car NAME.json
+        (tmp_path / "sidecar.json").write_bytes(archive.read(METADATA_MEMBER))
+    tiny().save(tmp_path / "sidecar.zip")
+    with pytest.raises(ConfigError, match=rf"sidecar\.json: key 'env_id': .*{removed}, which"):
+        load(tmp_path / "sidecar.zip")
 
 
 def test_errors_name_the_really_missing_file(tmp_path):

@@ -99,7 +99,7 @@ def test_bad_folders_are_refused(tmp_path):
 
 
 def test_env_accepts_motions_operator():
-    env = gym.make("hri_env/IiwaCell-v2", cycles=1, operator=f"motions:{FOLDER}").unwrapped
+    env = gym.make("hri_env/IiwaCell-v3", cycles=1, operator=f"motions:{FOLDER}").unwrapped
     env.reset(seed=0)
     assert env.operator.name == "motions:PickPlaceCloseHuman"
     for _ in range(5):

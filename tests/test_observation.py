@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hri_env.observation import (
+    AGE_KEY,
     DISTANCE_SENTINEL_M,
     MAX_CLOSING_SPEED_MPS,
     MAX_STOP_TIME_S,
@@ -18,6 +19,8 @@ from hri_env.observation import (
 )
 
 ROBOT = np.column_stack((np.zeros(9), np.zeros(9), np.linspace(0.0, 1.2, 9)))
+JUST_MEASURED = np.zeros(12)
+"""``age_s``: every keypoint measured this frame."""
 
 
 def test_distances_and_closing_speeds_by_hand():
@@ -25,7 +28,7 @@ def test_distances_and_closing_speeds_by_hand():
     human[0] = [1.0, 0.0, 0.0]  # 1 m from the base keypoint (column 0), along +x
     velocity = np.zeros((12, 3))
     velocity[0] = [-0.5, 0.0, 0.0]  # walking towards the robot at 0.5 m/s
-    obs = make_observation(human, velocity, ROBOT, np.zeros((9, 3)), 0.4, 2.0)
+    obs = make_observation(human, velocity, ROBOT, np.zeros((9, 3)), 0.4, 2.0, age_s=JUST_MEASURED)
     distance, closing = pair_matrix(obs["distances_m"]), pair_matrix(obs["closing_speed_mps"])
     assert distance[0, 0] == pytest.approx(1.0)
     np.testing.assert_allclose(distance[0], np.hypot(1.0, ROBOT[:, 2]), rtol=1e-6)
@@ -33,18 +36,19 @@ def test_distances_and_closing_speeds_by_hand():
     np.testing.assert_array_equal(distance[1:], DISTANCE_SENTINEL_M)
     np.testing.assert_array_equal(closing[1:], 0.0)
     assert obs["visible"].tolist() == [1] + [0] * 11
-    assert observation_space(with_age=False).contains(obs)
+    assert observation_space().contains(obs)
 
 
 def test_nobody_visible_gives_the_sentinel_everywhere():
-    obs = make_observation(
-        np.full((12, 3), np.nan), np.full((12, 3), np.nan), ROBOT, np.ones((9, 3)), 2.0, -1.0
-    )
+    never = np.full(12, np.inf)  # nobody ever measured
+    nan = np.full((12, 3), np.nan)
+    obs = make_observation(nan, nan, ROBOT, np.ones((9, 3)), 2.0, -1.0, age_s=never)
     np.testing.assert_array_equal(obs["distances_m"], np.float32(DISTANCE_SENTINEL_M))
     np.testing.assert_array_equal(obs["closing_speed_mps"], 0.0)
     assert not obs["visible"].any()
     assert obs["robot_speed_fraction"][0] == 1.0 and obs["time_s"][0] == 0.0
-    assert observation_space(with_age=False).contains(obs)
+    assert (obs[AGE_KEY] == observation_space()[AGE_KEY].high).all()  # never: the box's top
+    assert observation_space().contains(obs)
     obs["distances_m"][0] = 0.0  # the caller owns the arrays
     again = make_observation(np.full((12, 3), np.nan), np.zeros((12, 3)), ROBOT, ROBOT, 0.5, 1.0)
     assert again["distances_m"][0] == np.float32(DISTANCE_SENTINEL_M)
@@ -83,8 +87,10 @@ def test_infinite_velocity_of_a_visible_keypoint_stays_inside_the_space():
     human[0] = [1.0, 0.0, 0.5]
     velocity = np.zeros((12, 3))
     velocity[0] = [np.inf, 0.0, 0.0]
-    obs = make_observation(human, velocity, np.zeros((9, 3)), np.zeros((9, 3)), 0.5, 1.0)
-    assert observation_space(with_age=False).contains(obs)
+    obs = make_observation(
+        human, velocity, np.zeros((9, 3)), np.zeros((9, 3)), 0.5, 1.0, age_s=JUST_MEASURED
+    )
+    assert observation_space().contains(obs)
     assert np.isfinite(obs["closing_speed_mps"]).all()
 
 
@@ -100,9 +106,11 @@ def test_the_closing_speed_splits_into_the_robots_share_and_the_humans():
     assert np.allclose(obs["robot_closing_speed_mps"], 0.5)
     hidden = human.copy()
     hidden[3] = np.nan
-    obs = make_observation(hidden, velocity, np.zeros((9, 3)), robot_v, 1.0, 0.0)
+    obs = make_observation(
+        hidden, velocity, np.zeros((9, 3)), robot_v, 1.0, 0.0, age_s=JUST_MEASURED
+    )
     assert (obs["robot_closing_speed_mps"].reshape(12, 9)[3] == 0.0).all()
-    assert observation_space(with_age=False).contains(obs)
+    assert observation_space().contains(obs)
 
 
 def test_stop_data_is_checked_and_unknown_is_the_worst_case():
@@ -122,7 +130,7 @@ def test_the_envs_stop_data_is_the_stop_bound_per_override(paper_cell):
 
     from hri_env.robot.command import Regime
 
-    env = gym.make("hri_env/IiwaCell-v2", cell=paper_cell, cycles=1, sensor="perfect")
+    env = gym.make("hri_env/IiwaCell-v3", cell=paper_cell, cycles=1, sensor="perfect")
     env.reset(seed=0)
     sim = env.unwrapped.sim
     for action in [int(Regime.FULL)] * 25 + [int(Regime.STOP)] * 3:

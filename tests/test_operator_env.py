@@ -259,7 +259,7 @@ def test_worker_reward_is_its_events():
             "unknown key",
         ),
         (
-            {"kind": "worker", "against": "full", "env_id": "hri_env/IiwaCell-v2"},
+            {"kind": "worker", "against": "full", "env_id": "hri_env/IiwaCell-v3"},
             "env_id",
             "must be one of hri_env/IiwaCellOperator-v1",
         ),

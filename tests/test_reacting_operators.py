@@ -125,7 +125,7 @@ def test_handover_early_reaches_for_the_object_the_robot_is_at():
 
 def _episode(policy_name: str, seed: int):
     env = gym.make(
-        "hri_env/IiwaCell-v2",
+        "hri_env/IiwaCell-v3",
         operator="lean_over",
         sensor="perfect",
         cycles=10,

@@ -21,7 +21,7 @@ def zoo_normalized_keys(env_id: str) -> list[str]:
     return eval(entry["normalize"])["norm_obs_keys"]  # rl-zoo3 evaluates this string too
 
 
-@pytest.mark.parametrize("env_id", ["hri_env/IiwaCell-v2", "hri_env/IiwaCellContinuous-v2"])
+@pytest.mark.parametrize("env_id", ["hri_env/IiwaCell-v3", "hri_env/IiwaCellContinuous-v3"])
 def test_the_zoo_file_normalizes_every_box_key_of_the_current_observation(env_id):
     from hri_env.training.trainer import normalized_keys
 
@@ -39,16 +39,16 @@ def test_rl_zoo3_trains_from_the_repo_file_and_its_run_folder_benchmarks(tmp_pat
     from hri_env.model_file import ModelMetadataWarning
 
     command = [
-        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "hri_env/IiwaCell-v2",
+        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "hri_env/IiwaCell-v3",
         "--gym-packages", "hri_env", "--conf-file", str(ZOO_CONFIG), "--n-timesteps", "256",
         "--hyperparams", "n_envs:1", "n_steps:256", "batch_size:64", "n_epochs:1",
         "-f", str(tmp_path / "logs"), "--seed", "3",
     ]  # fmt: skip
     done = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
-    run = tmp_path / "logs" / "ppo" / "hri_env-IiwaCell-v2_1"
-    assert (run / "hri_env-IiwaCell-v2.zip").is_file()
-    assert (run / "hri_env-IiwaCell-v2" / "vecnormalize.pkl").is_file()
+    run = tmp_path / "logs" / "ppo" / "hri_env-IiwaCell-v3_1"
+    assert (run / "hri_env-IiwaCell-v3.zip").is_file()
+    assert (run / "hri_env-IiwaCell-v3" / "vecnormalize.pkl").is_file()
 
     with pytest.warns(ModelMetadataWarning, match="vecnormalize.pkl"):
         outcome = run_benchmark(
@@ -56,7 +56,7 @@ def test_rl_zoo3_trains_from_the_repo_file_and_its_run_folder_benchmarks(tmp_pat
         )
     assert not outcome.failures
     full, zoo = outcome.records
-    assert zoo.policy == "hri_env-IiwaCell-v2_1"
+    assert zoo.policy == "hri_env-IiwaCell-v3_1"
     assert zoo.steps > 0
     # Nothing is faster than full speed on the same seed, whatever the model learned.
     if zoo.completed:

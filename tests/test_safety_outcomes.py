@@ -19,7 +19,7 @@ MEASURED_CELL = "assets/cells/paper_measured.toml"
 def _episode(
     policy_name: str, cell: str | None, sensor: str, cycles: int, seed: int = 0, **env_kwargs
 ):
-    env = gym.make("hri_env/IiwaCell-v2", cell=cell, cycles=cycles, sensor=sensor, **env_kwargs)
+    env = gym.make("hri_env/IiwaCell-v3", cell=cell, cycles=cycles, sensor=sensor, **env_kwargs)
     policy = load(policy_name, cell=cell)
     obs, _ = env.reset(seed=seed)
     policy.reset(seed)

@@ -64,14 +64,30 @@ def test_the_shipped_model_acts_the_same_without_torch():
     torch_policy = load(POLICY_DIR / "ppo_shielded.zip", shield=False)
     torch_policy._numpy = None
     rng = np.random.default_rng(7)
-    commands = []
+    raw = []
     for i in range(40):
         o = observation(0.2 * i, seed=100 + i)
         stop = {"stop_time_s": rng.uniform(0.1, 0.9, 11), "stop_travel_m": rng.uniform(0, 0.4, 99)}
         o = {**o, **stop}
-        commands.append(policy.act(o))
-        assert commands[-1] == pytest.approx(torch_policy.act(o), abs=1e-5)
-    assert len(set(np.round(commands, 3))) > 1  # observations the model tells apart
+        assert policy.act(o) == pytest.approx(torch_policy.act(o), abs=1e-5)
+        # The network's own output, before the override is clipped to [0, 1] (the shipped
+        # model asks for full speed nearly everywhere and leaves the rest to its shield).
+        x = policy._flat(o, policy.name)
+        batch = {k: torch.as_tensor(v[None]) for k, v in _normalized(torch_policy, o).items()}
+        with torch.no_grad():
+            expected = float(torch_policy._network._predict(batch, deterministic=True)[0])
+        raw.append(policy._numpy.forward(x))
+        assert raw[-1] == pytest.approx(expected, abs=1e-5)
+    assert len(set(np.round(raw, 3))) > 1  # observations the model tells apart
+
+
+def _normalized(policy, o):
+    """The model's observation keys as the torch path feeds them (normalized, cast)."""
+    from hri_env.observation import observation_values
+
+    inputs = observation_values(o, policy._shapes, policy.name)
+    inputs = policy._normalization.apply(inputs)
+    return {k: v.astype(policy._dtypes[k], copy=False) for k, v in inputs.items()}
 
 
 def test_flat_input_is_the_key_by_key_normalization_bit_for_bit():

@@ -31,6 +31,7 @@ def test_the_model_was_trained_by_its_config_under_the_ssm_dynamic_shield():
     config = load_train_config(CONFIG).as_dict()
     for key in ("algorithm", "env_id", "operators", "shield", "hyperparameters", "cost", "env"):
         assert trained[key] == config[key], key
+    assert metadata["env_id"] == config["env_id"] in ENV_IDS  # not a removed id: it loads
     assert metadata["shield"]["name"] == "ssm_dynamic"
     card = (POLICY_DIR / "ppo_shielded.md").read_text()
     assert "make train" in card and "wall time" in card
@@ -71,11 +72,7 @@ def test_the_makefile_ships_the_checkpoint_at_the_configs_last_step():
 @pytest.mark.expensive
 def test_make_train_reproduces_the_shipped_policy_with_less_violation_than_scenario5(tmp_path):
     """The whole training (about 8 min on 2 cores): the shipped checkpoint bit for bit, then
-    scenario 5 against it on lean_in.
-
-    The model was chosen on the ``-v2`` envs, where it was also faster than scenario 5; the
-    benchmark runs ``-v3`` (lost keypoints kept), where it keeps less violation but is
-    slower until it is retrained there (docs/results.md section 7).
+    scenario 5 against it on lean_in (the model trains on ``-v3``, the benchmark's envs).
     """
     assert main(["train", str(CONFIG), "--out", str(tmp_path), "--no-progress"]) == 0
     config = load_train_config(CONFIG)

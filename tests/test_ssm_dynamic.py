@@ -181,7 +181,7 @@ def test_the_file_and_its_errors(tmp_path):
 
 def test_no_violation_of_a_tracked_part_with_a_perfect_sensor(paper_cell):
     """The judge's own criterion, kept: only parts no keypoint covers are ever violated."""
-    env = gym.make("hri_env/IiwaCellContinuous-v2", cell=paper_cell, cycles=1, operator="lean_in",
+    env = gym.make("hri_env/IiwaCellContinuous-v3", cell=paper_cell, cycles=1, operator="lean_in",
                    sensor="perfect")  # fmt: skip
     pol = load("ssm_dynamic", paper_cell)
     obs, _ = env.reset(seed=1)

@@ -45,7 +45,13 @@ def test_shipped_configs_load():
         ("algoritm = 'PPO'", "algoritm", "unknown key; allowed: algorithm, env_id"),
         ("algorithm = 'SAC'", "algorithm", "SAC does not train on hri_env/IiwaCell-v3"),
         (
-            "algorithm = 'DQN'\nenv_id = 'hri_env/IiwaCellContinuous-v2'",
+            "env_id = 'hri_env/IiwaCellContinuous-v2'",
+            "env_id",
+            "hri_env/IiwaCellContinuous-v2 is removed .*: use hri_env/IiwaCellContinuous-v3",
+        ),
+        ("env_id = 'hri_env/IiwaCell-v4'", "env_id", "must be one of hri_env/IiwaCell-v3, "),
+        (
+            "algorithm = 'DQN'\nenv_id = 'hri_env/IiwaCellContinuous-v3'",
             "algorithm",
             "allowed there: A2C, DDPG, PPO, SAC, TD3",
         ),

@@ -76,9 +76,6 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         max_episode_time_s: Truncate after this simulated time (default: 60 s per cycle).
         render_mode: None or ``"rgb_array"`` (TinyRenderer, from the overview pose).
         render_camera: ``"overview"`` or ``"sensor"``.
-        lost_keypoints: Keypoints the tracker has lost are kept as the sets they may be
-            in, and the observation carries ``keypoint_age_s`` (version 3; the ``-v2``
-            ids register False: a lost keypoint is nobody).
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012 (Gymnasium convention)
@@ -99,7 +96,6 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         max_episode_time_s: float | None = None,
         render_mode: str | None = None,
         render_camera: str = "overview",
-        lost_keypoints: bool = True,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -118,7 +114,6 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             max_episode_time_s=max_episode_time_s,
             render_mode=render_mode,
             render_camera=render_camera,
-            lost_keypoints=lost_keypoints,
         )
         self.cell = cell if isinstance(cell, CellSpec) else load_cell(cell)
         config = SimulationConfig(
@@ -127,7 +122,6 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             sensor=sensor,
             frame_rate_hz=frame_rate_hz,
             control_period_s=control_period_s,
-            lost_keypoints=lost_keypoints,
         )
         self.sim = CellSimulation(self.cell, config)
         if max_episode_time_s is None:
@@ -138,9 +132,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         self.render_mode = render_mode
         self.render_camera = render_camera
         self.metadata = {**self.metadata, "render_fps": round(frame_rate_hz)}
-        self.observation_space = cast(
-            "gym.spaces.Space[Observation]", observation_space(with_age=lost_keypoints)
-        )
+        self.observation_space = cast("gym.spaces.Space[Observation]", observation_space())
         self.action_space = self._make_action_space()
         self.frame_judge = FrameJudge(self.sim)
         self._world: Any = None

@@ -143,9 +143,9 @@ class DeployRunner:
             the age of the frame decided on (:func:`~hri_env.hardware.dry_run.task_stop_data`);
             None, or a robot off the task path: unknown, the worst case
             (:meth:`StopData.unknown`).
-        lost_keypoints: The sets of the keypoints the tracker has lost (as in the
-            simulation, :mod:`~hri_env.perception.lost_keypoints`); None: a lost keypoint
-            is nobody (the envs of version 2).
+        lost_keypoints: The sets of the keypoints the tracker has lost, as in the
+            simulation (:func:`~hri_env.perception.lost_keypoints.lost_keypoints_for` of
+            the cell, its camera and sensor).
     """
 
     def __init__(
@@ -160,7 +160,7 @@ class DeployRunner:
         log: CycleLog | None = None,
         on_active: Callable[[float], None] | None = None,
         stop_data: Callable[[JointState, float], StopData] | None = None,
-        lost_keypoints: LostKeypoints | None = None,
+        lost_keypoints: LostKeypoints,
     ) -> None:
         if not isinstance(client.motion, TaskMotion):
             raise TypeError("the client's motion must be a TaskMotion")
@@ -174,8 +174,7 @@ class DeployRunner:
         self.on_active = on_active
         self.stop_data = stop_data
         self.lost_keypoints = lost_keypoints
-        if lost_keypoints is not None:
-            lost_keypoints.reset()
+        lost_keypoints.reset()
         policy.reset()
         self.worker = PolicyWorker(policy, config.policy_deadline_s)
         self._shielded = policy if isinstance(policy, ShieldedPolicy) else None
@@ -229,14 +228,10 @@ class DeployRunner:
         human_p, human_v = tracker.positions_at(t_estimate, _OBSERVED)
         q, qdot, state = robot
         robot_p = self.model.keypoint_positions(q)
-        lost, age = None, None
-        if self.lost_keypoints is not None:
-            tracked = cast(BoolArray, np.isfinite(human_p).all(axis=1))  # (12,)
-            self.lost_keypoints.update(
-                t_estimate, human_p, tracked, tracker.last_measured_s(_OBSERVED)
-            )
-            lost = self.lost_keypoints.worst(t_estimate, tracked, robot_p)
-            age = self.lost_keypoints.age_s(t_estimate)
+        tracked = cast(BoolArray, np.isfinite(human_p).all(axis=1))  # (12,)
+        self.lost_keypoints.update(t_estimate, human_p, tracked, tracker.last_measured_s(_OBSERVED))
+        lost = self.lost_keypoints.worst(t_estimate, tracked, robot_p)
+        age = self.lost_keypoints.age_s(t_estimate)
         stop_data, on_task = self.stop_data, not self.motion.off_task
         stop = (
             stop_data(state, now - frame.t_capture_s)

@@ -20,6 +20,7 @@ from hri_env.model_file.metadata import (
     ObservationNormalization,
     metadata_path,
     read_metadata,
+    removed_env_message,
 )
 from hri_env.model_file.sb3_files import (
     action_type_of,
@@ -51,6 +52,7 @@ __all__ = [
     "metadata_path",
     "read_metadata",
     "read_vecnormalize",
+    "removed_env_message",
     "save_with_metadata",
     "zip_data",
 ]

@@ -19,7 +19,7 @@ from typing import Any, Literal, cast, overload
 
 import numpy as np
 
-from hri_env import ENV_IDS, __version__
+from hri_env import ENV_IDS, REMOVED_ENV_IDS, __version__
 from hri_env.config import ConfigError, Table
 from hri_env.observation import observation_space
 from hri_env.robot.command import SHIELD_MODES
@@ -36,6 +36,23 @@ METADATA_MEMBER = "hri_env_metadata.json"
 
 ENV_ID_OF_ACTION_TYPE: dict[str, str] = {"discrete": ENV_IDS[0], "continuous": ENV_IDS[1]}
 """The env a model of each action type is assumed to have trained on when no metadata says."""
+
+
+def removed_env_message(env_id: str) -> str:
+    """Why a model of a removed env id does not load, and what to do.
+
+    The removed ids are :data:`hri_env.REMOVED_ENV_IDS`.
+
+    Example:
+        >>> removed_env_message("hri_env/IiwaCell-v2").split(": ")[-1]
+        'retrain it on hri_env/IiwaCell-v3 (hri-env train with env_id = "hri_env/IiwaCell-v3")'
+    """
+    replacement = REMOVED_ENV_IDS[env_id]
+    return (
+        f"the model was trained on {env_id}, which is removed (its observation took a "
+        f"keypoint the tracker lost for nobody there): retrain it on {replacement} "
+        f'(hri-env train with env_id = "{replacement}")'
+    )
 
 
 class ModelMetadataWarning(UserWarning):
@@ -189,7 +206,8 @@ class ModelMetadata:
 
         The observation keys of a robot policy must be the env's; those of a learned
         operator (``action_type`` ``operator``) are checked where the operator loads it
-        (:mod:`hri_env.human.learned`), which knows that observation.
+        (:mod:`hri_env.human.learned`), which knows that observation. An ``env_id`` of
+        :data:`hri_env.REMOVED_ENV_IDS` is invalid (:func:`removed_env_message`).
 
         Raises:
             ConfigError: Naming ``path`` and the key of the first missing or invalid value.
@@ -197,6 +215,9 @@ class ModelMetadata:
         if not isinstance(data, dict):
             raise ConfigError(path, "<file>", "must be a JSON object")
         table = Table(data, path)
+        env_id = table.string("env_id")
+        if env_id in REMOVED_ENV_IDS:
+            raise table.error("env_id", removed_env_message(env_id))
         keys = tuple(table.strings("observation_keys"))
         operator = data.get("action_type") == "operator"
         known = tuple(observation_space().keys())
@@ -210,7 +231,7 @@ class ModelMetadata:
             )
         metadata = cls(
             algorithm=table.string("algorithm", choices=ALGORITHMS),
-            env_id=table.string("env_id"),
+            env_id=env_id,
             observation_keys=keys,
             # string() checked it is one of ACTION_TYPES, the values of ActionType
             action_type=cast(ActionType, table.string("action_type", choices=ACTION_TYPES)),

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 import zipfile
 from pathlib import Path
 from typing import Any
 
+from hri_env import REMOVED_ENV_IDS
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_path
 from hri_env.model_file.metadata import (
@@ -23,6 +25,7 @@ from hri_env.model_file.metadata import (
     ActionType,
     ModelMetadata,
     ObservationNormalization,
+    removed_env_message,
 )
 from hri_env.observation import observation_space
 from hri_env.robot.command import Regime
@@ -149,10 +152,34 @@ def read_vecnormalize(path: Path) -> ObservationNormalization | None:
     return ObservationNormalization.from_vec_normalize(vec_normalize)
 
 
+def removed_env_of_rl_zoo_run(zip_path: Path) -> str | None:
+    """The removed env id an rl-zoo3 run's names say its model trained on, else None.
+
+    The removed ids are :data:`hri_env.REMOVED_ENV_IDS`. rl-zoo3 names the final model
+    ``<env>.zip`` and the run folder ``<env>_N``, the env id's ``/`` as ``-``
+    (``logs/ppo/hri_env-IiwaCell-v3_1/hri_env-IiwaCell-v3.zip``).
+    """
+    for env_id in REMOVED_ENV_IDS:
+        name = env_id.replace("/", "-")
+        if zip_path.stem == name or re.fullmatch(rf"{re.escape(name)}_\d+", zip_path.parent.name):
+            return env_id
+    return None
+
+
 def infer_metadata(
     model: Any, zip_path: Path, normalization: ObservationNormalization | None
 ) -> ModelMetadata:
-    """Metadata of a model without any: what its spaces and saved attributes tell."""
+    """Metadata of a model without any: what its spaces and saved attributes tell.
+
+    Raises:
+        ConfigError: For a model that is no speed-modulation policy of these envs, or an
+            rl-zoo3 run of a removed env id (:func:`removed_env_of_rl_zoo_run`).
+    """
+    removed = removed_env_of_rl_zoo_run(zip_path)
+    if removed is not None:
+        raise ConfigError(
+            zip_path, "<file>", f"an rl-zoo3 run (by its name): {removed_env_message(removed)}"
+        )
     action_type = action_type_of(model.action_space)
     if action_type is None:
         raise ConfigError(

@@ -308,7 +308,7 @@ def _unpack(
         "stop_travel_m": (STOP_SHAPE[0] * STOP_SHAPE[1],),
         "robot_speed_fraction": (1,),
     }
-    values = observation_values(observation, shapes, "ssm_dynamic (an env of -v2 or later)")
+    values = observation_values(observation, shapes, "ssm_dynamic")
     distance, visible, closing, robot_closing, stop_time, travel, fraction_array = values.values()
     fraction = float(fraction_array[0])  # NaN reads as full speed (the worst case)
     stop_time = stop_time.astype(np.float64)

@@ -70,9 +70,6 @@ class SimulationConfig:
             its ``frame_rate_hz`` is replaced by this configuration's.
         frame_rate_hz: Perception frames per second (one env step per frame).
         control_period_s: Executor period (5 ms in simulation; 1 ms works for FRI).
-        lost_keypoints: Keep the keypoints the tracker has lost as the sets they may be
-            in (:mod:`~hri_env.perception.lost_keypoints`; envs of version 3 and later);
-            False: a lost keypoint is nobody (version 2).
     """
 
     cycles: int = 20
@@ -80,7 +77,6 @@ class SimulationConfig:
     sensor: str | SensorConfig = "nominal"
     frame_rate_hz: float = 30.0
     control_period_s: float = 0.005
-    lost_keypoints: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
@@ -127,9 +123,10 @@ class FrameResult:
         robot_keypoint_velocities_mps: (9, 3) their velocities.
         human_keypoints_m: (12, 3) tracked human keypoints (observation order), NaN when lost.
         human_velocities_mps: (12, 3) their velocity estimates.
-        lost: The worst points of the lost keypoints' sets at the frame's end, or None
-            (:attr:`SimulationConfig.lost_keypoints` off).
-        keypoint_age_s: (12,) seconds since each keypoint was measured, or None (off).
+        lost: The worst points of the sets the lost keypoints may be in at the frame's end
+            (:mod:`~hri_env.perception.lost_keypoints`); None in a frame rebuilt from a
+            deploy log (:mod:`~hri_env.hardware.judge_log`), which only the judge reads.
+        keypoint_age_s: (12,) seconds since each keypoint was measured, or None (as ``lost``).
         sensor_fault: The sensor delivered no frame for longer than
             :data:`SENSOR_FAULT_FRAMES` frame periods past its latency: a fault; the next
             frame runs under a stop, whatever the policy commands.
@@ -222,11 +219,7 @@ class CellSimulation:
         self._operators: dict[str, Operator] = {str(config.operator): self.operator}
         self.sensor = KeypointSensor(config.sensor_config(), sensor_camera(cell))
         self.tracker = KeypointTracker(TrackerConfig())
-        self.lost_keypoints = (
-            lost_keypoints_for(cell, sensor_camera(cell), config.sensor_config())
-            if config.lost_keypoints
-            else None
-        )
+        self.lost_keypoints = lost_keypoints_for(cell, sensor_camera(cell), config.sensor_config())
         self.body = BodyModel(1.75)
         self.ground_truth = GroundTruth(
             self.model, BodyModel.names, BodyModel.regions, fixtures=(Fixture.table(cell),)
@@ -327,8 +320,7 @@ class CellSimulation:
         self.sensor.reset(rng)
         self.tracker.reset()
         self._newest_capture_s = 0.0  # the camera streams from t = 0
-        if self.lost_keypoints is not None:
-            self.lost_keypoints.reset()
+        self.lost_keypoints.reset()
         self._ahead = {}
         state = self.executor.reset()
         self._t_s = 0.0
@@ -455,12 +447,9 @@ class CellSimulation:
             self.tracker.ingest(frame)
             self._newest_capture_s = frame.t_capture_s
         self._tracked = self.tracker.positions_at(t_s, _OBSERVED)
-        if self.lost_keypoints is not None:
-            positions = self._tracked[0]
-            tracked = cast(BoolArray, np.isfinite(positions).all(axis=1))  # (12,)
-            self.lost_keypoints.update(
-                t_s, positions, tracked, self.tracker.last_measured_s(_OBSERVED)
-            )
+        positions = self._tracked[0]
+        tracked = cast(BoolArray, np.isfinite(positions).all(axis=1))  # (12,)
+        self.lost_keypoints.update(t_s, positions, tracked, self.tracker.last_measured_s(_OBSERVED))
 
     def _result(
         self,
@@ -472,11 +461,9 @@ class CellSimulation:
     ) -> FrameResult:
         assert self._tracked is not None
         task = self.task
-        lost, age = None, None
-        if self.lost_keypoints is not None:
-            tracked = cast(BoolArray, np.isfinite(self._tracked[0]).all(axis=1))  # (12,)
-            lost = self.lost_keypoints.worst(state.t_s, tracked, robot_keypoints)
-            age = self.lost_keypoints.age_s(state.t_s)
+        tracked = cast(BoolArray, np.isfinite(self._tracked[0]).all(axis=1))  # (12,)
+        lost = self.lost_keypoints.worst(state.t_s, tracked, robot_keypoints)
+        age = self.lost_keypoints.age_s(state.t_s)
         sensor = self.sensor.config
         silent_s = state.t_s - self._newest_capture_s - sensor.latency_s
         return FrameResult(

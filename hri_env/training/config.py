@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hri_env import ENV_IDS, LEGACY_ENV_IDS, OPERATOR_ENV_ID
+from hri_env import ENV_IDS, OPERATOR_ENV_ID, REMOVED_ENV_IDS
 from hri_env.cell.tables import root_table, sub_table
 from hri_env.config import ConfigError, Table, read_toml
 from hri_env.model_file import ActionType
@@ -38,8 +38,6 @@ TRAIN_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "DQN", "PPO", "SAC", "TD3")
 ENV_ACTION_TYPE: dict[str, ActionType] = {
     ENV_IDS[0]: "discrete",
     ENV_IDS[1]: "continuous",
-    LEGACY_ENV_IDS[0]: "discrete",
-    LEGACY_ENV_IDS[1]: "continuous",
     OPERATOR_ENV_ID: "operator",
 }
 """Env id -> the action type of its models (``operator``: ``hri-env train-operator``)."""
@@ -125,7 +123,7 @@ class TrainConfig:
 
     Attributes:
         algorithm: stable-baselines3 class name.
-        env_id: ``hri_env/IiwaCell-v3``, ``hri_env/IiwaCellContinuous-v3`` or their ``-v2``.
+        env_id: ``hri_env/IiwaCell-v3`` or ``hri_env/IiwaCellContinuous-v3``.
         env: Further keyword arguments of the env (cycles, frame_rate_hz, ...).
         cell: Cell file; None is the paper cell.
         sensor: Sensor preset, or the absolute path of a sensor file.
@@ -247,7 +245,7 @@ def parse_train_config(
     data: Mapping[str, Any],
     path: str | Path = "<memory>",
     *,
-    env_ids: tuple[str, ...] = ENV_IDS + LEGACY_ENV_IDS,
+    env_ids: tuple[str, ...] = ENV_IDS,
     root_keys: tuple[str, ...] = ROOT_KEYS,
 ) -> TrainConfig:
     """Validate parsed TOML into a :class:`TrainConfig`.
@@ -262,6 +260,13 @@ def parse_train_config(
         ConfigError: Naming ``path``, the dotted key and what is allowed.
     """
     root = root_table(data, path, root_keys)
+    removed = root.raw("env_id", "")
+    if isinstance(removed, str) and REMOVED_ENV_IDS.get(removed) in env_ids:
+        raise root.error(
+            "env_id",
+            f"{removed} is removed (its observation took a keypoint the tracker lost for "
+            f"nobody there): use {REMOVED_ENV_IDS[removed]}",
+        )
     env_id = root.string("env_id", env_ids[0], choices=env_ids)
     action_type = ENV_ACTION_TYPE[env_id]
     allowed = DISCRETE_ALGORITHMS if action_type == "discrete" else CONTINUOUS_ALGORITHMS

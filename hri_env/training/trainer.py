@@ -30,7 +30,7 @@ import stable_baselines3 as sb3
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
-from hri_env import ENV_IDS, LEGACY_ENV_IDS
+from hri_env import ENV_IDS
 from hri_env.cell import load_cell
 from hri_env.config import ConfigError
 from hri_env.envs.wrappers import (
@@ -236,7 +236,7 @@ class Trainer:
     def _save_replay_buffer(self) -> str | None:
         """An off-policy model's replay buffer, one file overwritten by each checkpoint.
 
-        One copy only: a buffer of 100 000 transitions of the v2 observation is ~0.4 GB.
+        One copy only: a buffer of 100 000 transitions of the observation is ~0.4 GB.
         Written beside and then renamed, so a checkpoint killed mid-write keeps the last one.
         """
         if getattr(self.model, "replay_buffer", None) is None:
@@ -304,8 +304,7 @@ class Trainer:
 
     def _full_speed_env(self) -> gym.Env:
         """The full-speed baseline's env: the discrete one, unshielded, as in the benchmark."""
-        legacy = self.config.env_id in LEGACY_ENV_IDS  # the same version's discrete env
-        return self._eval_env((LEGACY_ENV_IDS if legacy else ENV_IDS)[0], shielded=False)
+        return self._eval_env(ENV_IDS[0], shielded=False)
 
     def _eval_policy(self) -> Policy:
         return SB3Policy.from_model(
