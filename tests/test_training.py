@@ -197,7 +197,11 @@ def test_training_smoke_then_resume_then_benchmark(tmp_path):
     state = json.loads((out / "checkpoints" / "latest.json").read_text())
     assert state["timesteps"] == 256 and state["multiplier"] >= 1.0  # cost > budget 0
     evaluation = first.evaluations[-1]
-    assert evaluation["timesteps"] == 256 and evaluation["completed"] == 1.0
+    assert evaluation["timesteps"] == 256
+    # 256 steps teach nothing: the run may finish its cycle or end at the time limit
+    # (60 s a cycle), and the record says which.
+    if evaluation["completed"] != 1.0:
+        assert evaluation["completed"] == 0.0 and evaluation["task_time_s"] == pytest.approx(60.0)
     assert evaluation["task_time_over_full"] >= 1.0 - 1e-9
 
     resumed = Trainer(config, out, progress=False).run(384, resume=True)
