@@ -146,11 +146,11 @@ class FrameJudge:
                         revised += 1
                         cost_violation += revision
             dt_s = sample.t_s - self._last_t_s
-            judge_input = self.judge_input(sample, dt_s, self._reference())
+            judge_input, cap_sq = self._input_and_cap(sample, dt_s, self._reference())
             verdict = self.safety_judge.assess(judge_input)
             self._last_t_s = sample.t_s
             self._remember(sample)
-            entry = _OpenSample(sample, judge_input, verdict, regime, self._cap_sq(state, commands))
+            entry = _OpenSample(sample, judge_input, verdict, regime, cap_sq)
             self._open.append(entry)
             entries.append(entry)
             cost_violation += verdict.violation_cost
@@ -180,11 +180,13 @@ class FrameJudge:
             entry = self._open.popleft()
             self.metrics.record(entry.verdict, entry.regime)
 
+    def _commands(self, commands: tuple[SpeedCommand, ...]) -> tuple[SpeedCommand, ...]:
+        """The commands a bound allows: ``commands``, and full speed in the ``any`` mode."""
+        return (Regime.FULL, *commands) if self.any_command else commands
+
     def _cap_sq(self, state: JointState, commands: tuple[SpeedCommand, ...]) -> float:
         """The follow phase's speed cap at ``state`` under ``commands`` (and any, in that mode)."""
-        if self.any_command:
-            commands = (Regime.FULL, *commands)
-        return self._bound.speed_cap_sq(state, commands, self.follow_time_s)
+        return self._bound.speed_cap_sq(state, self._commands(commands), self.follow_time_s)
 
     def _revise(self, entry: _OpenSample, commands: tuple[SpeedCommand, ...]) -> float:
         """Raise an open sample's bound to ``commands`` too; the violation time it adds."""
@@ -228,12 +230,21 @@ class FrameJudge:
         Raises:
             ValueError: If the sample carries no joint state.
         """
+        return self._input_and_cap(sample, dt_s, reference)[0]
+
+    def _input_and_cap(
+        self,
+        sample: GroundTruthSample,
+        dt_s: float,
+        reference: tuple[float, CapsuleSet] | None,
+    ) -> tuple[JudgeInput, float]:
+        """:meth:`judge_input` and the speed cap of its bound (the sample's own commands)."""
         state = _state_of(sample)
-        cap_sq = self._cap_sq(state, (state.command, *state.pending))
-        travel = self._bound.travel_under_cap(state, cap_sq, self.follow_time_s)
+        commands = self._commands((state.command, *state.pending))
+        travel, cap_sq = self._bound.travel_and_cap(state, commands, self.follow_time_s)
         moving = state.sdot_radps > 0.0
         present = sample.min_distance_m != math.inf
-        return JudgeInput(
+        judge_input = JudgeInput(
             t_s=sample.t_s,
             dt_s=dt_s,
             distance_m=sample.pairs.distance_m,
@@ -257,6 +268,7 @@ class FrameJudge:
                 for c in sample.contacts
             ),
         )
+        return judge_input, cap_sq
 
 
 @dataclass(slots=True, eq=False)

@@ -182,10 +182,20 @@ class StopBound:
         Raises:
             ValueError: On a negative follow time or a state off the path.
         """
+        return self.travel_and_cap(state, commands, follow_time_s)[0]
+
+    def travel_and_cap(
+        self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
+    ) -> tuple[StopTravel, float]:
+        """:meth:`travel` and the follow phase's speed cap it was taken at (one pass).
+
+        The cap is :meth:`speed_cap_sq`'s: a caller that learns of more commands later
+        compares their cap with it and re-bounds with :meth:`travel_under_cap` only when
+        it is larger.
+        """
         s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
-        return self._capped_travel(
-            s0, follow, s1_profile, self._speed_cap_sq(state, commands, s0, s1_profile)
-        )
+        cap_sq = self._speed_cap_sq(state, commands, s0, s1_profile)
+        return self._capped_travel(s0, follow, s1_profile, cap_sq), cap_sq
 
     def speed_cap_sq(
         self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
