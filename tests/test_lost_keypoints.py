@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -163,6 +164,39 @@ def test_a_person_who_left_the_view_is_on_unseen_cells_no_closer_than_they_were(
     assert worst.distance_m[NOSE, 0] <= from_base + 2 * cell  # ... and they may be there
     # The other keypoints of a person who left share the person's set.
     assert not worst.lost[R_WRIST]  # never measured
+
+
+def strip_view(paper_view: FloorView, seen_x_m: tuple[float, float]) -> FloorView:
+    """The paper cell's grid with a hand-made sight: seen only for x in ``seen_x_m``."""
+    view = copy.copy(paper_view)
+    x = view.centres_m[..., 0]
+    object.__setattr__(view, "seen", view.walkable & (x > seen_x_m[0]) & (x < seen_x_m[1]))
+    return view
+
+
+def test_a_person_comes_no_closer_than_the_closest_cell_they_can_step_off_onto(paper_view):
+    view = strip_view(paper_view, (-1.0, 2.0))  # unseen beyond x = 2 m (and x < -1 m)
+    exit_xy = np.array([[1.5, 0.0]])
+    mask = view.reachable_unseen(exit_xy, np.array([0.7]), np.zeros(2))
+    from_base = np.linalg.norm(view.centres_m, axis=-1)
+    # The closest unseen cells within 0.7 m of (1.5, 0) have their centres at
+    # (2.05, +-0.05): the person is no closer to the base than their nearest corner.
+    centre = math.hypot(2.05, 0.05)
+    assert mask.any() and from_base[mask].min() >= centre - view.cell_m * math.sqrt(0.5)
+    assert from_base[mask].min() == pytest.approx(centre)
+    assert (view.centres_m[mask][:, 0] > 2.0).all()  # not the unseen side behind the robot
+    assert not view.reachable_unseen(exit_xy, np.array([0.3]), np.zeros(2)).any()  # no exit
+
+
+def test_a_seen_strip_narrower_than_the_detection_walk_does_not_stop_a_lost_person(paper_view):
+    view = strip_view(paper_view, (2.0, 2.5))  # a seen strip 0.5 m wide at x = 2.0-2.5 m
+    # The base is far on the +x side: going to x < 2 m is going away from it.
+    exit_xy, radius, base = np.array([[3.0, 0.0]]), np.array([0.2]), np.array([9.0, 0.0])
+    x = view.centres_m[..., 0]
+    narrow = view.reachable_unseen(exit_xy, radius, base, crossing_m=0.45)
+    assert not (narrow & (x < 2.0)).any()  # 0.45 m walked undetected: stays beyond it
+    wide = view.reachable_unseen(exit_xy, radius, base, crossing_m=0.5)
+    assert (wide & (x < 0.0)).any()  # crosses it, and goes on
 
 
 def test_a_person_lost_deep_in_seen_space_after_the_detection_time_is_gone(paper_view):

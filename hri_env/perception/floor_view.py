@@ -9,8 +9,9 @@ side). Occlusion is not modelled here: a person hidden behind the robot is a key
 lost in view. Cells under the table are neither seen nor walkable. The rest is *unseen*.
 
 A person who leaves the view is somewhere on the unseen cells they can walk to from where
-they stepped off seen space without entering it again (it would show them) and without
-coming closer to the robot than they were (:meth:`FloorView.reachable_unseen`).
+they stepped off seen space without entering it again for longer than the sensor takes
+to detect them, and without coming closer to the robot than where they stepped off
+(:meth:`FloorView.reachable_unseen`).
 
 This is the floor grid that :mod:`~hri_env.perception.lost_keypoints` bounds a lost
 person's whereabouts with. It assumes that people enter the cell only through seen space
@@ -134,32 +135,51 @@ class FloorView:
         exits_xy_m: FloatArray,
         exit_radii_m: FloatArray,
         origin_xy_m: FloatArray,
-        min_distance_m: float,
+        crossing_m: float = 0.0,
     ) -> BoolArray:
         """The unseen cells a person who left the view can be on.
+
+        They stepped off seen space onto an unseen cell within an exit radius of a point
+        where they were last measured (an *exit cell*), and come no closer to the base
+        than the closest point of such a cell (they do not approach unseen). From there
+        they walk through unseen cells, and across seen strips no wider than
+        ``crossing_m`` (what they cover before the sensor detects them).
 
         Args:
             exits_xy_m: (K, 2) where the person was last measured.
             exit_radii_m: (K,) how far from each they may have stepped off seen space.
             origin_xy_m: (2,) the robot's base.
-            min_distance_m: The person is no closer to the base than this (they do not
-                approach unseen).
+            crossing_m: Widest seen strip they can cross undetected.
 
         Returns:
-            (nx, ny) mask of the walkable unseen cells at least ``min_distance_m`` from the
-            base that are connected (8-neighbour, through such cells) to one within an
-            exit radius of an exit point.
+            (nx, ny) mask of the walkable unseen cells no closer to the base than the
+            closest exit cell that are connected (8-neighbour, through such cells and
+            strips) to an exit cell; all False when there is no exit cell.
         """
-        offset = self.centres_m - np.asarray(origin_xy_m, dtype=float)[:2]
-        far = np.einsum("ijk,ijk->ij", offset, offset) >= max(min_distance_m, 0.0) ** 2
-        candidates = self.walkable & ~self.seen & far
-        labels, _ = ndimage.label(candidates, structure=_NEIGHBOURS)
-        near = np.zeros(labels.shape, dtype=bool)
+        unseen = self.walkable & ~self.seen
+        half_diagonal = self.cell_m * math.sqrt(0.5)
+        near = np.zeros(unseen.shape, dtype=bool)
         for xy, radius in zip(np.asarray(exits_xy_m), np.asarray(exit_radii_m), strict=True):
             step = self.centres_m - xy[:2]
-            near |= np.einsum("ijk,ijk->ij", step, step) <= radius * radius
-        kept = np.unique(labels[near & candidates])
-        return np.isin(labels, kept[kept > 0])
+            reach = radius + half_diagonal  # a point of the cell within the radius
+            near |= np.einsum("ijk,ijk->ij", step, step) <= reach * reach
+        exits = near & unseen
+        if not exits.any():
+            return np.zeros(unseen.shape, dtype=bool)
+        offset = self.centres_m - np.asarray(origin_xy_m, dtype=float)[:2]
+        from_base = np.sqrt(np.einsum("ijk,ijk->ij", offset, offset))
+        closest = float(from_base[exits].min()) - half_diagonal
+        candidates = unseen & (from_base >= closest)
+        # Strips no wider than crossing_m join the regions either side: dilate each by
+        # half of it (and half a cell for the grid's rounding) before labelling.
+        half = (max(crossing_m, 0.0) + self.cell_m) / 2.0
+        cells = math.ceil(half / self.cell_m)
+        ii, jj = np.mgrid[-cells : cells + 1, -cells : cells + 1]
+        disk = (ii * ii + jj * jj) * self.cell_m**2 <= half * half + 1e-9
+        joined = ndimage.binary_dilation(candidates, disk) & self.walkable
+        labels, _ = ndimage.label(joined, structure=_NEIGHBOURS)
+        kept = np.unique(labels[exits & candidates])
+        return cast(BoolArray, candidates & np.isin(labels, kept[kept > 0]))
 
     def cells_of(self, xy_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], BoolArray]:
         """Grid indices of points (..., 2+) and whether each lies on the grid."""

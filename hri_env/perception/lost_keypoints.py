@@ -19,8 +19,8 @@ Two facts bound the sets further:
   they are not in seen space: they are on an unseen floor cell
   (:class:`~hri_env.perception.floor_view.FloorView`) they could have walked to from
   where they stepped off seen space, within ``v_k a_k`` of ``p_k``, no closer to the
-  robot's base than they were (people enter and approach the cell only through seen
-  space: its guarding), at any height a person's keypoint can have. When no such cell
+  robot's base than where they stepped off (people enter and approach the cell only
+  through seen space: its guarding), at any height a person's keypoint can have. When no such cell
   is left they are gone; a keypoint never measured is nobody.
 
 :meth:`LostKeypoints.worst` gives, per observed keypoint and robot keypoint, the
@@ -326,10 +326,9 @@ class LostKeypoints:
         """
         view = self.view
         assert view is not None
-        # Where the person was last seen: the keypoints measured up to the detection
-        # time before that (older ones were superseded by later sightings).
-        recent = lost & (self._person_seen_s - self._last_s <= self.config.detection_time_s)
-        last = np.flatnonzero(recent)
+        # Where the person was last seen: the keypoints fresh at the last sighting (older
+        # estimates are superseded by it: the person was within these keypoints' reach).
+        last = np.flatnonzero(lost & (self._last_s == self._person_seen_s))
         cells = self._exit_cells(last, robot_m[0, :2])
         radius = float(radius_m[last].max())
         count = int(np.searchsorted(cells.reach_m, radius, side="right"))
@@ -363,8 +362,9 @@ class LostKeypoints:
 
         They stepped off seen space within the distance a keypoint covers from its last
         measurement until the detection time ran out, and are no closer to the robot's
-        base than their closest keypoint was, less that distance (they do not approach
-        unseen: the cell's guarding, ``floor_view``).
+        base than the closest cell they can have stepped onto (they do not approach
+        unseen: the cell's guarding, ``floor_view``); seen strips they cross within the
+        detection time do not stop them.
         """
         view = self.view
         assert view is not None
@@ -374,10 +374,9 @@ class LostKeypoints:
                 self._person_seen_s - self._last_s[rows] + self.config.detection_time_s
             )
             exits = self._last_m[rows, :2]
-            from_base = np.linalg.norm(exits - np.asarray(origin_xy_m)[:2], axis=1)
-            mask = view.reachable_unseen(
-                exits, radii, origin_xy_m, float((from_base - radii).min())
-            )
+            # A person crosses seen space at walking speed (the body's, the slowest).
+            crossing = float(self._speeds.min()) * self.config.detection_time_s
+            mask = view.reachable_unseen(exits, radii, origin_xy_m, crossing)
             step = view.centres_m[:, :, None, :] - exits[None, None, :, :]
             reach = np.sqrt(np.einsum("ijkc,ijkc->ijk", step, step)).min(axis=2)
             reach_grid = np.where(mask, reach, np.inf)
