@@ -27,8 +27,8 @@ from hri_env.cell import load_cell
 from hri_env.hardware.dry_run import task_stop_data
 from hri_env.hardware.fri.bench import set_realtime
 from hri_env.hardware.keypoint_stream import KeypointSender, decode
-from hri_env.hardware.runner import WatchdogConfig
 from hri_env.hardware.sim_source import SimulatedOperator
+from hri_env.hardware.watchdogs import WatchdogConfig
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX, ROBOT_KEYPOINTS
 from hri_env.observation import ROBOT_MOTION_KEYS, STOP_KEYS, make_observation
 from hri_env.perception.lost_keypoints import lost_keypoints_for

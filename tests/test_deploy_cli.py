@@ -27,7 +27,7 @@ def free_port() -> int:
 def ran_through(status: int, out: str) -> bool:
     """Whether a deploy ran to its end or to the client's own stop for connection quality.
 
-    A busy machine may let replies miss the 10 ms period often enough for the emulator to
+    A busy machine may let replies miss the 5 ms period often enough for the emulator to
     rate the connection below GOOD; the client then stops the robot, as it must (CI saw it
     once in 1190 tests). That stop is the client's, not the plumbing's under test here, and
     the log and the report must be complete either way.
@@ -38,7 +38,7 @@ def ran_through(status: int, out: str) -> bool:
 def _emulator(port: int, duration_s: float) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "hri_env.cli", "fri-emulator", "--client", f"127.0.0.1:{port}",
-         "--send-period-ms", "10", "--duration", str(duration_s)],
+         "--send-period-ms", "5", "--duration", str(duration_s)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -51,7 +51,7 @@ def test_deploy_against_the_emulator_command_then_report(tmp_path, capsys):
     emulator = _emulator(port, 9.0)
     try:
         status = main(
-            ["deploy", "--fri", f"127.0.0.1:{port}", "--keypoints", "sim", "--policy",
+            ["deploy", "--listen", f"127.0.0.1:{port}", "--keypoints", "sim", "--policy",
              "scenario5", "--cycles", "1", "--duration", "7", "--sensor", "perfect",
              "--log", str(tmp_path),
              # the plumbing is under test here, not the watchdogs (test_deploy_runner):
@@ -92,8 +92,8 @@ def test_deploy_from_a_replayed_recording_is_not_judged(tmp_path, capsys, paper_
     emulator = _emulator(port, 8.0)
     try:
         status = main(
-            ["deploy", "--fri", f":{port}", "--keypoints", f"replay:{recording}", "--cycles",
-             "1", "--duration", "5", "--log", str(tmp_path / "log")]
+            ["deploy", "--listen", f"127.0.0.1:{port}", "--keypoints", f"replay:{recording}",
+             "--cycles", "1", "--duration", "5", "--log", str(tmp_path / "log")]
         )  # fmt: skip
     finally:
         emulator.kill()

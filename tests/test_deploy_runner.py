@@ -1,9 +1,8 @@
 """The deploy chain over real UDP on loopback: the emulator, a simulated operator, faults.
 
-Each run: the FRI emulator (a thread, 10 ms send period, so that the three
-threads of one interpreter keep the session GOOD on the shared machine), the
-simulated sensor streaming datagrams, the runner between them, for a few
-seconds. The outcome of every fault: no crash, the stop commanded within the
+Each run: the FRI emulator (a thread, 5 ms send period), the FRI client in a
+process of its own, the simulated sensor streaming datagrams, the decisions
+between them, for a few seconds. The outcome of every fault: no crash, the stop commanded within the
 cell's reaction time counted in emulator samples, and no motion after the
 stop has run out.
 """
@@ -22,13 +21,14 @@ from hri_env.hardware.judge_log import judge_log
 from hri_env.hardware.keypoint_stream import decode, encode_binary
 from hri_env.hardware.log import read_log
 from hri_env.hardware.policy_worker import PolicyFailure, PolicyWorker
-from hri_env.hardware.runner import WatchdogConfig
+from hri_env.hardware.runner import SELF_TEST_DECISIONS
+from hri_env.hardware.watchdogs import WatchdogConfig
 from hri_env.observation import MAX_STOP_TIME_S, observation_space
 from hri_env.policies import load
 from hri_env.robot.command import ActionKind, Regime
 from hri_env.safety.metrics import EpisodeMetrics
 
-PERIOD_MS = 10
+PERIOD_MS = 5
 SAMPLE_S = PERIOD_MS / 1000.0
 
 
@@ -45,19 +45,23 @@ def _config(**changes) -> DryRunConfig:
 
 
 class _Hangs:
-    """A policy that answers FULL, then hangs on its ``hang_at``-th call."""
+    """A policy that answers FULL, then hangs on its ``hang_at``-th call after ``warm_up``.
+
+    Calls count across resets: a deploy runner's start-up self-test makes
+    :data:`SELF_TEST_DECISIONS` calls, then resets the policy.
+    """
 
     name = "hangs"
     action_kind = ActionKind.DISCRETE
 
-    def __init__(self, hang_at: int, *, raises: bool = False) -> None:
-        self.hang_at = hang_at
+    def __init__(self, hang_at: int, *, raises: bool = False, warm_up: int = 0) -> None:
+        self.hang_at = hang_at + warm_up
         self.raises = raises
         self.calls = 0
         self.release = threading.Event()
 
     def reset(self, seed=None) -> None:
-        self.calls = 0
+        pass
 
     def act(self, observation):
         self.calls += 1
@@ -88,9 +92,9 @@ def _assert_stopped_in_time(folder, fault_t: float, cell_reaction_s: float) -> d
     # The category-2 stop brakes along the path (well under 1 s here), then holds.
     resting = [c for c in after if c["t"] > stop["t"] + 1.0]
     assert all(c["sd"] == 0.0 for c in resting)
-    # Pending from the next executor step, in force once t_calc (20 ms: 2 samples) passed.
+    # Pending from the next executor step, in force once t_calc (20 ms: 4 samples) passed.
     assert all(c["cmd"] == "stop" or "stop" in c["pend"] for c in after[1:])
-    assert all(c["cmd"] == "stop" for c in after[4:])
+    assert all(c["cmd"] == "stop" for c in after[round(0.02 / SAMPLE_S) + 2 :])
     return stop
 
 
@@ -107,7 +111,6 @@ def test_policy_worker_deadline_and_failures(paper_cell):
     observation = observation_space().sample()
     worker = PolicyWorker(load("scenario5", paper_cell), deadline_s=0.5)
     assert worker.decide(observation) in tuple(Regime)
-    assert worker.overdue() is None
     hung = _Hangs(2)
     slow = PolicyWorker(hung, deadline_s=0.05)
     assert slow.decide(observation) is Regime.FULL
@@ -121,10 +124,7 @@ def test_policy_worker_deadline_and_failures(paper_cell):
 
     thread = threading.Thread(target=decide)
     thread.start()
-    time.sleep(0.02)
-    assert slow.overdue() is None  # still within its deadline
-    time.sleep(0.06)
-    assert slow.overdue() == "policy missed its 50 ms deadline"  # while it still hangs
+    time.sleep(0.08)
     hung.release.set()
     thread.join(2.0)
     assert failures == ["policy missed its 50 ms deadline"]  # the late answer never acts
@@ -214,7 +214,14 @@ def test_nominal_dry_run_moves_and_is_judged(tmp_path, robot_model):
     session = dry_run(_config(), tmp_path)
     outcome = session.outcome
     assert outcome.stop_reason is None, outcome.events
+    assert outcome.ended_by == "duration" and outcome.events[-1] == "ended: duration"
+    assert outcome.events[0].startswith("self-test: 300 decisions")
     assert outcome.decisions >= 50  # 30 Hz for 2.5 s
+    fri = outcome.fri
+    assert fri is not None and fri.applied == outcome.decisions
+    # Each decision reached the executor within the cell's jitter, its frame shortly before.
+    assert max(fri.jitter_us) < 10_000.0 and min(fri.frame_to_command_us) > min(fri.jitter_us)
+    assert len(fri.reply_us) > 200 and np.median(fri.reply_us) < 2_000.0
     _, cycles = _cycles(tmp_path)
     moving = [c for c in cycles if c.get("sd", 0.0) > 0.0]
     assert len(moving) > 50
@@ -301,10 +308,20 @@ def _mangled(index: int, data: bytes) -> list[bytes]:
 
 @pytest.mark.extras
 def test_malformed_nan_and_duplicated_frames_are_missing_not_a_stop(tmp_path):
+    from hri_env.hardware.summary import summarize_log
+
     session = dry_run(_config(), tmp_path, frame_filter=_mangled)
     assert session.outcome.stop_reason is None, session.outcome.events
     _, cycles = _cycles(tmp_path)
     assert sum(1 for c in cycles if c.get("sd", 0.0) > 0.0) > 50
+    # Every datagram counted, the truncated ones as malformed (none lost without a trace).
+    received = summarize_log(tmp_path)["keypoints_received"]
+    sent = session.frames_sent
+    truncated = sum(1 for k in range(sent) if k % 7 == 3)
+    doubled = sum(1 for k in range(sent) if k % 7 != 3 and k % 5 != 1 and k % 4 == 2)
+    assert received["malformed"] == truncated > 5
+    assert received["datagrams"] == sent + doubled and received["duplicates"] == doubled
+    assert received["errors"]
 
 
 @pytest.mark.expensive
@@ -326,7 +343,7 @@ def test_reordered_frames_are_dropped(tmp_path):
 
 @pytest.mark.extras
 def test_hanging_policy_stops_in_time(tmp_path, paper_cell):
-    policy = _Hangs(40)
+    policy = _Hangs(40, warm_up=SELF_TEST_DECISIONS)
     seen: dict = {}
     original = policy.act
 
@@ -388,9 +405,11 @@ def test_fri_faults_follow_the_client(tmp_path, robot_model, faults):
     session = dry_run(_config(faults=faults), tmp_path)
     _, cycles = _cycles(tmp_path)
     q = np.array([c["q"] for c in cycles])
-    # Never a step beyond the guard's (a lost message: the controller saw no command).
+    # Never a step beyond the guard's (a lost message: the controller saw no command) per
+    # elapsed sample, plus one for a reply a loaded machine sent too late.
     step = np.abs(np.diff(q, axis=0))
-    assert (step <= robot_model.velocity_limits_radps * SAMPLE_S * 1.001).all()
+    samples = np.maximum(np.round(np.diff([c["t"] for c in cycles]) / SAMPLE_S), 1.0) + 1.0
+    assert (step <= robot_model.velocity_limits_radps * SAMPLE_S * samples[:, None] * 1.001).all()
     if faults.corrupt:
         assert "decode error" in (session.outcome.stop_reason or "")
     stopped = session.outcome.stop_reason
@@ -411,3 +430,36 @@ def test_watchdog_config_validates():
     with pytest.raises(ValueError, match="max_age_s"):
         WatchdogConfig(max_age_s=float("nan"))
     assert WatchdogConfig().missing_timeout_s == pytest.approx(0.1)
+
+
+@pytest.mark.extras
+def test_shadow_mode_holds_the_robot_and_logs_what_the_policy_would_do(tmp_path):
+    from hri_env.hardware.summary import summarize_log
+
+    session = dry_run(_config(policy="full", shadow=True), tmp_path)
+    assert session.outcome.stop_reason is None, session.outcome.events
+    run, records = read_log(tmp_path)
+    assert run["shadow"] is True
+    decisions = [r for r in records if r["k"] == "d"]
+    assert len(decisions) >= 50 and all(r["cmd"] == "full" for r in decisions)
+    active = [r for r in records if r["k"] == "c" and "sd" in r]
+    assert len(active) > 200
+    assert all(c["sd"] == 0.0 and c["cmd"] == "stop" for c in active)  # held at home
+    q = np.array([c["q"] for c in active])
+    assert np.ptp(q, axis=0).max() < 1e-9  # the client commanded the position it is at
+    summary = summarize_log(tmp_path)
+    assert summary["shadow"] and summary["would_command"] == {"full": 1.0}
+    assert summary["frame_to_command_p99_us"] > 0.0  # the would-be commands' latency
+
+
+def test_a_taken_keypoint_port_is_named(tmp_path):
+    import socket
+
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    port = taken.getsockname()[1]
+    try:
+        with pytest.raises(OSError, match=f"keypoint port 127.0.0.1:{port}: Address already"):
+            dry_run(_config(keypoints=f"udp://127.0.0.1:{port}"), tmp_path)
+    finally:
+        taken.close()

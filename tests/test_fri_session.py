@@ -444,3 +444,16 @@ def test_the_guard_never_sends_beyond_the_limits(model, requested, previous_frac
     assert np.all(sent >= lower) and np.all(sent <= upper)
     assert np.all(np.abs(sent - previous) <= model.velocity_limits_radps * dt * (1 + 1e-9) + 1e-12)
     assert (why is None) == np.array_equal(sent, requested)
+
+
+@pytest.mark.parametrize("mode", [pb.TORQUE, pb.WRENCH])
+@pytest.mark.parametrize("version", ["1", "2.7"])
+def test_an_overlay_opened_in_another_command_mode_is_refused(model, cell, home, mode, version):
+    """A robot application that opened a torque or wrench overlay: the client never moves it."""
+    emulator, client = make_pair(model, cell, home, version=version, client_command_mode=mode)
+    with emulator, client:
+        exchange(emulator, client, 360)
+        name = pb.ClientCommandMode.Name(mode)
+        assert client.anomaly is not None and f"in {name} mode" in client.anomaly
+        assert "joint positions only" in client.anomaly
+        np.testing.assert_allclose(emulator.measured_position_rad, home, atol=1e-12)

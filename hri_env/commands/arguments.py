@@ -34,8 +34,8 @@ def plain_text(text: str) -> str:
 class HelpFormatter(argparse.HelpFormatter):
     """Wraps each paragraph and ``- `` item of a description; shows every option's default.
 
-    ``(default: ...)`` is appended unless the help already mentions the default or the
-    default is None or False (an optional file, a flag).
+    ``(default: ...)`` is appended once, unless the help already mentions the default or
+    there is none (None, False, an empty string: an optional file, a flag).
     """
 
     def _fill_text(self, text: str, width: int, indent: str) -> str:
@@ -63,8 +63,11 @@ class HelpFormatter(argparse.HelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
-        shown = "default" in text or action.default in (None, False, argparse.SUPPRESS)
-        if shown or not action.option_strings:
+        default = action.default
+        nothing = default is None or default is False or default == "" or default == ()
+        if "default" in text or nothing or default is argparse.SUPPRESS:
+            return text
+        if not action.option_strings:
             return text
         return f"{text} (default: %(default)s)"
 

@@ -31,7 +31,7 @@ VERSIONS = ("1", "2.5", "2.7")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's options."""
     parser.add_argument(
-        "--duration", type=float, default=30.0, metavar="S", help="seconds per period (30)"
+        "--duration", type=float, default=30.0, metavar="S", help="seconds per period"
     )
     parser.add_argument(
         "--send-period-ms",
@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[1],
         help="send periods to measure, each in its own run (default: %(default)s)",
     )
-    parser.add_argument("--version", choices=VERSIONS, default="2.7", help="FRI dialect (2.7)")
+    parser.add_argument("--version", choices=VERSIONS, default="2.7", help="FRI dialect")
     parser.add_argument("--cell", metavar="FILE", help="cell file (robot and home pose)")
     parser.add_argument("--cpu", type=non_negative_int, help="pin both processes to this CPU")
     parser.add_argument(
@@ -58,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--fuzz", type=non_negative_int, default=0, metavar="N", help="fuzz N datagrams first"
     )
-    parser.add_argument("--seed", type=non_negative_int, default=0, help="fuzz seed (0)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="fuzz seed")
     parser.add_argument("--out", type=Path, default=Path("results/fri-bench"), help="output folder")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--no-plot", action="store_true", help="write no PNG")

@@ -30,11 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     motion.add_argument("--hold", action="store_true", help="hold the measured position")
     motion.add_argument("--move-joint", type=int, metavar="J", help="move joint J (1-7)")
     parser.add_argument(
-        "--amplitude-deg", type=float, default=10.0, help="joint excursion in degrees (10)"
+        "--amplitude-deg", type=float, default=10.0, help="joint excursion in degrees"
     )
-    parser.add_argument(
-        "--speed", choices=("full", "reduced"), default="reduced", help="regime (reduced)"
-    )
+    parser.add_argument("--speed", choices=("full", "reduced"), default="reduced", help="regime")
     parser.add_argument(
         "--listen",
         "--server",
@@ -47,16 +45,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--controller", type=host_port, metavar="HOST:PORT", help="accept only this sender"
     )
-    parser.add_argument("--version", choices=("1", "2.5", "2.7"), default="2.7", help="(2.7)")
+    parser.add_argument("--version", choices=("1", "2.5", "2.7"), default="2.7", help="FRI dialect")
     parser.add_argument("--cell", metavar="FILE", help="cell file (speeds and limits)")
-    parser.add_argument(
-        "--duration", type=float, default=60.0, metavar="S", help="seconds to run (60)"
-    )
+    parser.add_argument("--duration", type=float, default=60.0, metavar="S", help="seconds to run")
     parser.add_argument(
         "--realtime", action="store_true", help="run under SCHED_FIFO (root or CAP_SYS_NICE)"
     )
     parser.add_argument(
-        "--receive-timeout-ms", type=float, default=100.0, help="longest wait per message (100)"
+        "--receive-timeout-ms", type=float, default=100.0, help="longest wait per message"
     )
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
+import time
 
 from hri_env.commands.arguments import host_port, non_negative_int
 
@@ -38,12 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--send-period-ms", type=int, choices=(1, 2, 5, 10), default=None, help="send period"
     )
-    parser.add_argument("--receive-multiplier", type=int, default=1, help="reply every n-th (1)")
-    parser.add_argument("--version", choices=VERSIONS, default="2.7", help="FRI dialect (2.7)")
+    parser.add_argument("--receive-multiplier", type=int, default=1, help="reply every n-th")
+    parser.add_argument("--version", choices=VERSIONS, default="2.7", help="FRI dialect")
     parser.add_argument("--cell", metavar="FILE", help="cell file (robot and home pose)")
-    parser.add_argument(
-        "--duration", type=float, default=60.0, metavar="S", help="seconds to run (60)"
-    )
+    parser.add_argument("--duration", type=float, default=60.0, metavar="S", help="seconds to run")
     parser.add_argument(
         "--no-auto-command",
         action="store_true",
@@ -55,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--realtime", action="store_true", help="run under SCHED_FIFO (root or CAP_SYS_NICE)"
     )
-    parser.add_argument("--seed", type=non_negative_int, default=0, help="fault seed (0)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="fault seed")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -104,7 +103,9 @@ def run(args: argparse.Namespace) -> int:
             + (f", faults {args.faults}" if faults.any else "")
         )
         watcher = threading.Thread(
-            target=_watch, args=(emulator, stop, SESSION_STATE_NAMES, QUALITY_NAMES), daemon=True
+            target=_watch,
+            args=(emulator, stop, SESSION_STATE_NAMES, QUALITY_NAMES, time.monotonic()),
+            daemon=True,
         )
         watcher.start()
         status = 0
@@ -118,21 +119,28 @@ def run(args: argparse.Namespace) -> int:
         stats = emulator.stats
         replies = sorted(stats.reply_time_s)
         p99 = replies[int(0.99 * (len(replies) - 1))] * 1e6 if replies else float("nan")
+        late = stats.late_sends(config.send_period_ms / 1000.0 / 4.0)
         print(
-            f"sent {stats.sent}, replies {stats.replies}, missed {stats.missed}, reply p99 "
-            f"{p99:.0f} µs, safety stops {stats.safety_stops}, faults {emulator.fault_counts}"
+            f"sent {stats.sent} ({late} of them late by over a quarter period: this "
+            f"emulator's own), replies {stats.replies}, late or missing replies (the "
+            f"client's) {stats.missed}, reply p99 {p99:.0f} µs, safety stops "
+            f"{stats.safety_stops}, faults {emulator.fault_counts}"
         )
         if emulator.last_safety_reason:
             print(f"last safety stop: {emulator.last_safety_reason}")
     return status
 
 
-def _watch(emulator, stop: threading.Event, states: dict, qualities: dict) -> None:
-    """Print the session state and quality when they change (polled every 50 ms)."""
+def _watch(emulator, stop: threading.Event, states: dict, qualities: dict, start_s: float) -> None:
+    """Print the session state and quality when they change (polled every 50 ms), timed."""
     last = None
     while not stop.wait(0.05):
         now = (emulator.session_state, emulator.quality, emulator.safety_state)
         if now != last:
             safety = "" if now[2] == 0 else f" safety stop ({emulator.last_safety_reason})"
-            print(f"  {states[now[0]]:<17} quality {qualities[now[1]]}{safety}", flush=True)
+            since = time.monotonic() - start_s
+            print(
+                f"  {since:7.2f} s  {states[now[0]]:<17} quality {qualities[now[1]]}{safety}",
+                flush=True,
+            )
             last = now

@@ -5,8 +5,11 @@ simulated (the dry run, or --keypoints sim) is judged on the controller's clock
 against the simulated operator's true body with the benchmark's judge; the row
 has the keys of one run in the benchmark's results.json (task_time_s over the
 completed cycles, cycles, violation_time_s, unsafe_contacts, ...). Also: the
-decision latency (keypoint datagram in to command handed to the executor),
-watchdog stops, and timeline.png in LOG. --json prints the summary as JSON.
+decision latency (keypoint datagram in to command handed over, and to command
+applied by the FRI process), the FRI reply time, the start-up self-test,
+watchdog stops, why the run ended, the keypoint datagrams dropped, in shadow
+mode what the policy would have commanded, and timeline.png in LOG. --json
+prints the summary as JSON.
 Exit status: 0; 2 when LOG is not a deploy log.
 """
 
@@ -58,10 +61,26 @@ def run(args: argparse.Namespace) -> int:
     )
     print(
         f"decision latency p50 {summary['latency_p50_us']:.0f} us, p99 "
-        f"{summary['latency_p99_us']:.0f} us over {summary['decisions']} decisions"
+        f"{summary['latency_p99_us']:.0f} us over {summary['decisions']} decisions; frame in "
+        f"to command applied p99 {summary['frame_to_command_p99_us']:.0f} us; FRI reply p99 "
+        f"{summary['fri_reply_p99_us']:.0f} us"
     )
+    if summary["self_test"]:
+        print(f"  {summary['self_test']}")
     for stop in summary["stops"]:
         print(f"  {stop}")
+    if summary["ended_by"]:
+        print(f"ended: {summary['ended_by']}")
+    received = summary["keypoints_received"]
+    if received:
+        print(
+            f"keypoint datagrams {received['datagrams']}: accepted {received['accepted']}, "
+            f"malformed {received['malformed']}, duplicates {received['duplicates']}, "
+            f"reordered {received['reordered']}, stale {received['stale']}"
+        )
+    if summary["shadow"] and summary.get("would_command"):
+        shares = ", ".join(f"{k} {v:.0%}" for k, v in summary["would_command"].items())
+        print(f"shadow (the robot held): the policy would have commanded {shares}")
     if summary["row"] is None:
         print("not judged: no simulated operator (keypoints from a pose estimator or a recording)")
         return 0

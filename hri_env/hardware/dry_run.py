@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 import threading
@@ -26,19 +27,20 @@ import numpy as np
 
 from hri_env.cell import CellSpec, load_cell
 from hri_env.hardware.fri.bench import set_realtime
-from hri_env.hardware.fri.client import FriClient
 from hri_env.hardware.fri.emulator import EmulatorConfig, FriEmulator
 from hri_env.hardware.fri.faults import FaultConfig
+from hri_env.hardware.fri.quality import COMMANDING_STATES
+from hri_env.hardware.fri_process import FriProcess, FriSideConfig
 from hri_env.hardware.keypoint_stream import KeypointReceiver, KeypointSender, read_recording
 from hri_env.hardware.log import RUN_FILE, CycleLog, write_document
-from hri_env.hardware.runner import DeployOutcome, DeployRunner, WatchdogConfig
+from hri_env.hardware.runner import DeployOutcome, DeployRunner
 from hri_env.hardware.sim_source import (
     SimulatedOperator,
     SourceProcess,
     stream_recording,
     stream_simulated,
 )
-from hri_env.hardware.task_motion import TaskMotion
+from hri_env.hardware.watchdogs import WatchdogConfig
 from hri_env.observation import StopData
 from hri_env.perception.lost_keypoints import lost_keypoints_for
 from hri_env.perception.sensor_file import sensor_fields
@@ -52,6 +54,10 @@ from hri_env.robot.task import PickPlaceTask
 
 DEPLOY_FRAME_RATE_HZ = 30.0
 """The keypoint sensor's frame rate the deployed stop data assumes (the method's camera)."""
+
+EMULATOR_SLACK_S = 120.0
+"""The dry run's emulator runs this much longer than the run (it starts first, before
+the self-test and the session, and is stopped at the end): it never ends a run."""
 
 DRY_RUN_SEND_PERIOD_MS = 5
 """The FRI work's default: the fastest period Python held under default scheduling here."""
@@ -85,8 +91,9 @@ class DryRunConfig:
         fri_port: Port the client listens on (0: any free one; the dry run).
         fri_host: Address the client listens on (a robot network's interface on hardware).
         controller_host: Accept FRI datagrams from this host only.
-        realtime: Run the emulator's child process under SCHED_FIFO (the caller sets
-            its own scheduling).
+        realtime: Run the emulator's and the FRI client's processes under SCHED_FIFO.
+        shadow: Hold the robot at home; the policy runs on the live keypoints and its
+            commands are logged, not followed.
         source_in_process: Run a simulated keypoint source in a process of its own
             (as a camera pipeline runs; keeps its work off this interpreter's GIL);
             else a thread (tests that filter its frames).
@@ -113,6 +120,7 @@ class DryRunConfig:
     controller_host: str | None = None
     source_in_process: bool = False
     realtime: bool = False
+    shadow: bool = False
 
     @property
     def keypoints_kind(self) -> str:
@@ -171,14 +179,50 @@ def _emulator_child(
     duration_s: float,
     realtime: bool,
 ) -> None:
-    """Child process: the emulator at the task's home pose, for ``duration_s``."""
+    """Child process: the emulator at the task's home pose, for ``duration_s`` or till told.
+
+    At the end it sends its counts (:func:`emulator_counts`).
+    """
     if realtime:
         set_realtime()
     emulator = _make_emulator(client_address, config, cell)
+    stop = threading.Event()
+
+    def wait_for_stop() -> None:
+        with contextlib.suppress(EOFError, OSError):
+            connection.recv()
+        stop.set()
+
     with emulator:
         connection.send("ready")
-        emulator.run(duration_s)
-        connection.send(emulator.stats.sent)
+        threading.Thread(target=wait_for_stop, daemon=True).start()
+        emulator.run(duration_s, stop_event=stop)
+        connection.send(emulator_counts(emulator, config.send_period_ms))
+
+
+def emulator_counts(emulator: FriEmulator, send_period_ms: int) -> dict[str, float]:
+    """What the emulator saw, its own lateness apart from the client's.
+
+    While commanding (COMMANDING_WAIT or ACTIVE; ``commanding_sends`` of them):
+    ``late_sends``, sends more than a quarter period behind schedule (the emulator,
+    delayed by a busy machine); ``missed_replies``, expected replies late or missing
+    (the client's, which the connection quality rates).
+    """
+    stats = emulator.stats
+    replies = np.asarray(stats.reply_time_s) * 1e6
+    # Count while commanding: before it the client is still starting (it does not reply).
+    commanding = np.isin(np.frombuffer(stats.session, dtype=np.uint8), COMMANDING_STATES)
+    missed = np.frombuffer(stats.missed_at, dtype=np.uint8).astype(bool)
+    late = np.asarray(stats.send_late_s) > send_period_ms / 1000.0 / 4.0
+    n = min(len(commanding), len(missed), len(late))
+    return {
+        "sent": stats.sent,
+        "commanding_sends": int(commanding.sum()),
+        "late_sends": int((late[:n] & commanding[:n]).sum()),
+        "missed_replies": int((missed[:n] & commanding[:n]).sum()),
+        "replies": stats.replies,
+        "reply_p99_us": float(np.percentile(replies, 99)) if replies.size else math.nan,
+    }
 
 
 def _make_emulator(
@@ -199,6 +243,7 @@ class _Emulator:
             send_period_ms=config.send_period_ms, version=config.version, faults=config.faults
         )
         self.in_thread = config.emulator_in_thread
+        self.send_period_ms = config.send_period_ms
         self.emulator: FriEmulator | None = None
         if self.in_thread:
             self.emulator = _make_emulator(client_address, emulator_config, config.cell)
@@ -225,17 +270,24 @@ class _Emulator:
                 raise RuntimeError("the FRI emulator process did not start")
         self._parent.recv()
 
-    def close(self) -> None:
+    def close(self) -> dict[str, float] | None:
+        """End the emulator; its counts (:func:`emulator_counts`; None if it gave none)."""
         if self.in_thread:
             self._stop.set()
             self._thread.join(timeout=2.0)
             assert self.emulator is not None
             self.emulator.close()
-            return
+            return emulator_counts(self.emulator, self.send_period_ms)
+        counts = None
+        with contextlib.suppress(OSError):
+            self._parent.send("stop")
+            if self._parent.poll(3.0):
+                counts = self._parent.recv()
         self._process.join(timeout=2.0)
         if self._process.is_alive():
             self._process.terminate()
             self._process.join(timeout=2.0)
+        return counts
 
 
 @dataclass
@@ -246,6 +298,8 @@ class DryRun:
     log_folder: Path
     frames_sent: int
     emulator: FriEmulator | None
+    emulator_counts: dict[str, float] | None = None
+    """The emulator's counts (:func:`emulator_counts`); None without an emulator."""
 
 
 def dry_run(
@@ -273,6 +327,7 @@ def dry_run(
         ValueError: for invalid keypoint sources.
         OSError: when a socket cannot be bound.
     """
+    session_start_s = time.time()
     kind, argument = parse_keypoints(config.keypoints)
     cell = load_cell(config.cell)
     model = RobotModel(cell.robot.urdf_path)
@@ -288,7 +343,6 @@ def dry_run(
     operator = (argument or config.operator) if kind == "sim" else config.operator
     source = SimulatedOperator(cell, operator, seed=config.seed, sensor=config.sensor)
     folder = Path(log_folder)
-    motion = TaskMotion(task, model, cell, planning_time_s=cell.timing.planning_time_s)
     sample_s = config.send_period_ms / 1000.0
     stop_source = threading.Event()
     run_doc: dict[str, Any] = {
@@ -309,35 +363,49 @@ def dry_run(
         "faults": asdict(config.faults),
         "watchdogs": asdict(config.watchdogs),
         "dry_run": config.emulator,
+        "shadow": config.shadow,
         "source_start_s": None,
     }
     if kind == "udp":
         host, _, port = argument.rpartition(":")
-        receiver = KeypointReceiver(
-            (host or "127.0.0.1", int(port)), max_age_s=config.watchdogs.max_age_s
-        )
+        address = (host or "127.0.0.1", int(port))
+        try:
+            receiver = KeypointReceiver(address, max_age_s=config.watchdogs.max_age_s)
+        except OSError as error:
+            where = f"{address[0]}:{address[1]}"
+            raise OSError(f"keypoint port {where}: {error.strerror or error}") from None
     else:
         receiver = KeypointReceiver(max_age_s=config.watchdogs.max_age_s)
     recording = read_recording(argument) if kind == "replay" else None
-    try:
-        client = FriClient(
-            motion,
-            model=model,
-            version=config.version,
-            address=(config.fri_host, config.fri_port),
-            controller_host=config.controller_host,
-            receive_timeout_s=0.1,
-        )
-    except OSError:
-        receiver.close()
-        raise
     log = CycleLog(folder)
+    write_document(folder, RUN_FILE, run_doc)
+    try:
+        fri = FriProcess(
+            FriSideConfig(
+                cell=config.cell,
+                cycles=config.cycles,
+                send_period_ms=config.send_period_ms,
+                version=config.version,
+                address=(config.fri_host, config.fri_port),
+                controller_host=config.controller_host,
+                watchdogs=config.watchdogs,
+                log_folder=str(folder),
+                shadow=config.shadow,
+                realtime=config.realtime,
+                session_start_s=session_start_s,
+            )
+        )
+    except (OSError, RuntimeError):
+        receiver.close()
+        log.close()
+        raise
+    run_doc["fri_address"] = list(fri.address)
     write_document(folder, RUN_FILE, run_doc)
     sender = KeypointSender(receiver.address, source.camera, encoding=config.encoding)
     threads: list[threading.Thread] = []
     sent = [0]
     runner = DeployRunner(
-        client,
+        fri,
         receiver,
         chosen,
         source.camera,
@@ -346,15 +414,21 @@ def dry_run(
         log=log,
         stop_data=task_stop_data(task, model, cell, config.watchdogs.max_age_s, sample_s),
         lost_keypoints=lost_keypoints_for(cell, source.camera, source.sensor.config),
+        latency_budget_s=cell.timing.reaction_jitter_s,
+        home_rad=task.path.positions(0.0),
+        send_period_s=sample_s,
+        session_start_s=session_start_s,
     )
     if stop_requested is not None:
         runner.stop_requested = stop_requested
     emulator = (
-        _Emulator(client.address, config, config.duration_s + 5.0) if config.emulator else None
+        _Emulator(fri.address, config, config.duration_s + EMULATOR_SLACK_S)
+        if config.emulator
+        else None
     )
 
     def robot_q() -> np.ndarray | None:
-        measured = client.measured_rad
+        measured = runner.measured_rad
         return None if measured is None else np.array(measured)
 
     def stream(start_s: float) -> None:
@@ -377,7 +451,7 @@ def dry_run(
     def on_active(start_s: float) -> None:
         run_doc["source_start_s"] = start_s
         write_document(folder, RUN_FILE, run_doc)
-        runner.end_monotonic_s = time.monotonic() + config.duration_s
+        runner.end_s = time.perf_counter() + config.duration_s
         if process is not None:
             process.start(start_s)
         elif kind != "udp":
@@ -403,6 +477,7 @@ def dry_run(
     elif kind == "sim":
         source.plan_ahead(config.duration_s)  # the thread's source, before its clock runs
     runner.on_active = on_active
+    counts = None
     try:
         outcome = runner.run(config.duration_s + 1.0)
     finally:
@@ -410,12 +485,15 @@ def dry_run(
         for thread in threads:
             thread.join(timeout=2.0)
         if emulator is not None:
-            emulator.close()
+            counts = emulator.close()
+            if counts is not None:
+                log.write({"k": "x", "t": time.time(), **counts})
         if process is not None:
             process.close()
             sent[0] = process.sent
-        client.close()
+        fri.close()
         receiver.close()
         sender.close()
         log.close()
-    return DryRun(outcome, folder, sent[0], emulator.emulator if emulator is not None else None)
+    held = emulator.emulator if emulator is not None else None
+    return DryRun(outcome, folder, sent[0], held, counts)

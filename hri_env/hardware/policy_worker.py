@@ -1,17 +1,12 @@
-"""A policy run apart from the FRI loop, with a deadline per decision.
+"""A policy run with a deadline per decision.
 
-The policy acts in the decision thread (never in the FRI loop);
-:meth:`PolicyWorker.decide` times each call and the FRI loop asks
-:meth:`PolicyWorker.overdue` every cycle, so that a call running past its
-deadline stops the robot within one FRI cycle of the deadline even while the
-policy still hangs. A policy that raises, returns an invalid command or misses
-its deadline fails the worker for good: a late answer never acts, and every
-later call raises :class:`PolicyFailure` at once.
-
-Running the policy in the decision thread itself (rather than handing each
-observation to a thread of its own) saves a thread hand-off per decision:
-about 100 µs at the median and milliseconds at the 99th percentile on the
-shared 2-core machine.
+The policy acts in the decision process (never in the FRI process). The FRI process
+watches the deadline from its side every cycle, from when the decision started
+(:class:`~hri_env.hardware.exchange.CommandSlot`), so that a call running past it stops
+the robot within one FRI cycle of the deadline even while the policy still hangs;
+:meth:`PolicyWorker.decide` times each call too. A policy that raises, returns an
+invalid command or misses its deadline fails the worker for good: a late answer never
+acts, and every later call raises :class:`PolicyFailure` at once.
 """
 
 from __future__ import annotations
@@ -42,19 +37,9 @@ class PolicyWorker:
         self.deadline_s = deadline_s
         self.failure: str | None = None
         self._deadline_ns = round(deadline_s * 1e9)
-        self._started_ns: int | None = None
 
     def _missed(self) -> str:
         return f"policy missed its {self.deadline_s * 1000:g} ms deadline"
-
-    def overdue(self, now_ns: int | None = None) -> str | None:
-        """Why the worker failed, including a call running past its deadline now; else None."""
-        started = self._started_ns
-        if self.failure is None and started is not None:
-            now = time.perf_counter_ns() if now_ns is None else now_ns
-            if now - started > self._deadline_ns:
-                self.failure = self._missed()
-        return self.failure
 
     def decide(self, observation: Observation) -> SpeedCommand:
         """The policy's command for ``observation``, if it came within the deadline.
@@ -65,16 +50,13 @@ class PolicyWorker:
         """
         if self.failure is not None:
             raise PolicyFailure(self.failure)
-        started = self._started_ns = time.perf_counter_ns()
+        started = time.perf_counter_ns()
         try:
             command = parse_command(self.policy.act(observation))
         except Exception as error:
-            self.failure = self.failure or f"policy raised {type(error).__name__}: {error}"
+            self.failure = f"policy raised {type(error).__name__}: {error}"
             raise PolicyFailure(self.failure) from error
-        finally:
-            self._started_ns = None
-        if self.failure is None and time.perf_counter_ns() - started > self._deadline_ns:
+        if time.perf_counter_ns() - started > self._deadline_ns:
             self.failure = self._missed()
-        if self.failure is not None:  # too late (seen here or by overdue): never acts
-            raise PolicyFailure(self.failure)
+            raise PolicyFailure(self.failure)  # too late: never acts
         return command

@@ -92,11 +92,16 @@ def _pin(cpu: int | None) -> None:
 def set_realtime(priority: int = REALTIME_PRIORITY) -> bool:
     """Run this process under SCHED_FIFO, as FRI clients on a real-time host do.
 
+    Processes it starts later run under default scheduling (SCHED_RESET_ON_FORK): a
+    child that should be real-time asks for it itself, and no busy child inherits a
+    priority that starves the machine.
+
     Returns:
         Whether it worked (it needs root or CAP_SYS_NICE, and Linux).
     """
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
     except (AttributeError, PermissionError, OSError):
         return False
     return True

@@ -35,8 +35,8 @@ from __future__ import annotations
 import math
 import socket
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -87,6 +87,7 @@ class StepResult:
         command_rad: The joint positions sent, if any.
         timed_out: Nothing arrived within the receive timeout.
         error: The decode error, if the datagram was malformed.
+        reply_us: Reception of the message to the reply sent (microseconds), if replied.
     """
 
     received: bool
@@ -96,6 +97,7 @@ class StepResult:
     command_rad: list[float] | None = None
     timed_out: bool = False
     error: str | None = None
+    reply_us: float | None = None
 
 
 def _max_difference(a: Any, b: Sequence[float]) -> float:
@@ -283,10 +285,14 @@ class FriClient:
 
     # ------------------------------------------------------------ the cycle
 
-    def step(self) -> StepResult:
+    def step(self, on_message: Callable[[], None] | None = None) -> StepResult:
         """Receive the next new monitoring message (at most ``receive_timeout_s``) and answer it.
 
         Duplicates and late (reordered) messages are skipped within the same wait.
+
+        Args:
+            on_message: Called once a new message is in, before the reply is computed
+                (the latest command and the watchdogs then count for this reply).
         """
         deadline = time.monotonic() + self.receive_timeout_s
         while True:
@@ -307,6 +313,7 @@ class FriClient:
                 return StepResult(received=False, timed_out=True)
             except ConnectionRefusedError:  # ICMP from an earlier send (connected socket)
                 continue
+            received_ns = time.perf_counter_ns()
             try:
                 message = self.codec.decode_monitoring(data)
             except FriDecodeError as error:
@@ -314,7 +321,13 @@ class FriClient:
                 self._latch(f"decode error: {error}")
                 return StepResult(received=False, error=str(error))
             if not self._is_stale(message.header.sequenceCounter):
-                return self._handle(message, sender)
+                if on_message is not None:
+                    on_message()
+                result = self._handle(message, sender)
+                if result.replied:
+                    reply_us = (time.perf_counter_ns() - received_ns) / 1000.0
+                    result = replace(result, reply_us=reply_us)
+                return result
 
     def run(self, duration_s: float) -> ClientStats:
         """Step for ``duration_s`` of wall time (a bounded loop)."""
@@ -360,6 +373,16 @@ class FriClient:
                 self._latch(f"connection quality {QUALITY_NAMES.get(quality, quality)}")
             if message.robotInfo.safetyState != pb.NORMAL_OPERATION:
                 self._latch(f"safety state {message.robotInfo.safetyState}")
+            ipo = message.ipoData
+            mode, overlay = ipo.clientCommandMode, ipo.overlayType
+            if (ipo.HasField("clientCommandMode") and mode != pb.POSITION) or (
+                ipo.HasField("overlayType") and overlay != pb.JOINT
+            ):
+                self._latch(
+                    f"the robot application opened a {pb.OverlayType.Name(overlay)} overlay "
+                    f"in {pb.ClientCommandMode.Name(mode)} mode; this client commands joint "
+                    "positions only (FRIJointOverlay, ClientCommandMode.POSITION)"
+                )
         period_ms = connection.sendPeriod or 1
         multiplier = max(connection.receiveMultiplier, 1)
         self._sample_time_s = period_ms * multiplier / 1000.0

@@ -90,6 +90,9 @@ class EmulatorConfig:
         velocity_tolerance: Relative slack on the velocity limits before a jump
             counts (1e-6: floating-point noise only).
         operation_mode: ``robotInfo.operationMode`` (an OperationMode value).
+        client_command_mode: The overlay's ClientCommandMode the robot application
+            opened (POSITION: a joint position overlay, what the project's client
+            commands; TORQUE or WRENCH: an application it must refuse).
         faults: Fault injection on the outgoing datagrams.
         spin_s: In :meth:`FriEmulator.run`, busy-poll this long after each send for
             the reply instead of sleeping in ``select`` (a real controller's RTOS
@@ -107,6 +110,7 @@ class EmulatorConfig:
     safety_ack_s: float | None = 1.0
     velocity_tolerance: float = 1e-6
     operation_mode: int = pb.AUTOMATIC_MODE
+    client_command_mode: int = pb.POSITION
     faults: FaultConfig = field(default_factory=FaultConfig)
     spin_s: float = 0.0
 
@@ -162,6 +166,14 @@ class EmulatorStats:
     decode_errors: int = 0
     send_late_s: array = field(default_factory=lambda: array("d"))
     safety_stops: int = 0
+
+    def late_sends(self, threshold_s: float) -> int:
+        """Sends more than ``threshold_s`` behind their schedule.
+
+        The emulator's own lateness (a busy machine delayed it), apart from the client's
+        late replies (:attr:`missed`).
+        """
+        return sum(1 for late in self.send_late_s if late > threshold_s)
 
 
 class FriEmulator:
@@ -457,7 +469,7 @@ class FriEmulator:
         if self._session in (pb.COMMANDING_WAIT, pb.COMMANDING_ACTIVE):
             ipo = message.ipoData
             ipo.jointPosition.value.extend(self._q_held.tolist())
-            ipo.clientCommandMode = pb.POSITION
+            ipo.clientCommandMode = self.config.client_command_mode
             ipo.overlayType = pb.JOINT
             ipo.trackingPerformance = 1.0 if self._session == pb.COMMANDING_ACTIVE else 0.0
             if not codec.is_v1:

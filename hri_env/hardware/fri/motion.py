@@ -140,10 +140,16 @@ class ExecutorMotion:
             self._executor.set_command(self._command)
 
     def stop(self) -> None:
-        """Category-2 stop along the path, then hold."""
+        """Category-2 stop along the path, then hold (before the first step: hold at once)."""
         self._stopping = True
-        if self._executor is not None:
-            self._executor.set_command(Regime.STOP)
+        executor = self._executor
+        if executor is None:
+            return
+        state = executor.state
+        if state.t_s == 0.0 and state.sdot_radps == 0.0:  # never stepped: it rests at the start
+            executor.reset(command=Regime.STOP)
+        else:
+            executor.set_command(Regime.STOP)
 
     def release(self) -> None:
         """Follow the command again after a stop."""
