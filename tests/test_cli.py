@@ -73,10 +73,14 @@ def test_help_is_plain_words_with_every_default(name):
     assert "``" not in text and not re.search(r":[a-z]+:`", text), text
     formatter = HelpFormatter(prog=f"hri-env {name}")
     for action in sub_parser._actions:
-        if action.option_strings and action.default not in (None, False, argparse.SUPPRESS):
-            shown = formatter._get_help_string(action) % {"default": action.default}
+        default = action.default
+        # No default to show: none, a flag, an empty string (0 is a default: shown).
+        nothing = default is None or default is False or default == "" or default == ()
+        if action.option_strings and not nothing and default is not argparse.SUPPRESS:
+            shown = formatter._get_help_string(action) % {"default": default}
             assert "default" in shown, f"{name} {action.option_strings[0]}: {shown}"
-            assert str(action.default) in shown or "default: the" in shown, shown
+            assert str(default) in shown or "default: the" in shown, shown
+            assert shown.count("default") == 1, f"{name}: shown twice: {shown}"
 
 
 def test_speed_help_names_the_profile_output_in_full():
