@@ -14,6 +14,7 @@ import importlib
 import sys
 from collections.abc import Iterable, Sequence
 
+from hri_env import __version__
 from hri_env.commands.arguments import HelpFormatter, plain_text
 
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -85,6 +86,9 @@ def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentPars
         prog="hri-env",
         description="Evaluate, train and deploy speed-modulation policies for an iiwa 7 cell.",
     )
+    parser.add_argument(
+        "--version", action="version", version=f"hri-env {__version__}", help="print the version"
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module_name, help_text) in SUBCOMMANDS.items():
         if name not in wanted:
@@ -105,7 +109,8 @@ def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentPars
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``hri-env`` with ``argv`` (defaults to ``sys.argv[1:]``)."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    # The top-level parser has no options but --help, so the first word names the command.
+    # The top-level parser has no options but --help and --version, so the first word
+    # names the command.
     command = next((word for word in argv if not word.startswith("-")), None)
     args = build_parser([command] if command in SUBCOMMANDS else []).parse_args(argv)
     return int(args._run(args))

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from hri_env.cli import SUBCOMMANDS, build_parser
+from hri_env.cli import SUBCOMMANDS, build_parser, main
 from hri_env.commands.arguments import HelpFormatter, plain_text
 
 HEAVY = ("pybullet", "pinocchio", "filterpy", "torch", "stable_baselines3", "matplotlib", "scipy")
@@ -94,3 +94,12 @@ def test_plain_text_strips_roles_and_literals():
         "A :class:`~hri_env.sim.cell_sim.CellSimulation`, :func:`hri_env.policies.load` and ``x``."
     )
     assert plain_text(text) == "A CellSimulation, hri_env.policies.load and x."
+
+
+def test_version_prints_the_package_version(capsys):
+    import hri_env
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"hri-env {hri_env.__version__}"
