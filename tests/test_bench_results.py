@@ -15,7 +15,7 @@ import pytest
 from hri_env.bench.records import RunRecord, Timeline, without_flicker
 from hri_env.bench.runner import BenchmarkConfig, decimate, watched_pairs
 from hri_env.bench.stats import COUNT, Stat, summarize
-from hri_env.bench.tables import TABLE_COLUMNS, TABLE_WIDTH, summary_table
+from hri_env.bench.tables import TABLE_COLUMNS, summary_table
 from hri_env.bench.writers import (
     csv_text,
     jsonable,
@@ -136,7 +136,7 @@ def _columns(line: str) -> list[str]:
     return [cell for cell in re.split(r"\s{2,}", line.strip()) if cell]
 
 
-def test_default_table_fits_100_columns_with_the_safety_columns_first():
+def test_default_table_has_the_safety_columns_first_and_whole_names():
     many = [
         RunRecord(
             name,
@@ -154,7 +154,12 @@ def test_default_table_fits_100_columns_with_the_safety_columns_first():
         for seed in range(3)
     ]
     lines = summary_table(summarize(many)).splitlines()
-    assert max(len(line) for line in lines) <= TABLE_WIDTH == 100
+    name = "a_policy_with_a_rather_long_file_name"
+    # A long name widens the table by what it needs, whole (it was cut to fit 100
+    # columns, and so were names as short as "ssm_dynamic").
+    short = summary_table(summarize(many[:9])).splitlines()
+    widest = max(len(line) for line in lines)
+    assert widest - len(name) == max(len(line) for line in short) - len("scenario5")
     assert _columns(lines[0]) == [
         "policy",
         "done",
@@ -171,7 +176,7 @@ def test_default_table_fits_100_columns_with_the_safety_columns_first():
         assert len(cells) == 9
         assert cells[5] == "14.7 ± 0.6" and cells[6] == "2"  # counts: mean ± std, or the integer
         assert cells[7] == "1"  # of the 2 unsafe, the robot caused 1
-    assert lines[-1].startswith("a_pol") and "…" in lines[-1]
+    assert lines[-1].startswith(name + " ") and "…" not in "".join(lines)  # never cut
     wide = summary_table(summarize(many), wide=True).splitlines()
     assert len(_columns(wide[0])) == 2 + len(TABLE_COLUMNS) - 1  # no shield: no shield column
     assert "a_policy_with_a_rather_long_file_name" in wide[-1]
@@ -397,3 +402,23 @@ def test_watched_pairs_follow_the_policy_rules():
 def test_config_rejects_bad_values(kwargs, message):
     with pytest.raises(ValueError, match=message):
         BenchmarkConfig(**kwargs)
+
+
+def test_clashing_policy_names_get_their_folders_and_are_never_cut(tmp_path):
+    from hri_env.bench.runner import unique_labels
+
+    a, b = tmp_path / "runs" / "x" / "a", tmp_path / "other" / "x" / "a"
+    names = ["model+ssm_dynamic", "model+ssm_dynamic", "ssm_dynamic"]
+    args = [str(a / "model.zip"), str(b / "model.zip"), "ssm_dynamic"]
+    # The last folders are the same ("x/a"): three of them tell the two apart.
+    assert unique_labels(args, names) == (
+        "runs/x/a/model+ssm_dynamic",
+        "other/x/a/model+ssm_dynamic",
+        "ssm_dynamic",
+    )
+    assert unique_labels(["full", "scenario5"], ["full", "scenario5"]) == ("full", "scenario5")
+    with pytest.raises(ValueError, match="'full' is given twice"):
+        unique_labels(["full", "full"], ["full", "full"])
+    same = str(a / "model.zip")
+    with pytest.raises(ValueError, match="cannot be told apart"):
+        unique_labels([same, f"{a}/./model.zip"], ["model", "model"])  # one file, twice

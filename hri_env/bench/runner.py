@@ -70,6 +70,42 @@ DEFAULT_TIMELINE_POINTS = 1000
 """About how many steps a timeline keeps."""
 
 
+def unique_labels(arguments: Sequence[str], names: Sequence[str]) -> tuple[str, ...]:
+    """A distinct, readable label per policy: its name, or with its folders where names clash.
+
+    Two trained models both called ``model.zip`` are both named ``model``: each clashing
+    name gets the fewest trailing folders of its path that tell them apart
+    (``a/model``, ``b/model``, with the shield's ``+NAME`` kept).
+
+    Args:
+        arguments: The policy arguments (names or file paths), distinct.
+        names: The policies' own names, one per argument.
+
+    Raises:
+        ValueError: If two arguments are the same, or clashing ones cannot be told apart.
+
+    Example:
+        >>> unique_labels(["runs/a/model.zip", "runs/b/model.zip", "ssm_dynamic"],
+        ...               ["model+ssm_dynamic", "model+ssm_dynamic", "ssm_dynamic"])
+        ('a/model+ssm_dynamic', 'b/model+ssm_dynamic', 'ssm_dynamic')
+    """
+    if len(set(arguments)) != len(arguments):
+        duplicate = next(a for a in arguments if list(arguments).count(a) > 1)
+        raise ValueError(f"policy '{duplicate}' is given twice in --policies")
+    labels = list(names)
+    clashing = [k for k, name in enumerate(names) if list(names).count(name) > 1]
+    parts = {k: Path(arguments[k]).resolve().parent.parts for k in clashing}
+    for depth in range(1, max((len(p) for p in parts.values()), default=0) + 1):
+        for k in clashing:
+            folders = "/".join(parts[k][-depth:])
+            labels[k] = f"{folders}/{names[k]}" if folders else names[k]
+        if len({labels[k] for k in clashing}) == len(clashing):
+            return tuple(labels)
+    if clashing:
+        raise ValueError(f"policies {[arguments[k] for k in clashing]} cannot be told apart")
+    return tuple(labels)
+
+
 @dataclass(frozen=True)
 class BenchmarkConfig:
     """What to run.
@@ -86,6 +122,8 @@ class BenchmarkConfig:
         timeline_points: About how many steps each timeline keeps.
         shield: A shield every policy is wrapped in (a policy name or file), or ``none``;
             a model that carries its own shield keeps it inside.
+        labels: The names the policies' runs are recorded under, one per policy
+            (:func:`unique_labels`); empty: each policy's own name.
 
     Raises:
         ValueError: For an empty policy or seed list, a duplicate seed, cycles, jobs or
@@ -102,10 +140,18 @@ class BenchmarkConfig:
     jobs: int = 1
     timeline_points: int = DEFAULT_TIMELINE_POINTS
     shield: str = NO_SHIELD
+    labels: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.policies:
             raise ValueError("policies must name at least one policy")
+        if self.labels and (
+            len(self.labels) != len(self.policies) or len(set(self.labels)) != len(self.labels)
+        ):
+            raise ValueError(
+                f"labels must name each of the {len(self.policies)} policies once, "
+                f"got {self.labels}"
+            )
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(
                 f"seeds must be a non-empty list of distinct integers, got {self.seeds}"
@@ -279,6 +325,7 @@ def run_episode(
     watched: NDArray[np.bool_],
     cycles: int,
     timeline_points: int = DEFAULT_TIMELINE_POINTS,
+    label: str | None = None,
 ) -> tuple[RunRecord, Timeline]:
     """Run one episode to its end and return its record and timeline.
 
@@ -289,6 +336,7 @@ def run_episode(
         watched: (12, 9) mask of the pairs whose closest distance the timeline traces.
         cycles: The cycles the env was asked for (a run is complete when it did them all).
         timeline_points: About how many steps the timeline keeps.
+        label: The name the run is recorded under (default: the policy's).
 
     Raises:
         KeyError: If the env's final info lacks the episode metrics.
@@ -319,9 +367,10 @@ def run_episode(
     if isinstance(policy, ShieldedPolicy):
         metrics.update(policy.counts())
     completed = bool(terminated and not truncated and metrics.get("cycles", 0) >= cycles)
-    record = RunRecord(policy.name, seed, metrics, completed, len(time_s), wall_time_s)
+    name = policy.name if label is None else label
+    record = RunRecord(name, seed, metrics, completed, len(time_s), wall_time_s)
     return record, _timeline(
-        policy.name,
+        name,
         seed,
         np.array(distances),
         np.array(visible),
@@ -402,13 +451,16 @@ class _Worker:
             self.envs[env_id] = gym.make(
                 env_id, disable_env_checker=True, **self.config.env_kwargs()
             )
+        config = self.config
+        label = config.labels[config.policies.index(policy_arg)] if config.labels else None
         return run_episode(
             self.envs[env_id],
             policy,
             seed,
             watched,
-            self.config.cycles,
-            self.config.timeline_points,
+            config.cycles,
+            config.timeline_points,
+            label,
         )
 
     def close(self) -> None:

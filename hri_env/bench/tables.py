@@ -51,7 +51,7 @@ DEFAULT_TABLE_KEYS: tuple[str, ...] = (
 )
 """The columns of the printed table by default, in this order, after ``policy`` and
 ``done``: what a safety engineer reads first (``unsafe``: the unsafe contact episodes,
-``robot``: those of them the robot caused). It fits :data:`TABLE_WIDTH` columns."""
+``robot``: those of them the robot caused)."""
 
 RATIO_KEY = "task_time_ratio"
 """The ``x full`` statistic (absent when the reference policy did not run)."""
@@ -79,9 +79,6 @@ CI_TABLE_KEYS: tuple[str, ...] = (
 )
 """The printed table's columns with confidence intervals (a sweep, ``--episodes``)."""
 
-TABLE_WIDTH = 100
-"""Width the default printed table keeps to (policy names are shortened to fit)."""
-
 
 def summary_table(
     summaries: Mapping[str, PolicySummary],
@@ -97,9 +94,9 @@ def summary_table(
     finished all cycles. The text table has the :data:`DEFAULT_TABLE_KEYS` columns (and
     ``shielded``, the share of decisions a shield overrode, when a policy ran under one;
     then without ``x full`` when no policy has it, as under ``--shield``, where ``full``
-    ran shielded) and keeps to :data:`TABLE_WIDTH` characters, shortening long policy
-    names with ``…``; ``wide`` (and ``markdown``) give every column of
-    :data:`TABLE_COLUMNS` and full names. With ``ci`` cells are ``mean ± half width of
+    ran shielded). A policy's name is never shortened: a long one widens the table, as
+    the plots show it whole. ``wide`` (and ``markdown``) give every column of
+    :data:`TABLE_COLUMNS`. With ``ci`` cells are ``mean ± half width of
     the 95 % interval`` and shares ``p [low, high]`` in percent (``Stat.format``): the
     :data:`CI_TABLE_KEYS` columns, or with ``wide`` and ``markdown`` every column and the
     :data:`SHARE_COLUMNS`.
@@ -138,12 +135,6 @@ def summary_table(
         ]
         lines.insert(1, "|" + "|".join("-" * (w + 2) for w in widths) + "|")
         return "\n".join(lines) + "\n"
-    excess = sum(widths) + 2 * (len(widths) - 1) - TABLE_WIDTH
-    if not wide and excess > 0:
-        widths[0] = max(len(header[0]), widths[0] - excess)
-        for row in rows:
-            if len(row[0]) > widths[0]:
-                row[0] = row[0][: widths[0] - 1] + "…"
     lines = [
         "  ".join(
             c.ljust(w) if i == 0 else c.rjust(w)

@@ -41,6 +41,7 @@ from hri_env.bench.runner import (
     RunFailure,
     model_metadata,
     run_benchmark,
+    unique_labels,
 )
 from hri_env.bench.stats import summarize
 from hri_env.bench.tables import summary_table
@@ -174,18 +175,16 @@ def _check_policies(
 ) -> dict[str, str]:
     """Policy argument -> the name its runs are recorded under; loads each once.
 
-    Trained models' metadata goes into ``models`` (label -> metadata) when given.
+    The name is the policy's own, with its folders where two would clash
+    (:func:`~hri_env.bench.runner.unique_labels`). Trained models' metadata goes into
+    ``models`` (label -> metadata) when given.
     """
-    labels: dict[str, str] = {}
-    for name in names:
-        policy = load_shielded(name, shield, cell)
-        label = policy.name
-        if label in labels.values() or name in labels:
-            raise ValueError(f"policy '{label}' is given twice in --policies")
-        labels[name] = label
+    policies = [load_shielded(name, shield, cell) for name in names]
+    labels = dict(zip(names, unique_labels(names, [p.name for p in policies]), strict=True))
+    for name, policy in zip(names, policies, strict=True):
         metadata = model_metadata(policy)
         if models is not None and metadata is not None:
-            models[label] = metadata
+            models[labels[name]] = metadata
     return labels
 
 
@@ -223,6 +222,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
             cell=str(cell.path),
             jobs=args.jobs or 1,
             shield=args.shield,
+            labels=tuple(labels.values()),
         )
         timeline_seeds = _timeline_seeds(args.timeline_seeds, config.seeds, sweep)
         if args.videos:
