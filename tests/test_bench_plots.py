@@ -147,3 +147,18 @@ def test_timeline_plot_without_thresholds_or_visible_keypoints(tmp_path):
     blind = Timeline(**{**timeline.__dict__, "distance_m": np.full(50, np.nan)})
     path = plot_timeline(blind, {}, tmp_path / "timeline_full.png")
     assert png_size(path) == (1440, 672)
+
+
+def test_a_head_contact_at_rest_is_not_shown_as_unsafe_and_violation_time_leads():
+    from hri_env.bench.plots import bar_annotation, outcome
+
+    def summary(**metrics):
+        base = {"task_time_s": 10.0, "violation_time_s": 0.9, "violations": 4}
+        return summarize([RunRecord("p", s, {**base, **metrics}) for s in range(2)])["p"]
+
+    at_rest = summary(unsafe_contacts=0, head_contacts=2)
+    assert outcome(at_rest) == "head contact, robot at rest"
+    assert bar_annotation(at_rest) == ["viol 0.90 s", "4 events", "unsafe 0", "head 2"]
+    assert outcome(summary(unsafe_contacts=1, head_contacts=1)) == "unsafe contacts"
+    assert outcome(summary(unsafe_contacts=0, head_contacts=0)) == "violations"
+    assert "head" not in " ".join(bar_annotation(summary(unsafe_contacts=0, head_contacts=0)))

@@ -26,9 +26,11 @@ REGIME_COLORS: Mapping[str, str] = {"stop": "#d62728", "reduced": "#ff7f0e", "fu
 OUTCOME_COLORS: Mapping[str, str] = {
     "safe": "#4c9f70",
     "violations": "#f0a030",
+    "head contact, robot at rest": "#8e44ad",
     "unsafe contacts": "#c0392b",
 }
-"""Bar colour by the worst safety outcome of any seed."""
+"""Bar colour by the worst safety outcome of any seed (an admissible head contact, with
+the robot at rest, apart from an unsafe one)."""
 
 VIOLATION_COLOR = "#7b1fa2"
 """Shading of the judge's violation spans on the timeline (apart from the stop red)."""
@@ -60,22 +62,55 @@ def _save(figure: Figure, path: str | Path) -> Path:
     return atomic_write(path, buffer.getvalue())
 
 
-def _outcome(summary: PolicySummary) -> str:
+def outcome(summary: PolicySummary) -> str:
+    """The worst safety outcome over a policy's seeds (a key of :data:`OUTCOME_COLORS`)."""
     worst = {key: stat.max for key, stat in summary.stats.items()}
-    if worst.get("unsafe_contacts", 0) > 0 or worst.get("head_contacts", 0) > 0:
+    if worst.get("unsafe_contacts", 0) > 0:
         return "unsafe contacts"
+    if worst.get("head_contacts", 0) > 0:
+        return "head contact, robot at rest"
     if worst.get("violations", 0) > 0:
         return "violations"
     return "safe"
 
 
+def bar_annotation(summary: PolicySummary) -> list[str]:
+    """The lines over a policy's bar: violation time first, then the events and contacts.
+
+    Counts as in the table (the integer when the seeds agree, else mean ± std); head
+    contacts only where there were any; the ratio to full speed where known.
+
+    Example:
+        >>> from hri_env.bench.records import RunRecord
+        >>> from hri_env.bench.stats import summarize
+        >>> runs = [RunRecord("p", s, {"violation_time_s": 3.74, "violations": 5,
+        ...     "unsafe_contacts": 0, "head_contacts": 2}) for s in range(2)]
+        >>> bar_annotation(summarize(runs)["p"])
+        ['viol 3.74 s', '5 events', 'unsafe 0', 'head 2']
+    """
+    stats = summary.stats
+    lines = []
+    if "violation_time_s" in stats:
+        lines.append(f"viol {stats['violation_time_s'].mean:.2f} s")
+    if "violations" in stats:
+        lines.append(f"{stats['violations'].format(COUNT)} events")
+    if "unsafe_contacts" in stats:
+        lines.append(f"unsafe {stats['unsafe_contacts'].format(COUNT)}")
+    if "head_contacts" in stats and stats["head_contacts"].max > 0:
+        lines.append(f"head {stats['head_contacts'].format(COUNT)}")
+    if "task_time_ratio" in stats:
+        lines.append(f"x{stats['task_time_ratio'].mean:.2f}")
+    return lines
+
+
 def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> Path:
     """Bar chart of mean task time per policy, error bars min to max over seeds.
 
-    Bars are coloured by the worst outcome over seeds (any unsafe or head contact, else
-    any violation, i.e. SSM and PFL both failing, else safe) and annotated with the
-    violation events and unsafe contacts (counts as in the table: the integer when the
-    seeds agree, else mean ± std) and the ratio to the full-speed baseline.
+    Bars are coloured by the worst outcome over seeds (:func:`outcome`: any unsafe
+    contact, else a head contact with the robot at rest, else any violation, i.e. SSM and
+    PFL both failing, else safe) and annotated with :func:`bar_annotation`: the
+    violation time first, the violation events, the unsafe and head contacts, and the
+    ratio to the full-speed baseline.
 
     Returns:
         The PNG written.
@@ -85,7 +120,7 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     means = np.array([s.mean for s in stats])
     errors = np.array([[s.mean - s.min for s in stats], [s.max - s.mean for s in stats]])
     errors = np.clip(errors, 0.0, None)  # the mean of equal values can round past them
-    outcomes = [_outcome(summaries[n]) for n in names]
+    outcomes = [outcome(summaries[n]) for n in names]
     figure = Figure(figsize=(max(6.0, 1.2 * len(names) + 2.0), 4.8), layout="constrained")
     ax = figure.add_subplot()
     x = np.arange(len(names))
@@ -93,18 +128,10 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     ax.errorbar(x, means, yerr=errors, fmt="none", ecolor="black", capsize=4, lw=1)
     top = float(np.max(means + errors[1])) if len(names) else 1.0
     for xi, name in enumerate(names):
-        summary = summaries[name]
-        lines = [
-            f"{label} {summary.stats[key].format(COUNT)}"
-            for key, label in (("violations", "viol"), ("unsafe_contacts", "unsafe"))
-            if key in summary.stats
-        ]
-        if "task_time_ratio" in summary.stats:
-            lines.append(f"x{summary.stats['task_time_ratio'].mean:.2f}")
         ax.text(
             xi,
             means[xi] + errors[1][xi] + 0.02 * top,
-            "\n".join(t for t in lines if t),
+            "\n".join(bar_annotation(summaries[name])),
             ha="center",
             va="bottom",
             fontsize=8,
