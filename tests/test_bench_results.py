@@ -422,3 +422,16 @@ def test_clashing_policy_names_get_their_folders_and_are_never_cut(tmp_path):
     same = str(a / "model.zip")
     with pytest.raises(ValueError, match="cannot be told apart"):
         unique_labels([same, f"{a}/./model.zip"], ["model", "model"])  # one file, twice
+
+
+def test_policies_that_ran_alike_on_every_seed_are_named():
+    from hri_env.commands.benchmark import indistinguishable
+
+    def run(policy, seed, task_s, violation_s=0.63):
+        return RunRecord(policy, seed, {"task_time_s": task_s, "violation_time_s": violation_s})
+
+    alike = [run(p, s, 7.7 + s) for p in ("full", "scenario5") for s in range(2)]
+    assert indistinguishable([*alike, run("reduced", 0, 12.8)]) == ["full", "scenario5"]
+    assert indistinguishable([*alike, run("scenario4", 1, 9.0)]) == []  # one differs
+    assert indistinguishable([*alike[:2], run("scenario5", 0, 7.7, 0.5)]) == []
+    assert indistinguishable(alike[:2]) == []  # one policy: nothing to compare

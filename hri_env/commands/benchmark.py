@@ -23,6 +23,7 @@ import platform
 import re
 import sys
 import traceback
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -188,6 +189,32 @@ def _check_policies(
     return labels
 
 
+def indistinguishable(records: Sequence[RunRecord]) -> list[str]:
+    """The policies that all ran alike: the same task and violation time on every seed.
+
+    The constant ``reduced`` baseline is left out (it never runs as the others do). Empty
+    when fewer than two policies are left or any of them differs on a seed.
+
+    Example:
+        >>> runs = [RunRecord(p, 0, {"task_time_s": 7.7, "violation_time_s": 0.63})
+        ...         for p in ("full", "scenario5")]
+        >>> indistinguishable(runs)
+        ['full', 'scenario5']
+    """
+    by_seed: dict[int, set[tuple[Any, Any]]] = {}
+    policies = []
+    for record in records:
+        if record.policy == "reduced":
+            continue
+        if record.policy not in policies:
+            policies.append(record.policy)
+        key = (record.metrics.get("task_time_s"), record.metrics.get("violation_time_s"))
+        by_seed.setdefault(record.seed, set()).add(key)
+    if len(policies) < 2 or any(len(keys) > 1 for keys in by_seed.values()):
+        return []
+    return policies
+
+
 def _file_stem(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
@@ -279,6 +306,15 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     }
     if summaries:
         print(summary_table(summaries, wide=args.wide, ci=sweep), end="")
+    same = indistinguishable(outcome.records)
+    if same:
+        print(
+            f"hri-env benchmark: warning: {', '.join(same)} gave the same task and violation "
+            f"time on every seed: the operator may never have come near enough for a policy "
+            f"to act in {config.cycles} cycle(s) (a reacting operator waits for the robot to "
+            "move; ask for more cycles), or the policies act alike here",
+            file=sys.stderr,
+        )
     write_json(args.out / "results.json", _with_failures(outcome, summaries, meta))
     atomic_write(args.out / "results.csv", csv_text(outcome.records))
     atomic_write(args.out / "results.md", markdown_report(summaries, meta, ci=sweep))
