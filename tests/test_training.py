@@ -401,3 +401,15 @@ def test_a_continuing_task_ends_its_training_episodes_as_cut_offs():
     assert last_step(continuing, "replace_object")[:2] == (True, False)  # evaluation
     with pytest.raises(ConfigError, match="continuing"):
         parse_train_config({**data, "continuing": "yes"})
+
+
+def test_resume_without_a_checkpoint_says_so_at_once_and_writes_nothing(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "run"
+    config = Path(__file__).resolve().parents[1] / "configs" / "ppo_discrete.toml"
+    status = main(["train", str(config), "--out", str(out), "--resume"])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert f"--resume: no checkpoint in {out / 'checkpoints'}" in err
+    assert "nothing was written" in err and "steps" in err
+    assert not out.exists()  # no config.json left behind

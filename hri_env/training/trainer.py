@@ -267,10 +267,7 @@ class Trainer:
         return model
 
     def _resumed_model(self, vec_env: Any) -> tuple[Any, Any, dict[str, Any]]:
-        latest = self.checkpoints / "latest.json"
-        if not latest.is_file():
-            raise FileNotFoundError(f"--resume: no checkpoint in {self.checkpoints} ({latest})")
-        state = json.loads(latest.read_text(encoding="utf-8"))
+        state = json.loads((self.checkpoints / "latest.json").read_text(encoding="utf-8"))
         if state["vecnormalize"]:
             vec_env = VecNormalize.load(str(self.checkpoints / state["vecnormalize"]), vec_env)
         algorithm = getattr(sb3, self.config.algorithm)
@@ -332,9 +329,16 @@ class Trainer:
                 and save as usual); None: no limit.
 
         Raises:
-            FileNotFoundError: On ``resume`` without a checkpoint.
+            FileNotFoundError: On ``resume`` without a checkpoint (at once, nothing written).
         """
         total = self.config.timesteps if timesteps is None else timesteps
+        if resume and not (self.checkpoints / "latest.json").is_file():
+            # Said before anything is built or written: a run saves its first checkpoint
+            # after checkpoint_every_steps.
+            raise FileNotFoundError(
+                f"--resume: no checkpoint in {self.checkpoints} (a run saves one every "
+                f"{self.config.checkpoint_every_steps} steps); nothing was written"
+            )
         self.out.mkdir(parents=True, exist_ok=True)
         single_torch_thread()
         atomic_write(self.out / "config.json", json.dumps(self._config_data(), indent=2) + "\n")
