@@ -40,6 +40,7 @@ from typing import cast
 import numpy as np
 
 from hri_env.hardware.exchange import RobotRecord
+from hri_env.hardware.fri import messages_pb2 as pb
 from hri_env.hardware.fri_process import FriOutcome, FriProcess
 from hri_env.hardware.keypoint_stream import KeypointReceiver, Received
 from hri_env.hardware.log import CycleLog, command_value
@@ -291,7 +292,9 @@ class DeployRunner:
             Whether it passed.
         """
         home = self.home_rad
-        robot = RobotRecord(1, home, np.zeros_like(home), None, 4, False, time.perf_counter())
+        robot = RobotRecord(
+            1, home, np.zeros_like(home), None, pb.COMMANDING_ACTIVE, False, time.perf_counter()
+        )
         body = Anthropometry(1.75)
         dog = LatencyWatchdog(self.latency_budget_s, decisions)
         times_us: list[float] = []
