@@ -1,5 +1,6 @@
 """The sweep's run journal (runs.jsonl): exact round trip, torn lines, identities."""
 
+import json
 import math
 
 import numpy as np
@@ -7,6 +8,7 @@ import pytest
 
 from hri_env.bench.journal import JournalError, RunJournal
 from hri_env.bench.records import RunRecord, Timeline
+from hri_env.bench.writers import jsonable
 
 IDENTITY = {"operator": "none", "cell": "/c.toml", "sensor": "perfect", "cycles": 2}
 
@@ -27,6 +29,12 @@ def timeline(seed: int) -> Timeline:
         violation=np.array([False, True, True, False]),
         contacts=np.array([0, 0, 1, 0], dtype=np.int16),
         unsafe_contacts=np.array([0, 0, 1, 0], dtype=np.int16),
+        binding_pair=[("iiwa_link_7", "hand"), None, ("iiwa_link_6", "face"), None],
+        binding_separation_m=np.array([0.9, np.nan, 0.4, np.nan]),
+        binding_required_m=np.array([1.2, np.nan, 0.5, np.nan]),
+        head_contacts=np.array([0, 0, 1, 0], dtype=np.int16),
+        clamp_contacts=np.zeros(n, dtype=np.int16),
+        robot_caused_contacts=np.array([0, 0, 1, 0], dtype=np.int16),
     )
 
 
@@ -50,10 +58,27 @@ def test_records_and_timelines_come_back_exactly(tmp_path):
     back, line = runs[("scenario5", 0)]
     assert back == record(0)  # inf, 0.1 + 0.2 and numpy scalars survive
     assert runs[("full", 1)] == (record(1, "full"), None)
-    for name in ("time_s", "regime", "distance_m", "observed_min_m", "violation", "contacts"):
+    names = ("time_s", "regime", "distance_m", "observed_min_m", "violation", "contacts")
+    for name in (*names, "binding_required_m", "head_contacts", "robot_caused_contacts"):
         expected = getattr(timeline(0), name)
         assert getattr(line, name).dtype == expected.dtype
         np.testing.assert_array_equal(getattr(line, name), expected)
+    assert jsonable(line.as_dict()) == jsonable(timeline(0).as_dict())  # NaN as null
+
+
+def test_a_timeline_journaled_before_the_binding_pair_loads_untraced(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    RunJournal(path, IDENTITY).append(record(0), timeline(0))
+    entry = json.loads(path.read_text().splitlines()[-1])
+    for key in ("binding_pair", "binding_separation_m", "binding_required_m", "head_contacts"):
+        del entry["timeline"][key]
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([*lines[:-1], json.dumps(entry)]) + "\n")
+    _, line = RunJournal(path, IDENTITY).load()[("scenario5", 0)]
+    assert line.binding_pair == [None] * 4
+    assert np.isnan(line.binding_required_m).all()
+    np.testing.assert_array_equal(line.head_contacts, np.zeros(4))
+    np.testing.assert_array_equal(line.robot_caused_contacts, [0, 0, 1, 0])
 
 
 def test_a_torn_last_line_is_ignored_and_cut_before_the_next_append(tmp_path):

@@ -9,6 +9,9 @@ import pytest
 
 from hri_env.bench.plots import (
     CONTACT_MARKERS,
+    REQUIRED_COLOR,
+    binding_label,
+    contact_kinds,
     plot_task_time,
     plot_timeline,
     threshold_ranges,
@@ -41,6 +44,10 @@ def synthetic_timeline(policy: str = "scenario4", n: int = 600) -> Timeline:
     contacts[[third + 1, third + 2, 3 * n // 4]] = 2
     unsafe = np.zeros(n, np.int16)
     unsafe[third + 2] = 1
+    head = np.zeros(n, np.int16)
+    head[3 * n // 4] = 1
+    binding = distance - 0.3
+    pairs = [("iiwa_link_7", "hand") if v else ("iiwa_link_4", "chest") for v in violation]
     return Timeline(
         policy,
         0,
@@ -55,6 +62,12 @@ def synthetic_timeline(policy: str = "scenario4", n: int = 600) -> Timeline:
         violation,
         contacts,
         unsafe,
+        binding_pair=pairs,
+        binding_separation_m=binding,
+        binding_required_m=np.where(violation, binding + 0.2, binding - 0.2),
+        head_contacts=head,
+        clamp_contacts=np.zeros(n, np.int16),
+        robot_caused_contacts=unsafe,
     )
 
 
@@ -130,13 +143,20 @@ def test_timeline_plot_marks_violations_and_contacts(tmp_path):
             "violation": np.zeros(len(timeline), bool),
             "contacts": np.zeros(len(timeline), np.int16),
             "unsafe_contacts": np.zeros(len(timeline), np.int16),
+            "head_contacts": np.zeros(len(timeline), np.int16),
+            "robot_caused_contacts": np.zeros(len(timeline), np.int16),
+            "binding_required_m": np.full(len(timeline), np.nan),
         }
     )
     marked = _pixels(plot_timeline(timeline, {}, tmp_path / "marked.png"))
     plain = _pixels(plot_timeline(quiet, {}, tmp_path / "plain.png"))
-    # the unsafe contact's marker colour is drawn only where there is one (legend included)
-    assert _has_colour(marked, CONTACT_MARKERS["unsafe contact"][1]) > 20
-    assert _has_colour(plain, CONTACT_MARKERS["unsafe contact"][1]) == 0
+    # each contact kind's marker colour is drawn only where there is one (legend included)
+    for kind in ("unsafe contact, robot-caused", "head contact, robot at rest"):
+        assert _has_colour(marked, CONTACT_MARKERS[kind][1]) > 20
+        assert _has_colour(plain, CONTACT_MARKERS[kind][1]) == 0
+    # the judge's required separation is drawn where it is known
+    assert _has_colour(marked, REQUIRED_COLOR, tolerance=2) > 200
+    assert _has_colour(plain, REQUIRED_COLOR, tolerance=2) < 50  # the dotted d line only
     # the violation spans change pixels over about 35 of 600 steps of the plot's width
     changed_columns = np.flatnonzero((marked != plain).any(axis=2).sum(axis=0) > 200)
     assert 30 <= len(changed_columns) <= 200
@@ -162,3 +182,37 @@ def test_a_head_contact_at_rest_is_not_shown_as_unsafe_and_violation_time_leads(
     assert outcome(summary(unsafe_contacts=1, head_contacts=1)) == "unsafe contacts"
     assert outcome(summary(unsafe_contacts=0, head_contacts=0)) == "violations"
     assert "head" not in " ".join(bar_annotation(summary(unsafe_contacts=0, head_contacts=0)))
+
+
+def test_contact_kinds_take_each_step_by_its_worst_contact():
+    timeline = synthetic_timeline(n=8)
+    timeline = Timeline(
+        **{
+            **timeline.__dict__,
+            "contacts": np.array([0, 1, 2, 1, 1, 3, 1, 0], np.int16),
+            "unsafe_contacts": np.array([0, 0, 1, 1, 0, 2, 1, 0], np.int16),
+            "robot_caused_contacts": np.array([0, 0, 0, 1, 0, 1, 1, 0], np.int16),
+            "head_contacts": np.array([0, 0, 0, 1, 1, 0, 0, 0], np.int16),
+            "clamp_contacts": np.array([0, 0, 0, 0, 0, 1, 0, 0], np.int16),
+        }
+    )
+    kinds = {
+        label: np.flatnonzero(where).tolist() for label, where in contact_kinds(timeline).items()
+    }
+    assert kinds == {
+        "admissible contact": [1],
+        "head contact, robot at rest": [4],  # step 3's head contact is robot-caused
+        "unsafe contact, the person's speed": [2],
+        "unsafe contact, robot-caused": [3, 6],
+        "clamp": [5],
+    }
+
+
+def test_a_violation_span_is_named_by_its_most_frequent_binding_pair():
+    timeline = synthetic_timeline(n=10)
+    pairs = [("iiwa_link_7", "hand")] * 3 + [("iiwa_link_6", "face")] * 4 + [None] * 3
+    timeline = Timeline(**{**timeline.__dict__, "binding_pair": pairs})
+    t = timeline.time_s
+    assert binding_label(timeline, t[0], t[6]) == "link_6 x face"
+    assert binding_label(timeline, t[0], t[2]) == "link_7 x hand"
+    assert binding_label(timeline, t[7], t[9]) is None

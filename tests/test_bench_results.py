@@ -169,11 +169,13 @@ def test_default_table_has_the_safety_columns_first_and_whole_names():
         "viol events",
         "unsafe",
         "robot",
+        "head",
+        "clamps",
         "min sep m",
     ]
     for line in lines[2:]:
         cells = _columns(line)
-        assert len(cells) == 9
+        assert len(cells) == 11
         assert cells[5] == "14.7 ± 0.6" and cells[6] == "2"  # counts: mean ± std, or the integer
         assert cells[7] == "1"  # of the 2 unsafe, the robot caused 1
     assert lines[-1].startswith(name + " ") and "…" not in "".join(lines)  # never cut
@@ -269,6 +271,19 @@ def test_compact_json(tmp_path):
 # --- timelines -----------------------------------------------------------------------------
 
 
+def untraced(steps: int) -> dict:
+    """A timeline's binding pair and contact kind fields: no pair, no contacts."""
+    zeros = np.zeros(steps, np.int16)
+    return {
+        "binding_pair": [None] * steps,
+        "binding_separation_m": np.full(steps, np.nan),
+        "binding_required_m": np.full(steps, np.nan),
+        "head_contacts": zeros,
+        "clamp_contacts": zeros,
+        "robot_caused_contacts": zeros,
+    }
+
+
 def test_timeline_as_dict_names_pairs_and_regimes():
     timeline = Timeline(
         "scenario4",
@@ -284,6 +299,12 @@ def test_timeline_as_dict_names_pairs_and_regimes():
         np.array([False, True]),
         np.array([0, 3], np.int16),
         np.array([0, 1], np.int16),
+        binding_pair=[("iiwa_link_7", "hand"), None],
+        binding_separation_m=np.array([0.51234, np.nan]),
+        binding_required_m=np.array([0.7, np.nan]),
+        head_contacts=np.array([0, 2], np.int16),
+        clamp_contacts=np.array([0, 1], np.int16),
+        robot_caused_contacts=np.array([0, 1], np.int16),
     )
     data = jsonable(timeline.as_dict())
     assert data["time_s"] == [0.0, 0.1]
@@ -292,6 +313,11 @@ def test_timeline_as_dict_names_pairs_and_regimes():
     assert data["closest_watched_distance_m"] == [1.2346, None]
     assert data["violation"] == [False, True]
     assert (data["contacts"], data["unsafe_contacts"]) == ([0, 3], [0, 1])
+    assert data["binding_pair"] == [["iiwa_link_7", "hand"], None]
+    assert data["binding_separation_m"] == [0.5123, None]
+    assert data["binding_required_separation_m"] == [0.7, None]
+    assert (data["head_contacts"], data["clamp_contacts"]) == ([0, 2], [0, 1])
+    assert data["robot_caused_unsafe_contacts"] == [0, 1]
     assert len(timeline) == 2
 
 
@@ -312,6 +338,7 @@ def flagged_timeline(time_s, violation) -> Timeline:
         np.asarray(violation, bool),
         np.zeros(n, np.int16),
         np.zeros(n, np.int16),
+        **untraced(n),
     )
 
 

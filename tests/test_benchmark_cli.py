@@ -132,7 +132,7 @@ def test_tiny_real_benchmark(tmp_path, capsys):
     assert benchmark.run(parse(*argv)) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("policy") and len(lines) == 4
-    assert max(len(line) for line in lines) <= 100
+    assert max(len(line) for line in lines) <= 120  # a 120-column terminal, head and clamps in
     header = re.split(r"\s{2,}", lines[0])
     for line in lines[2:]:
         cells = dict(zip(header, re.split(r"\s{2,}", line), strict=True))

@@ -134,6 +134,21 @@ def test_every_link_is_judged_the_farther_faster_one_violates() -> None:
     assert verdict.relative_speed_mps[1] == pytest.approx(0.9)
 
 
+def test_the_binding_pair_is_the_violated_one_else_the_smallest_margin() -> None:
+    # Link 0 is closest to the chest but still; link 1 is farther and fast: it violates
+    # and binds, though link 0's margin is smaller.
+    violated = judge().assess(
+        sample([[5.0, 0.3, 5.0], [5.0, 0.6, 5.0]], [[0.0, 0.0, 0.0], [0.0, 0.9, 0.0]])
+    )
+    assert violated.binding_pair() == (1, 1)
+    # Nothing approaches: the smallest margin d - S binds (same S for every pair here).
+    calm = judge().assess(sample([[5.0, 2.0, 1.5], [5.0, 1.2, 5.0]], [[0.0] * 3] * 2))
+    assert not calm.violation and calm.binding_pair() == (1, 1)
+    assert calm.pair_distance_m[1, 1] == 1.2
+    nobody = judge().assess(sample([[np.nan] * 3], [[0.0] * 3]))
+    assert nobody.binding_pair() is None
+
+
 def test_part_speeds_are_asked_for_only_where_they_can_decide() -> None:
     asked = []
 

@@ -207,3 +207,19 @@ def test_the_any_command_mode_bounds_the_issued_one_and_never_revises(issued_run
     _, infos, metrics = closed_loop(cell)
     assert not any(info["revised_samples"] for info in infos)
     assert metrics["violation_time_s"] >= issued_run[2]["violation_time_s"] > 0.0
+
+
+def test_each_violated_step_names_a_binding_pair_inside_its_separation(issued_run):
+    _, infos, _ = issued_run
+    pairs = [info["binding_pair"] for info in infos]
+    assert all(p is None or len(p) == 2 for p in pairs) and any(pairs)
+    own = [
+        info
+        for info in infos
+        if info["violation"] and not info["revised_samples"]  # violated by its own samples
+    ]
+    assert own
+    for info in own:
+        assert info["binding_separation_m"] < info["binding_required_separation_m"]
+    calm = [info for info in infos if not info["violation"] and info["binding_pair"]]
+    assert calm and all(math.isfinite(info["binding_required_separation_m"]) for info in calm)

@@ -165,7 +165,7 @@ def test_benchmark_shield_counts_interventions_in_record_results_and_table(tmp_p
     assert code == 0
     table = capsys.readouterr().out
     assert "shielded" in table.splitlines()[0] and "scenario5+scenario5" in table
-    assert max(len(line) for line in table.splitlines()) <= 100
+    assert max(len(line) for line in table.splitlines()) <= 120
     document = json.loads((out / "results.json").read_text())
     assert document["config"]["shield"] == "scenario5"
     full, itself = document["results"]

@@ -186,4 +186,14 @@ def _timeline(data: Mapping[str, Any] | None) -> Timeline | None:
         name: np.array(value["values"], dtype=value["dtype"]) if isinstance(value, dict) else value
         for name, value in data.items()
     }
-    return Timeline(**values)
+    steps = len(values["time_s"])
+    untraced = {  # a journal written before the binding pair and contact kinds were traced
+        "binding_pair": [None] * steps,
+        "binding_separation_m": np.full(steps, np.nan),
+        "binding_required_m": np.full(steps, np.nan),
+        **{
+            key: np.zeros(steps, dtype=np.int16)
+            for key in ("head_contacts", "clamp_contacts", "robot_caused_contacts")
+        },
+    }
+    return Timeline(**{**untraced, **values})

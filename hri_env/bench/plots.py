@@ -7,15 +7,19 @@ through ``pyplot``, so plotting changes no global backend state and needs no dis
 from __future__ import annotations
 
 import io
+from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from numpy.typing import NDArray
 
-from hri_env.bench.records import REGIME_NAMES, Timeline
+from hri_env.bench.records import REGIME_NAMES, Timeline, runs_of
 from hri_env.bench.stats import COUNT, PolicySummary
 from hri_env.fileio import atomic_write
 from hri_env.policies.spec import ResolvedPolicy
@@ -37,9 +41,50 @@ VIOLATION_COLOR = "#7b1fa2"
 
 CONTACT_MARKERS: Mapping[str, tuple[str, str]] = {
     "admissible contact": ("o", "#2ca02c"),
-    "unsafe contact": ("X", "#b00020"),
+    "head contact, robot at rest": ("^", "#8e44ad"),
+    "unsafe contact, the person's speed": ("X", "#f08c00"),
+    "unsafe contact, robot-caused": ("X", "#b00020"),
+    "clamp": ("s", "#000000"),
 }
-"""Timeline contact markers: label -> (matplotlib marker, colour)."""
+"""Timeline contact markers by the worst kind in a step (the last is the worst): label ->
+(matplotlib marker, colour)."""
+
+REQUIRED_COLOR = "#8c564b"
+"""The judge's required separation of the binding pair, and that pair's separation."""
+
+GAP_COLOR = "0.6"
+"""The band over the steps where no watched keypoint pair was seen."""
+
+
+def contact_kinds(timeline: Timeline) -> dict[str, NDArray[np.bool_]]:
+    """Per :data:`CONTACT_MARKERS` label, the steps whose worst contact is of that kind.
+
+    Worst first: a clamp, an unsafe contact the robot caused, one the person's own speed
+    made unsafe, a head contact while the robot was at rest (admissible), any other.
+    """
+    left = timeline.contacts > 0
+    kinds: dict[str, NDArray[np.bool_]] = {}
+    for label, where in (
+        ("clamp", timeline.clamp_contacts > 0),
+        ("unsafe contact, robot-caused", timeline.robot_caused_contacts > 0),
+        ("unsafe contact, the person's speed", timeline.unsafe_contacts > 0),
+        ("head contact, robot at rest", timeline.head_contacts > 0),
+        ("admissible contact", left),
+    ):
+        kinds[label] = where & left
+        left = left & ~where
+    return {label: kinds[label] for label in CONTACT_MARKERS}
+
+
+def binding_label(timeline: Timeline, start_s: float, end_s: float) -> str | None:
+    """The binding pair most often named over a time span, as ``link x part``."""
+    inside = (timeline.time_s >= start_s) & (timeline.time_s <= end_s)
+    names = [
+        f"{pair[0].removeprefix('iiwa_')} x {pair[1]}"
+        for pair, keep in zip(timeline.binding_pair, inside, strict=True)
+        if keep and pair is not None
+    ]
+    return Counter(names).most_common(1)[0][0] if names else None
 
 
 def threshold_ranges(policy: ResolvedPolicy) -> dict[str, tuple[float, float]]:
@@ -77,8 +122,9 @@ def outcome(summary: PolicySummary) -> str:
 def bar_annotation(summary: PolicySummary) -> list[str]:
     """The lines over a policy's bar: violation time first, then the events and contacts.
 
-    Counts as in the table (the integer when the seeds agree, else mean ± std); head
-    contacts only where there were any; the ratio to full speed where known.
+    Counts as in the table (the integer when the seeds agree, else mean ± std); the
+    robot-caused unsafe contacts, clamps and head contacts only where there were any;
+    the ratio to full speed where known.
 
     Example:
         >>> from hri_env.bench.records import RunRecord
@@ -96,8 +142,13 @@ def bar_annotation(summary: PolicySummary) -> list[str]:
         lines.append(f"{stats['violations'].format(COUNT)} events")
     if "unsafe_contacts" in stats:
         lines.append(f"unsafe {stats['unsafe_contacts'].format(COUNT)}")
-    if "head_contacts" in stats and stats["head_contacts"].max > 0:
-        lines.append(f"head {stats['head_contacts'].format(COUNT)}")
+    for key, name in (
+        ("robot_caused_unsafe_contacts", "robot-caused"),
+        ("clamp_contacts", "clamps"),
+        ("head_contacts", "head"),
+    ):
+        if key in stats and stats[key].max > 0:
+            lines.append(f"{name} {stats[key].format(COUNT)}")
     if "task_time_ratio" in stats:
         lines.append(f"x{stats['task_time_ratio'].mean:.2f}")
     return lines
@@ -160,14 +211,17 @@ def plot_timeline(
     *,
     description: str = "",
 ) -> Path:
-    """Closest watched keypoint-pair distance over time above the regime over time.
+    """Distances and the judge's required separation over time, above the regime.
 
-    Top: the observed distance of the closest pair the policy watches, the ground-truth
-    minimum body separation, and per triggerable regime its pair-threshold range (lines
-    at the smallest and largest h_i + S + r_j, shaded between); the judge's violation
-    spans shaded over the full height (:meth:`Timeline.violation_spans_s`) and a marker
-    at every step with a contact (admissible or unsafe) on the time axis. Bottom: the
-    regime as a coloured band with the executor's speed fraction on top.
+    Top: the observed distance of the closest pair the policy watches (a grey band over
+    its gaps, where no watched pair was seen), the ground-truth minimum body separation,
+    the protective separation S the judge required of the pair that binds it (a violated
+    pair where there is one, else the smallest margin d - S) with that pair's own
+    separation, and per triggerable regime its pair-threshold range (lines at the
+    smallest and largest h_i + S + r_j, shaded between). The judge's violation spans are
+    shaded over the full height and named by their binding pair; a marker at every step
+    with a contact, by its worst kind (:func:`contact_kinds`), sits on the time axis.
+    Bottom: the regime as a coloured band with the executor's speed fraction on top.
 
     Args:
         timeline: One run's timeline.
@@ -193,6 +247,25 @@ def plot_timeline(
         ls="--",
         label="min body separation (ground truth)",
     )
+    required = timeline.binding_required_m
+    if np.isfinite(required).any():
+        top.step(
+            t,
+            required,
+            where="pre",
+            color=REQUIRED_COLOR,
+            lw=1.1,
+            label="required separation S of the binding link x part pair (judge)",
+        )
+        top.step(
+            t,
+            timeline.binding_separation_m,
+            where="pre",
+            color=REQUIRED_COLOR,
+            lw=0.8,
+            ls=":",
+            label="that pair's separation d (ground truth)",
+        )
     for regime, (low, high) in thresholds.items():
         color = REGIME_COLORS[regime]
         label = (
@@ -204,12 +277,13 @@ def plot_timeline(
         top.axhline(low, color=color, lw=1.0, label=label)
         if not np.isclose(low, high):
             top.axhline(high, color=color, lw=1.0, ls=":")
-    finite = np.concatenate([timeline.distance_m, timeline.true_separation_m])
+    finite = np.concatenate([timeline.distance_m, timeline.true_separation_m, required])
     finite = finite[np.isfinite(finite)]
     ceiling = max([0.5, *(high for _, high in thresholds.values())])
     if finite.size:
         ceiling = max(ceiling, float(np.percentile(finite, 99)))
     top.set_ylim(0.0, 1.15 * ceiling)
+    _gaps(top, timeline)
     spans = timeline.violation_spans_s()
     for index, (start, end) in enumerate(spans):
         top.axvspan(
@@ -218,13 +292,24 @@ def plot_timeline(
             color=VIOLATION_COLOR,
             alpha=0.25,
             lw=0,
-            label="violation (judge: SSM and PFL fail)" if index == 0 else None,
+            label="violation (judge: d < S and PFL fails), named by its pair"
+            if index == 0
+            else None,
         )
-    unsafe = timeline.unsafe_contacts > 0
-    for label, where in (
-        ("admissible contact", (timeline.contacts > 0) & ~unsafe),
-        ("unsafe contact", unsafe),
-    ):
+        pair = binding_label(timeline, start, end)
+        if pair:
+            top.text(
+                start,
+                0.96,
+                pair,
+                transform=top.get_xaxis_transform(),
+                rotation=90,
+                ha="right",
+                va="top",
+                fontsize=6,
+                color=VIOLATION_COLOR,
+            )
+    for label, where in contact_kinds(timeline).items():
         if where.any():
             marker, color = CONTACT_MARKERS[label]
             top.scatter(
@@ -243,10 +328,12 @@ def plot_timeline(
     title = f"{timeline.policy} (seed {timeline.seed})"
     title = f"{title}: {description}" if description else title
     violated_s = sum(end - start for start, end in spans)
+    unsafe = timeline.unsafe_contacts > 0
+    head = int((timeline.head_contacts > 0).sum())
     top.set_title(
         f"{title}\nviolated steps: {violated_s:.2f} s in {len(spans)} span(s); "
         f"contact steps: {int((timeline.contacts > 0).sum())}, "
-        f"unsafe: {int(unsafe.sum())}",
+        f"unsafe: {int(unsafe.sum())}" + (f", head: {head}" if head else ""),
         fontsize=10,
     )
     for index, regime in enumerate(REGIME_NAMES):
@@ -265,7 +352,16 @@ def plot_timeline(
     bottom.set_ylabel("speed fraction")
     bottom.set_xlabel("time (s)")
     bottom.legend(
-        handles=[Patch(color=REGIME_COLORS[r], alpha=0.35, label=r) for r in REGIME_NAMES],
+        handles=[
+            *(Patch(color=REGIME_COLORS[r], alpha=0.35, label=r) for r in REGIME_NAMES),
+            Line2D(
+                [],
+                [],
+                color="black",
+                lw=0.9,
+                label="executor speed\n(0: stopped, or at a\ngrasp: the gripper)",
+            ),
+        ],
         loc="upper left",
         bbox_to_anchor=(1.01, 1.0),
         fontsize=8,
@@ -273,3 +369,18 @@ def plot_timeline(
         title_fontsize=8,
     )
     return _save(figure, path)
+
+
+def _gaps(axes: Axes, timeline: Timeline) -> None:
+    """A grey band along the top of ``axes`` over the steps with no watched pair seen."""
+    t = timeline.time_s
+    for index, (first, last) in enumerate(runs_of(np.isnan(timeline.distance_m))):
+        axes.axvspan(
+            float(t[max(first - 1, 0)]),
+            float(t[last]),
+            ymin=0.97,
+            ymax=1.0,
+            color=GAP_COLOR,
+            lw=0,
+            label="no watched pair seen (a gap in the observed distance)" if index == 0 else None,
+        )

@@ -10,7 +10,7 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -88,6 +88,14 @@ class Timeline:
         contacts: Contact samples in the step, admissible or not (``info["contacts"]``).
         unsafe_contacts: Unsafe (not admissible) contact samples in the step
             (``info["unsafe_contacts"]``).
+        binding_pair: The (robot link, body part) pair that binds the judge in the step
+            (``info["binding_pair"]``; None where no part is present).
+        binding_separation_m: That pair's true separation d (NaN: none).
+        binding_required_m: The protective separation S the judge required of it.
+        head_contacts: Head contact samples in the step (``info["head_contacts"]``).
+        clamp_contacts: Clamp contact samples (``info["clamp_contacts"]``).
+        robot_caused_contacts: Unsafe contact samples the robot caused
+            (``info["robot_caused_unsafe_contacts"]``).
     """
 
     policy: str
@@ -103,6 +111,12 @@ class Timeline:
     violation: NDArray[np.bool_]
     contacts: NDArray[np.int16]
     unsafe_contacts: NDArray[np.int16]
+    binding_pair: Sequence[Sequence[str] | None]
+    binding_separation_m: NDArray[np.float64]
+    binding_required_m: NDArray[np.float64]
+    head_contacts: NDArray[np.int16]
+    clamp_contacts: NDArray[np.int16]
+    robot_caused_contacts: NDArray[np.int16]
 
     def __len__(self) -> int:
         """Number of kept steps."""
@@ -133,6 +147,12 @@ class Timeline:
             "violation": self.violation.tolist(),
             "contacts": self.contacts.tolist(),
             "unsafe_contacts": self.unsafe_contacts.tolist(),
+            "binding_pair": [None if p is None else list(p) for p in self.binding_pair],
+            "binding_separation_m": rounded(self.binding_separation_m),
+            "binding_required_separation_m": rounded(self.binding_required_m),
+            "head_contacts": self.head_contacts.tolist(),
+            "clamp_contacts": self.clamp_contacts.tolist(),
+            "robot_caused_unsafe_contacts": self.robot_caused_contacts.tolist(),
         }
 
     def violation_spans_s(self) -> list[tuple[float, float]]:
@@ -143,16 +163,21 @@ class Timeline:
         runner's decimation, so that entry is the step just before) and ends at its last
         violated step's end. A span open at the first entry starts there.
         """
-        flags = np.asarray(self.violation, dtype=bool)
-        if not flags.any():
-            return []
-        padded = np.concatenate([[False], flags, [False]])
-        starts = np.flatnonzero(~padded[:-1] & padded[1:])
-        ends = np.flatnonzero(padded[:-1] & ~padded[1:]) - 1
         t = self.time_s
-        return [
-            (float(t[max(int(s) - 1, 0)]), float(t[e])) for s, e in zip(starts, ends, strict=True)
-        ]
+        return [(float(t[max(s - 1, 0)]), float(t[e])) for s, e in runs_of(self.violation)]
+
+
+def runs_of(flags: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """(first, last) index of every run of True.
+
+    Example:
+        >>> runs_of(np.array([True, False, True, True, False]))
+        [(0, 0), (2, 3)]
+    """
+    padded = np.concatenate([[False], np.asarray(flags, dtype=bool), [False]])
+    starts = np.flatnonzero(~padded[:-1] & padded[1:])
+    ends = np.flatnonzero(padded[:-1] & ~padded[1:]) - 1
+    return [(int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
 
 
 def without_flicker(

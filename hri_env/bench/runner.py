@@ -69,6 +69,19 @@ SENSORS: tuple[str, ...] = SENSOR_PRESETS
 DEFAULT_TIMELINE_POINTS = 1000
 """About how many steps a timeline keeps."""
 
+STEP_INFO_KEYS: tuple[str, ...] = (
+    "violation",
+    "contacts",
+    "unsafe_contacts",
+    "head_contacts",
+    "clamp_contacts",
+    "robot_caused_unsafe_contacts",
+    "binding_pair",
+    "binding_separation_m",
+    "binding_required_separation_m",
+)
+"""The judge's per-step ``info`` entries a timeline traces beside the distances."""
+
 
 def unique_labels(arguments: Sequence[str], names: Sequence[str]) -> tuple[str, ...]:
     """A distinct, readable label per policy: its name, or with its folders where names clash.
@@ -348,7 +361,7 @@ def run_episode(
     obs, info = env.reset(seed=seed)
     distances, visible = [], []
     time_s, regime, observed, true_sep, speed = [], [], [], [], []
-    flags: dict[str, list] = {"violation": [], "contacts": [], "unsafe_contacts": []}
+    flags: dict[str, list] = {key: [] for key in STEP_INFO_KEYS}
     done = terminated = truncated = False
     while not done:
         distances.append(pair_matrix(obs["distances_m"]).astype(np.float32))
@@ -406,15 +419,21 @@ def _timeline(
     observed_m[~np.isfinite(observed_m)] = np.nan
     true_m = np.array(true_sep, dtype=np.float64)
     violation = np.array(flags["violation"], dtype=bool)
-    contacts = np.array(flags["contacts"], dtype=np.int16)
-    unsafe = np.array(flags["unsafe_contacts"], dtype=np.int16)
+    counts = {
+        key: np.array(flags[key], dtype=np.int16)
+        for key in ("contacts", "unsafe_contacts", "head_contacts", "clamp_contacts")
+    }
+    robot_caused = np.array(flags["robot_caused_unsafe_contacts"], dtype=np.int16)
+    binding_m = np.array(flags["binding_separation_m"], dtype=np.float64)
+    required_m = np.array(flags["binding_required_separation_m"], dtype=np.float64)
     keep = decimate(
         regimes,
-        [closest, true_m],
+        [closest, true_m, binding_m - required_m],
         max_points,
         violation=violation,
-        contact=(contacts > 0) | (unsafe > 0),
+        contact=counts["contacts"] > 0,
     )
+    pairs = flags["binding_pair"]
     return Timeline(
         policy=policy,
         seed=seed,
@@ -427,8 +446,14 @@ def _timeline(
         true_separation_m=true_m[keep],
         speed_fraction=np.array(speed, dtype=np.float64)[keep],
         violation=violation[keep],
-        contacts=contacts[keep],
-        unsafe_contacts=unsafe[keep],
+        contacts=counts["contacts"][keep],
+        unsafe_contacts=counts["unsafe_contacts"][keep],
+        binding_pair=[pairs[k] for k in keep],
+        binding_separation_m=binding_m[keep],
+        binding_required_m=required_m[keep],
+        head_contacts=counts["head_contacts"][keep],
+        clamp_contacts=counts["clamp_contacts"][keep],
+        robot_caused_contacts=robot_caused[keep],
     )
 
 

@@ -5,10 +5,11 @@ Example:
     >>> from hri_env.bench.stats import summarize
     >>> runs = [RunRecord("full", 0, {"task_time_s": 100.0, "violations": 0}),
     ...     RunRecord("full", 1, {"task_time_s": 110.0, "violations": 1})]
-    >>> print(summary_table(summarize(runs)), end="")
-    policy  done  task time s       x full  viol time s  viol events  unsafe  robot  min sep m
-    ------  ----  -----------  -----------  -----------  -----------  ------  -----  ---------
-    full     2/2  105.0 ± 7.1  1.00 ± 0.00            -    0.5 ± 0.7       -      -          -
+    >>> for line in summary_table(summarize(runs)).splitlines():  # its first columns
+    ...     print(line[:72])
+    policy  done  task time s       x full  viol time s  viol events  unsafe
+    ------  ----  -----------  -----------  -----------  -----------  ------
+    full     2/2  105.0 ± 7.1  1.00 ± 0.00            -    0.5 ± 0.7       -
 """
 
 from __future__ import annotations
@@ -47,11 +48,14 @@ DEFAULT_TABLE_KEYS: tuple[str, ...] = (
     "violations",
     "unsafe_contacts",
     "robot_caused_unsafe_contacts",
+    "head_contacts",
+    "clamp_contacts",
     "min_separation_m",
 )
 """The columns of the printed table by default, in this order, after ``policy`` and
 ``done``: what a safety engineer reads first (``unsafe``: the unsafe contact episodes,
-``robot``: those of them the robot caused)."""
+``robot``: those of them the robot caused, ``head``: head contact episodes, admissible
+only with the robot at rest, ``clamps``: clamping episodes)."""
 
 RATIO_KEY = "task_time_ratio"
 """The ``x full`` statistic (absent when the reference policy did not run)."""

@@ -10,6 +10,12 @@ keypoints (see that module for the keys and the row/column order, also in
 Reward is task progress: 1.0 per completed cycle, spread along the path.
 Cost follows the safe-RL convention: ``info["cost"]`` is the judge's cost of the
 step (violation time plus a penalty per unsafe contact), with its terms beside it.
+``info["binding_pair"]`` names the (robot link, body part) pair that binds the judge in
+the step (a violated pair where there is one, else the smallest margin d - S at the
+step's end), with its true separation and the protective separation the judge required
+of it (``binding_separation_m``, ``binding_required_separation_m``); ``head_contacts``,
+``clamp_contacts`` and ``robot_caused_unsafe_contacts`` count the step's contact samples
+of those kinds beside ``contacts`` and ``unsafe_contacts``.
 
 ``reset(options={"operator": X})`` switches the operator (a name or an object) for that
 episode and the following ones; the only option (:data:`RESET_OPTIONS`).
@@ -37,7 +43,7 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from hri_env.cell import CellSpec, load_cell
-from hri_env.envs.judging import FrameJudge, FrameJudgement
+from hri_env.envs.judging import FrameJudge, FrameJudgement, binding_info
 from hri_env.geometry import CapsuleSet
 from hri_env.human.operator import Operator
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
@@ -255,6 +261,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             "min_observed_pair_distance_m": float(distance),
             "closest_observed_pair": (HUMAN_KEYPOINTS[h], ROBOT_KEYPOINTS[r]) if seen else None,
             "min_true_separation_m": frame.ground_truth[-1].min_distance_m,
+            **binding_info(judgement, self.sim.model.link_names, self.sim.body.names),
             "cycles_completed": frame.cycles_completed,
         }
 

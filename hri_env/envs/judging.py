@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +35,7 @@ from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound
-from hri_env.safety.judge import ContactInput, JudgeInput, SafetyJudge, Verdict
+from hri_env.safety.judge import CLAMP, ContactInput, JudgeInput, SafetyJudge, Verdict
 from hri_env.safety.metrics import EpisodeMetrics
 from hri_env.sim.cell_sim import CellSimulation, FrameResult
 from hri_env.sim.ground_truth import GroundTruthSample, human_normal_speeds
@@ -72,6 +74,84 @@ class FrameJudgement:
     def cost(self) -> float:
         """``info["cost"]``: violation plus contact cost."""
         return self.cost_violation + self.cost_contact
+
+    def binding(self) -> BindingPair | None:
+        """The link x part pair closest to (or furthest past) its protective separation.
+
+        Over the frame's violated samples where there are any (the pair of the one with
+        the smallest margin), else at its last sample; None when no part is present.
+        """
+        candidates = [v for v in self.verdicts if v.violation] or list(self.verdicts[-1:])
+        best: BindingPair | None = None
+        for verdict in candidates:
+            pair = verdict.binding_pair()
+            if pair is None:
+                continue
+            found = BindingPair(
+                *pair,
+                distance_m=float(verdict.pair_distance_m[pair]),
+                required_m=float(verdict.required_separation_m[pair]),
+            )
+            if best is None or found.margin_m < best.margin_m:
+                best = found
+        return best
+
+    def contact_kinds(self) -> dict[str, int]:
+        """Contact samples of the frame by kind: ``head``, ``clamp``, ``robot_caused``.
+
+        The kinds overlap (a head contact while the robot moves is also robot-caused);
+        ``robot_caused`` counts unsafe contacts only.
+        """
+        contacts = [c for v in self.verdicts for c in v.contacts]
+        return {
+            "head": sum(c.head for c in contacts),
+            "clamp": sum(c.kind == CLAMP for c in contacts),
+            "robot_caused": sum(c.robot_caused for c in contacts),
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class BindingPair:
+    """The link x part pair that binds in a frame, as the judge saw it.
+
+    Attributes:
+        link: Robot collision capsule index (``RobotModel.link_names`` order).
+        part: Body part index (the judge's part order).
+        distance_m: The pair's true separation d_lp.
+        required_m: The protective separation S_lp the judge required of it.
+    """
+
+    link: int
+    part: int
+    distance_m: float
+    required_m: float
+
+    @property
+    def margin_m(self) -> float:
+        """d_lp - S_lp (< 0: SSM fails for the pair)."""
+        return self.distance_m - self.required_m
+
+
+def binding_info(
+    judgement: FrameJudgement | None, link_names: Sequence[str], part_names: Sequence[str]
+) -> dict[str, Any]:
+    """The step's ``info`` keys of the binding pair and of the contact kinds.
+
+    Args:
+        judgement: The step's judgement (None at reset: no pair, no contacts).
+        link_names: The robot model's name of each collision capsule.
+        part_names: The judge's body part names.
+    """
+    binding = judgement.binding() if judgement else None
+    kinds = judgement.contact_kinds() if judgement else {}
+    return {
+        "binding_pair": (link_names[binding.link], part_names[binding.part]) if binding else None,
+        "binding_separation_m": binding.distance_m if binding else math.nan,
+        "binding_required_separation_m": binding.required_m if binding else math.nan,
+        "head_contacts": kinds.get("head", 0),
+        "clamp_contacts": kinds.get("clamp", 0),
+        "robot_caused_unsafe_contacts": kinds.get("robot_caused", 0),
+    }
 
 
 class FrameJudge:

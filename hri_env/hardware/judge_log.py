@@ -21,7 +21,7 @@ import numpy as np
 
 from hri_env.bench.records import Timeline
 from hri_env.cell import load_cell
-from hri_env.envs.judging import FrameJudge
+from hri_env.envs.judging import FrameJudge, binding_info
 from hri_env.hardware.log import parse_command_value, read_log
 from hri_env.hardware.sim_source import SimulatedOperator
 from hri_env.robot.command import Regime, regime_name
@@ -140,6 +140,7 @@ def judge_log(folder: str | Path) -> JudgedRun:
     violation: list[bool] = []
     contacts: list[int] = []
     unsafe: list[int] = []
+    traced: list[dict[str, Any]] = []
     task_time_s, cycles = math.nan, 0
     start = 1
     while start < len(states):
@@ -166,6 +167,7 @@ def judge_log(folder: str | Path) -> JudgedRun:
         violation.append(judgement.violation)
         contacts.append(sum(len(v.contacts) for v in judgement.verdicts))
         unsafe.append(judgement.unsafe_contacts)
+        traced.append(binding_info(judgement, sim.model.link_names, sim.body.names))
         if done > cycles:
             cycles = done
             task_time_s = end.t_s - first.t_s  # the judged time so far
@@ -194,6 +196,14 @@ def judge_log(folder: str | Path) -> JudgedRun:
         violation=np.array(violation, dtype=bool),
         contacts=np.array(contacts, dtype=np.int16),
         unsafe_contacts=np.array(unsafe, dtype=np.int16),
+        binding_pair=[step["binding_pair"] for step in traced],
+        binding_separation_m=np.array([step["binding_separation_m"] for step in traced]),
+        binding_required_m=np.array([step["binding_required_separation_m"] for step in traced]),
+        head_contacts=np.array([step["head_contacts"] for step in traced], dtype=np.int16),
+        clamp_contacts=np.array([step["clamp_contacts"] for step in traced], dtype=np.int16),
+        robot_caused_contacts=np.array(
+            [step["robot_caused_unsafe_contacts"] for step in traced], dtype=np.int16
+        ),
     )
     return JudgedRun(metrics, timeline, judged)
 

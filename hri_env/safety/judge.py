@@ -266,6 +266,7 @@ class Verdict:
         violating: Per-part violation mask.
         violating_pairs: (L, P) mask of the link x part pairs that fail both.
         distance_m: True separation of each part from the robot (NaN for absent parts).
+        pair_distance_m: (L, P) true separation of each link x part pair (the input's).
         required_separation_m: (L, P) the protective separation S_lp.
         separation_margin_m: Smallest d_lp - S_lp over the links (>= 0: SSM holds).
         relative_speed_mps: Largest relative speed over the pairs where SSM fails (NaN
@@ -289,6 +290,7 @@ class Verdict:
     violating: BoolArray
     violating_pairs: BoolArray
     distance_m: FloatArray
+    pair_distance_m: FloatArray
     required_separation_m: FloatArray
     separation_margin_m: FloatArray
     relative_speed_mps: FloatArray
@@ -298,6 +300,21 @@ class Verdict:
     violation_cost: float
     contact_cost: float
     cost: float
+
+    def binding_pair(self) -> tuple[int, int] | None:
+        """The (link, part) pair that binds: the smallest margin d_lp - S_lp.
+
+        Among the violated pairs where there are any (a pair whose SSM fails but whose
+        PFL holds does not explain a violation), else among all. None when no part is
+        present.
+        """
+        margin = self.pair_distance_m - self.required_separation_m
+        if self.violation:
+            margin = np.where(self.violating_pairs, margin, np.inf)
+        elif np.isnan(margin).all():
+            return None
+        link, part = np.unravel_index(np.nanargmin(margin), margin.shape)
+        return int(link), int(part)
 
     @property
     def unsafe_contacts(self) -> tuple[ContactVerdict, ...]:
@@ -558,6 +575,7 @@ class SafetyJudge:
             violating=violating,
             violating_pairs=violating_pairs,
             distance_m=np.fmin.reduce(d, axis=0),
+            pair_distance_m=d,
             required_separation_m=required,
             separation_margin_m=np.fmin.reduce(d - required, axis=0),
             relative_speed_mps=relative,
