@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import gymnasium as gym
@@ -413,3 +414,75 @@ def test_resume_without_a_checkpoint_says_so_at_once_and_writes_nothing(tmp_path
     assert f"--resume: no checkpoint in {out / 'checkpoints'}" in err
     assert "nothing was written" in err and "steps" in err
     assert not out.exists()  # no config.json left behind
+
+
+TINY = [
+    "env.cycles=1",
+    "hyperparameters.n_steps=64",
+    "hyperparameters.batch_size=64",
+    "hyperparameters.n_epochs=1",
+    "hyperparameters.policy_kwargs.net_arch=[16]",
+    "evaluation.seeds=[7]",
+    "evaluation.cycles=1",
+]
+
+
+def tensorboard_steps(folder: Path, tag: str) -> list[int]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    steps = []
+    for path in sorted(folder.rglob("events.out.tfevents.*")):
+        events = EventAccumulator(str(path))
+        events.Reload()
+        if tag in events.Tags()["scalars"]:
+            steps += [event.step for event in events.Scalars(tag)]
+    return sorted(steps)
+
+
+@pytest.mark.extras
+def test_evaluations_are_one_per_step_and_all_in_tensorboard_after_a_resume(tmp_path):
+    # Before: an evaluation inside learn() at the last step and the trainer's last one
+    # gave two entries at 256 (and at 512 after a resume); the last one of each run
+    # never reached TensorBoard.
+    pytest.importorskip("stable_baselines3")
+    from hri_env.training.trainer import Trainer
+
+    config = load_train_config(
+        CONFIG, [*TINY, "n_envs=2", "checkpoint_every_steps=128", "evaluation.every_steps=128"]
+    )
+    out = tmp_path / "run"
+    first = Trainer(config, out, progress=False).run(256)
+    assert [e["timesteps"] for e in first.evaluations] == [128, 256]
+    resumed = Trainer(config, out, progress=False).run(512, resume=True)
+    steps = [e["timesteps"] for e in resumed.evaluations]
+    assert steps == [128, 256, 384, 512]
+    assert json.loads((out / "evaluations.json").read_text())[-1]["timesteps"] == 512
+    assert tensorboard_steps(out / "tb", "eval/cost") == steps
+
+
+@pytest.mark.extras
+def test_ctrl_c_saves_the_model_and_a_checkpoint_and_exits_130(tmp_path):
+    # Before: three tracebacks (the workers' too), exit status 1, no model.zip.
+    pytest.importorskip("stable_baselines3")
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    sets = [f"--set={item}" for item in [*TINY, "n_envs=2", "checkpoint_every_steps=64"]]
+    command = [sys.executable, "-m", "hri_env.cli", "train", str(CONFIG), *sets]
+    command += ["--timesteps", "100000", "--out", str(out), "--no-progress"]
+    process = subprocess.Popen(command, start_new_session=True, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "checkpoints" / "latest.json").is_file() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert process.poll() is None, process.communicate()[1]
+    os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert "Traceback" not in err
+    state = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert f"interrupted at step {state['timesteps']}: saved {out / 'model.zip'}" in err
+    assert (out / "checkpoints" / state["model"]).is_file()
+    assert load_policy(out / "model.zip").metadata.timesteps == state["timesteps"]

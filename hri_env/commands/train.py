@@ -6,8 +6,9 @@ time, then shortest task time), evaluations.json, checkpoints/ and TensorBoard l
 tb/. --set KEY=VALUE overrides any key of the config (dotted names, TOML values:
 --set cost.mode=lagrangian --set cost.budget=0.5). --seeds 0-4 trains each seed into
 --out/seed_<N>/, one after another or side by side on Ray (--backend ray [--address ADDR]).
-docs/training.md has the schema. Exit status: 0 when done, 1 when a seed failed, 2 for a
-bad config or arguments.
+docs/training.md has the schema. Ctrl-C saves the model and a checkpoint at that step
+(--resume goes on from it). Exit status: 0 when done, 1 when a seed failed, 2 for a
+bad config or arguments, 130 on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -87,9 +88,22 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, FileNotFoundError) as exc:
         print(f"hri-env train: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before learning began: nothing was trained
+        print("hri-env train: interrupted before training began", file=sys.stderr)
+        return 130
+    if result.interrupted:
+        print(_interrupted(result, args.out), file=sys.stderr)
+        return 130
     print(_summary(result, config.shield))
     print(f"wrote {result.model_path}" + (f" and {result.best_path}" if result.best_path else ""))
     return 0
+
+
+def _interrupted(result: Any, out: Path) -> str:
+    return (
+        f"hri-env train: interrupted at step {result.timesteps}: saved {result.model_path} "
+        f"and a checkpoint there (--resume with the same --out {out} goes on from it)"
+    )
 
 
 def _summary(result: Any, shield: str) -> str:
@@ -127,7 +141,11 @@ def _run_seeds(args: argparse.Namespace, config: Any) -> int:
     for run in runs:
         if run.result is None:
             print(f"seed {run.seed}: FAILED ({run.out}):\n{run.error}", file=sys.stderr)
+        elif run.result.interrupted:
+            print(f"seed {run.seed}: {_interrupted(run.result, run.out)}", file=sys.stderr)
         else:
             summary = _summary(run.result, config.shield)
             print(f"seed {run.seed}: {summary}; wrote {run.result.model_path}")
+    if any(run.result is not None and run.result.interrupted for run in runs):
+        return 130
     return 1 if any(run.result is None for run in runs) else 0

@@ -191,6 +191,8 @@ class EvaluationCallback(BaseCallback):
         history_path: ``evaluations.json``, rewritten after each evaluation.
         history: Earlier evaluations (a resumed run).
         best_key: Orders evaluations, the smallest best (default :func:`safety_key`).
+        final_steps: The step at which learning ends: from there on the trainer's last
+            evaluation (after the last update) is the one, none is made inside learn.
     """
 
     def __init__(
@@ -205,9 +207,11 @@ class EvaluationCallback(BaseCallback):
         history_path: Path,
         history: list[dict[str, Any]] | None = None,
         best_key: Callable[[dict[str, Any]], tuple[float, ...]] = safety_key,
+        final_steps: int | None = None,
     ) -> None:
         super().__init__()
         self.every_steps = every_steps
+        self.final_steps = final_steps
         self._best_key = best_key
         self._make_env = make_env
         self._make_full_env = make_full_env
@@ -224,9 +228,14 @@ class EvaluationCallback(BaseCallback):
         self._last = self.history[-1]["timesteps"] if self.history else 0
 
     def _on_step(self) -> bool:
-        if self.every_steps and self.num_timesteps - self._last >= self.every_steps:
+        due = self.every_steps and self.num_timesteps - self._last >= self.every_steps
+        if due and (self.final_steps is None or self.num_timesteps < self.final_steps):
             self.evaluate_now()
         return True
+
+    def judged(self, timesteps: int) -> bool:
+        """Whether the latest evaluation was at ``timesteps``."""
+        return bool(self.history) and self.history[-1]["timesteps"] == timesteps
 
     def evaluate_now(self) -> dict[str, Any]:
         """Evaluate the current model, record it, save it when it is the best so far."""

@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
 from hri_env import OPERATOR_ENV_ID
 from hri_env.bench.runner import ENV_ID_OF, env_id_for
@@ -38,7 +37,7 @@ from hri_env.policies import Policy, load
 from hri_env.robot.command import ActionKind
 from hri_env.sim.cell_sim import operator_layout
 from hri_env.training.config import ROOT_KEYS, TrainConfig, apply_overrides, parse_train_config
-from hri_env.training.trainer import Trainer
+from hri_env.training.trainer import Trainer, vec_env_of
 
 _NOT_FOR_OPERATORS = ("operators", "cost", "shield", "shield_mode")
 _OPERATOR_KEYS = ("kind", "against", "reward")
@@ -191,10 +190,7 @@ class OperatorTrainer(Trainer):
             functools.partial(make_operator_env, self.operator_config)
             for _ in range(self.config.n_envs)
         ]
-        subproc = self.config.vec_env == "subproc" or (
-            self.config.vec_env == "auto" and self.config.n_envs > 1
-        )
-        return VecMonitor(SubprocVecEnv(factories) if subproc else DummyVecEnv(factories))
+        return vec_env_of(factories, self.config)
 
     def _best_key(self, summary: dict[str, Any]) -> tuple[float, ...]:
         return (

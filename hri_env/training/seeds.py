@@ -73,6 +73,8 @@ def train_seeds(
 ) -> list[SeedRun]:
     """Train every seed of ``seeds``; the runs in the order of ``seeds``.
 
+    In this process, a seed that Ctrl-C interrupted (saved at that step) is the last.
+
     Args:
         config: The training config (its own ``seed`` is replaced).
         seeds: Distinct training seeds.
@@ -103,12 +105,15 @@ def train_seeds(
     try:
         if backend == "process":
             for seed in seeds:
-                done(train_seed(config, seed, out, timesteps, resume))
+                run = train_seed(config, seed, out, timesteps, resume)
+                done(run)
+                if run.result is not None and run.result.interrupted:
+                    break  # Ctrl-C: the seeds after it are not started
         else:
             _train_on_ray(config, seeds, out, timesteps, resume, address, done)
     finally:
         bar.close()
-    return [runs[seed] for seed in seeds]
+    return [runs[seed] for seed in seeds if seed in runs]
 
 
 def _train_on_ray(

@@ -15,12 +15,15 @@ What a run writes into its folder (``docs/training.md``):
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import json
 import os
+import signal
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -76,6 +79,8 @@ class TrainResult:
         timesteps: Environment steps trained in all (a resumed run counts the earlier ones).
         steps_per_s: Environment steps per wall-clock second of this run's ``learn``.
         learn_wall_s: Wall-clock seconds of this run's ``learn``.
+        interrupted: Whether Ctrl-C ended the run: the model and a checkpoint were saved
+            at that step, without a last evaluation.
     """
 
     model_path: Path
@@ -84,6 +89,7 @@ class TrainResult:
     timesteps: int
     steps_per_s: float
     learn_wall_s: float = float("nan")
+    interrupted: bool = False
 
 
 def single_torch_thread() -> None:
@@ -130,12 +136,37 @@ def build_env(
 
 def build_vec_env(config: TrainConfig) -> Any:
     """``n_envs`` training envs (subprocesses when asked or ``auto`` with n_envs > 1)."""
-    factories: list[Callable[[], gym.Env]] = [
-        functools.partial(build_env, config) for _ in range(config.n_envs)
-    ]
-    subproc = config.vec_env == "subproc" or (config.vec_env == "auto" and config.n_envs > 1)
-    vec_env = SubprocVecEnv(factories) if subproc else DummyVecEnv(factories)
-    return VecMonitor(vec_env)
+    return vec_env_of([functools.partial(build_env, config) for _ in range(config.n_envs)], config)
+
+
+def vec_env_of(factories: list[Callable[[], gym.Env]], config: TrainConfig) -> Any:
+    """The envs of ``factories`` under a ``VecMonitor``: in subprocesses as the config asks.
+
+    Subprocess workers ignore SIGINT: Ctrl-C reaches the whole process group, and the
+    trainer, not each worker, decides what an interrupt does (it saves the model).
+    """
+    subproc = config.vec_env == "subproc" or (config.vec_env == "auto" and len(factories) > 1)
+    if not subproc:
+        return VecMonitor(DummyVecEnv(factories))
+    return VecMonitor(
+        SubprocVecEnv([functools.partial(_without_sigint, factory) for factory in factories])
+    )
+
+
+def _without_sigint(factory: Callable[[], gym.Env]) -> gym.Env:
+    """Build the env of a subprocess worker, which from now on ignores SIGINT."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return factory()
+
+
+@contextlib.contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT for the block (main thread): a second Ctrl-C cannot cut a save short."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def normalized_keys(observation_space: gym.spaces.Dict) -> list[str]:
@@ -348,9 +379,7 @@ class Trainer:
         try:
             if resume:
                 self.model, vec_env, state = self._resumed_model(vec_env)
-                history_file = self.out / "evaluations.json"
-                if history_file.is_file():
-                    history = json.loads(history_file.read_text(encoding="utf-8"))
+                history = self._history_until(int(state["timesteps"]))
             else:
                 if self.config.normalize_observations:
                     vec_env = VecNormalize(
@@ -364,6 +393,26 @@ class Trainer:
             return self._learn(total, resume, state, history, max_learn_s)
         finally:
             vec_env.close()
+
+    def _history_until(self, timesteps: int) -> list[dict[str, Any]]:
+        """The evaluations of ``evaluations.json`` up to the resumed checkpoint's step.
+
+        Later ones judged a model the resumed run trains again (a run killed between an
+        evaluation and its next checkpoint): they are dropped, so steps stay unique.
+        """
+        path = self.out / "evaluations.json"
+        if not path.is_file():
+            return []
+        history = json.loads(path.read_text(encoding="utf-8"))
+        kept = [entry for entry in history if entry["timesteps"] <= timesteps]
+        if len(kept) < len(history):
+            dropped = [entry["timesteps"] for entry in history if entry["timesteps"] > timesteps]
+            warnings.warn(
+                f"{path}: the evaluations at steps {dropped} came after the checkpoint at "
+                f"{timesteps} and are dropped (the resumed run trains those steps again)",
+                stacklevel=3,
+            )
+        return kept
 
     def _learn(
         self,
@@ -399,25 +448,36 @@ class Trainer:
             self.out / "evaluations.json",
             history,
             best_key=self._best_key,
+            final_steps=total,
         )
         callbacks.append(evaluation)
         callbacks.append(CheckpointCallback(self.config.checkpoint_every_steps, self._checkpoint))
         remaining = max(0, total - int(self.model.num_timesteps))
         start = time.perf_counter()
         learned_from = int(self.model.num_timesteps)
-        self.model.learn(
-            total_timesteps=remaining,
-            callback=CallbackList(callbacks),
-            progress_bar=self.progress,
-            reset_num_timesteps=not resume,
-            tb_log_name="run",
-        )
+        interrupted = False
+        try:
+            self.model.learn(
+                total_timesteps=remaining,
+                callback=CallbackList(callbacks),
+                progress_bar=self.progress,
+                reset_num_timesteps=not resume,
+                tb_log_name="run",
+            )
+            # The last evaluation, unless one judged this very model at this step
+            # (inside learn() an evaluation runs before its rollout's update).
+            if not evaluation.judged(self.model.num_timesteps):
+                evaluation.evaluate_now()
+            self.model.logger.dump(int(self.model.num_timesteps))  # into TensorBoard
+        except KeyboardInterrupt:
+            interrupted = True
         wall_s = time.perf_counter() - start
         steps = int(self.model.num_timesteps) - learned_from
-        # Always: an evaluation inside learn() ran before the rollout's own update.
-        evaluation.evaluate_now()
         evaluation._on_training_end()
-        model_path = self.save(self.out / "model.zip")
+        with sigint_ignored():
+            if interrupted:
+                self._checkpoint(int(self.model.num_timesteps))  # --resume goes on from here
+            model_path = self.save(self.out / "model.zip")
         return TrainResult(
             model_path=model_path,
             best_path=best_path if best_path.is_file() else None,
@@ -425,4 +485,5 @@ class Trainer:
             timesteps=int(self.model.num_timesteps),
             steps_per_s=steps / wall_s if wall_s > 0 else float("nan"),
             learn_wall_s=wall_s,
+            interrupted=interrupted,
         )
