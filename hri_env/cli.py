@@ -113,6 +113,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # names the command.
     command = next((word for word in argv if not word.startswith("-")), None)
     args = build_parser([command] if command in SUBCOMMANDS else []).parse_args(argv)
+    args._argv = ("hri-env", *argv)  # the command line, as results record it
     return int(args._run(args))
 
 

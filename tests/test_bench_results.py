@@ -462,3 +462,16 @@ def test_policies_that_ran_alike_on_every_seed_are_named():
     assert indistinguishable([*alike, run("scenario4", 1, 9.0)]) == []  # one differs
     assert indistinguishable([*alike[:2], run("scenario5", 0, 7.7, 0.5)]) == []
     assert indistinguishable(alike[:2]) == []  # one policy: nothing to compare
+
+
+def test_intervals_of_quantities_that_cannot_be_negative_stop_at_zero():
+    runs = [
+        RunRecord("p", 0, {"unsafe_contacts": 0, "min_separation_m": -0.1}),
+        RunRecord("p", 1, {"unsafe_contacts": 4, "min_separation_m": 0.1}),
+    ]
+    stats = summarize(runs)["p"].stats
+    half = 12.706204736174698 * math.sqrt(8.0) / math.sqrt(2.0)  # t(0.975, 1) std / sqrt(n)
+    assert stats["unsafe_contacts"].ci_low == 0.0  # uncut: 2 - 25.4
+    assert stats["unsafe_contacts"].ci_high == pytest.approx(2.0 + half)
+    # a separation can be negative (a penetration): its interval is not cut
+    assert stats["min_separation_m"].ci_low == pytest.approx(-12.706204736174698 * 0.1)

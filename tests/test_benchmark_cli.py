@@ -128,6 +128,7 @@ def test_tiny_real_benchmark(tmp_path, capsys):
         "64x48",
         "--video-stride",
         "40",
+        "--html",
     ]
     assert benchmark.run(parse(*argv)) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -140,6 +141,7 @@ def test_tiny_real_benchmark(tmp_path, capsys):
             assert re.fullmatch(r"\d+|\d+\.\d ± \d+\.\d", cells[count]), cells[count]
     names = sorted(p.name for p in out.iterdir())
     assert names == [
+        "report.html",
         "results.csv",
         "results.json",
         "results.md",
@@ -152,6 +154,9 @@ def test_tiny_real_benchmark(tmp_path, capsys):
         "worst_full.gif",
         "worst_scenario4.gif",
     ]
+    page = (out / "report.html").read_text()
+    assert page.count('<img src="data:image/gif;base64,') == 2  # the worst runs' videos
+    assert "No video in this folder" not in page
     data = json.loads((out / "results.json").read_text())
     assert data["config"]["cycles"] == 1 and data["config"]["seeds"] == [0, 1]
     assert data["config"]["machine"]["cpu_count"] >= 1

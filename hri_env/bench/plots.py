@@ -178,17 +178,19 @@ def plot_task_time(summaries: Mapping[str, PolicySummary], path: str | Path) -> 
     ax.bar(x, means, color=[OUTCOME_COLORS[o] for o in outcomes], edgecolor="black", lw=0.6)
     ax.errorbar(x, means, yerr=errors, fmt="none", ecolor="black", capsize=4, lw=1)
     top = float(np.max(means + errors[1])) if len(names) else 1.0
-    for xi, name in enumerate(names):
+    annotations = [bar_annotation(summaries[name]) for name in names]
+    for xi, lines in enumerate(annotations):
         ax.text(
             xi,
             means[xi] + errors[1][xi] + 0.02 * top,
-            "\n".join(bar_annotation(summaries[name])),
+            "\n".join(lines),
             ha="center",
             va="bottom",
             fontsize=8,
         )
     ax.set_xticks(x, names, rotation=20, ha="right")
-    ax.set_ylim(0, top * 1.2)
+    # Room above the tallest bar for its lines of text (about 4 % of the height each).
+    ax.set_ylim(0, top * (1.08 + 0.045 * max(map(len, annotations), default=0)))
     ax.set_ylabel("task time (s)")
     runs = max((s.n for s in stats), default=0)
     ax.set_title(f"Task time per policy (mean, bars min-max over {runs} seed(s))")

@@ -41,6 +41,11 @@ SHARE_OF: dict[str, str] = {
 interval; with 0 of 1000 runs the share is 0 but its upper bound is 0.38 %)."""
 
 
+SIGNED_PREFIX = "min_separation"
+"""The metrics that can be negative (a separation: negative is a penetration); every
+other metric (times, counts, ratios) is >= 0, and its interval is cut at 0."""
+
+
 @dataclass(frozen=True)
 class Stat:
     """Mean, spread and 95 % confidence interval of one quantity over the runs of a policy.
@@ -68,8 +73,15 @@ class Stat:
     interval: str = "t"
 
     @classmethod
-    def of(cls, values: Sequence[float] | NDArray[np.float64]) -> Stat:
+    def of(
+        cls, values: Sequence[float] | NDArray[np.float64], *, floor: float | None = None
+    ) -> Stat:
         """Statistics of ``values`` (non-empty) with a Student-t interval on the mean.
+
+        Args:
+            values: The values.
+            floor: The smallest value the quantity can take: the interval is cut there
+                (two seeds' counts 0 and 4 give 2 [-10.7, 14.7] uncut). None: no floor.
 
         Raises:
             ValueError: For an empty sequence.
@@ -79,6 +91,8 @@ class Stat:
             std = float(np.std(data, ddof=1)) if len(data) > 1 else math.nan
         mean = float(np.mean(data))
         low, high = t_interval(mean, std, len(data))
+        if floor is not None and low < floor:
+            low = floor
         return cls(mean, std, float(np.min(data)), float(np.max(data)), len(data), low, high)
 
     @classmethod
@@ -214,7 +228,8 @@ def summarize(
 ) -> dict[str, PolicySummary]:
     """Aggregate runs per policy, in the order policies first appear.
 
-    Every numeric metric gets a :class:`Stat` over seeds, and each count of
+    Every numeric metric gets a :class:`Stat` over seeds (its interval cut at 0 unless
+    it is a separation, :data:`SIGNED_PREFIX`), and each count of
     :data:`SHARE_OF` the share of runs where it is above zero. ``task_time_ratio`` is the task
     time divided by the ``reference`` policy's task time *on the same seed*, averaged over
     the seeds both ran; it is absent when the reference did not run.
@@ -239,7 +254,7 @@ def summarize(
         stats = {}
         for key in keys:
             values = [float(r.metrics[key]) for r in runs if _is_number(r.metrics.get(key))]
-            stats[key] = Stat.of(values)
+            stats[key] = Stat.of(values, floor=None if key.startswith(SIGNED_PREFIX) else 0.0)
         ratios = [
             float(r.metrics["task_time_s"]) / reference_time[r.seed]
             for r in runs
@@ -248,7 +263,7 @@ def summarize(
             and "task_time_s" in r.metrics
         ]
         if ratios:
-            stats["task_time_ratio"] = Stat.of(ratios)
+            stats["task_time_ratio"] = Stat.of(ratios, floor=0.0)
         for count, share in SHARE_OF.items():
             flags = [float(r.metrics[count]) > 0 for r in runs if _is_number(r.metrics.get(count))]
             if flags:

@@ -4,8 +4,9 @@ Runs every policy once per seed (seed i gives every policy the same operator), i
 parallel over worker processes or on Ray (--backend ray [--address ADDR]), prints a
 summary table per policy (mean ± std over seeds; the columns a safety engineer reads
 first, all of them with --wide) and writes into --out: results.json, results.csv,
-results.md, timelines.json, task_time.png, timeline_<policy>_seed<N>.png and, with
---videos, worst_<policy>.gif (the policy's worst episode run again and rendered).
+results.md, timelines.json, task_time.png, timeline_<policy>_seed<N>.png, with
+--videos worst_<policy>.gif (the policy's worst episode run again and rendered) and,
+with --html, report.html: the page a safety engineer attaches to a risk assessment.
 --episodes N makes it a resumable sweep: N randomized episodes per policy, 95 %
 confidence intervals in the table, every finished run appended to runs.jsonl and not run
 again when the command is started again. docs/benchmark.md explains every file and key.
@@ -55,6 +56,7 @@ from hri_env.commands.arguments import (
     positive_int,
     seed_list,
 )
+from hri_env.commands.benchmark_page import provenance, write_report_page
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
 from hri_env.policies import load_policy_spec, policy_kind, resolve
@@ -138,6 +140,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="all|N,M",
         help="the seeds whose timeline_<policy>_seed<N>.png are drawn (default: all; "
         "with --episodes, all is seed 0)",
+    )
+    parser.add_argument(
+        "--html",
+        action="store_true",
+        help="also write report.html: one self-contained page with the table (95 %% "
+        "intervals, sortable), every figure, the stress tests under --out/stress, the cell "
+        "(zones, stop data, coverage) and the provenance (commit, command line, file hashes)",
     )
     parser.add_argument(
         "--videos",
@@ -259,7 +268,9 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
             if problem:
                 raise ValueError(problem)
         # Build the scene once here, so a bad cell, URDF or operator fails before any run.
-        CellSimulation(cell, SimulationConfig(cycles=1, operator=args.operator, sensor=args.sensor))
+        scene = CellSimulation(
+            cell, SimulationConfig(cycles=1, operator=args.operator, sensor=args.sensor)
+        )
         backend, jobs = _backend(args, stack)
         config = dataclasses.replace(config, jobs=jobs)
         args.out.mkdir(parents=True, exist_ok=True)
@@ -303,25 +314,40 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         "new_runs": new_runs,
         "runs_per_s": new_runs / outcome.wall_time_s if outcome.wall_time_s > 0 else None,
         "models": models,
+        "provenance": provenance(
+            getattr(args, "_argv", None),
+            cell,
+            list(labels),
+            labels,
+            sensor=config.sensor,
+            operator=config.operator,
+            shield=config.shield,
+        ),
     }
     if summaries:
         print(summary_table(summaries, wide=args.wide, ci=sweep), end="")
+    notes = []
     same = indistinguishable(outcome.records)
     if same:
-        print(
-            f"hri-env benchmark: warning: {', '.join(same)} gave the same task and violation "
+        notes.append(
+            f"{', '.join(same)} gave the same task and violation "
             f"time on every seed: the operator may never have come near enough for a policy "
             f"to act in {config.cycles} cycle(s) (a reacting operator waits for the robot to "
-            "move; ask for more cycles), or the policies act alike here",
-            file=sys.stderr,
+            "move; ask for more cycles), or the policies act alike here"
         )
-    write_json(args.out / "results.json", _with_failures(outcome, summaries, meta))
+    for note in notes:
+        print(f"hri-env benchmark: warning: {note}", file=sys.stderr)
+    document = _with_failures(outcome, summaries, meta)
+    write_json(args.out / "results.json", document)
     atomic_write(args.out / "results.csv", csv_text(outcome.records))
     atomic_write(args.out / "results.md", markdown_report(summaries, meta, ci=sweep))
     write_json(args.out / "timelines.json", [t.as_dict() for t in outcome.timelines], indent=None)
     _plots(args.out, outcome, summaries, labels, cell, timeline_seeds)
     print(f"wrote {args.out}/results.json, results.csv, results.md and plots", file=sys.stderr)
     videos_ok = _videos(args, config, outcome, labels) if args.videos else True
+    if args.html:
+        page = write_report_page(document, args.out, cell, scene.task.timing, list(labels), notes)
+        print(f"wrote {page}", file=sys.stderr)
     for failure in outcome.failures:
         print(
             f"hri-env benchmark: run failed: policy '{failure.policy}' seed {failure.seed}:\n"
