@@ -2,15 +2,19 @@
 
 Usage:
     .venv/bin/python benchmarks/stress_test.py run --out results/stress \\
-        [--operators NAME,...] [--seeds 2] [--cycles 2] [--jobs 1]
+        [--operators NAME,...] [--policies LIST] [--seeds 2] [--cycles 2] [--jobs 1]
     .venv/bin/python benchmarks/stress_test.py table --out results/stress [--png FILE]
+    .venv/bin/python benchmarks/stress_test.py gap --out results/oracle [--png FILE]
 
 ``run`` calls ``hri-env benchmark`` once per operator (``--operator NAME``) into
 ``OUT/<label>/`` and skips an operator whose ``results.json`` is there already (so runs can
 be added later, e.g. a learned adversary when its training is done). ``table`` reads
 every ``OUT/*/results.json`` and prints the markdown table of the judge's violation time
 and unsafe contacts (mean over seeds) per policy and operator, and writes a heat map PNG.
-docs/results.md (section 6) has the figures.
+docs/results.md (section 6) has the figures. ``gap`` reads runs that had the ``oracle``
+among their policies and prints, per policy and operator, the task time over full speed,
+its gap to the oracle's and the violation time; ``--png`` writes the Pareto plot of every
+operator's runs pooled (each operator's own is its folder's ``pareto.png``).
 """
 
 from __future__ import annotations
@@ -140,6 +144,54 @@ def _plot(path: Path, policies: list[str], operators: list[str], grid: list[list
     plt.close(fig)
 
 
+def gap(args: argparse.Namespace) -> int:
+    from hri_env.bench.plots import plot_pareto
+    from hri_env.bench.records import RunRecord
+    from hri_env.bench.stats import summarize
+
+    found = sorted(p.parent for p in args.out.glob("*/results.json"))
+    columns = [
+        (p.name, json.loads((p / "results.json").read_text(encoding="utf-8"))) for p in found
+    ]
+    columns = [(name, doc) for name, doc in columns if "oracle" in doc["summary"]]
+    if not columns:
+        print(f"no results with the oracle under {args.out}", file=sys.stderr)
+        return 1
+    policies = list(dict.fromkeys(p for _, doc in columns for p in doc["summary"]))
+    print("| policy | " + " | ".join(name for name, _ in columns) + " |")
+    print("|" + "---|" * (len(columns) + 1))
+    for policy in policies:
+        cells = []
+        for _, doc in columns:
+            stats = doc["summary"].get(policy)
+            if stats is None or "task_time_ratio" not in stats:
+                cells.append("-")
+                continue
+            ratio = stats["task_time_ratio"]["mean"]
+            oracle = doc["summary"]["oracle"]["task_time_ratio"]["mean"]
+            violation = stats["violation_time_s"]["mean"]
+            unsafe = stats["unsafe_contacts"]["mean"]
+            done = f"{stats['completed']}/{stats['runs']}"
+            gap = ratio - oracle
+            cells.append(f"x{ratio:.2f} ({gap:+.2f}), {violation:.2f} s, {unsafe:g} unsafe, {done}")
+        print(f"| {policy} | " + " | ".join(cells) + " |")
+    if args.png:
+        records = []  # every operator's runs, seeds apart so that each pairs with its own full
+        for k, (_, doc) in enumerate(columns):
+            for row in doc["results"]:
+                metrics = {
+                    key: value
+                    for key, value in row.items()
+                    if key not in ("policy", "seed", "completed", "steps", "wall_time_s")
+                    and isinstance(value, int | float)
+                }
+                records.append(RunRecord(row["policy"], 1000 * k + row["seed"], metrics))
+        names = ", ".join(name for name, _ in columns)
+        plot_pareto(summarize(records), args.png, title=f"all operators ({names})")
+        print(f"wrote {args.png}")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="mode", required=True)
@@ -153,8 +205,11 @@ def main() -> int:
     show = sub.add_parser("table")
     show.add_argument("--out", type=Path, default=Path("results/stress"))
     show.add_argument("--png", type=Path)
+    gaps = sub.add_parser("gap")
+    gaps.add_argument("--out", type=Path, default=Path("results/oracle"))
+    gaps.add_argument("--png", type=Path)
     args = parser.parse_args()
-    return run(args) if args.mode == "run" else table(args)
+    return {"run": run, "table": table, "gap": gap}[args.mode](args)
 
 
 if __name__ == "__main__":

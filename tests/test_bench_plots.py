@@ -12,6 +12,8 @@ from hri_env.bench.plots import (
     REQUIRED_COLOR,
     binding_label,
     contact_kinds,
+    pareto_front,
+    plot_pareto,
     plot_task_time,
     plot_timeline,
     threshold_ranges,
@@ -216,3 +218,34 @@ def test_a_violation_span_is_named_by_its_most_frequent_binding_pair():
     assert binding_label(timeline, t[0], t[6]) == "link_6 x face"
     assert binding_label(timeline, t[0], t[2]) == "link_7 x hand"
     assert binding_label(timeline, t[7], t[9]) is None
+
+
+def test_the_pareto_plot_marks_the_oracle_and_unsafe_policies(tmp_path):
+    def runs(policy, task, violation, unsafe):
+        return [
+            RunRecord(
+                policy,
+                seed,
+                {
+                    "task_time_s": task + seed,
+                    "violation_time_s": violation,
+                    "unsafe_contacts": unsafe,
+                },
+            )
+            for seed in range(3)
+        ]
+
+    records = runs("full", 10.0, 5.0, 1) + runs("scenario5", 20.0, 1.0, 0)
+    records += runs("oracle", 14.0, 0.0, 0) + runs("slow", 30.0, 2.0, 0)
+    summaries = summarize(records)
+    pixels = _pixels(plot_pareto(summaries, tmp_path / "pareto.png", title="operator x"))
+    assert _has_colour(pixels, "#d4a017") > 30  # the oracle's star (and its legend entry)
+    assert _has_colour(pixels, "#b00020") > 20  # full's unsafe contact: a red cross
+    without = {k: v for k, v in summaries.items() if k != "oracle"}
+    plain = _pixels(plot_pareto(without, tmp_path / "plain.png"))
+    assert _has_colour(plain, "#d4a017") == 0
+    ratios = [
+        (s.stats["task_time_ratio"].mean, s.stats["violation_time_s"].mean)
+        for s in summaries.values()
+    ]
+    assert [list(summaries)[i] for i in pareto_front(ratios)] == ["full", "oracle"]

@@ -141,6 +141,7 @@ def test_tiny_real_benchmark(tmp_path, capsys):
             assert re.fullmatch(r"\d+|\d+\.\d ± \d+\.\d", cells[count]), cells[count]
     names = sorted(p.name for p in out.iterdir())
     assert names == [
+        "pareto.png",
         "report.html",
         "results.csv",
         "results.json",

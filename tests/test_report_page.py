@@ -98,7 +98,8 @@ def test_every_table_figure_is_results_json_s(report):
 def test_the_page_holds_every_figure_and_needs_no_network(report):
     page, _ = parsed(report)
     figures = [*sorted(report.glob("timeline_*.png")), report / "task_time.png"]
-    assert len(page.images) == len(figures) == 5
+    figures.append(report / "pareto.png")
+    assert len(page.images) == len(figures) == 6
     assert all(src.startswith("data:image/png;base64,") for src in page.images)
     assert all(link.startswith("#") for link in page.links)  # in-page anchors only
     text = (report / PAGE_NAME).read_text(encoding="utf-8")

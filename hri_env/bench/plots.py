@@ -7,6 +7,7 @@ through ``pyplot``, so plotting changes no global backend state and needs no dis
 from __future__ import annotations
 
 import io
+import math
 from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
@@ -20,7 +21,7 @@ from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
 from hri_env.bench.records import REGIME_NAMES, Timeline, runs_of
-from hri_env.bench.stats import COUNT, PolicySummary
+from hri_env.bench.stats import COUNT, PolicySummary, Stat
 from hri_env.fileio import atomic_write
 from hri_env.policies.spec import ResolvedPolicy
 
@@ -386,3 +387,108 @@ def _gaps(axes: Axes, timeline: Timeline) -> None:
             lw=0,
             label="no watched pair seen (a gap in the observed distance)" if index == 0 else None,
         )
+
+
+def pareto_front(points: list[tuple[float, float]]) -> list[int]:
+    """Indices of the points no other point beats on both (smaller is better), by x.
+
+    Example:
+        >>> pareto_front([(1.0, 5.0), (1.5, 1.0), (1.4, 6.0), (2.0, 0.0)])
+        [0, 1, 3]
+    """
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+    front: list[int] = []
+    best_y = math.inf
+    for i in order:
+        if points[i][1] < best_y:
+            front.append(i)
+            best_y = points[i][1]
+    return front
+
+
+def _interval(stat: Stat) -> tuple[float, float]:
+    """The distances from the mean down and up to the 95 % interval (0 where unknown)."""
+    low = stat.mean - stat.ci_low if math.isfinite(stat.ci_low) else 0.0
+    high = stat.ci_high - stat.mean if math.isfinite(stat.ci_high) else 0.0
+    return max(low, 0.0), max(high, 0.0)
+
+
+def plot_pareto(
+    summaries: Mapping[str, PolicySummary], path: str | Path, *, title: str = ""
+) -> Path:
+    """Task time against violation time per policy, 95 % intervals, the front drawn.
+
+    The x axis is the task time over full speed's on the same seed where every policy
+    has it (``task_time_ratio``), else the task time. A policy with an unsafe contact
+    in any seed is a red cross, the oracles stars; the Pareto front (no other policy
+    both faster and less violated) is joined by a line. A policy that violates may be
+    faster than the oracle: the gap, in time and in violation, is what the plot shows.
+
+    Returns:
+        The PNG written.
+    """
+    names = [n for n, s in summaries.items() if "violation_time_s" in s.stats]
+    ratio = all("task_time_ratio" in summaries[n].stats for n in names)
+    x_key = "task_time_ratio" if ratio else "task_time_s"
+    names = [n for n in names if x_key in summaries[n].stats]
+    figure = Figure(figsize=(8.0, 5.6), layout="constrained")
+    ax = figure.add_subplot()
+    points, markers = [], set()
+    for name in names:
+        stats = summaries[name].stats
+        x, y = stats[x_key], stats["violation_time_s"]
+        points.append((x.mean, y.mean))
+        unsafe = stats.get("unsafe_contacts")
+        if name.startswith("oracle"):
+            marker, color, size = "*", "#d4a017", 16
+        elif unsafe is not None and unsafe.max > 0:
+            marker, color, size = "X", "#b00020", 10
+        else:
+            marker, color, size = "o", "#1f77b4", 8
+        markers.add(marker)
+        (x_low, x_high), (y_low, y_high) = _interval(x), _interval(y)
+        ax.errorbar(
+            [x.mean],
+            [y.mean],
+            xerr=[[x_low], [x_high]],
+            yerr=[[y_low], [y_high]],
+            fmt="none",
+            ecolor="0.6",
+            lw=1,
+            capsize=3,
+        )
+        ax.plot(
+            [x.mean], [y.mean], ls="none", marker=marker, color=color, markersize=size, mec="black"
+        )
+        ax.annotate(name, (x.mean, y.mean), xytext=(6, 6), textcoords="offset points", fontsize=8)
+    front = pareto_front(points)
+    if len(front) > 1:
+        ax.step(
+            [points[i][0] for i in front],
+            [points[i][1] for i in front],
+            where="post",
+            color="0.3",
+            lw=1,
+            ls="--",
+            label="Pareto front",
+        )
+    kinds = {"o": "policy", "X": "unsafe contact in some seed", "*": "oracle"}
+    colours = {"o": "#1f77b4", "X": "#b00020", "*": "#d4a017"}
+    handles = [
+        Line2D([], [], ls="none", marker=m, color=colours[m], mec="black", label=kinds[m])
+        for m in kinds
+        if m in markers
+    ]
+    handles.append(Line2D([], [], color="0.6", label="95 % interval"))
+    if len(front) > 1:
+        handles.append(Line2D([], [], color="0.3", ls="--", label="Pareto front"))
+    ax.legend(handles=handles, fontsize=8, loc="upper right")
+    ax.set_xlabel("task time over full speed (same seed)" if ratio else "task time (s)")
+    ax.set_ylabel("violation time (s, the judge)")
+    ax.set_ylim(bottom=0.0)
+    runs = max((summaries[n].runs for n in names), default=0)
+    ax.set_title(
+        f"Task time against violation time ({runs} seed(s)){': ' + title if title else ''}"
+    )
+    ax.grid(alpha=0.3)
+    return _save(figure, path)

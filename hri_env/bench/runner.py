@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from hri_env.bench.oracle import ORACLES, GroundTruthOracle, is_oracle
 from hri_env.bench.records import RunRecord, Timeline
 from hri_env.cell import CellSpec, load_cell
 from hri_env.human import OPERATOR_NAMES
@@ -244,13 +245,32 @@ Backend = Callable[[BenchmarkConfig, list[tuple[str, int]], Finish], None]
 :class:`hri_env.bench.ray_backend.RayBackend`."""
 
 
+def load_bench_policy(name_or_path: str, shield: str, cell: CellSpec) -> Policy:
+    """A policy the benchmark runs: an oracle by its name, else a loaded policy.
+
+    An oracle (:mod:`~hri_env.bench.oracle`) is never shielded; anything else goes
+    through :func:`~hri_env.policies.loading.load_shielded`, and raises as it does.
+    """
+    if is_oracle(name_or_path):
+        return GroundTruthOracle(foresight=name_or_path == ORACLES[0])
+    return load_shielded(name_or_path, shield, cell)
+
+
+def has_rules(name_or_path: str) -> bool:
+    """Whether a policy argument is a rule-policy file (not a model, an oracle or another kind)."""
+    if is_oracle(name_or_path) or is_model_path(name_or_path):
+        return False
+    return policy_kind(name_or_path) == "rules"
+
+
 def watched_pairs(name_or_path: str, cell: CellSpec) -> NDArray[np.bool_]:
     """(12, 9) mask of the pairs a policy's rules look at; all pairs for a policy without rules.
 
-    Trained models (``.zip``, rl-zoo3 folders) see every pair, so they get the full mask too.
+    Trained models (``.zip``, rl-zoo3 folders) and the oracles see every pair, so they get
+    the full mask too.
     """
     everything = np.ones((len(HUMAN_KEYPOINTS), len(ROBOT_KEYPOINTS)), dtype=bool)
-    if is_model_path(name_or_path) or policy_kind(name_or_path) != "rules":
+    if not has_rules(name_or_path):
         return everything
     thresholds = resolve(load_policy_spec(name_or_path), cell).thresholds_m
     if not thresholds:
@@ -357,6 +377,8 @@ def run_episode(
     """
     start = time.perf_counter()
     kind = cast("IiwaCellEnv", env.unwrapped).action_kind
+    if isinstance(policy, GroundTruthOracle):
+        policy.bind(env)
     policy.reset(seed)
     obs, info = env.reset(seed=seed)
     distances, visible = [], []
@@ -379,6 +401,8 @@ def run_episode(
     metrics = _episode_metrics(info)
     if isinstance(policy, ShieldedPolicy):
         metrics.update(policy.counts())
+    if isinstance(policy, GroundTruthOracle):
+        metrics.update(policy.counts_dict())
     completed = bool(terminated and not truncated and metrics.get("cycles", 0) >= cycles)
     name = policy.name if label is None else label
     record = RunRecord(name, seed, metrics, completed, len(time_s), wall_time_s)
@@ -468,7 +492,7 @@ class _Worker:
 
     def run(self, policy_arg: str, seed: int) -> tuple[RunRecord, Timeline]:
         if policy_arg not in self.policies:
-            policy = load_shielded(policy_arg, self.config.shield, self.cell)
+            policy = load_bench_policy(policy_arg, self.config.shield, self.cell)
             self.policies[policy_arg] = (policy, watched_pairs(policy_arg, self.cell))
         policy, watched = self.policies[policy_arg]
         env_id = env_id_for(policy)

@@ -17,9 +17,14 @@ from typing import TYPE_CHECKING, Any, SupportsFloat, cast
 import gymnasium as gym
 
 from hri_env.bench.records import RunRecord
-from hri_env.bench.runner import BenchmarkConfig, env_id_for, run_episode, watched_pairs
+from hri_env.bench.runner import (
+    BenchmarkConfig,
+    env_id_for,
+    load_bench_policy,
+    run_episode,
+    watched_pairs,
+)
 from hri_env.cell import load_cell
-from hri_env.policies.loading import load_shielded
 from hri_env.sim.video import DEFAULT_SIZE, DEFAULT_STRIDE, EpisodeVideo, FrameOverlay
 
 if TYPE_CHECKING:
@@ -113,7 +118,7 @@ def record_episode(
         The replayed run's record (compare it with the benchmark's: :func:`replay_differs`).
     """
     cell = load_cell(config.cell)
-    policy = load_shielded(policy_arg, config.shield, cell)
+    policy = load_bench_policy(policy_arg, config.shield, cell)
     env_id = env_id_for(policy)
     env = gym.make(env_id, disable_env_checker=True, **config.env_kwargs())
     video = EpisodeVideo(cell, size=size, stride=stride, frame_rate_hz=_cell_env(env).frame_rate_hz)

@@ -4,7 +4,8 @@ Runs every policy once per seed (seed i gives every policy the same operator), i
 parallel over worker processes or on Ray (--backend ray [--address ADDR]), prints a
 summary table per policy (mean ± std over seeds; the columns a safety engineer reads
 first, all of them with --wide) and writes into --out: results.json, results.csv,
-results.md, timelines.json, task_time.png, timeline_<policy>_seed<N>.png, with
+results.md, timelines.json, task_time.png, pareto.png (task time against violation
+time, with the Pareto front), timeline_<policy>_seed<N>.png, with
 --videos worst_<policy>.gif (the policy's worst episode run again and rendered) and,
 with --html, report.html: the page a safety engineer attaches to a risk assessment.
 --episodes N makes it a resumable sweep: N randomized episodes per policy, 95 %
@@ -41,6 +42,8 @@ from hri_env.bench.runner import (
     BenchmarkConfig,
     BenchmarkOutcome,
     RunFailure,
+    has_rules,
+    load_bench_policy,
     model_metadata,
     run_benchmark,
     unique_labels,
@@ -59,8 +62,8 @@ from hri_env.commands.arguments import (
 from hri_env.commands.benchmark_page import provenance, write_report_page
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
-from hri_env.policies import load_policy_spec, policy_kind, resolve
-from hri_env.policies.loading import NO_SHIELD, is_model_path, load_shielded
+from hri_env.policies import load_policy_spec, resolve
+from hri_env.policies.loading import NO_SHIELD
 from hri_env.policies.spec import policy_path
 
 DEFAULT_OUT = Path("results/benchmark")
@@ -189,7 +192,7 @@ def _check_policies(
     (:func:`~hri_env.bench.runner.unique_labels`). Trained models' metadata goes into
     ``models`` (label -> metadata) when given.
     """
-    policies = [load_shielded(name, shield, cell) for name in names]
+    policies = [load_bench_policy(name, shield, cell) for name in names]
     labels = dict(zip(names, unique_labels(names, [p.name for p in policies]), strict=True))
     for name, policy in zip(names, policies, strict=True):
         metadata = model_metadata(policy)
@@ -342,7 +345,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     atomic_write(args.out / "results.csv", csv_text(outcome.records))
     atomic_write(args.out / "results.md", markdown_report(summaries, meta, ci=sweep))
     write_json(args.out / "timelines.json", [t.as_dict() for t in outcome.timelines], indent=None)
-    _plots(args.out, outcome, summaries, labels, cell, timeline_seeds)
+    _plots(args.out, outcome, summaries, labels, cell, timeline_seeds, config.operator)
     print(f"wrote {args.out}/results.json, results.csv, results.md and plots", file=sys.stderr)
     videos_ok = _videos(args, config, outcome, labels) if args.videos else True
     if args.html:
@@ -560,11 +563,18 @@ def _plots(
     labels: dict[str, str],
     cell: CellSpec,
     timeline_seeds: set[int],
+    operator: str,
 ) -> None:
-    from hri_env.bench.plots import plot_task_time, plot_timeline, threshold_ranges  # matplotlib
+    from hri_env.bench.plots import (  # matplotlib
+        plot_pareto,
+        plot_task_time,
+        plot_timeline,
+        threshold_ranges,
+    )
 
     if summaries and all("task_time_s" in s.stats for s in summaries.values()):
         plot_task_time(summaries, out / "task_time.png")
+        plot_pareto(summaries, out / "pareto.png", title=f"operator {operator}")
     policies: dict[str, tuple[dict[str, tuple[float, float]], str]] = {}
     for timeline in outcome.timelines:
         if timeline.seed not in timeline_seeds or not len(timeline):
@@ -572,7 +582,7 @@ def _plots(
         if timeline.policy not in policies:
             arg = next(a for a, label in labels.items() if label == timeline.policy)
             policies[timeline.policy] = ({}, "")
-            if not is_model_path(arg) and policy_kind(arg) == "rules":
+            if has_rules(arg):
                 policy = resolve(load_policy_spec(arg), cell)
                 policies[timeline.policy] = (threshold_ranges(policy), policy.description)
         thresholds, description = policies[timeline.policy]

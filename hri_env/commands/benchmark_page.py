@@ -17,6 +17,8 @@ from typing import Any
 
 from hri_env.bench.html_page import PageInputs, write_page
 from hri_env.bench.journal import digest
+from hri_env.bench.oracle import is_oracle
+from hri_env.bench.runner import has_rules
 from hri_env.cell import CellSpec
 from hri_env.commands.arguments import display_path
 from hri_env.policies.loading import NO_SHIELD, is_model_path
@@ -77,6 +79,8 @@ def provenance(
     """
     files = {"cell": _file(cell.path), "robot URDF": _file(cell.robot.urdf_path)}
     for arg in policy_args:
+        if is_oracle(arg):
+            continue  # code, not a file: the commit names it
         path = Path(arg) if is_model_path(arg) else policy_path(arg)
         kind = "model" if is_model_path(arg) else policy_kind(arg)
         files[f"policy {labels[arg]} ({kind})"] = _file(path)
@@ -116,7 +120,7 @@ def write_report_page(
     from hri_env.keypoints import HUMAN_KEYPOINTS
     from hri_env.robot.stop_data import stop_figures
 
-    rules = [arg for arg in policy_args if not is_model_path(arg) and policy_kind(arg) == "rules"]
+    rules = [arg for arg in policy_args if has_rules(arg)]
     figures = [
         {
             "transition": f.transition,

@@ -131,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    from hri_env.bench.oracle import DEPLOY_REFUSAL, is_oracle
     from hri_env.config import ConfigError
     from hri_env.hardware.dry_run import DryRunConfig, dry_run, parse_keypoints
     from hri_env.hardware.fri.bench import set_realtime
@@ -139,6 +140,9 @@ def run(args: argparse.Namespace) -> int:
     from hri_env.hardware.summary import summarize_log
     from hri_env.hardware.watchdogs import WatchdogConfig
 
+    if is_oracle(args.policy):
+        print(f"error: --policy {args.policy}: {DEPLOY_REFUSAL}", file=sys.stderr)
+        return 2
     if not 0.0 < args.duration <= 24 * 3600:
         print("error: --duration must be in (0, 86400] seconds", file=sys.stderr)
         return 2

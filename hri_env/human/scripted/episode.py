@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import copy
+import types
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 
@@ -31,6 +33,44 @@ class Wait:
     since_s: float
     trigger: Callable[[RobotView], bool]
     resume: Callable[[float | None], None]
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Wait:
+        """A copy whose callables act on the copied episode, not on this one.
+
+        They are closures over the planner's episode, schedule and generator; a plain
+        deep copy shares functions, so a copied operator (the oracle simulates ahead on
+        copies) would resume the original's schedule.
+        """
+        return Wait(
+            self.since_s, copied_closure(self.trigger, memo), copied_closure(self.resume, memo)
+        )
+
+
+def copied_closure(function: Callable[..., Any], memo: dict[int, Any]) -> Callable[..., Any]:
+    """``function`` with every variable it closes over deep-copied (within ``memo``).
+
+    A closure among them is copied the same way; a function without closure is shared.
+    """
+    if not isinstance(function, types.FunctionType) or not function.__closure__:
+        return function
+    if id(function) in memo:
+        return memo[id(function)]
+    cells = tuple(types.CellType() for _ in function.__closure__)
+    twin = types.FunctionType(
+        function.__code__, function.__globals__, function.__name__, function.__defaults__, cells
+    )
+    twin.__kwdefaults__ = function.__kwdefaults__
+    memo[id(function)] = twin  # before the contents: a closure may reach itself
+    for cell, source in zip(cells, function.__closure__, strict=True):
+        try:
+            content = source.cell_contents
+        except ValueError:  # a variable not bound yet
+            continue
+        if isinstance(content, types.FunctionType):
+            cell.cell_contents = copied_closure(content, memo)
+        else:
+            cell.cell_contents = copy.deepcopy(content, memo)
+    return twin
 
 
 @dataclass(eq=False)
