@@ -244,3 +244,31 @@ def test_a_seed_list_runs_the_same_episodes_as_those_seeds_of_a_count(tmp_path):
     same = next(r for r in two["results"] if r["seed"] == 1)
     assert {**run, "wall_time_s": None} == {**same, "wall_time_s": None}
     assert sorted(p.name for p in listed.glob("timeline_*.png")) == ["timeline_scenario5_seed1.png"]
+
+
+def test_a_sweep_runs_each_policy_with_the_key_at_every_value(tmp_path):
+    from hri_env.commands.benchmark import swept
+
+    names = swept(("full", "scenario5", "ssm_dynamic", "oracle"), ("stage_factor", (0.5, 1.0)))
+    assert names == (
+        "full",
+        "scenario5[stage_factor=0.5]",
+        "scenario5[stage_factor=1]",
+        "ssm_dynamic",
+        "oracle",
+    )
+    with pytest.raises(ValueError, match="none of the policies has it"):
+        swept(("full", "oracle"), ("stage_factor", (0.5, 1.0)))
+    out = tmp_path / "out"
+    argv = ["--policies", "full,scenario5", "--sweep", "stage_factor=0.5:1.5:2", "--seeds", "1"]
+    argv += ["--cycles", "1", "--jobs", "1", "--out", str(out)]
+    assert benchmark.run(parse(*argv)) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert data["config"]["policies"] == [
+        "full",
+        "scenario5[stage_factor=0.5]",
+        "scenario5[stage_factor=1.5]",
+    ]
+    assert (out / "pareto.png").is_file()
+    with pytest.raises(SystemExit):
+        parse("--sweep", "stage_factor=1:2")  # no N

@@ -319,3 +319,30 @@ def test_unknown_group_fails_at_resolve(tmp_path: Path) -> None:
 def test_missing_policy_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="file not found"):
         load_policy_spec(tmp_path / "none.toml")
+
+
+def test_a_variant_scales_the_stage_distances_and_is_named_for_it():
+    from hri_env.policies import load
+    from hri_env.policies.spec import split_variant
+
+    cell = load_cell()
+    plain = resolve(load_policy_spec("scenario5"), cell)
+    scaled = resolve(load_policy_spec("scenario5[stage_factor=0.8]"), cell)
+    assert scaled.name == "scenario5[stage_factor=0.8]"
+    for regime in (Regime.REDUCED, Regime.STOP):
+        # by hand: S = 0.8 x the stage distance (1.33 and 0.60 m on the paper cell)
+        assert scaled.rule(regime).separation_m == pytest.approx(
+            0.8 * plain.rule(regime).separation_m
+        )
+        assert np.allclose(
+            plain.rule(regime).threshold_m - scaled.rule(regime).threshold_m,
+            0.2 * plain.rule(regime).separation_m,
+        )
+    assert load("ssm_dynamic[margin_m=0.1]").name == "ssm_dynamic[margin_m=0.1]"
+    assert split_variant("scenario5") == ("scenario5", {})
+    with pytest.raises(ValueError, match="not a TOML value"):
+        split_variant("scenario5[stage_factor=fast]")
+    with pytest.raises(ConfigError, match=r"stage_factor.*must be > 0"):
+        load_policy_spec("scenario5[stage_factor=0]")
+    with pytest.raises(ConfigError, match="'margin_m': unknown key"):
+        load_policy_spec("scenario5[margin_m=0.1]")

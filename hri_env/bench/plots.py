@@ -11,6 +11,7 @@ import math
 from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -23,7 +24,7 @@ from numpy.typing import NDArray
 from hri_env.bench.records import REGIME_NAMES, Timeline, runs_of
 from hri_env.bench.stats import COUNT, PolicySummary, Stat
 from hri_env.fileio import atomic_write
-from hri_env.policies.spec import ResolvedPolicy
+from hri_env.policies.spec import ResolvedPolicy, split_variant
 
 REGIME_COLORS: Mapping[str, str] = {"stop": "#d62728", "reduced": "#ff7f0e", "full": "#2ca02c"}
 """Colour of each regime in the timeline band and the threshold lines."""
@@ -406,6 +407,27 @@ def pareto_front(points: list[tuple[float, float]]) -> list[int]:
     return front
 
 
+def sweep_curves(names: list[str]) -> dict[str, list[int]]:
+    """Per swept policy, the indices of its variants in ``names``, ordered by the value.
+
+    A swept policy has two or more variants ``name[KEY=VALUE]`` among ``names``.
+
+    Example:
+        >>> sweep_curves(["full", "s5[stage_factor=1.2]", "s5[stage_factor=0.8]"])
+        {'s5': [2, 1]}
+    """
+    groups: dict[str, list[tuple[Any, int]]] = {}
+    for index, name in enumerate(names):
+        base, override = split_variant(name)
+        if override:
+            groups.setdefault(str(base), []).append((next(iter(override.values())), index))
+    return {
+        base: [index for _, index in sorted(members)]
+        for base, members in groups.items()
+        if len(members) > 1
+    }
+
+
 def _interval(stat: Stat) -> tuple[float, float]:
     """The distances from the mean down and up to the 95 % interval (0 where unknown)."""
     low = stat.mean - stat.ci_low if math.isfinite(stat.ci_low) else 0.0
@@ -461,6 +483,23 @@ def plot_pareto(
             [x.mean], [y.mean], ls="none", marker=marker, color=color, markersize=size, mec="black"
         )
         ax.annotate(name, (x.mean, y.mean), xytext=(6, 6), textcoords="offset points", fontsize=8)
+    curves = sweep_curves(names)
+    for base, members in curves.items():
+        ax.plot(
+            [points[i][0] for i in members],
+            [points[i][1] for i in members],
+            color="#1f77b4",
+            lw=1,
+            alpha=0.6,
+        )
+        ax.annotate(
+            f"{base}: {next(iter(split_variant(names[members[0]])[1]))}",
+            (points[members[-1]][0], points[members[-1]][1]),
+            xytext=(6, -12),
+            textcoords="offset points",
+            fontsize=7,
+            color="#1f77b4",
+        )
     front = pareto_front(points)
     if len(front) > 1:
         ax.step(
@@ -480,6 +519,8 @@ def plot_pareto(
         if m in markers
     ]
     handles.append(Line2D([], [], color="0.6", label="95 % interval"))
+    if curves:
+        handles.append(Line2D([], [], color="#1f77b4", alpha=0.6, label="a swept policy"))
     if len(front) > 1:
         handles.append(Line2D([], [], color="0.3", ls="--", label="Pareto front"))
     ax.legend(handles=handles, fontsize=8, loc="upper right")

@@ -33,6 +33,7 @@ from typing import Any
 from hri_env import __version__
 from hri_env.bench import journal as journal_file
 from hri_env.bench.journal import RunJournal
+from hri_env.bench.oracle import is_oracle
 from hri_env.bench.records import RunRecord, Timeline
 from hri_env.bench.runner import (
     CONTINUOUS_ENV_ID,
@@ -63,7 +64,7 @@ from hri_env.commands.benchmark_page import provenance, write_report_page
 from hri_env.config import ConfigError
 from hri_env.fileio import atomic_write
 from hri_env.policies import load_policy_spec, resolve
-from hri_env.policies.loading import NO_SHIELD
+from hri_env.policies.loading import NO_SHIELD, sweep_keys
 from hri_env.policies.spec import policy_path
 
 DEFAULT_OUT = Path("results/benchmark")
@@ -145,6 +146,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "with --episodes, all is seed 0)",
     )
     parser.add_argument(
+        "--sweep",
+        type=sweep_range,
+        metavar="KEY=A:B:N",
+        help="run each policy whose file has KEY (rules: stage_factor, hold_time_s; "
+        "ssm_dynamic: margin_m, hold_time_s, lookahead_s) at N values from A to B, as "
+        "POLICY[KEY=VALUE]; pareto.png joins each policy's runs into a curve",
+    )
+    parser.add_argument(
         "--html",
         action="store_true",
         help="also write report.html: one self-contained page with the table (95 %% "
@@ -159,6 +168,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "minute per policy for 20 cycles)",
     )
     add_video_arguments(parser)
+
+
+def sweep_range(text: str) -> tuple[str, tuple[float, ...]]:
+    """``--sweep KEY=A:B:N``: the key and its N values, evenly from A to B.
+
+    Example:
+        >>> sweep_range("stage_factor=0.6:1.4:5")
+        ('stage_factor', (0.6, 0.8, 1.0, 1.2, 1.4))
+    """
+    key, _, span = text.partition("=")
+    parts = span.split(":")
+    try:
+        low, high, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except (ValueError, IndexError):
+        count = 0
+    if not key.isidentifier() or len(parts) != 3 or count < 2:
+        raise argparse.ArgumentTypeError(
+            f"must be KEY=A:B:N with numbers A, B and N >= 2 values, got '{text}'"
+        )
+    values = [low + (high - low) * k / (count - 1) for k in range(count)]
+    return key, tuple(round(v, 10) for v in values)
+
+
+def swept(names: tuple[str, ...], sweep: tuple[str, tuple[float, ...]] | None) -> tuple[str, ...]:
+    """The policy arguments with each one whose file has the swept key as its variants.
+
+    Raises:
+        ValueError: When no policy has the key.
+    """
+    if sweep is None:
+        return names
+    key, values = sweep
+    out: list[str] = []
+    for name in names:
+        if is_oracle(name) or key not in sweep_keys(name):
+            out.append(name)
+            continue
+        out += [f"{name}[{key}={value:g}]" for value in values]
+    if len(out) == len(names):
+        raise ValueError(
+            f"--sweep {key}: none of the policies has it (rule policies: "
+            "stage_factor, hold_time_s; ssm_dynamic: margin_m, hold_time_s, "
+            "lookahead_s)"
+        )
+    return tuple(out)
 
 
 def seed_selection(text: str) -> tuple[int, ...] | None:
@@ -251,7 +305,8 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
                 raise ImportError(MISSING_RAY)
         cell = load_cell(args.cell)
         models: dict[str, Any] = {}
-        labels = _check_policies(_policy_list(args.policies), cell, models, args.shield)
+        names = swept(_policy_list(args.policies), args.sweep)
+        labels = _check_policies(names, cell, models, args.shield)
         config = BenchmarkConfig(
             policies=tuple(labels),
             seeds=args.seed_list or tuple(range(args.episodes if sweep else args.seeds)),

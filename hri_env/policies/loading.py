@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import tempfile
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -106,6 +107,27 @@ def load(
     if not spec.rules:
         return ConstantPolicy(spec.default_regime, name=spec.name)
     return RulePolicy(resolve(spec, _cell(cell)), on_missing=on_missing)
+
+
+SWEEP_KEYS: Mapping[str, tuple[str, ...]] = {
+    "rules": ("stage_factor", "hold_time_s"),
+    "ssm_dynamic": ("margin_m", "hold_time_s", "lookahead_s"),
+}
+"""The numeric policy-file keys a sweep can vary, per policy kind (constants have none)."""
+
+
+def sweep_keys(name_or_path: str | Path) -> tuple[str, ...]:
+    """The keys of :data:`SWEEP_KEYS` a policy argument has (none for models, constants).
+
+    Raises:
+        ValueError, ConfigError: As :func:`load` for a policy that does not load.
+    """
+    if is_model_path(name_or_path):
+        return ()
+    kind = policy_kind(name_or_path)
+    if kind == "rules" and not load_policy_spec(name_or_path).rules:
+        return ()
+    return SWEEP_KEYS.get(kind, ())
 
 
 def _cell(cell: CellSpec | str | Path | None) -> CellSpec:

@@ -16,10 +16,13 @@ Example:
 
 from __future__ import annotations
 
+import re
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,7 +38,15 @@ from hri_env.standard.thresholds import pair_thresholds_m
 REGIME_NAMES: tuple[str, ...] = tuple(r.name.lower() for r in Regime)
 """Regime names as written in policy files, most restrictive first."""
 
-_ROOT_KEYS = ("name", "kind", "description", "default_regime", "hold_time_s", "rules")
+_ROOT_KEYS = (
+    "name",
+    "kind",
+    "description",
+    "default_regime",
+    "hold_time_s",
+    "rules",
+    "stage_factor",
+)
 
 POLICY_KINDS: tuple[str, ...] = ("rules", "ssm_dynamic")
 """What a policy file describes (its ``kind`` key; ``rules`` when absent): threshold rules
@@ -76,6 +87,8 @@ class PolicySpec:
         hold_time_s: How long a less restrictive regime must be called for before it applies.
         rules: The rules; empty for a constant policy (``full``, ``reduced``).
         path: The file it was loaded from.
+        stage_factor: Every rule's stage distance times this (1: the stage's own); a
+            sweep of it traces a rule policy's curve of task time against violation.
     """
 
     name: str
@@ -84,6 +97,7 @@ class PolicySpec:
     hold_time_s: float
     rules: tuple[RuleSpec, ...]
     path: Path
+    stage_factor: float = 1.0
 
     @property
     def is_constant(self) -> bool:
@@ -168,16 +182,64 @@ def policy_kind(name_or_path: str | Path) -> str:
         ValueError: for an unknown bare name.
         ConfigError: for an unreadable file or an unknown kind.
     """
-    path = policy_path(name_or_path)
-    return Table(read_toml(path), path).string("kind", "rules", choices=POLICY_KINDS)
+    path, data, _ = read_policy_file(name_or_path)
+    return Table(data, path).string("kind", "rules", choices=POLICY_KINDS)
+
+
+_VARIANT = re.compile(r"^(?P<base>.+)\[(?P<key>[A-Za-z_]\w*)=(?P<value>[^\]]+)\]$")
+
+
+def split_variant(name_or_path: str | Path) -> tuple[str | Path, dict[str, Any]]:
+    """A policy argument and the top-level key it overrides: ``scenario5[stage_factor=0.8]``.
+
+    The value is read as TOML (a number, a boolean, a quoted string). An argument without
+    ``[KEY=VALUE]`` overrides nothing.
+
+    Raises:
+        ValueError: for a value that is not TOML.
+
+    Example:
+        >>> split_variant("scenario5[stage_factor=0.8]")
+        ('scenario5', {'stage_factor': 0.8})
+    """
+    match = _VARIANT.match(str(name_or_path))
+    if match is None:
+        return name_or_path, {}
+    try:
+        value = tomllib.loads(f"value = {match['value']}")["value"]
+    except tomllib.TOMLDecodeError:
+        raise ValueError(
+            f"policy '{name_or_path}': {match['value']!r} is not a TOML value (a number, "
+            "true/false or a quoted string)"
+        ) from None
+    return match["base"], {match["key"]: value}
+
+
+def read_policy_file(name_or_path: str | Path) -> tuple[Path, dict[str, Any], str]:
+    """A policy argument's file, its data with the variant's override, its name's suffix.
+
+    The suffix is the variant's ``[KEY=VALUE]``, empty without a variant.
+
+    Raises:
+        ValueError: for an unknown bare name or a bad variant value.
+        ConfigError: for an unreadable file.
+    """
+    base, override = split_variant(name_or_path)
+    path = policy_path(base)
+    data = {**read_toml(path), **override}
+    suffix = "".join(f"[{key}={value}]" for key, value in override.items())
+    return path, data, suffix
 
 
 def policy_path(name_or_path: str | Path) -> Path:
     """The file of a bare policy name (``scenario4``) or a path (anything with a suffix or a slash).
 
+    A variant (``scenario5[stage_factor=0.8]``) is its base's file.
+
     Raises:
         ValueError: for an unknown bare name; the message lists the available ones.
     """
+    name_or_path = split_variant(name_or_path)[0]
     text = str(name_or_path)
     if isinstance(name_or_path, Path) or Path(text).suffix or "/" in text or "\\" in text:
         return Path(name_or_path)
@@ -249,8 +311,7 @@ def load_policy_spec(name_or_path: str | Path) -> PolicySpec:
         ValueError: for an unknown bare name (lists the available ones).
         ConfigError: for an invalid file (names the file, the key and what is allowed).
     """
-    path = policy_path(name_or_path)
-    data = read_toml(path)
+    path, data, suffix = read_policy_file(name_or_path)
     kind = Table(data, path).string("kind", "rules", choices=POLICY_KINDS)
     if kind != "rules":
         raise ConfigError(path, "kind", f"is {kind!r}: the file holds no threshold rules")
@@ -259,6 +320,7 @@ def load_policy_spec(name_or_path: str | Path) -> PolicySpec:
     name = root.string("name", default=path.stem)
     if not name.strip():
         raise root.error("name", "must be a non-empty string")
+    name += suffix
     default = _regime(root, "default_regime")
     previous: dict[Regime, str] = {}
     rules = []
@@ -266,6 +328,9 @@ def load_policy_spec(name_or_path: str | Path) -> PolicySpec:
         check_keys(data, path, table.prefix, _RULE_KEYS)
         rules.append(_rule(table, default, previous))
     hold = root.number("hold_time_s", 0.0 if not rules else None, min_value=0.0)
+    factor = root.number("stage_factor", 1.0, min_value=0.0)
+    if factor <= 0.0:
+        raise root.error("stage_factor", f"must be > 0, got {factor}")
     return PolicySpec(
         name=name,
         description=root.string("description", default=""),
@@ -273,6 +338,7 @@ def load_policy_spec(name_or_path: str | Path) -> PolicySpec:
         hold_time_s=hold,
         rules=tuple(rules),
         path=path,
+        stage_factor=factor,
     )
 
 
@@ -310,7 +376,9 @@ def resolve(spec: PolicySpec, cell: CellSpec) -> ResolvedPolicy:
         robot = _names(spec, f"rules[{i}].robot", rule.robot, cell.robot.groups)
         rows = _readonly(np.array([human_index[n] for n in human], dtype=np.intp))
         cols = _readonly(np.array([robot_index[n] for n in robot], dtype=np.intp))
-        separation_m = stages.stage_m(rule.stage) + (cell.robot.reach_m if rule.add_reach else 0.0)
+        separation_m = spec.stage_factor * stages.stage_m(rule.stage) + (
+            cell.robot.reach_m if rule.add_reach else 0.0
+        )
         threshold = pair_thresholds_m(
             cell.human.radii_m[rows], separation_m, cell.robot.radii_m[cols]
         )

@@ -59,7 +59,7 @@ import numpy as np
 from hri_env.cell import CellSpec
 from hri_env.cell.pfl import effective_mass_kg
 from hri_env.cell.tables import root_table
-from hri_env.config import ConfigError, read_toml
+from hri_env.config import ConfigError
 from hri_env.keypoints import HUMAN_KEYPOINTS
 from hri_env.observation import (
     COLUMNS,
@@ -71,7 +71,7 @@ from hri_env.observation import (
     Observation,
     observation_values,
 )
-from hri_env.policies.spec import policy_path
+from hri_env.policies.spec import read_policy_file
 from hri_env.robot.command import ActionKind, SpeedCommand, regime_within
 from hri_env.standard.pfl import max_relative_speed
 from hri_env.standard.ssm import iso13855_separation_m
@@ -139,12 +139,12 @@ def load_dynamic_spec(name_or_path: str | Path) -> DynamicSSMSpec:
         ValueError: for an unknown bare name.
         ConfigError: for an invalid file (names the key and what is allowed).
     """
-    path = policy_path(name_or_path)
-    root = root_table(read_toml(path), path, _ROOT_KEYS)
+    path, data, suffix = read_policy_file(name_or_path)
+    root = root_table(data, path, _ROOT_KEYS)
     if root.string("kind") != "ssm_dynamic":
         raise ConfigError(path, "kind", "must be 'ssm_dynamic' for a dynamic SSM policy")
     return DynamicSSMSpec(
-        name=root.string("name", default=path.stem),
+        name=root.string("name", default=path.stem) + suffix,
         description=root.string("description", default=""),
         action=ActionKind(root.string("action", "continuous", choices=tuple(ActionKind))),
         hold_time_s=root.number("hold_time_s", 0.5, min_value=0.0),
