@@ -61,10 +61,11 @@ def is_oracle(name: str) -> bool:
     return name in ORACLES
 
 
+@dataclass(frozen=True)
 class ExtrapolatedOperator:
     """An operator that goes on as it moves now: the present and past, without the future.
 
-    Args:
+    Attributes:
         keypoints_m: (18, 3) COCO-18 keypoints at ``t_s``.
         velocity_mps: (18, 3) their velocities there (from the past frame).
         t_s: The present.
@@ -72,36 +73,18 @@ class ExtrapolatedOperator:
         height_m: The stature of the person it stands in for.
     """
 
-    def __init__(
-        self,
-        keypoints_m: np.ndarray,
-        velocity_mps: np.ndarray,
-        t_s: float,
-        name: str,
-        height_m: float,
-    ) -> None:
-        self._keypoints = np.array(keypoints_m, dtype=np.float64)
-        self._velocity = np.array(velocity_mps, dtype=np.float64)
-        self._t_s = float(t_s)
-        self._name = name
-        self._height_m = height_m
-
-    @property
-    def name(self) -> str:
-        """The extrapolated operator's name."""
-        return self._name
-
-    @property
-    def height_m(self) -> float:
-        """Stature of the person."""
-        return self._height_m
+    keypoints_m: np.ndarray
+    velocity_mps: np.ndarray
+    t_s: float
+    name: str
+    height_m: float
 
     def reset(self, rng: np.random.Generator) -> None:
         """Nothing to draw."""
 
     def keypoints_at(self, t_s: float) -> np.ndarray:
         """The pose at ``t_s``: the present one moved on at the present velocity."""
-        return self._keypoints + self._velocity * (t_s - self._t_s)
+        return self.keypoints_m + self.velocity_mps * (t_s - self.t_s)
 
 
 @dataclass
