@@ -462,7 +462,8 @@ def test_evaluations_are_one_per_step_and_all_in_tensorboard_after_a_resume(tmp_
 
 @pytest.mark.extras
 def test_ctrl_c_saves_the_model_and_a_checkpoint_and_exits_130(tmp_path):
-    # Before: three tracebacks (the workers' too), exit status 1, no model.zip.
+    # Before: three tracebacks (the workers' too), exit status 1, no model.zip. Then: a
+    # hang when the interrupt fell inside the envs' step (a loaded machine: CI).
     pytest.importorskip("stable_baselines3")
     import signal
     import subprocess
@@ -474,15 +475,55 @@ def test_ctrl_c_saves_the_model_and_a_checkpoint_and_exits_130(tmp_path):
     command = [sys.executable, "-m", "hri_env.cli", "train", str(CONFIG), *sets]
     command += ["--timesteps", "100000", "--out", str(out), "--no-progress"]
     process = subprocess.Popen(command, start_new_session=True, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not (out / "checkpoints" / "latest.json").is_file() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert process.poll() is None, process.communicate()[1]
-    os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
-    _, err = process.communicate(timeout=120)
+    try:
+        deadline = time.monotonic() + 300
+        while not (out / "checkpoints" / "latest.json").is_file() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert process.poll() is None, process.communicate()[1]
+        time.sleep(2.0)  # inside learning, most likely waiting on the envs' step
+        os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
+        _, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:  # never leave a trainer running
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
     assert process.returncode == 130, err
     assert "Traceback" not in err
     state = json.loads((out / "checkpoints" / "latest.json").read_text())
     assert f"interrupted at step {state['timesteps']}: saved {out / 'model.zip'}" in err
     assert (out / "checkpoints" / state["model"]).is_file()
     assert load_policy(out / "model.zip").metadata.timesteps == state["timesteps"]
+
+
+def test_workers_left_mid_step_by_ctrl_c_are_stopped_not_waited_on():
+    # SubprocVecEnv.close waits for a result from every worker while a step is under way;
+    # after Ctrl-C inside step_wait one result is read already, and close hangs on it.
+    pytest.importorskip("stable_baselines3")
+    import threading
+
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor
+
+    from hri_env.training.trainer import stop_workers
+
+    envs = VecMonitor(SubprocVecEnv([lambda: gym.make("CartPole-v1")] * 2))
+    envs.reset()
+    inner = envs.unwrapped
+    inner.step_async(np.zeros(2, dtype=int))
+    inner.remotes[0].recv()  # the interrupt came after the first worker's result
+    ended: list[BaseException] = []
+
+    def close() -> None:
+        try:
+            inner.close()
+        except (EOFError, OSError) as error:  # its worker is gone
+            ended.append(error)
+
+    closing = threading.Thread(target=close, daemon=True)
+    closing.start()
+    closing.join(timeout=3.0)
+    assert closing.is_alive()  # the plain close hangs
+    stop_workers(envs)
+    assert inner.closed and not any(p.is_alive() for p in inner.processes)
+    closing.join(timeout=10.0)
+    assert not closing.is_alive() and ended  # its wait ends with the workers
+    envs.close()  # and closing again is a no-op

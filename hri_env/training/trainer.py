@@ -159,6 +159,26 @@ def _without_sigint(factory: Callable[[], gym.Env]) -> gym.Env:
     return factory()
 
 
+def stop_workers(vec_env: Any) -> None:
+    """End the subprocess envs that Ctrl-C may have left mid-step, without waiting on them.
+
+    An interrupt inside ``step_wait`` leaves some results unread; ``SubprocVecEnv.close``
+    would then wait for a result from every worker and hang on one that had sent it
+    already. The workers ignore SIGINT, so they are terminated (training envs hold no
+    resource beyond their process).
+    """
+    envs = vec_env.unwrapped
+    if not isinstance(envs, SubprocVecEnv) or envs.closed:
+        return
+    for process in envs.processes:
+        process.terminate()
+    for process in envs.processes:
+        process.join(timeout=10)
+    for remote in envs.remotes:
+        remote.close()
+    envs.closed = True
+
+
 @contextlib.contextmanager
 def sigint_ignored() -> Iterator[None]:
     """Ignore SIGINT for the block (main thread): a second Ctrl-C cannot cut a save short."""
@@ -471,6 +491,7 @@ class Trainer:
             self.model.logger.dump(int(self.model.num_timesteps))  # into TensorBoard
         except KeyboardInterrupt:
             interrupted = True
+            stop_workers(self.vec_env)
         wall_s = time.perf_counter() - start
         steps = int(self.model.num_timesteps) - learned_from
         evaluation._on_training_end()
