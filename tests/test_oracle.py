@@ -58,16 +58,17 @@ def test_the_oracle_never_lets_the_env_s_judge_see_a_violation():
     oracle = GroundTruthOracle(overrides=(1.0,))  # a grid of full speed alone: full or stop
     oracle.bind(env)
     obs, _ = env.reset(seed=3)
-    violated = stops = 0
+    violated = unsafe = stops = 0
     done = False
     while not done:
         command = oracle.act(obs)
         stops += command == 0.0
         obs, _, terminated, truncated, info = env.step(np.array([command], np.float32))
         violated += info["violation"]
+        unsafe += info["unsafe_contacts"]
         done = terminated or truncated
     env.close()
-    assert terminated and violated == 0
+    assert terminated and violated == 0 and unsafe == 0
     assert stops > 0  # it had to stop, and the stop kept it safe
 
 

@@ -1,18 +1,19 @@
-"""The ground-truth oracle: the fastest speed schedule in which the judge finds no violation.
+"""The ground-truth oracle: the fastest speed schedule the judge finds nothing unsafe in.
 
 A privileged policy of the benchmark, never of a robot: it reads the simulator, the true
 body and its future. Before each perception frame it tries the overrides of a coarse
-grid, fastest first, and commands the first whose *escape* the judge clears: that
-override for the frame, then a stop until the robot stands still, simulated on a copy of
-the env (its operator, sensor and judge included, so a reacting operator reacts to the
-copy's robot, and the judge revises the copy's open samples as in the real run). The
+grid, fastest first, and commands the first whose *escape* the judge clears (no
+violation and no unsafe contact): that override for the frame, then a stop until the
+robot stands still, simulated on a copy of the env (its operator, sensor and judge
+included, so a reacting operator reacts to the copy's robot, and the judge revises the
+copy's open samples as in the real run). The
 stop always has an escape, the one the previous frame cleared: so, the env being
-deterministic, the episode the oracle drives has no violation at all.
+deterministic, the episode the oracle drives has no violation and no unsafe contact.
 
 The search is greedy over a grid (:data:`OVERRIDES`) with one decision per frame; it is
 not proven optimal. Its task time is an upper bound on the cell's limit for that
-operator (a feasible zero-violation schedule), full speed's a lower bound; the report
-gives both.
+operator (a feasible schedule without violation or unsafe contact), full speed's a
+lower bound; the report gives both.
 
 ``oracle_present`` is the same search without foresight: the escape is simulated with
 the person going on as they move now (the true keypoints and their velocity over the
@@ -165,7 +166,7 @@ class GroundTruthOracle:
     # ------------------------------------------------------------------ search
 
     def _escape_clears(self, override: float) -> bool:
-        """Whether the judge finds no violation in ``override`` for a frame, then a stop."""
+        """Whether the judge finds no violation and no unsafe contact in the escape."""
         assert self._env is not None
         sim, judge = snapshot(self._env)
         if not self.foresight:
@@ -176,7 +177,8 @@ class GroundTruthOracle:
         for _ in range(frames):
             frame = sim.step(command)
             self.counts.simulated_frames += 1
-            if judge.judge(frame, regime_name(command)).violation:
+            judgement = judge.judge(frame, regime_name(command))
+            if judgement.violation or judgement.unsafe_contacts:
                 return False
             state = frame.robot
             if frame.finished or (
