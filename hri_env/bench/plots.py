@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import io
 import math
+import textwrap
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -456,7 +457,9 @@ def plot_pareto(
     figure = Figure(figsize=(8.0, 5.6), layout="constrained")
     ax = figure.add_subplot()
     points, markers = [], set()
-    for name in names:
+    means = [(summaries[n].stats[x_key], summaries[n].stats["violation_time_s"]) for n in names]
+    offsets = _label_offsets([(x.mean, y.mean) for x, y in means])
+    for name, offset in zip(names, offsets, strict=True):
         stats = summaries[name].stats
         x, y = stats[x_key], stats["violation_time_s"]
         points.append((x.mean, y.mean))
@@ -482,7 +485,7 @@ def plot_pareto(
         ax.plot(
             [x.mean], [y.mean], ls="none", marker=marker, color=color, markersize=size, mec="black"
         )
-        ax.annotate(name, (x.mean, y.mean), xytext=(6, 6), textcoords="offset points", fontsize=8)
+        ax.annotate(name, (x.mean, y.mean), xytext=offset, textcoords="offset points", fontsize=8)
     curves = sweep_curves(names)
     for base, members in curves.items():
         ax.plot(
@@ -528,8 +531,32 @@ def plot_pareto(
     ax.set_ylabel("violation time (s, the judge)")
     ax.set_ylim(bottom=0.0)
     runs = max((summaries[n].runs for n in names), default=0)
-    ax.set_title(
-        f"Task time against violation time ({runs} seed(s)){': ' + title if title else ''}"
-    )
+    heading = f"Task time against violation time ({runs} seed(s)){': ' + title if title else ''}"
+    ax.set_title("\n".join(textwrap.wrap(heading, 90)))
     ax.grid(alpha=0.3)
     return _save(figure, path)
+
+
+def _label_offsets(points: Sequence[tuple[float, float]]) -> list[tuple[int, int]]:
+    """Label offsets (points) that stack the names of points lying close together.
+
+    Points within 10 % of the x range and 4 % of the y range of each other stack: each
+    later name goes one line (11 points) above the one before.
+    """
+    if not points:
+        return []
+    xs, ys = [p[0] for p in points], [p[1] for p in points]
+    x_span = max(max(xs) - min(xs), 1e-9)
+    y_span = max(max(ys) - min(ys), 1e-9)
+    placed: list[tuple[float, float, int]] = []
+    offsets = []
+    for x, y in points:
+        near = [
+            level
+            for px, py, level in placed
+            if abs(px - x) < 0.1 * x_span and abs(py - y) < 0.04 * y_span
+        ]
+        level = max(near) + 1 if near else 0
+        placed.append((x, y, level))
+        offsets.append((6, 6 + 11 * level))
+    return offsets
