@@ -17,14 +17,9 @@ from itertools import chain
 
 import numpy as np
 
+from hri_env.tolerances import DEGENERATE_LENGTH_SQ_M2, PARALLEL_SIN_SQ, TINY
 from hri_env.type_aliases import BoolArray, FloatArray
 
-_DEGENERATE_LENGTH_SQ_M2 = 1e-18
-"""Segments shorter than 1 nm are treated as points."""
-_PARALLEL_SIN_SQ = 1e-12
-"""Segments whose directions differ by less than 1 µrad are treated as parallel."""
-_TINY = 1e-300
-_UP = np.array([0.0, 0.0, 1.0])
 _SURFACE_TOLERANCE_M = 1e-9
 """Sampled points this far inside a capsule still count as on the surface."""
 _GOLDEN_ANGLE_RAD = np.pi * (3.0 - np.sqrt(5.0))
@@ -94,8 +89,8 @@ def _closest_params(
     # is a valid start, and the clamped alternation below returns a closest pair.
     denom = b * b
     np.subtract(ae, denom, out=denom)
-    ae *= _PARALLEL_SIN_SQ
-    ae += _TINY
+    ae *= PARALLEL_SIN_SQ
+    ae += TINY
     np.maximum(denom, ae, out=denom)
     s = b * f
     s -= c * e
@@ -103,11 +98,11 @@ def _closest_params(
     _clamp_unit(s)
     t = b * s
     t += f
-    t /= np.maximum(e, _DEGENERATE_LENGTH_SQ_M2)
+    t /= np.maximum(e, DEGENERATE_LENGTH_SQ_M2)
     _clamp_unit(t)
     s = b * t
     s -= c
-    s /= np.maximum(a, _DEGENERATE_LENGTH_SQ_M2)
+    s /= np.maximum(a, DEGENERATE_LENGTH_SQ_M2)
     return _clamp_unit(s), t
 
 
@@ -169,30 +164,14 @@ def segment_segment_distance(
     return np.sqrt(_dot(diff, diff)), closest_p, closest_q
 
 
-def _pair_dots(
-    p0: FloatArray, p1: FloatArray, q0: FloatArray, q1: FloatArray
-) -> tuple[FloatArray, ...]:
-    """Dot products of all segment pairs (N, 3) x (M, 3) for :func:`_closest_params`.
-
-    Returns ``(a (N, 1), e (M,), b, c, f (N, M), d1 (N, 3), d2 (M, 3))``. Five small
-    matrix products replace (N, M, 3) temporaries, several times faster for tens of segments.
-    """
-    d1 = p1 - p0
-    d2 = q1 - q0
-    a = (d1 * d1).sum(axis=1)[:, None]
-    e = (d2 * d2).sum(axis=1)
-    b = d1 @ d2.T
-    c = (d1 * p0).sum(axis=1)[:, None] - d1 @ q0.T
-    f = p0 @ d2.T - (d2 * q0).sum(axis=1)
-    return a, e, b, c, f, d1, d2
-
-
 def _as_capsule_arrays(capsules: CapsuleSet) -> tuple[FloatArray, FloatArray, FloatArray]:
-    return (
-        np.asarray(capsules.start_m, dtype=float).reshape(-1, 3),
-        np.asarray(capsules.end_m, dtype=float).reshape(-1, 3),
-        np.asarray(capsules.radius_m, dtype=float).reshape(-1),
+    """End points (..., N, 3) and radii (..., N) as float arrays; one capsule's (3,) as (1, 3)."""
+    start, end, radius = (
+        np.asarray(x, dtype=float) for x in (capsules.start_m, capsules.end_m, capsules.radius_m)
     )
+    if start.ndim < 2:
+        return start.reshape(-1, 3), end.reshape(-1, 3), radius.reshape(-1)
+    return start, end, np.atleast_1d(radius)
 
 
 def point_segment_distance(
@@ -211,7 +190,7 @@ def point_segment_distance(
     points, q0, q1 = (np.asarray(x, dtype=float) for x in (points, q0, q1))
     d = q1 - q0
     e = _dot(d, d)
-    e_ok = e > _DEGENERATE_LENGTH_SQ_M2
+    e_ok = e > DEGENERATE_LENGTH_SQ_M2
     t = np.where(e_ok, np.clip(_dot(points - q0, d) / np.where(e_ok, e, 1.0), 0.0, 1.0), 0.0)
     closest = q0 + t[..., None] * d
     diff = points - closest
@@ -223,44 +202,59 @@ def capsule_distances(
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Surface-to-surface distances between every capsule of ``a`` and every one of ``b``.
 
+    Leading axes broadcast (the batched core's cell axis): end points (..., Na, 3) and
+    (..., Nb, 3), radii (..., Na) and (..., Nb); each batch entry gives, to the last
+    digit, what it gives alone.
+
     Args:
         a: Na capsules.
         b: Nb capsules.
 
     Returns:
-        ``(distance_m, closest_a, closest_b, normal)``: ``distance_m`` (Na, Nb) is negative
-        when the capsules penetrate (minus the penetration depth); ``closest_a`` and
-        ``closest_b`` (Na, Nb, 3) are the points on the two surfaces along the normal (the
-        deepest points when penetrating); ``normal`` (Na, Nb, 3) is the unit vector from a
-        to b. Where the axes touch, the normal falls back to the direction between the
-        capsule centres, and to +z when those coincide too.
+        ``(distance_m, closest_a, closest_b, normal)``: ``distance_m`` (..., Na, Nb) is
+        negative when the capsules penetrate (minus the penetration depth); ``closest_a``
+        and ``closest_b`` (..., Na, Nb, 3) are the points on the two surfaces along the
+        normal (the deepest points when penetrating); ``normal`` (..., Na, Nb, 3) is the
+        unit vector from a to b. Where the axes touch, the normal falls back to the
+        direction between the capsule centres, and to +z when those coincide too.
     """
+    from hri_env.distance_kernel import pair_distances  # compiled on first use
+
     a0, a1, ra = _as_capsule_arrays(a)
     b0, b1, rb = _as_capsule_arrays(b)
-    a_, e_, b_, c_, f_, d1, d2 = _pair_dots(a0, a1, b0, b1)
-    s, t = _closest_params(a_, e_, b_, c_, f_)
-    # Planar (3, Na, Nb) layout: one cheap broadcast per coordinate.
-    on_a = a0.T[:, :, None] + s[None] * d1.T[:, :, None]
-    on_b = b0.T[:, None, :] + t[None] * d2.T[:, None, :]
-    diff = on_b - on_a
-    axis_m = np.sqrt((diff * diff).sum(axis=0))
-    touching = axis_m <= 1e-12
-    scale = axis_m
-    if touching.any():
-        centres = np.broadcast_to(
-            0.5 * (b0 + b1).T[:, None, :] - 0.5 * (a0 + a1).T[:, :, None], diff.shape
-        )
-        centre_m = np.sqrt(np.einsum("kij,kij->ij", centres, centres))
-        apart = centre_m > 1e-12
-        fallback = np.where(apart, centres / np.where(apart, centre_m, 1.0), _UP[:, None, None])
-        diff = np.where(touching, fallback, diff)
-        scale = np.where(touching, 1.0, axis_m)
-    normal = np.divide(diff, scale, out=diff)
-    on_a += ra[None, :, None] * normal  # now the closest points on the surfaces
-    on_b -= rb[None, None, :] * normal
-    distance = axis_m - ra[:, None]
-    distance -= rb
-    return distance, on_a.transpose(1, 2, 0), on_b.transpose(1, 2, 0), normal.transpose(1, 2, 0)
+    lead = np.broadcast_shapes(a0.shape[:-2], a1.shape[:-2], b0.shape[:-2], b1.shape[:-2])
+    lead = np.broadcast_shapes(lead, ra.shape[:-1], rb.shape[:-1])
+    count_a, count_b = a0.shape[-2], b0.shape[-2]
+    cells = math.prod(lead)
+    distance = np.empty((cells, count_a, count_b))
+    points = np.empty((3, cells, count_a, count_b, 3))
+    pair_distances(
+        _cells(a0, lead, 2),
+        _cells(a1, lead, 2),
+        _cells(ra, lead, 1),
+        _cells(b0, lead, 2),
+        _cells(b1, lead, 2),
+        _cells(rb, lead, 1),
+        distance,
+        points[0],
+        points[1],
+        points[2],
+    )
+    shape = (*lead, count_a, count_b)
+    on_a, on_b, normal = (p.reshape(*shape, 3) for p in points)
+    return distance.reshape(shape), on_a, on_b, normal
+
+
+def _cells(values: FloatArray, lead: tuple[int, ...], tail: int) -> FloatArray:
+    """``values`` (..., *own) as (1 or N, *own), C-contiguous; own: its last ``tail`` axes.
+
+    No leading axes: 1 (shared by every cell); otherwise broadcast to ``lead``, flattened.
+    """
+    own = values.shape[values.ndim - tail :]
+    if values.ndim == tail:
+        return np.ascontiguousarray(values.reshape(1, *own))
+    full = np.broadcast_to(values, (*lead, *own))
+    return np.ascontiguousarray(full.reshape(-1, *own))
 
 
 def point_capsule_distances(points: FloatArray, capsules: CapsuleSet) -> FloatArray:
@@ -276,7 +270,7 @@ def point_capsule_distances(points: FloatArray, capsules: CapsuleSet) -> FloatAr
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     q0, q1, radius = _as_capsule_arrays(capsules)
     d = q1 - q0
-    e = np.maximum(np.einsum("ij,ij->i", d, d), _DEGENERATE_LENGTH_SQ_M2)
+    e = np.maximum(np.einsum("ij,ij->i", d, d), DEGENERATE_LENGTH_SQ_M2)
     # |p - q0 - t d|^2 = |p - q0|^2 - 2 t (p - q0).d + t^2 e, from matrix products.
     pd = pts @ d.T - np.einsum("ij,ij->i", q0, d)[None, :]
     t = np.minimum(np.maximum(pd / e, 0.0), 1.0)
@@ -357,7 +351,7 @@ def ray_segment_clearance(
     length_m = np.sqrt((rays * rays).sum(axis=1))
     kept_m = np.maximum(length_m - target_margin_m, 0.0)[:, None]
     # Unit directions and s in metres along the line (Ericson's test with a = 1).
-    w = rays / np.maximum(length_m, _DEGENERATE_LENGTH_SQ_M2)[:, None]
+    w = rays / np.maximum(length_m, DEGENERATE_LENGTH_SQ_M2)[:, None]
     d2 = q1 - q0
     e = (d2 * d2).sum(axis=1)
     b = w @ d2.T
@@ -381,7 +375,7 @@ def ray_segment_clearance(
     # (same operations, same order) saves temporaries on these small arrays.
     denom = b * b
     np.subtract(e, denom, out=denom)
-    np.maximum(denom, _PARALLEL_SIN_SQ * e + _TINY, out=denom)
+    np.maximum(denom, PARALLEL_SIN_SQ * e + TINY, out=denom)
     s = b * f
     s -= c * e
     s /= denom
@@ -389,7 +383,7 @@ def ray_segment_clearance(
     np.minimum(s, kept_m, out=s)
     t = b * s
     t += f
-    t /= np.maximum(e, _DEGENERATE_LENGTH_SQ_M2)
+    t /= np.maximum(e, DEGENERATE_LENGTH_SQ_M2)
     _clamp_unit(t)
     h = t * b
     np.subtract(c, h, out=h)

@@ -11,7 +11,16 @@ import pytest
 from hri_env.cli import SUBCOMMANDS, build_parser, main
 from hri_env.commands.arguments import HelpFormatter, plain_text
 
-HEAVY = ("pybullet", "pinocchio", "filterpy", "torch", "stable_baselines3", "matplotlib", "scipy")
+HEAVY = (
+    "pybullet",
+    "pinocchio",
+    "filterpy",
+    "torch",
+    "stable_baselines3",
+    "matplotlib",
+    "scipy",
+    "numba",
+)
 """Modules that a parser, --help or the thresholds command must not load."""
 
 SCRIPT = """

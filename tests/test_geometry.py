@@ -223,6 +223,45 @@ def test_capsule_distances_random_invariants():
     np.testing.assert_allclose(n_ba, -n.transpose(1, 0, 2), atol=1e-9)
 
 
+@pytest.mark.parametrize("cells", [1, 7, 64])
+def test_batched_capsule_distances_give_each_cell_its_own_result_to_the_last_digit(cells):
+    """A leading cell axis: robot-like sets with shared radii against per-cell body sets."""
+    rng = np.random.default_rng(cells)
+    robots = [random_capsules(rng, 8) for _ in range(cells)]
+    humans = [random_capsules(rng, 17) for _ in range(cells)]
+    touching = capsules([[0.5, 0.5, 0.0]], [[0.5, 0.5, 0.0]], [0.1])  # a sphere on an axis
+    humans[0] = capsules(
+        np.vstack([humans[0].start_m[:16], [[0.5, -1.0, 0.0]]]),
+        np.vstack([humans[0].end_m[:16], [[0.5, 1.0, 0.0]]]),
+        humans[0].radius_m,
+    )
+    robots[0] = capsules(
+        np.vstack([robots[0].start_m[:7], touching.start_m]),
+        np.vstack([robots[0].end_m[:7], touching.end_m]),
+        robots[0].radius_m,
+    )
+    radius = robots[0].radius_m  # the robot's radii are the same in every cell
+    robot = CapsuleSet(
+        robots[0].names,
+        np.stack([r.start_m for r in robots]),
+        np.stack([r.end_m for r in robots]),
+        radius,
+    )
+    human = CapsuleSet(
+        humans[0].names,
+        np.stack([h.start_m for h in humans]),
+        np.stack([h.end_m for h in humans]),
+        np.stack([h.radius_m for h in humans]),
+    )
+    batched = capsule_distances(robot, human)
+    assert batched[0].shape == (cells, 8, 17) and batched[3].shape == (cells, 8, 17, 3)
+    for cell in range(cells):
+        alone = CapsuleSet(robots[cell].names, robots[cell].start_m, robots[cell].end_m, radius)
+        for got, expected in zip(batched, capsule_distances(alone, humans[cell]), strict=True):
+            np.testing.assert_array_equal(got[cell], expected)
+    np.testing.assert_allclose(batched[3][0, 7, 16], [0.0, -1.0, 0.0])  # the centres' fallback
+
+
 def test_concatenate_capsules():
     rng = np.random.default_rng(5)
     a, b = random_capsules(rng, 2), random_capsules(rng, 3)

@@ -23,6 +23,8 @@ LAYERS: dict[str, int] = {
             "keypoints",
             "config",
             "geometry",
+            "distance_kernel",
+            "tolerances",
             "observation",
             "type_aliases",
             "resources",

@@ -15,7 +15,7 @@ from hri_env.cell import load_cell
 from hri_env.commands import characterize_stop
 from hri_env.config import ConfigError
 from hri_env.resources import CELL_DIR
-from hri_env.robot import stop_data
+from hri_env.robot import stop_data, stopping
 from hri_env.robot.stop_data import (
     CHECK_POINTS,
     STALE_TOLERANCE,
@@ -98,13 +98,13 @@ def test_a_simulation_on_the_scaled_cell_fails_naming_both_figures(tmp_path):
 def test_the_check_runs_at_the_executors_control_period(tmp_path, monkeypatch):
     cell = load_cell(_write(tmp_path, _stale_cell_text()))
     periods = []
-    real = stop_data.characterize_stops
+    real = stopping.characterize_stops
 
     def spy(timing, **kwargs):
         periods.append(kwargs["control_period_s"])
         return real(timing, **kwargs)
 
-    monkeypatch.setattr(stop_data, "characterize_stops", spy)
+    monkeypatch.setattr(stopping, "characterize_stops", spy)  # looked up at each call
     with pytest.raises(StaleStopDataError, match=r"control period 0\.004 s"):
         PickPlaceTask.from_cell(cell, cycles=1, control_period_s=0.004)
     assert periods == [0.004]
@@ -187,13 +187,13 @@ def test_the_tolerance_absorbs_other_grids_but_no_real_shortfall(tmp_path):
 def test_the_executors_maxima_are_measured_once_per_process(tmp_path, monkeypatch):
     cell = load_cell(_write(tmp_path, _stated(_stale_cell_text())))
     calls = []
-    real = stop_data.characterize_stops
+    real = stopping.characterize_stops
 
     def spy(timing, **kwargs):
         calls.append(kwargs)
         return real(timing, **kwargs)
 
-    monkeypatch.setattr(stop_data, "characterize_stops", spy)
+    monkeypatch.setattr(stopping, "characterize_stops", spy)  # looked up at each call
     monkeypatch.setattr(stop_data, "_cache", {})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", StaleStopDataWarning)
@@ -206,13 +206,13 @@ def test_the_executors_maxima_are_measured_once_per_process(tmp_path, monkeypatc
 
 def test_without_a_measured_table_only_the_stop_from_full_is_triggered(monkeypatch):
     calls = []
-    real = stop_data.characterize_stops
+    real = stopping.characterize_stops
 
     def spy(timing, **kwargs):
         calls.append(kwargs["transitions"])
         return real(timing, **kwargs)
 
-    monkeypatch.setattr(stop_data, "characterize_stops", spy)
+    monkeypatch.setattr(stopping, "characterize_stops", spy)  # looked up at each call
     monkeypatch.setattr(stop_data, "_cache", {})
     cell = load_cell()
     task = PickPlaceTask.from_cell(cell, cycles=1, check_stops=False)

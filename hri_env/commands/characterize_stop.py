@@ -22,9 +22,9 @@ import numpy as np
 from hri_env.cell import CellSpec, load_cell, write_measured_stopping
 from hri_env.commands.arguments import add_cell_argument, display_path
 from hri_env.config import ConfigError
-from hri_env.robot.stopping import StoppingCharacterization, characterize_stops
 
 if TYPE_CHECKING:
+    from hri_env.robot.stopping import StoppingCharacterization
     from hri_env.robot.task import PickPlaceTask
 
 FORMATS = ("table", "json")
@@ -53,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Measure and print; 2 with a message on stderr for bad input."""
+    from hri_env.robot.stopping import characterize_stops  # the compiled executor
     from hri_env.robot.task import PickPlaceTask  # pinocchio, loaded only to run
 
     try:

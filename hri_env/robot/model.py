@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from hri_env.geometry import CapsuleSet
 from hri_env.keypoints import ROBOT_KEYPOINTS
 from hri_env.resources import DEFAULT_URDF_PATH
+from hri_env.robot.kinematics import ChainKinematics
 from hri_env.type_aliases import FloatArray
 
 FLANGE_FRAME = "iiwa_flange"
@@ -41,17 +42,6 @@ READY_CONFIGURATION_RAD: FloatArray = np.array([0.0, 0.4, 0.0, -1.6, 0.0, np.pi 
 _GEOMETRY_TOLERANCE_M = 1e-9
 
 
-def _twist_to_field() -> FloatArray:
-    """(6, 12): a twist row (v, omega) times it gives [skew(omega) | v], flattened row by row.
-
-    That 3 x 4 matrix maps a point (x, 1) to its velocity v + omega x x.
-    """
-    v0, v1, v2, w0, w1, w2 = np.eye(6)
-    zero = np.zeros(6)
-    return np.column_stack([zero, -w2, w1, v0, w2, zero, -w0, v1, -w1, w0, zero, v2])
-
-
-_TWIST_TO_FIELD = _twist_to_field()
 _EE_INDEX = ROBOT_KEYPOINTS.index("ee")
 
 
@@ -100,7 +90,7 @@ class RobotModel:
         self._keypoint_ids = [model.getFrameId(name) for name in ROBOT_KEYPOINTS]
         kp_frames = [model.frames[i] for i in self._keypoint_ids]
         self._kp_joint = np.array([f.parentJoint for f in kp_frames])
-        self._kp_local = _homogeneous([f.placement.translation for f in kp_frames])
+        self._kp_local = np.array([f.placement.translation for f in kp_frames])
         geometry = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION)
         names, joints, start, end, radius = _capsules_from_geometry(model, geometry, path)
         self.link_names: tuple[str, ...] = names
@@ -109,32 +99,29 @@ class RobotModel:
         self._cap_radius = _frozen(radius)
         # Every point the model tracks, in one batch: capsule starts, capsule ends, keypoints.
         self._point_joint = np.concatenate([self._cap_joint, self._kp_joint])
-        self._point_local = np.concatenate(
-            [_homogeneous(np.concatenate([start, end])), self._kp_local]
-        )
+        self._point_local = np.concatenate([start, end, self._kp_local])
         self._n_cap = len(names)
         # Caches of the latest configuration (the simulation asks for capsules, keypoints
         # and velocities at one (q, qdot) several times per frame): keyed on the bytes of q
         # (and qdot), so a caller that mutates its array in place never gets stale values.
+        self._chain = ChainKinematics.from_model(model)
         self._cached_q: bytes | None = None
-        self._cached_placements = np.empty((model.njoints, 4, 4))
-        self._cached_placements[0] = np.eye(4)  # the universe joint never moves
+        self._cached_frames = np.empty((0, model.njoints, 3, 4))
         self._cached_points_q: bytes | None = None
-        self._cached_points_h = np.empty((len(self._point_joint), 4, 1))
-        self._cached_points = self._cached_points_h[:, :3, 0]
+        self._cached_points = np.empty((0, len(self._point_joint), 3))
         self._cached_fields_key: bytes | None = None
-        self._cached_fields = np.zeros((model.njoints, 3, 4))
-        # Summing columns 1..i of J * qdot for every i at once: J @ (qdot[:, None] * this).
-        self._chain_sum = np.triu(np.ones((self.nq, self.nq)))
+        self._cached_fields = np.empty((0, model.njoints, 3, 4))
         self._dynamics_data: pin.Data | None = None
 
     # ----------------------------------------------------------------- inputs
 
-    def _check_q(self, q: ArrayLike, name: str = "q") -> FloatArray:
+    def _check_q(self, q: ArrayLike, name: str = "q", *, batch: bool = False) -> FloatArray:
         arr = np.asarray(q, dtype=np.float64)
-        if arr.shape != (self.nq,):
-            raise ValueError(f"{name} must have shape ({self.nq},), got {arr.shape}")
-        if not math.isfinite(sum(arr.tolist())):  # NaN or inf; ~4x cheaper than arr.sum()
+        if arr.shape != (self.nq,) and not (batch and arr.ndim == 2 and arr.shape[1] == self.nq):
+            expected = f"({self.nq},) or (N, {self.nq})" if batch else f"({self.nq},)"
+            raise ValueError(f"{name} must have shape {expected}, got {arr.shape}")
+        finite = math.isfinite(sum(arr.tolist())) if arr.ndim == 1 else np.isfinite(arr).all()
+        if not finite:  # NaN or inf; the sum of a list is ~4x cheaper than arr.sum() for one q
             raise ValueError(f"{name} must be finite, got {arr}")
         return arr
 
@@ -154,65 +141,72 @@ class RobotModel:
 
     # ------------------------------------------------------------- kinematics
 
-    def _joint_placements(self, q: FloatArray) -> FloatArray:
-        """(njoints, 4, 4) world placements of the joint frames at ``q`` (cached per q)."""
-        key = q.tobytes()
-        if key != self._cached_q:
-            pin.forwardKinematics(self._model, self._data, q)
-            placements = self._data.oMi  # indexing is ~30x faster than iterating
-            for i in range(1, self._model.njoints):
-                self._cached_placements[i] = placements[i].homogeneous
-            self._cached_q = key
-        return self._cached_placements
+    def _frames(self, q_rows: FloatArray) -> FloatArray:
+        """(N, njoints, 3, 4) [R | p] of the joint frames at ``q_rows`` (N, nq), cached per q.
 
-    def _points(self, q: FloatArray) -> FloatArray:
-        """(2C + 9, 3) capsule starts, capsule ends and keypoints in the base frame (cached).
+        The batched chain (:mod:`hri_env.robot.kinematics`) serves one configuration as its
+        N = 1 case.
+        """
+        key = q_rows.tobytes()
+        if key != self._cached_q:
+            self._cached_frames = self._chain.frames(q_rows)
+            self._cached_q = key
+        return self._cached_frames
+
+    def _points(self, q_rows: FloatArray) -> FloatArray:
+        """(N, 2C + 9, 3) capsule starts, capsule ends and keypoints in the base frame (cached).
 
         One batched transform serves :meth:`collision_capsules` and
         :meth:`keypoint_positions`, which the simulation asks for at the same q.
         """
-        self._points_h(q)
+        key = q_rows.tobytes()
+        if key != self._cached_points_q:
+            frames = self._frames(q_rows)
+            points = self._chain.transform(frames, self._point_joint, self._point_local)
+            points.flags.writeable = False  # shared by every caller at this q
+            self._cached_points = points
+            self._cached_points_q = key
         return self._cached_points
 
-    def _points_h(self, q: FloatArray) -> FloatArray:
-        """:meth:`_points` as (2C + 9, 4, 1) homogeneous columns (cached per q)."""
-        key = q.tobytes()
-        if key != self._cached_points_q:
-            points_h = self._joint_placements(q)[self._point_joint] @ self._point_local
-            points_h.flags.writeable = False  # shared by every caller at this q
-            self._cached_points_h = points_h
-            self._cached_points = points_h[:, :3, 0]
-            self._cached_points_q = key
-        return self._cached_points_h
+    def _velocity_fields(self, q_rows: FloatArray, qdot_rows: FloatArray) -> FloatArray:
+        """(N, njoints, 3, 4) velocity field [skew(omega) | v] of each joint frame.
 
-    def _velocity_fields(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
-        """(njoints, 3, 4) velocity field [skew(omega) | v] of each joint frame.
-
-        A point x moving with joint frame j has the velocity ``fields[j] @ (x, 1)``. From
-        the twists at the base origin: WORLD-frame joint Jacobian columns are spatial
-        velocities there, and in a serial chain link i moves with the sum of columns 1..i
-        times qdot. Cached per (q, qdot): the keypoint velocities and the ground truth's
-        point velocities share one evaluation.
+        A point x moving with joint frame j has the velocity ``fields[:, j] @ (x, 1)``
+        (:meth:`ChainKinematics.velocity_fields`). Cached per (q, qdot): the keypoint
+        velocities and the ground truth's point velocities share one evaluation.
         """
-        key = q.tobytes() + qdot.tobytes()
+        key = q_rows.tobytes() + qdot_rows.tobytes()
         if key != self._cached_fields_key:
-            jacobian = pin.computeJointJacobians(self._model, self._data, q)
-            twists = (jacobian @ (qdot[:, None] * self._chain_sum)).T  # (nq, 6)
-            fields = np.zeros((self._model.njoints, 12))  # row 0: the fixed base
-            fields[1:] = twists @ _TWIST_TO_FIELD
-            self._cached_fields = fields.reshape(-1, 3, 4)
+            frames = self._frames(q_rows)
+            self._cached_fields = self._chain.velocity_fields(frames, qdot_rows)
             self._cached_fields_key = key
         return self._cached_fields
 
     def keypoint_positions(self, q: ArrayLike) -> FloatArray:
-        """(9, 3) positions of the robot keypoints in ``ROBOT_KEYPOINTS`` order."""
-        return self._points(self._check_q(q))[2 * self._n_cap :].copy()
+        """(9, 3) positions of the robot keypoints in ``ROBOT_KEYPOINTS`` order.
+
+        Args:
+            q: (nq,) joint positions (rad), or (N, nq) for N configurations: then (N, 9, 3).
+        """
+        q = self._check_q(q, batch=True)
+        points = self._points(q.reshape(-1, self.nq))[:, 2 * self._n_cap :]
+        return points[0].copy() if q.ndim == 1 else points.copy()
 
     def keypoint_velocities(self, q: ArrayLike, qdot: ArrayLike) -> FloatArray:
-        """(9, 3) linear velocities of the robot keypoints (m/s, base frame)."""
-        q, qdot = self._check_q(q), self._check_q(qdot, "qdot")
-        points_h = self._points_h(q)[2 * self._n_cap :]
-        return (self._velocity_fields(q, qdot)[self._kp_joint] @ points_h)[:, :, 0]
+        """(9, 3) linear velocities of the robot keypoints (m/s, base frame).
+
+        Args:
+            q: (nq,) joint positions (rad), or (N, nq): then (N, 9, 3).
+            qdot: Joint velocities (rad/s), of ``q``'s shape.
+        """
+        q, qdot = self._check_q(q, batch=True), self._check_q(qdot, "qdot", batch=True)
+        if qdot.shape != q.shape:
+            raise ValueError(f"qdot must have the shape of q {q.shape}, got {qdot.shape}")
+        q_rows, qdot_rows = q.reshape(-1, self.nq), qdot.reshape(-1, self.nq)
+        points = self._points(q_rows)[:, 2 * self._n_cap :]
+        fields = self._velocity_fields(q_rows, qdot_rows)
+        velocities = self._chain.transform(fields, self._kp_joint, points)
+        return velocities[0] if q.ndim == 1 else velocities
 
     def capsule_point_velocities(
         self, q: ArrayLike, qdot: ArrayLike, capsule_index: ArrayLike, points_m: ArrayLike
@@ -228,11 +222,11 @@ class RobotModel:
             capsule_index: (N,) index into :meth:`collision_capsules` of each point's capsule.
             points_m: (N, 3) the points in the base frame at configuration ``q``.
         """
-        q, qdot = self._check_q(q), self._check_q(qdot, "qdot")
+        q, qdot = self._check_q(q)[None], self._check_q(qdot, "qdot")[None]
         index = np.asarray(capsule_index, dtype=np.intp)
-        points = np.asarray(points_m, dtype=np.float64).reshape(len(index), 3, 1)
-        fields = self._velocity_fields(q, qdot)[self._cap_joint[index]]
-        return (fields[:, :, :3] @ points)[:, :, 0] + fields[:, :, 3]
+        points = np.ascontiguousarray(points_m, dtype=np.float64).reshape(len(index), 3)
+        fields = self._velocity_fields(q, qdot)
+        return self._chain.transform(fields, self._cap_joint[index], points)[0]
 
     def frame_jacobian(self, q: ArrayLike, frame_name: str) -> FloatArray:
         """(6, nq) Jacobian of a frame, LOCAL_WORLD_ALIGNED: rows v (m/s) then omega (rad/s)."""
@@ -426,27 +420,25 @@ class RobotModel:
         return self._cap_joint[: self._n_cap].copy()
 
     def collision_capsules(self, q: ArrayLike) -> CapsuleSet:
-        """The robot's collision capsules (one or more per link) in the base frame."""
-        points = self._points(self._check_q(q))
+        """The robot's collision capsules (one or more per link) in the base frame.
+
+        Args:
+            q: (nq,) joint positions (rad), or (N, nq): then the end points are (N, C, 3).
+        """
+        q = self._check_q(q, batch=True)
+        points = self._points(q.reshape(-1, self.nq))
         count = self._n_cap
-        return CapsuleSet(
-            names=self.link_names,
-            start_m=points[:count],
-            end_m=points[count : 2 * count],
-            radius_m=self._cap_radius,
-        )
+        start, end = points[:, :count], points[:, count : 2 * count]
+        if q.ndim == 1:
+            start, end = start[0], end[0]
+        radius = self._cap_radius
+        return CapsuleSet(names=self.link_names, start_m=start, end_m=end, radius_m=radius)
 
 
 def _frozen(values: ArrayLike) -> FloatArray:
     arr = np.array(values, dtype=np.float64)
     arr.flags.writeable = False
     return arr
-
-
-def _homogeneous(points_m: ArrayLike) -> FloatArray:
-    """(N, 3) points -> (N, 4, 1) homogeneous column vectors."""
-    points = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
-    return np.concatenate([points, np.ones((len(points), 1))], axis=1)[:, :, None]
 
 
 def _skew(v: FloatArray) -> FloatArray:

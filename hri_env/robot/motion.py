@@ -35,28 +35,29 @@ Commands take effect ``planning_time_s`` after they are given: the trajectory
 in force continues unchanged for ``t_calc`` and the new plan starts from the
 state at the first control instant ``>= t_now + t_calc``.
 
-No simulator here: the same executor feeds PyBullet and the FRI client.
+No simulator here: the same executor feeds PyBullet and the FRI client. Its control
+step is compiled over N cells at once (:mod:`hri_env.robot.executor_kernel`):
+:class:`ExecutorBatch` holds N executors' states as arrays, and :class:`SpeedExecutor`,
+the one-robot executor, is its N = 1 case.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from bisect import bisect_right
-from collections import deque
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
+from hri_env.robot import executor_kernel as kernel
 from hri_env.robot.command import Regime, SpeedCommand, parse_command
-from hri_env.robot.path import PathTiming, SpeedProfile, acceleration_bounds
-from hri_env.type_aliases import FloatArray
+from hri_env.robot.path import PathTiming, acceleration_bounds
+from hri_env.type_aliases import BoolArray, FloatArray, IntArray
 
-_SNAP_RAD = 1e-12
-_TIME_TOL_S = 1e-9
-_ON_PROFILE_REL = 1e-6
-"""Relative tolerance on sdot^2 within which the executor counts as on a profile."""
-_ON_PROFILE_ABS = 1e-18
+_REGIMES = (Regime.STOP, Regime.REDUCED, Regime.FULL)
+_PENDING_ROOM = 4
+"""Pending commands a cell has room for at first (the room doubles when it fills)."""
 
 
 class JointState(NamedTuple):
@@ -88,27 +89,72 @@ class JointState(NamedTuple):
     pending: tuple[SpeedCommand, ...] = ()
 
 
-class _Curve:
-    """sdot^2 of a profile as Python lists, for scalar interpolation without numpy."""
-
-    def __init__(self, profile: SpeedProfile) -> None:
-        grid = profile.s_grid
-        self.x: list[float] = profile.sdot_sq.tolist()
-        self.slope: list[float] = (np.diff(profile.sdot_sq) / np.diff(grid)).tolist()
-        self.grid: list[float] = grid.tolist()
-        self.last = len(self.grid) - 2
-
-    def at(self, s: float) -> float:
-        i = min(max(bisect_right(self.grid, s) - 1, 0), self.last)
-        return self.x[i] + self.slope[i] * (s - self.grid[i])
+def _code(command: SpeedCommand) -> tuple[int, float]:
+    """A parsed command as the kernel's (code, override value)."""
+    if isinstance(command, Regime):
+        return int(command), 0.0
+    return kernel.OVERRIDE, command
 
 
-class SpeedExecutor:
-    """Follows a timed joint path at the commanded speed, one control period per step.
+def _command(code: int, value: float) -> SpeedCommand:
+    return value if code == kernel.OVERRIDE else _REGIMES[code]
+
+
+def _path_arrays(
+    timing: PathTiming, control_period_s: float, planning_time_s: float, passes: int, dwell: int
+) -> kernel.PathArrays:
+    """The kernel's constants of a timed path."""
+    path = timing.path
+    accel = timing.acceleration_limits_radps2.tolist()
+    stop = timing.stop_acceleration_limits_radps2.tolist()
+    starts = path.piece_starts_s
+    ends = np.append(np.where(np.isin(starts[1:], path.rest_s), math.inf, starts[1:]), math.inf)
+    tangents = path.tangents(starts).tolist()
+    piece = np.column_stack(
+        [
+            starts,
+            path.piece_curvatures,
+            ends,
+            [acceleration_bounds(u, None, 0.0, accel)[1] for u in tangents],
+            [acceleration_bounds(u, None, 0.0, stop)[1] for u in tangents],
+        ]
+    )
+    grid, full_sq, gain = timing.full.s_grid, timing.full.sdot_sq, timing.ee_gain
+    gain_slope = (timing.ee_gain_arriving[1:] - gain[:-1]) / np.diff(grid)
+    full_slope = np.diff(full_sq) / np.diff(grid)
+    curves = np.stack([grid, full_sq, np.append(full_slope, 0.0), gain, np.append(gain_slope, 0.0)])
+    scalars = [control_period_s, timing.reduced_fraction**2, path.length, passes, dwell]
+    return kernel.PathArrays(
+        scalars=np.array([*scalars, planning_time_s], dtype=np.float64),
+        piece=np.ascontiguousarray(piece),
+        piece_vectors=path.piece_frames(),
+        rest=np.array(path.rest_s, dtype=np.float64),
+        curves=np.ascontiguousarray(curves),
+        limits=np.array([accel, stop], dtype=np.float64),
+    )
+
+
+class StepRecords(NamedTuple):
+    """The states of :meth:`ExecutorBatch.run`, one per cell and control period.
+
+    Attributes:
+        fstate: (N, K, F) float state rows (columns: :mod:`~hri_env.robot.executor_kernel`).
+        istate: (N, K, I) integer state rows.
+        joints: (N, K, 2, nq) joint positions (rad) and velocities (rad/s).
+    """
+
+    fstate: FloatArray
+    istate: IntArray
+    joints: FloatArray
+
+
+class ExecutorBatch:
+    """N speed executors on one timed path, stepped together; each cell's state is a row.
 
     Args:
         timing: The path with its full and reduced profiles and the joint limits
             (motion limits for tracking a profile, stop limits for commanded changes).
+        count: Number of cells N.
         control_period_s: Control period (0.005 in simulation, 0.001 for FRI).
         planning_time_s: t_calc, delay between a command and its effect.
         passes: Number of passes over the path; the path must be closed (end at
@@ -116,20 +162,27 @@ class SpeedExecutor:
         dwell_s: Rest at every rest point after a pass's start (rounded up to whole
             control periods).
 
+    Attributes:
+        fstate, istate, vectors, pending: The state arrays (layout:
+            :mod:`hri_env.robot.executor_kernel`); read them, never write them.
+
     Raises:
-        ValueError: on a non-positive period, a negative planning time or dwell,
-            passes < 1, or passes > 1 on an open path.
+        ValueError: on a count below 1, a non-positive period, a negative planning time
+            or dwell, passes < 1, or passes > 1 on an open path.
     """
 
     def __init__(
         self,
         timing: PathTiming,
+        count: int,
         *,
         control_period_s: float = 0.005,
         planning_time_s: float = 0.02,
         passes: int = 1,
         dwell_s: float = 0.0,
     ) -> None:
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ValueError(f"count must be an integer >= 1, got {count!r}")
         if not (math.isfinite(dwell_s) and dwell_s >= 0.0):
             raise ValueError(f"dwell_s must be >= 0, got {dwell_s}")
         if not (math.isfinite(control_period_s) and control_period_s > 0.0):
@@ -143,35 +196,200 @@ class SpeedExecutor:
             raise ValueError("passes > 1 needs a closed path (last waypoint equal to the first)")
         self.timing = timing
         self.path = path
+        self.count = count
         self.control_period_s = float(control_period_s)
         self.planning_time_s = float(planning_time_s)
         self.passes = passes
         self.dwell_steps = math.ceil(dwell_s / self.control_period_s - 1e-9)
         """Control periods of rest at each grasp."""
-        self._accel: list[float] = timing.acceleration_limits_radps2.tolist()
-        self._stop: list[float] = timing.stop_acceleration_limits_radps2.tolist()
-        self._full = _Curve(timing.full)
-        self._reduced_sq = timing.reduced_fraction**2
-        gain = timing.ee_gain
-        cell_slope = (timing.ee_gain_arriving[1:] - gain[:-1]) / np.diff(timing.s_grid)
-        self._gain: list[float] = gain.tolist()
-        self._gain_slope: list[float] = cell_slope.tolist()
-        self._rest: list[float] = path.rest_s.tolist()
-        self._piece_start: list[float] = path.piece_starts_s.tolist()
-        ends = path.piece_starts_s[1:]
-        self._piece_end: list[float] = [
-            *np.where(np.isin(ends, path.rest_s), math.inf, ends).tolist(),
-            math.inf,
-        ]
-        """End of each piece where the path runs on into the next one (inf at rest points)."""
-        starts = path.tangents(path.piece_starts_s).tolist()
-        self._straight_bound: list[float] = [
-            acceleration_bounds(u, None, 0.0, self._accel)[1] for u in starts
-        ]
-        self._straight_stop_rate: list[float] = [
-            acceleration_bounds(u, None, 0.0, self._stop)[1] for u in starts
-        ]
+        self._arrays = _path_arrays(
+            timing, self.control_period_s, self.planning_time_s, passes, self.dwell_steps
+        )
+        self.fstate = np.zeros((count, kernel.FLOAT_COLUMNS))
+        self.istate = np.zeros((count, kernel.INT_COLUMNS), dtype=np.int64)
+        self.vectors = np.zeros((count, 4, path.nq))
+        self.pending = np.zeros((count, _PENDING_ROOM, 3))
+        self._every_cell = np.ones(count, dtype=np.bool_)
+        self._one_step = self._records(1)
         self.reset()
+        # Compile (or load from the cache) every call now, with no cell moving: a
+        # real-time loop (the FRI client's 1 ms step) must never wait on the compiler.
+        idle = np.zeros(count, dtype=np.bool_)
+        self.run(1, idle)
+        none, no_value = np.zeros(0, dtype=np.int64), np.zeros(0)
+        kernel.give(self._arrays, self.fstate, self.istate, self.pending, none, no_value)
+
+    def reset(
+        self,
+        cells: Sequence[int] | IntArray | None = None,
+        *,
+        command: SpeedCommand | str = Regime.STOP,
+        s_rad: float = 0.0,
+        sdot_radps: float = 0.0,
+    ) -> None:
+        """Restart cells (all when None) at time 0 on the first pass, ``command`` in force.
+
+        Args:
+            cells: Indices of the cells to restart.
+            command: The command in force from the start (no planning delay).
+            s_rad: Starting point on the path, in [0, length].
+            sdot_radps: Starting path speed, at most the full-speed profile there
+                (e.g. ``timing.full.sdot_max(s_rad)`` to start cruising at full speed).
+
+        Raises:
+            ValueError: for an invalid command, a point off the path or a speed
+                above the full-speed profile.
+        """
+        code, value = _code(parse_command(command))
+        length = self.path.length
+        if not (math.isfinite(s_rad) and 0.0 <= s_rad <= length):
+            raise ValueError(f"s_rad must be in [0, {length:.6g}], got {s_rad}")
+        if not (math.isfinite(sdot_radps) and sdot_radps >= 0.0):
+            raise ValueError(f"sdot_radps must be >= 0, got {sdot_radps}")
+        limit_sq = kernel.full_sq_at(self._arrays, s_rad)
+        if sdot_radps * sdot_radps > limit_sq * (1.0 + 1e-9) + 1e-18:
+            raise ValueError(
+                f"sdot_radps {sdot_radps:.6g} exceeds the full-speed profile "
+                f"{math.sqrt(limit_sq):.6g} rad/s at s = {s_rad:.6g}"
+            )
+        index = np.arange(self.count) if cells is None else np.asarray(cells, dtype=np.intp)
+        count = len(index)
+        kernel.reset(
+            self._arrays,
+            self.fstate,
+            self.istate,
+            self.vectors,
+            index,
+            np.full(count, code, dtype=np.int64),
+            np.full(count, value),
+            np.full(count, float(s_rad)),
+            np.full(count, float(sdot_radps)),
+        )
+
+    def give(self, codes: IntArray, values: FloatArray) -> None:
+        """Request each cell's command (a code and override value, as the kernel's).
+
+        The command takes effect ``planning_time_s`` from the cell's now; a command equal
+        to the latest requested is not queued again.
+
+        Args:
+            codes: (N,) int64: a ``Regime`` value, or ``executor_kernel.OVERRIDE``.
+            values: (N,) float64: the override where the code is ``OVERRIDE``.
+
+        Raises:
+            ValueError: On arrays of another shape or dtype, or an unknown code.
+        """
+        count = self.count
+        if codes.shape != (count,) or codes.dtype != np.int64:
+            raise ValueError(f"codes must be ({count},) int64, got {codes.shape} {codes.dtype}")
+        if values.shape != (count,) or values.dtype != np.float64:
+            raise ValueError(
+                f"values must be ({count},) float64, got {values.shape} {values.dtype}"
+            )
+        if ((codes < 0) | (codes > kernel.OVERRIDE)).any():
+            raise ValueError(f"codes must be in 0..{kernel.OVERRIDE}, got {codes}")
+        if (self.istate[:, kernel.PENDING] >= self.pending.shape[1]).any():
+            grown = np.zeros((self.count, 2 * self.pending.shape[1], 3))
+            grown[:, : self.pending.shape[1]] = self.pending
+            self.pending = grown
+        kernel.give(self._arrays, self.fstate, self.istate, self.pending, codes, values)
+
+    def step(self, active: BoolArray | None = None) -> None:
+        """Advance the active cells (all when None) one control period."""
+        self.run(1, active, into=self._one_step)
+
+    def run(
+        self, steps: int, active: BoolArray | None = None, *, into: StepRecords | None = None
+    ) -> StepRecords:
+        """Advance the active cells (all when None) ``steps`` control periods.
+
+        Args:
+            steps: Control periods.
+            active: (N,) which cells move.
+            into: Records of ``steps`` periods to fill (new ones when None).
+
+        Returns:
+            The state after each period (rows of inactive cells are left as they were).
+        """
+        cells = self._every_cell if active is None else active
+        records = self._records(steps) if into is None else into
+        kernel.run(
+            self._arrays,
+            self.fstate,
+            self.istate,
+            self.vectors,
+            self.pending,
+            cells,
+            records.fstate,
+            records.istate,
+            records.joints,
+        )
+        return records
+
+    def _records(self, steps: int) -> StepRecords:
+        return StepRecords(
+            np.zeros((self.count, steps, kernel.FLOAT_COLUMNS)),
+            np.zeros((self.count, steps, kernel.INT_COLUMNS), dtype=np.int64),
+            np.zeros((self.count, steps, 2, self.path.nq)),
+        )
+
+    def copy(self) -> ExecutorBatch:
+        """An independent copy in the same state (the path's constants shared)."""
+        twin = copy.copy(self)
+        for name in ("fstate", "istate", "vectors", "pending"):
+            setattr(twin, name, getattr(self, name).copy())
+        return twin
+
+    @property
+    def finished(self) -> BoolArray:
+        """(N,) whether each cell's last pass is complete (at rest at the end of the path)."""
+        return self.istate[:, kernel.FINISHED] != 0
+
+
+class SpeedExecutor:
+    """Follows a timed joint path at the commanded speed, one control period per step.
+
+    The N = 1 case of :class:`ExecutorBatch` (the same compiled step), with each state
+    as a :class:`JointState`.
+
+    Args:
+        timing: The timed path, as :class:`ExecutorBatch`'s.
+        control_period_s: Control period (0.005 in simulation, 0.001 for FRI).
+        planning_time_s: t_calc, delay between a command and its effect.
+        passes: Number of passes over the path (:class:`ExecutorBatch`).
+        dwell_s: Rest at every rest point after a pass's start (:class:`ExecutorBatch`).
+
+    Raises:
+        ValueError: As :class:`ExecutorBatch`.
+    """
+
+    def __init__(
+        self,
+        timing: PathTiming,
+        *,
+        control_period_s: float = 0.005,
+        planning_time_s: float = 0.02,
+        passes: int = 1,
+        dwell_s: float = 0.0,
+    ) -> None:
+        self._batch = batch = ExecutorBatch(
+            timing,
+            1,
+            control_period_s=control_period_s,
+            planning_time_s=planning_time_s,
+            passes=passes,
+            dwell_s=dwell_s,
+        )
+        self.timing = timing
+        self.path = batch.path
+        self.control_period_s = batch.control_period_s
+        self.planning_time_s = batch.planning_time_s
+        self.passes = passes
+        self.dwell_steps = batch.dwell_steps
+        """Control periods of rest at each grasp."""
+        self._code = np.zeros(1, dtype=np.int64)
+        self._value = np.zeros(1)
+        self._read()
 
     def reset(
         self,
@@ -184,37 +402,14 @@ class SpeedExecutor:
 
         Args:
             command: The command in force from the start (no planning delay).
-            s_rad: Starting point on the path, in [0, length].
-            sdot_radps: Starting path speed, at most the full-speed profile there
-                (e.g. ``timing.full.sdot_max(s_rad)`` to start cruising at full speed).
+            s_rad: Starting point on the path (:meth:`ExecutorBatch.reset`).
+            sdot_radps: Starting path speed (:meth:`ExecutorBatch.reset`).
 
         Raises:
-            ValueError: for an invalid command, a point off the path or a speed
-                above the full-speed profile.
+            ValueError: As :meth:`ExecutorBatch.reset`.
         """
-        parsed = parse_command(command)
-        length = self.path.length
-        if not (math.isfinite(s_rad) and 0.0 <= s_rad <= length):
-            raise ValueError(f"s_rad must be in [0, {length:.6g}], got {s_rad}")
-        limit_sq = self._full.at(s_rad)
-        if not (math.isfinite(sdot_radps) and sdot_radps >= 0.0):
-            raise ValueError(f"sdot_radps must be >= 0, got {sdot_radps}")
-        if sdot_radps * sdot_radps > limit_sq * (1.0 + 1e-9) + 1e-18:
-            raise ValueError(
-                f"sdot_radps {sdot_radps:.6g} exceeds the full-speed profile "
-                f"{math.sqrt(limit_sq):.6g} rad/s at s = {s_rad:.6g}"
-            )
-        self._step_index = 0
-        self._s = float(s_rad)
-        self._sdot = float(sdot_radps)
-        self._pass = 0
-        self._dwell_left = 0
-        self._pending: deque[tuple[float, SpeedCommand]] = deque()
-        self._envelope = (self._full, 1.0)
-        self._apply(parsed)
-        self._stopped_since_s: float | None = 0.0 if sdot_radps == 0.0 else None
-        self._evaluate()
-        return self._state
+        self._batch.reset(command=command, s_rad=s_rad, sdot_radps=sdot_radps)
+        return self._read()
 
     @property
     def state(self) -> JointState:
@@ -224,33 +419,30 @@ class SpeedExecutor:
     def clone(self) -> SpeedExecutor:
         """An independent copy in the same state (for what-if rollouts, e.g. a stop now)."""
         twin = copy.copy(self)
-        twin._pending = deque(self._pending)
+        twin._batch = self._batch.copy()
+        twin._code, twin._value = self._code.copy(), self._value.copy()
         return twin
 
     @property
     def command(self) -> SpeedCommand:
         """The command in force now (pending ones not included)."""
-        return self._command
+        return self._state.command
 
     @property
     def stopped_since_s(self) -> float | None:
         """Exact time the path speed reached zero (between steps), None while moving."""
-        return self._stopped_since_s
+        since = float(self._batch.fstate[0, kernel.STOPPED_SINCE])
+        return None if math.isnan(since) else since
 
     @property
     def finished(self) -> bool:
         """Whether the last pass is complete (at rest at the end of the path)."""
-        return (
-            self._pass == self.passes - 1
-            and self._s >= self.path.length
-            and self._sdot == 0.0
-            and self._dwell_left == 0
-        )
+        return self._finished
 
     @property
     def dwelling(self) -> bool:
         """Whether the robot rests at a grasp now (the gripper at work)."""
-        return self._dwell_left > 0
+        return self._dwelling
 
     def set_command(self, command: SpeedCommand | str) -> None:
         """Request a new regime or override; it takes effect ``planning_time_s`` from now.
@@ -258,201 +450,80 @@ class SpeedExecutor:
         Raises:
             ValueError: for an invalid command (see :func:`parse_command`).
         """
-        parsed = parse_command(command)
-        last = self._pending[-1][1] if self._pending else self._command
-        if parsed == last and type(parsed) is type(last):
-            return
-        self._pending.append((self._state.t_s + self.planning_time_s, parsed))
-
-    def _apply(self, command: SpeedCommand) -> None:
-        """Make ``command`` the one in force; a change of speed starts unless already on it."""
-        self._command = command
-        self._curve = self._full
-        if isinstance(command, Regime):
-            scale = {Regime.STOP: 0.0, Regime.REDUCED: self._reduced_sq, Regime.FULL: 1.0}
-            self._scale_sq = scale[command]
-        else:
-            self._scale_sq = command * command
-        target = self._target(self._s)
-        v_sq = self._sdot * self._sdot
-        self._tracking = abs(v_sq - target) <= _ON_PROFILE_REL * target + _ON_PROFILE_ABS
-        if v_sq <= target + _ON_PROFILE_REL * target + _ON_PROFILE_ABS:
-            self._envelope = (self._curve, self._scale_sq)
-
-    def _target(self, s: float) -> float:
-        return self._scale_sq * self._curve.at(s)
+        self._code[0], self._value[0] = _code(parse_command(command))
+        self._batch.give(self._code, self._value)
 
     def step(self) -> JointState:
         """Advance one control period and return the new state."""
+        self._batch.step()
+        return self._read()
+
+    def run(self, steps: int) -> list[JointState]:
+        """Advance ``steps`` control periods in one call; the state after each."""
+        pending = self._pending()
+        records = self._batch.run(steps)
+        floats, ints = records.fstate[0].tolist(), records.istate[0].tolist()
+        joints = records.joints[0]
         dt = self.control_period_s
-        t_now = self._step_index * dt
-        while self._pending and self._pending[0][0] <= t_now + _TIME_TOL_S:
-            self._apply(self._pending.popleft()[1])
-        self._step_index += 1
-        if self._dwell_left:
-            self._dwell_left -= 1
-            if not self._dwell_left and self._s >= self.path.length:
-                self._at_end()
-            self._evaluate()
-            return self._state
-        s, v = self._s, self._sdot
-        rest_index = bisect_right(self._rest, s)
-        if rest_index == len(self._rest):
-            self._at_end()
-            self._evaluate()
-            return self._state
-        s_rest = self._rest[rest_index]
-        arc = self._arc
-        if arc is None:
-            high = self._straight_bound[self._piece]
-            low = -high
-        else:
-            low, high = acceleration_bounds(arc[0], arc[1], v * v, self._accel)
-        boundary = self._piece_end[self._piece]
-        if s + v * dt + 0.5 * high * dt * dt > boundary:
-            low_next, high_next = self._bounds_at_start(self._piece + 1, v)
-            low, high = max(low, low_next), min(high, high_next)
-        if self._tracking:
-            accel = self._choose_acceleration(
-                self._curve, self._scale_sq, s, v, s_rest - s, low, high, dt
+        states = [
+            JointState(
+                t_s=i[kernel.STEP] * dt,
+                q_rad=joints[k, 0],
+                qdot_radps=joints[k, 1],
+                s_rad=f[kernel.S],
+                sdot_radps=f[kernel.SDOT],
+                ee_speed_mps=f[kernel.EE_SPEED],
+                speed_fraction=f[kernel.FRACTION],
+                pass_index=i[kernel.PASS],
+                command=_command(i[kernel.CODE], f[kernel.VALUE]),
+                pending=pending[len(pending) - i[kernel.PENDING] :] if i[kernel.PENDING] else (),
             )
-        else:
-            accel = self._change_speed(s, v, s_rest - s, low, high, dt)
-        if arc is not None:
-            v_end = max(v + accel * dt, 0.0)
-            low_end, high_end = acceleration_bounds(arc[0], arc[1], v_end * v_end, self._accel)
-            accel = min(max(accel, low_end), high_end)
-        v_next = v + accel * dt
-        if v_next <= 0.0 < v or (v == 0.0 and accel <= 0.0):
-            duration = v / -accel if accel < 0.0 else 0.0
-            ds = 0.5 * v * duration
-            v_next = 0.0
-            if v > 0.0:
-                self._stopped_since_s = t_now + duration
-        else:
-            ds = 0.5 * (v + v_next) * dt
-            self._stopped_since_s = None
-        s += ds
-        if s >= s_rest - _SNAP_RAD:
-            s = s_rest
-            if v_next > 0.0:
-                self._stopped_since_s = t_now + dt
-            v_next = 0.0
-            self._dwell_left = self.dwell_steps
-        self._s, self._sdot = s, v_next
-        if not self._tracking:
-            target = self._target(s)
-            landed = abs(v_next * v_next - target) <= _ON_PROFILE_REL * target + _ON_PROFILE_ABS
-            self._tracking = landed
-        if s >= self.path.length and not self._dwell_left:
-            self._at_end()
-        self._evaluate()
-        return self._state
+            for k, (f, i) in enumerate(zip(floats, ints, strict=True))
+        ]
+        if states:
+            last = ints[-1]
+            self._finished = last[kernel.FINISHED] != 0
+            self._dwelling = last[kernel.DWELL_LEFT] > 0
+            self._state = states[-1]
+        return states
 
-    def _change_speed(
-        self, s: float, v: float, gap: float, low: float, high: float, dt: float
-    ) -> float:
-        """Path acceleration of a commanded speed change, at the stop limits.
+    def run_until(self, t_s: float) -> list[JointState]:
+        """Step while the clock is more than half a period short of ``t_s``; each state.
 
-        Below the target the speed rises at the stop rate until it lands on the
-        target. Above it the speed falls at the stop rate, but lands on the target
-        rather than pass below it, and follows the envelope (within the motion
-        bounds ``low``, ``high``) rather than rise above it.
+        A frame of a simulation whose frame clock is not on the control grid ends at the
+        control instant nearest its tick.
         """
-        arc = self._arc
-        if arc is None:
-            rate = self._straight_stop_rate[self._piece]
-        else:
-            rate = acceleration_bounds(arc[0], None, 0.0, self._stop)[1]
-        curve, scale_sq = self._curve, self._scale_sq
-        target = scale_sq * curve.at(s)
-        if v * v <= target + _ON_PROFILE_REL * target + _ON_PROFILE_ABS:
-            self._envelope = (curve, scale_sq)
-            return self._choose_acceleration(curve, scale_sq, s, v, gap, low, min(high, rate), dt)
-        accel = max(-rate, low)
-        v_end = v + accel * dt
-        if v_end > 0.0:
-            s_end = s + 0.5 * (v + v_end) * dt
-        else:
-            v_end = 0.0
-            s_end = s + 0.5 * v * v / -accel
-        s_end = min(s_end, s + gap)
-        if v_end * v_end < scale_sq * curve.at(s_end):
-            return self._choose_acceleration(curve, scale_sq, s, v, gap, accel, high, dt)
-        envelope, envelope_sq = self._envelope
-        if v_end * v_end > envelope_sq * envelope.at(s_end):
-            return self._choose_acceleration(envelope, envelope_sq, s, v, gap, low, accel, dt)
-        return accel
+        dt = self.control_period_s
+        now = int(self._batch.istate[0, kernel.STEP])
+        steps = 0
+        while (now + steps) * dt < t_s - 0.5 * dt:
+            steps += 1
+        return self.run(steps)
 
-    def _bounds_at_start(self, piece: int, v: float) -> tuple[float, float]:
-        """Acceleration bounds at the start of ``piece`` (a step that crosses into it)."""
-        _, tangent, curvature = self.path.point(self._piece_start[piece], piece)
-        bend = None if curvature is None else curvature.tolist()
-        return acceleration_bounds(tangent.tolist(), bend, v * v, self._accel)
+    def _pending(self) -> tuple[SpeedCommand, ...]:
+        batch = self._batch
+        count = int(batch.istate[0, kernel.PENDING])
+        rows = batch.pending[0, :count].tolist()
+        return tuple(_command(int(code), value) for _, code, value in rows)
 
-    @staticmethod
-    def _choose_acceleration(
-        curve: _Curve,
-        scale_sq: float,
-        s: float,
-        v: float,
-        gap: float,
-        low: float,
-        high: float,
-        dt: float,
-    ) -> float:
-        """Constant path acceleration in [low, high] over the period that lands on a profile.
-
-        The profile is ``scale_sq * curve`` (sdot^2), taken as linear between ``s``
-        and a look-ahead point; the look-ahead is moved to the predicted landing
-        point twice so that a kink of the profile inside the period is landed on
-        exactly.
-        """
-        x0 = scale_sq * curve.at(s)
-        reach = min(v * dt + 0.5 * high * dt * dt, gap)
-        w = v + high * dt
-        for _ in range(3):
-            if reach <= _SNAP_RAD:
-                break
-            slope = (scale_sq * curve.at(s + reach) - x0) / reach
-            half = 0.25 * slope * dt
-            disc = half * half + x0 + 0.5 * slope * v * dt
-            w = half + math.sqrt(disc) if disc > 0.0 else -1.0
-            if w <= 0.0:
-                if x0 <= 0.0 or slope >= 0.0:
-                    return low
-                return min(max(v * v * slope / (2.0 * x0), low), 0.0)
-            new_reach = min(0.5 * (v + w) * dt, gap)
-            if abs(new_reach - reach) <= _SNAP_RAD:
-                break
-            reach = new_reach
-        return min(max((w - v) / dt, low), high)
-
-    def _at_end(self) -> None:
-        if self._pass < self.passes - 1:
-            self._pass += 1
-            self._s = 0.0
-
-    def _evaluate(self) -> None:
-        s, v = self._s, self._sdot
-        self._piece = piece = self.path.piece_index(s)
-        q, self._tangent, curvature = self.path.point(s, piece)
-        self._arc = None if curvature is None else (self._tangent.tolist(), curvature.tolist())
-        full = self._full
-        i = min(max(bisect_right(full.grid, s) - 1, 0), full.last)
-        offset = s - full.grid[i]
-        full_sq = full.x[i] + full.slope[i] * offset
-        gain = self._gain[i] + self._gain_slope[i] * offset
-        fraction = min(v / math.sqrt(full_sq), 1.0) if full_sq > 0.0 else 0.0
+    def _read(self) -> JointState:
+        """The batch's one cell as a :class:`JointState`."""
+        batch = self._batch
+        f = batch.fstate[0].tolist()
+        i = batch.istate[0].tolist()
+        vectors = batch.vectors[0]
+        self._finished = i[kernel.FINISHED] != 0
+        self._dwelling = i[kernel.DWELL_LEFT] > 0
         self._state = JointState(
-            t_s=self._step_index * self.control_period_s,
-            q_rad=q,
-            qdot_radps=self._tangent * v,
-            s_rad=s,
-            sdot_radps=v,
-            ee_speed_mps=gain * v,
-            speed_fraction=fraction,
-            pass_index=self._pass,
-            command=self._command,
-            pending=tuple(command for _, command in self._pending) if self._pending else (),
+            t_s=i[kernel.STEP] * self.control_period_s,
+            q_rad=vectors[kernel.Q].copy(),
+            qdot_radps=vectors[kernel.QDOT].copy(),
+            s_rad=f[kernel.S],
+            sdot_radps=f[kernel.SDOT],
+            ee_speed_mps=f[kernel.EE_SPEED],
+            speed_fraction=f[kernel.FRACTION],
+            pass_index=i[kernel.PASS],
+            command=_command(i[kernel.CODE], f[kernel.VALUE]),
+            pending=self._pending() if i[kernel.PENDING] else (),
         )
+        return self._state

@@ -162,6 +162,14 @@ class JointPath:
         """Curvature |d2q/ds2| of each piece (0 for straight pieces)."""
         return self._curvature.copy()
 
+    def piece_frames(self) -> FloatArray:
+        """(3, P, nq) each piece's origin, unit tangent and unit normal (zero when straight).
+
+        A piece starting at s0 with curvature kappa is q(s) = origin + sin(kappa t) / kappa
+        tangent + (1 - cos(kappa t)) / kappa normal, t = s - s0 (a line when kappa = 0).
+        """
+        return np.stack([self._origin, self._tangent, self._normal])
+
     def _pieces(
         self, s: ArrayLike, side: Literal["left", "right"] = "right"
     ) -> tuple[FloatArray, NDArray[np.intp], FloatArray]:

@@ -38,7 +38,6 @@ from hri_env.cell.separation import stage_distances
 from hri_env.cell.spec import TRANSITIONS, CellSpec
 from hri_env.config import ConfigError
 from hri_env.robot.path import PathTiming
-from hri_env.robot.stopping import characterize_stops
 
 CHECK_POINTS = 40
 """Trigger points per transition of the check (a subset of characterize-stop's 200)."""
@@ -175,6 +174,8 @@ def executor_stop_maxima(
     key = (_fingerprint(timing), float(control_period_s), float(planning_time_s), transitions)
     cached = _cache.get(key)
     if cached is None:
+        from hri_env.robot.stopping import characterize_stops  # compiles the executor
+
         result = characterize_stops(
             timing,
             control_period_s=control_period_s,

@@ -354,11 +354,7 @@ class CellSimulation:
         # A sensor that delivers no frames is a fault: the robot stops (as deployed).
         self.executor.set_command(Regime.STOP if self._last.sensor_fault else command)
         self._frame_index += 1
-        t_end = self._frame_index * self.config.frame_period_s
-        states: list[JointState] = []
-        period = self.config.control_period_s
-        while self.executor.state.t_s < t_end - 0.5 * period:
-            states.append(self.executor.step())
+        states = self.executor.run_until(self._frame_index * self.config.frame_period_s)
         if not states:
             states.append(self.executor.state)
         end = states[-1]
