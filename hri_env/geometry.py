@@ -166,12 +166,14 @@ def segment_segment_distance(
 
 def _as_capsule_arrays(capsules: CapsuleSet) -> tuple[FloatArray, FloatArray, FloatArray]:
     """End points (..., N, 3) and radii (..., N) as float arrays; one capsule's (3,) as (1, 3)."""
-    start, end, radius = (
-        np.asarray(x, dtype=float) for x in (capsules.start_m, capsules.end_m, capsules.radius_m)
-    )
+    start = np.asarray(capsules.start_m, dtype=float)
+    end = np.asarray(capsules.end_m, dtype=float)
+    radius = np.asarray(capsules.radius_m, dtype=float)
     if start.ndim < 2:
-        return start.reshape(-1, 3), end.reshape(-1, 3), radius.reshape(-1)
-    return start, end, np.atleast_1d(radius)
+        start, end = start.reshape(-1, 3), end.reshape(-1, 3)
+    if radius.shape[-1:] != start.shape[-2:-1]:  # one radius for all the capsules
+        radius = np.broadcast_to(radius.reshape(-1), start.shape[-2:-1])
+    return start, end, radius
 
 
 def point_segment_distance(
@@ -222,24 +224,22 @@ def capsule_distances(
 
     a0, a1, ra = _as_capsule_arrays(a)
     b0, b1, rb = _as_capsule_arrays(b)
-    lead = np.broadcast_shapes(a0.shape[:-2], a1.shape[:-2], b0.shape[:-2], b1.shape[:-2])
-    lead = np.broadcast_shapes(lead, ra.shape[:-1], rb.shape[:-1])
+    leads = {a0.shape[:-2], a1.shape[:-2], b0.shape[:-2], b1.shape[:-2], ra.shape[:-1]}
+    leads.add(rb.shape[:-1])
+    leads.discard(())  # numpy's broadcast_shapes costs ~10 us: only where shapes differ
+    lead = np.broadcast_shapes(*leads) if len(leads) > 1 else next(iter(leads), ())
     count_a, count_b = a0.shape[-2], b0.shape[-2]
     cells = math.prod(lead)
     distance = np.empty((cells, count_a, count_b))
     points = np.empty((3, cells, count_a, count_b, 3))
-    pair_distances(
-        _cells(a0, lead, 2),
-        _cells(a1, lead, 2),
-        _cells(ra, lead, 1),
-        _cells(b0, lead, 2),
-        _cells(b1, lead, 2),
-        _cells(rb, lead, 1),
-        distance,
-        points[0],
-        points[1],
-        points[2],
-    )
+    if lead:
+        inputs = [_cells(x, lead, 2) for x in (a0, a1)] + [_cells(ra, lead, 1)]
+        inputs += [_cells(x, lead, 2) for x in (b0, b1)] + [_cells(rb, lead, 1)]
+    else:  # one cell: views, no copies (the single env's path)
+        inputs = [a0[None], a1[None], ra[None], b0[None], b1[None], rb[None]]
+    pair_distances(*inputs, distance, points[0], points[1], points[2])
+    if not lead:
+        return distance[0], points[0, 0], points[1, 0], points[2, 0]
     shape = (*lead, count_a, count_b)
     on_a, on_b, normal = (p.reshape(*shape, 3) for p in points)
     return distance.reshape(shape), on_a, on_b, normal
@@ -252,7 +252,7 @@ def _cells(values: FloatArray, lead: tuple[int, ...], tail: int) -> FloatArray:
     """
     own = values.shape[values.ndim - tail :]
     if values.ndim == tail:
-        return np.ascontiguousarray(values.reshape(1, *own))
+        return np.ascontiguousarray(values[None])
     full = np.broadcast_to(values, (*lead, *own))
     return np.ascontiguousarray(full.reshape(-1, *own))
 

@@ -359,3 +359,15 @@ def test_ray_segment_clearance_equals_the_capsule_set_version_bit_for_bit():
             np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="target_margin_m"):
         ray_segment_clearance(np.zeros(3), targets, caps.start_m, caps.end_m, caps.radius_m, -1)
+
+
+def test_capsule_distances_take_one_radius_for_a_whole_set():
+    """A scalar radius applies to every capsule of its set (as numpy broadcasting did)."""
+    a = CapsuleSet(
+        ("a", "b"),
+        np.array([[0, 0, 0], [1, 0, 0.0]]),
+        np.array([[0, 0, 1], [1, 0, 1.0]]),
+        np.array(0.1),
+    )
+    b = capsules([[0.5, 0.0, 0.5]], [[0.5, 0.0, 0.5]], [0.05])
+    np.testing.assert_allclose(capsule_distances(a, b)[0], [[0.35], [0.35]], atol=1e-15)
