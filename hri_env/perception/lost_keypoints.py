@@ -46,6 +46,7 @@ from hri_env.human.anthropometry import (
 )
 from hri_env.keypoints import HUMAN_KEYPOINTS
 from hri_env.observation import WorstPoints
+from hri_env.perception import lost_kernel
 from hri_env.perception.camera import PinholeCamera
 from hri_env.perception.floor_view import IN_VIEW_KEYPOINTS, FloorView
 from hri_env.perception.sensor import SensorConfig
@@ -274,12 +275,7 @@ class LostKeypoints:
         offset: FloatArray,
     ) -> None:
         """Write the worst points of balls around ``centres_m`` into the ``rows``."""
-        to_centre = centres_m[rows][:, None, :] - robot_m[None, :, :]
-        centre_distance = np.linalg.norm(to_centre, axis=-1)
-        worst = np.maximum(centre_distance - radius_m[rows][:, None], 0.0)
-        scale = np.divide(worst, centre_distance, out=np.zeros_like(worst), where=worst > 0)
-        distance[rows] = worst
-        offset[rows] = to_centre * scale[..., None]
+        lost_kernel.balls(rows, centres_m, radius_m, robot_m, distance, offset)
 
     def _bounded_by_body(
         self,
@@ -295,19 +291,9 @@ class LostKeypoints:
         keypoint j (and in its own ball, when it was measured), so the farthest of those
         worst points bounds it.
         """
-        anchors = self._last_m[fresh]
-        columns = np.arange(len(robot_m))
-        every = np.ones(len(anchors), dtype=bool)
-        for k in np.flatnonzero(lost):
-            ball_d = np.empty((len(anchors), len(robot_m)))
-            ball_o = np.empty((len(anchors), len(robot_m), 3))
-            self._balls(every, anchors, self._body[k, fresh], robot_m, ball_d, ball_o)
-            farthest = ball_d.argmax(axis=0)
-            body_d, body_o = ball_d[farthest, columns], ball_o[farthest, columns]
-            own = np.where(np.isnan(distance[k]), -np.inf, distance[k])
-            farther = body_d > own
-            distance[k] = np.where(farther, body_d, own)
-            offset[k] = np.where(farther[:, None], body_o, offset[k])
+        anchors = np.ascontiguousarray(self._last_m[fresh])
+        reach = np.ascontiguousarray(self._body[:, fresh])
+        lost_kernel.bound_by_body(lost, anchors, reach, robot_m, distance, offset)
 
     def _unseen_cells(
         self,
@@ -337,17 +323,16 @@ class LostKeypoints:
         # The closest point of the set to a point outside it is on the set's border: the
         # region's own, or the rim the growing ball cuts.
         rim = cells.reach_m[:count] > radius - 1.5 * view.cell_m
-        near = cells.centres_m[:count][cells.border[:count] | rim]
-        horizontal = near[:, None, :] - robot_m[None, :, :2]  # (N, R, 2)
+        near = np.ascontiguousarray(cells.centres_m[:count][cells.border[:count] | rim])
         z_low, z_high = self._z_range
-        dz = np.clip(robot_m[:, 2], z_low, z_high) - robot_m[:, 2]  # (R,)
-        squared = np.einsum("nrc,nrc->nr", horizontal, horizontal) + dz * dz
-        best = squared.argmin(axis=0)
-        columns = np.arange(len(robot_m))
+        worst, step, dz = (
+            np.empty(len(robot_m)),
+            np.empty((len(robot_m), 2)),
+            np.empty(len(robot_m)),
+        )
         # A person anywhere on the cell: its centre's distance less half its diagonal.
         half_diagonal = view.cell_m * math.sqrt(0.5)
-        worst = np.maximum(np.sqrt(squared[best, columns]) - half_diagonal, 0.0)
-        step = horizontal[best, columns]
+        lost_kernel.nearest_cells(near, robot_m, z_low, z_high, half_diagonal, worst, step, dz)
         i, j, on = view.cells_of(robot_m)
         over = on & (cells.reach_grid_m[i, j] <= radius)  # a robot point above the set
         worst[over], step[over] = 0.0, 0.0
