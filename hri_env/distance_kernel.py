@@ -112,3 +112,74 @@ def pair_distances(
                 normal[cell, i, j, 0] = nx
                 normal[cell, i, j, 1] = ny
                 normal[cell, i, j, 2] = nz
+
+
+def _nan_max(a: float, b: float) -> float:
+    """The larger; NaN when either is (as ``np.maximum``)."""
+    return a if a > b or a != a else b
+
+
+def _clip(x: float, low: float, high: float) -> float:
+    """``x`` within [low, high]; NaN stays NaN."""
+    if x < low:
+        return low
+    if x > high:
+        return high
+    return x
+
+
+_nan_max_jit = numba.njit(cache=True, inline="always")(_nan_max)
+_clip_jit = numba.njit(cache=True, inline="always")(_clip)
+
+
+@numba.njit(cache=True, nogil=True)
+def ray_clearances(
+    origins: FloatArray,
+    targets: FloatArray,
+    q0: FloatArray,
+    q1: FloatArray,
+    radius: FloatArray,
+    margin_m: float,
+    clearance: FloatArray,
+    along: FloatArray,
+) -> None:
+    """How far each sight line passes outside each capsule, into the output arrays.
+
+    The closest points of a ray segment (unit direction, parameter s in metres, shortened
+    by ``margin_m`` next to its target) and a capsule axis: the clamped alternation of
+    :func:`pair_distances` with a = 1.
+
+    Args:
+        origins: (1 or K, 3) the sight lines' starts (one shared, or one per line).
+        targets: (K, 3) their ends.
+        q0: (N, 3) capsule axis starts.
+        q1: (N, 3) capsule axis ends.
+        radius: (N,) capsule radii.
+        margin_m: Length of sight line left out next to the target.
+        clearance: (K, N) out: line-to-axis distance minus the radius (< 0: through it).
+        along: (K, N) out: distance from the origin to the line's point closest to the axis.
+    """
+    shared = len(origins) == 1
+    for k in range(len(targets)):
+        o = origins[0] if shared else origins[k]
+        wx, wy, wz = targets[k, 0] - o[0], targets[k, 1] - o[1], targets[k, 2] - o[2]
+        length_m = math.sqrt(wx * wx + wy * wy + wz * wz)
+        kept_m = _nan_max_jit(length_m - margin_m, 0.0)
+        unit = _nan_max_jit(length_m, DEGENERATE_LENGTH_SQ_M2)
+        wx, wy, wz = wx / unit, wy / unit, wz / unit
+        for n in range(len(q0)):
+            dx, dy, dz = q1[n, 0] - q0[n, 0], q1[n, 1] - q0[n, 1], q1[n, 2] - q0[n, 2]
+            rx, ry, rz = o[0] - q0[n, 0], o[1] - q0[n, 1], o[2] - q0[n, 2]
+            e = dx * dx + dy * dy + dz * dz
+            b = wx * dx + wy * dy + wz * dz
+            c = wx * rx + wy * ry + wz * rz
+            f = dx * rx + dy * ry + dz * rz
+            rr = rx * rx + ry * ry + rz * rz
+            denom = _nan_max_jit(e - b * b, PARALLEL_SIN_SQ * e + TINY)
+            s = _clip_jit((b * f - c * e) / denom, 0.0, kept_m)
+            t = _clip_jit((b * s + f) / _nan_max_jit(e, DEGENERATE_LENGTH_SQ_M2), 0.0, 1.0)
+            h = c - t * b
+            s = _clip_jit(-h, 0.0, kept_m)
+            axis_sq = (rr + (t * e - (f + f)) * t) + (h + h + s) * s
+            clearance[k, n] = math.sqrt(_nan_max_jit(axis_sq, 0.0)) - radius[n]
+            along[k, n] = s

@@ -343,65 +343,29 @@ def ray_segment_clearance(
     """
     if not (math.isfinite(target_margin_m) and target_margin_m >= 0.0):
         raise ValueError(f"target_margin_m must be finite and >= 0, got {target_margin_m}")
-    origins = np.asarray(origins, dtype=float)
-    q0 = np.asarray(start_m, dtype=float)
-    q1 = np.asarray(end_m, dtype=float)
-    radius = np.asarray(radius_m, dtype=float)
-    rays = np.asarray(targets, dtype=float).reshape(-1, 3) - origins
-    length_m = np.sqrt((rays * rays).sum(axis=1))
-    kept_m = np.maximum(length_m - target_margin_m, 0.0)[:, None]
-    # Unit directions and s in metres along the line (Ericson's test with a = 1).
-    w = rays / np.maximum(length_m, DEGENERATE_LENGTH_SQ_M2)[:, None]
-    d2 = q1 - q0
-    e = (d2 * d2).sum(axis=1)
-    b = w @ d2.T
-    # With r = origin - q0: c = w.r, f = d2.r, rr = r.r.
-    if origins.ndim == 1:  # One shared origin: the r terms are per capsule only.
-        to_q0 = q0 - origins
-        c = np.negative(w @ to_q0.T)
-        f = -(d2 * to_q0).sum(axis=1)
-        rr = (to_q0 * to_q0).sum(axis=1)
-    else:
-        origins = origins.reshape(-1, 3)
-        c = (w * origins).sum(axis=1)[:, None] - w @ q0.T
-        f = origins @ d2.T - (d2 * q0).sum(axis=1)
-        rr = (
-            (origins * origins).sum(axis=1)[:, None]
-            - 2.0 * (origins @ q0.T)
-            + (q0 * q0).sum(axis=1)
-        )
-    # The clamped alternation of _closest_params with a = 1 and s in [0, kept length];
-    # h = c - t b gives s and the squared distance |r + s w - t d2|^2. In-place arithmetic
-    # (same operations, same order) saves temporaries on these small arrays.
-    denom = b * b
-    np.subtract(e, denom, out=denom)
-    np.maximum(denom, PARALLEL_SIN_SQ * e + TINY, out=denom)
-    s = b * f
-    s -= c * e
-    s /= denom
-    np.maximum(s, 0.0, out=s)
-    np.minimum(s, kept_m, out=s)
-    t = b * s
-    t += f
-    t /= np.maximum(e, DEGENERATE_LENGTH_SQ_M2)
-    _clamp_unit(t)
-    h = t * b
-    np.subtract(c, h, out=h)
-    np.negative(h, out=s)
-    np.maximum(s, 0.0, out=s)
-    np.minimum(s, kept_m, out=s)
-    axis_sq = t * e
-    axis_sq -= f + f
-    axis_sq *= t
-    np.add(rr, axis_sq, out=axis_sq)
-    h += h
-    h += s
-    h *= s
-    axis_sq += h
-    np.maximum(axis_sq, 0.0, out=axis_sq)
-    clearance = np.sqrt(axis_sq, out=axis_sq)
-    clearance -= radius
-    return clearance, s
+    from hri_env.distance_kernel import ray_clearances  # compiled on first use
+
+    rays = np.ascontiguousarray(targets, dtype=float).reshape(-1, 3)
+    q0 = np.ascontiguousarray(start_m, dtype=float).reshape(-1, 3)
+    clearance = np.empty((len(rays), len(q0)))
+    along = np.empty_like(clearance)
+    ray_clearances(
+        np.ascontiguousarray(origins, dtype=float).reshape(-1, 3),
+        rays,
+        q0,
+        np.ascontiguousarray(end_m, dtype=float).reshape(-1, 3),
+        _per_capsule(radius_m, len(q0)),
+        float(target_margin_m),
+        clearance,
+        along,
+    )
+    return clearance, along
+
+
+def _per_capsule(radius_m: FloatArray, count: int) -> FloatArray:
+    """(count,) radii, C-contiguous; one radius for all is repeated."""
+    radius = np.ascontiguousarray(radius_m, dtype=float).reshape(-1)
+    return radius if len(radius) == count else np.full(count, radius[0])
 
 
 def ray_capsule_hit(

@@ -288,6 +288,10 @@ class ExecutorBatch:
             )
         if ((codes < 0) | (codes > kernel.OVERRIDE)).any():
             raise ValueError(f"codes must be in 0..{kernel.OVERRIDE}, got {codes}")
+        self._queue(codes, values)
+
+    def _queue(self, codes: IntArray, values: FloatArray) -> None:
+        """:meth:`give` without its checks (for codes made here, from parsed commands)."""
         if (self.istate[:, kernel.PENDING] >= self.pending.shape[1]).any():
             grown = np.zeros((self.count, 2 * self.pending.shape[1], 3))
             grown[:, : self.pending.shape[1]] = self.pending
@@ -389,6 +393,7 @@ class SpeedExecutor:
         """Control periods of rest at each grasp."""
         self._code = np.zeros(1, dtype=np.int64)
         self._value = np.zeros(1)
+        self._requested = _code(Regime.STOP)  # ExecutorBatch starts stopped
         self._read()
 
     def reset(
@@ -409,6 +414,7 @@ class SpeedExecutor:
             ValueError: As :meth:`ExecutorBatch.reset`.
         """
         self._batch.reset(command=command, s_rad=s_rad, sdot_radps=sdot_radps)
+        self._requested = _code(parse_command(command))
         return self._read()
 
     @property
@@ -450,8 +456,12 @@ class SpeedExecutor:
         Raises:
             ValueError: for an invalid command (see :func:`parse_command`).
         """
-        self._code[0], self._value[0] = _code(parse_command(command))
-        self._batch.give(self._code, self._value)
+        requested = _code(parse_command(command))
+        if requested == self._requested:
+            return  # the latest requested (or, none pending, in force): not queued again
+        self._requested = requested
+        self._code[0], self._value[0] = requested
+        self._batch._queue(self._code, self._value)  # valid by construction
 
     def step(self) -> JointState:
         """Advance one control period and return the new state."""
