@@ -21,16 +21,22 @@ from hri_env.tolerances import DEGENERATE_LENGTH_SQ_M2, PARALLEL_SIN_SQ, TINY, T
 from hri_env.type_aliases import FloatArray
 
 
-def _clamp_unit(x: float) -> float:
-    """Clamp to [0, 1]; NaN stays NaN (an absent body part stays absent)."""
-    if x < 0.0:
-        return 0.0
-    if x > 1.0:
-        return 1.0
+def _nan_max(a: float, b: float) -> float:
+    """The larger; NaN when either is (as ``np.maximum``)."""
+    return a if a > b or a != a else b
+
+
+def _clip(x: float, low: float, high: float) -> float:
+    """``x`` within [low, high]; NaN stays NaN (an absent body part stays absent)."""
+    if x < low:
+        return low
+    if x > high:
+        return high
     return x
 
 
-_clamp = numba.njit(cache=True, inline="always")(_clamp_unit)
+_nan_max_jit = numba.njit(cache=True, inline="always")(_nan_max)
+_clip_jit = numba.njit(cache=True, inline="always")(_clip)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -81,10 +87,10 @@ def pair_distances(
                 ae = a * e
                 # For crossing lines the bound is below denom; for parallel lines (and
                 # points) any s is a valid start, and the clamped alternation finds a pair.
-                denom = max(ae - b * b, ae * PARALLEL_SIN_SQ + TINY)
-                s = _clamp((b * f - c * e) / denom)
-                t = _clamp((b * s + f) / max(e, DEGENERATE_LENGTH_SQ_M2))
-                s = _clamp((b * t - c) / max(a, DEGENERATE_LENGTH_SQ_M2))
+                denom = _nan_max_jit(ae - b * b, ae * PARALLEL_SIN_SQ + TINY)
+                s = _clip_jit((b * f - c * e) / denom, 0.0, 1.0)
+                t = _clip_jit((b * s + f) / _nan_max_jit(e, DEGENERATE_LENGTH_SQ_M2), 0.0, 1.0)
+                s = _clip_jit((b * t - c) / _nan_max_jit(a, DEGENERATE_LENGTH_SQ_M2), 0.0, 1.0)
                 ax, ay, az = p[0] + s * d1x, p[1] + s * d1y, p[2] + s * d1z
                 bx, by, bz = q[0] + t * d2x, q[1] + t * d2y, q[2] + t * d2z
                 nx, ny, nz = bx - ax, by - ay, bz - az
@@ -112,24 +118,6 @@ def pair_distances(
                 normal[cell, i, j, 0] = nx
                 normal[cell, i, j, 1] = ny
                 normal[cell, i, j, 2] = nz
-
-
-def _nan_max(a: float, b: float) -> float:
-    """The larger; NaN when either is (as ``np.maximum``)."""
-    return a if a > b or a != a else b
-
-
-def _clip(x: float, low: float, high: float) -> float:
-    """``x`` within [low, high]; NaN stays NaN."""
-    if x < low:
-        return low
-    if x > high:
-        return high
-    return x
-
-
-_nan_max_jit = numba.njit(cache=True, inline="always")(_nan_max)
-_clip_jit = numba.njit(cache=True, inline="always")(_clip)
 
 
 @numba.njit(cache=True, nogil=True)

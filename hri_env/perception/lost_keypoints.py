@@ -249,7 +249,7 @@ class LostKeypoints:
             radius = self._speeds * (t_s - self._last_s)
             own = lost & measured
             if own.any():
-                self._balls(own, self._last_m, radius, robot_m, distance, offset)
+                lost_kernel.balls(own, self._last_m, radius, robot_m, distance, offset)
             if fresh.any():
                 self._bounded_by_body(lost, fresh, robot_m, distance, offset)
             else:
@@ -260,22 +260,10 @@ class LostKeypoints:
             return WorstPoints(distance, offset, lost, self._speeds)
         radius = self._speeds * (t_s - self._last_s)
         if t_s - self._person_seen_s <= self.config.detection_time_s or self.view is None:
-            self._balls(lost, self._last_m, radius, robot_m, distance, offset)
+            lost_kernel.balls(lost, self._last_m, radius, robot_m, distance, offset)
         elif not self._unseen_cells(lost, radius, robot_m, distance, offset):
             lost[:] = False  # no unseen cell they could be on: gone (or never there)
         return WorstPoints(distance, offset, lost, self._speeds)
-
-    @staticmethod
-    def _balls(
-        rows: BoolArray,
-        centres_m: FloatArray,
-        radius_m: FloatArray,
-        robot_m: FloatArray,
-        distance: FloatArray,
-        offset: FloatArray,
-    ) -> None:
-        """Write the worst points of balls around ``centres_m`` into the ``rows``."""
-        lost_kernel.balls(rows, centres_m, radius_m, robot_m, distance, offset)
 
     def _bounded_by_body(
         self,
