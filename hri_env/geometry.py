@@ -233,11 +233,11 @@ def capsule_distances(
     distance = np.empty((cells, count_a, count_b))
     points = np.empty((3, cells, count_a, count_b, 3))
     if lead:
-        inputs = [_cells(x, lead, 2) for x in (a0, a1)] + [_cells(ra, lead, 1)]
-        inputs += [_cells(x, lead, 2) for x in (b0, b1)] + [_cells(rb, lead, 1)]
+        a0, a1, b0, b1 = (_cells(x, lead, 2) for x in (a0, a1, b0, b1))
+        ra, rb = _cells(ra, lead, 1), _cells(rb, lead, 1)
     else:  # one cell: views, no copies (the single env's path)
-        inputs = [a0[None], a1[None], ra[None], b0[None], b1[None], rb[None]]
-    pair_distances(*inputs, distance, points[0], points[1], points[2])
+        a0, a1, ra, b0, b1, rb = a0[None], a1[None], ra[None], b0[None], b1[None], rb[None]
+    pair_distances(a0, a1, ra, b0, b1, rb, distance, points[0], points[1], points[2])
     if not lead:
         return distance[0], points[0, 0], points[1, 0], points[2, 0]
     shape = (*lead, count_a, count_b)
