@@ -28,6 +28,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from hri_env.robot.path import TANGENT_TINY
 from hri_env.type_aliases import BoolArray, FloatArray, IntArray
 
 OVERRIDE = 3
@@ -47,8 +48,6 @@ _TIME_TOL_S = 1e-9
 _ON_PROFILE_REL = 1e-6
 """Relative tolerance on sdot^2 within which the executor counts as on a profile."""
 _ON_PROFILE_ABS = 1e-18
-_TINY = 1e-12
-"""|dq/ds| below which a joint does not bound the path acceleration (path._TINY)."""
 
 # PathArrays.piece columns
 _PIECE_S0, _PIECE_KAPPA, _PIECE_END, _STRAIGHT_BOUND, _STRAIGHT_STOP_RATE = range(5)
@@ -120,7 +119,7 @@ def _straight_high(tangent: FloatArray, limits: FloatArray) -> float:
     high = math.inf
     for j in range(len(tangent)):
         t = tangent[j]
-        if abs(t) > _TINY:
+        if abs(t) > TANGENT_TINY:
             high = min(high, limits[j] / abs(t))
     return high
 
@@ -132,7 +131,7 @@ def _curved_bounds(
     low, high = -math.inf, math.inf
     for j in range(len(tangent)):
         t = tangent[j]
-        if abs(t) > _TINY:
+        if abs(t) > TANGENT_TINY:
             centripetal = curvature[j] * sdot_sq
             first, second = (-limits[j] - centripetal) / t, (limits[j] - centripetal) / t
             if t < 0.0:

@@ -40,7 +40,8 @@ EeJacobian = Callable[[FloatArray], FloatArray]
 
 _MIN_SEGMENT_RAD = 1e-9
 _PARALLEL_TOL = 1e-9
-_TINY = 1e-12
+TANGENT_TINY = 1e-12
+"""|dq/ds| below which a joint does not bound the path acceleration."""
 _REVERSAL_COS = math.cos(0.75 * math.pi)
 """A turn sharper than 135 degrees is a reversal: the robot rests there instead of blending."""
 
@@ -270,11 +271,11 @@ def acceleration_bounds(
     low, high = -math.inf, math.inf
     if curvature is None:
         for t, a in zip(tangent, accel_limits, strict=True):
-            if abs(t) > _TINY:
+            if abs(t) > TANGENT_TINY:
                 high = min(high, a / abs(t))
         return -high, high
     for t, c, a in zip(tangent, curvature, accel_limits, strict=True):
-        if abs(t) > _TINY:
+        if abs(t) > TANGENT_TINY:
             centripetal = c * sdot_sq
             first, second = (-a - centripetal) / t, (a - centripetal) / t
             if t < 0.0:

@@ -49,7 +49,7 @@ TRAVEL_GRID_STEP_RAD = 0.01
 """Spacing of the link-travel table along the path (rad of s)."""
 
 _PROFILE_SLACK = 1e-6
-"""Relative tolerance the executor allows itself on a profile (motion._ON_PROFILE_REL)."""
+"""Relative tolerance the executor allows itself on a profile (its kernel's _ON_PROFILE_REL)."""
 
 
 @dataclass(frozen=True, slots=True)
