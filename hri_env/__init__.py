@@ -14,6 +14,12 @@ _ENVS: dict[str, str] = {
 }
 """Env name -> entry point; bump vN on any change that can change results."""
 
+_VECTOR_ENVS: dict[str, str] = {
+    "IiwaCell-v3": "hri_env.envs.vector_env:IiwaCellVectorEnv",
+    "IiwaCellContinuous-v3": "hri_env.envs.vector_env:IiwaCellContinuousVectorEnv",
+}
+"""Env name -> its native vector env (``gym.make_vec``'s ``"vector_entry_point"`` mode)."""
+
 ENV_IDS: tuple[str, ...] = tuple(f"hri_env/{name}" for name in _ENVS)
 """The robot's envs, discrete then continuous."""
 
@@ -31,7 +37,11 @@ OPERATOR_ENV_ID = "hri_env/IiwaCellOperator-v1"
 
 for _name, _entry_point in _ENVS.items():
     if f"hri_env/{_name}" not in gym.registry:
-        gym.register(id=f"hri_env/{_name}", entry_point=_entry_point)
+        gym.register(
+            id=f"hri_env/{_name}",
+            entry_point=_entry_point,
+            vector_entry_point=_VECTOR_ENVS[_name],
+        )
 if OPERATOR_ENV_ID not in gym.registry:
     gym.register(id=OPERATOR_ENV_ID, entry_point="hri_env.envs.operator_env:IiwaOperatorEnv")
 

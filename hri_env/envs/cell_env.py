@@ -55,7 +55,7 @@ from hri_env.observation import (
     observation_space,
 )
 from hri_env.robot.command import ActionKind, SpeedCommand, decode_action, regime_name
-from hri_env.sim.cell_sim import CellSimulation, FrameResult, SimulationConfig
+from hri_env.sim.cell_sim import CellParts, CellSimulation, FrameResult, SimulationConfig
 
 DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
 """Default truncation: this many simulated seconds per task cycle."""
@@ -82,6 +82,8 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         max_episode_time_s: Truncate after this simulated time (default: 60 s per cycle).
         render_mode: None or ``"rgb_array"`` (TinyRenderer, from the overview pose).
         render_camera: ``"overview"`` or ``"sensor"``.
+        parts: The read-only parts of another env's simulation of the same cell and
+            settings (``env.sim.parts``) to share, as a vector env's cells do; not pickled.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012 (Gymnasium convention)
@@ -102,6 +104,8 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         max_episode_time_s: float | None = None,
         render_mode: str | None = None,
         render_camera: str = "overview",
+        *,
+        parts: CellParts | None = None,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -129,7 +133,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             frame_rate_hz=frame_rate_hz,
             control_period_s=control_period_s,
         )
-        self.sim = CellSimulation(self.cell, config)
+        self.sim = CellSimulation(self.cell, config, parts=parts)
         if max_episode_time_s is None:
             max_episode_time_s = DEFAULT_TIME_LIMIT_PER_CYCLE_S * cycles
         if not (math.isfinite(max_episode_time_s) and max_episode_time_s > 0.0):
@@ -221,7 +225,14 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         """Run one perception frame with the action's speed command."""
         if self._frame is None:
             raise RuntimeError("reset() must be called before step()")
-        command = self.command_of(action)
+        return self.step_command(self.command_of(action))
+
+    def step_command(
+        self, command: SpeedCommand
+    ) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
+        """:meth:`step` with the executor command itself (a vector env's fail-safe stop)."""
+        if self._frame is None:
+            raise RuntimeError("reset() must be called before step()")
         regime = regime_name(command)
         frame = self._frame = self.sim.step(command)
         judgement = self.frame_judge.judge(frame, regime)

@@ -36,7 +36,8 @@ from hri_env.human.operator import (
 from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
 from hri_env.observation import Observation, StopData, WorstPoints, make_observation
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
-from hri_env.perception.lost_keypoints import lost_keypoints_for
+from hri_env.perception.floor_view import FloorView
+from hri_env.perception.lost_keypoints import LostConfig, LostKeypoints, lost_keypoints_for
 from hri_env.perception.sensor import KeypointSensor, SensorConfig
 from hri_env.perception.sensor_file import sensor_model
 from hri_env.perception.tracker import KeypointTracker, TrackerConfig
@@ -178,6 +179,52 @@ def sensor_camera(cell: CellSpec) -> PinholeCamera:
     )
 
 
+@dataclass(frozen=True, eq=False)
+class CellParts:
+    """The read-only parts of a cell's simulation: built once, shared by its siblings.
+
+    Attributes:
+        model: The robot model.
+        task: The pick-and-place task (its timed path and stop characterization).
+        stop_bound: The stop bound of the task's timing.
+        keypoint_links: (9, L) the capsules each robot keypoint's stop travel is taken over.
+        lost_limits: The lost-keypoint limits of the sensor.
+        floor_view: What the camera sees of the floor (None: nothing to reason over).
+    """
+
+    model: RobotModel
+    task: PickPlaceTask
+    stop_bound: StopBound
+    keypoint_links: BoolArray
+    lost_limits: LostConfig
+    floor_view: FloorView | None
+
+    @staticmethod
+    def build(
+        cell: CellSpec,
+        config: SimulationConfig,
+        model: RobotModel | None = None,
+        task: PickPlaceTask | None = None,
+    ) -> CellParts:
+        """The parts of ``cell`` under ``config`` (the model and task built when None)."""
+        model = RobotModel(cell.robot.urdf_path) if model is None else model
+        if task is None:
+            task = PickPlaceTask.from_cell(
+                cell, model, cycles=config.cycles, control_period_s=config.control_period_s
+            )
+        if task.cycles != config.cycles:
+            raise ValueError(f"task has {task.cycles} cycles, config {config.cycles}")
+        lost = lost_keypoints_for(cell, sensor_camera(cell), config.sensor_config())
+        return CellParts(
+            model=model,
+            task=task,
+            stop_bound=StopBound(task.timing, model, control_period_s=config.control_period_s),
+            keypoint_links=keypoint_links(model, cell.robot.radii_m),
+            lost_limits=lost.config,
+            floor_view=lost.view,
+        )
+
+
 class CellSimulation:
     """The cell's task, operator, sensor, tracker and ground truth, stepped per frame.
 
@@ -186,6 +233,8 @@ class CellSimulation:
         config: Run settings.
         model: A robot model to share (built from the cell's URDF when omitted).
         task: A task to share (built from the cell when omitted).
+        parts: The read-only parts of another simulation of ``cell`` under ``config``
+            (:attr:`parts`; :meth:`sibling`), instead of ``model`` and ``task``.
 
     Raises:
         ValueError: On an unknown operator or invalid settings.
@@ -198,19 +247,17 @@ class CellSimulation:
         *,
         model: RobotModel | None = None,
         task: PickPlaceTask | None = None,
+        parts: CellParts | None = None,
     ) -> None:
         self.cell = cell
         self.config = config = SimulationConfig() if config is None else config
-        self.model = RobotModel(cell.robot.urdf_path) if model is None else model
-        self.task = (
-            PickPlaceTask.from_cell(
-                cell, self.model, cycles=config.cycles, control_period_s=config.control_period_s
-            )
-            if task is None
-            else task
-        )
-        if self.task.cycles != config.cycles:
-            raise ValueError(f"task has {self.task.cycles} cycles, config {config.cycles}")
+        if parts is None:
+            parts = CellParts.build(cell, config, model, task)
+        elif model is not None or task is not None:
+            raise ValueError("pass either parts or model and task, not both")
+        self.parts = parts
+        self.model = parts.model
+        self.task = parts.task
         self.executor = self.task.make_executor(
             control_period_s=config.control_period_s,
             planning_time_s=cell.timing.planning_time_s,
@@ -219,18 +266,18 @@ class CellSimulation:
         self._operators: dict[str, Operator] = {str(config.operator): self.operator}
         self.sensor = KeypointSensor(config.sensor_config(), sensor_camera(cell))
         self.tracker = KeypointTracker(TrackerConfig())
-        self.lost_keypoints = lost_keypoints_for(cell, sensor_camera(cell), config.sensor_config())
+        self.lost_keypoints = LostKeypoints(
+            parts.lost_limits, parts.floor_view, cell.layout.floor_z_m
+        )
         self.body = BodyModel(1.75)
         self.ground_truth = GroundTruth(
             self.model, BodyModel.names, BodyModel.regions, fixtures=(Fixture.table(cell),)
         )
-        self.stop_bound = StopBound(
-            self.task.timing, self.model, control_period_s=config.control_period_s
-        )
+        self.stop_bound = parts.stop_bound
         self._follow_time_s = (
             config.reaction_time_s + self.executor.planning_time_s + cell.timing.reaction_jitter_s
         )
-        self.keypoint_links = keypoint_links(self.model, cell.robot.radii_m)
+        self.keypoint_links = parts.keypoint_links
         """(9, L) the capsules each robot keypoint's stop travel is taken over."""
         self._t_s = 0.0
         self._newest_capture_s = 0.0
@@ -239,6 +286,14 @@ class CellSimulation:
         self._last: FrameResult | None = None
         self._ahead: dict[float, tuple[FloatArray, CapsuleSet]] = {}
         self._reactive = reacts_to_robot(self.operator)
+
+    def sibling(self) -> CellSimulation:
+        """A new simulation of the same cell and configuration, sharing :attr:`parts`.
+
+        What a batch of cells builds once per cell: only the per-episode state (executor,
+        operator, sensor, tracker, ground truth) is new.
+        """
+        return CellSimulation(self.cell, self.config, parts=self.parts)
 
     def set_operator(self, operator: Operator | str | Path) -> None:
         """Use ``operator`` from the next reset on.

@@ -1,0 +1,302 @@
+"""The native vector envs of the cell: N cells stepped together, one action row each.
+
+``gym.make_vec("hri_env/IiwaCell-v3", num_envs=N, vectorization_mode="vector_entry_point")``
+returns :class:`IiwaCellVectorEnv` (``IiwaCellContinuous-v3``:
+:class:`IiwaCellContinuousVectorEnv`). Cell i is the single env of the same id: with
+``reset(seed=s)`` it is seeded with s + i (as Gymnasium's vector envs do) and runs the
+episode the single env runs with seed s + i, to the last digit. The cells share the
+simulation's read-only parts (robot model, task, stop bound, floor view), so a cell costs
+its per-episode state only.
+
+Autoreset follows Gymnasium's ``autoreset_mode`` (``metadata["autoreset_mode"]``):
+next-step (the default: the step after a cell's episode ended resets it and returns the
+first observation, reward 0), same-step (the ending step returns the new episode's first
+observation, the last one in ``infos["final_obs"]`` and its info in
+``infos["final_info"]``) or disabled (``reset(options={"reset_mask": mask})``).
+``infos`` holds each single-env key as an array over the cells with its mask ``_key``.
+
+Bad actions: an array of another shape, or of floats for the discrete env, is a
+ValueError naming the expected one; an action that is no command (out of range, NaN)
+stops its cell only (the executor's fail-safe stop, as a sensor fault does), which
+``infos["invalid_action"]`` says, and ``infos["invalid_actions"]`` counts per episode.
+
+Example:
+    >>> import gymnasium as gym
+    >>> import numpy as np
+    >>> import hri_env
+    >>> envs = gym.make_vec("hri_env/IiwaCell-v3", num_envs=3, cycles=1, sensor="perfect",
+    ...                     vectorization_mode="vector_entry_point")
+    >>> obs, infos = envs.reset(seed=0)
+    >>> obs["distances_m"].shape  # a row per cell
+    (3, 108)
+    >>> obs, reward, terminated, truncated, infos = envs.step(np.array([2, 7, 1]))
+    >>> infos["invalid_action"].tolist(), infos["regime"].tolist()
+    ([False, True, False], ['full', 'stop', 'reduced'])
+    >>> envs.close()
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from copy import deepcopy
+from typing import Any, cast
+
+import numpy as np
+from gymnasium.spaces import Discrete
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
+
+from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv
+from hri_env.observation import Observation
+from hri_env.robot.command import Regime, SpeedCommand
+from hri_env.type_aliases import BoolArray, FloatArray
+
+StepResult = tuple[dict[str, Any], FloatArray, BoolArray, BoolArray, dict[str, Any]]
+"""Observations, rewards, terminations, truncations and infos of every cell."""
+
+
+class IiwaCellVectorEnv(VectorEnv):
+    """N cells of :class:`~hri_env.envs.cell_env.IiwaCellEnv`, actions ``(N,)`` integers.
+
+    Args:
+        num_envs: Number of cells N (>= 1).
+        autoreset_mode: An :class:`~gymnasium.vector.AutoresetMode` or its value
+            (``"NextStep"``, ``"SameStep"``, ``"Disabled"``).
+        copy: Return copies of the observations (else arrays that the next step
+            overwrites, as Gymnasium's ``SyncVectorEnv(copy=False)``).
+        **env_kwargs: The single env's arguments (``cycles``, ``operator``, ``sensor``, ...),
+            the same for every cell.
+
+    Raises:
+        ValueError: On a bad ``num_envs`` or ``autoreset_mode``, or the single env's errors.
+    """
+
+    env_class: type[IiwaCellEnv] = IiwaCellEnv
+    """The single env each cell is."""
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        copy: bool = True,
+        **env_kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            modes = ", ".join(repr(mode.value) for mode in AutoresetMode)
+            message = f"autoreset_mode must be one of {modes}, got {autoreset_mode!r}"
+            raise ValueError(message) from None
+        first = self.env_class(**env_kwargs)
+        parts = first.sim.parts
+        self.envs: list[IiwaCellEnv] = [first] + [
+            self.env_class(**env_kwargs, parts=parts) for _ in range(num_envs - 1)
+        ]
+        self.num_envs = num_envs
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.metadata = {**first.metadata, "autoreset_mode": self.autoreset_mode}
+        self.render_mode = first.render_mode
+        self._observations = cast(
+            "dict[str, Any]", create_empty_array(self.single_observation_space, num_envs)
+        )
+        self._cell_obs: list[Observation] = [{} for _ in range(num_envs)]
+        self._rewards = np.zeros(num_envs)
+        self._terminations = np.zeros(num_envs, dtype=np.bool_)
+        self._truncations = np.zeros(num_envs, dtype=np.bool_)
+        self._autoreset = np.zeros(num_envs, dtype=np.bool_)
+        self._invalid_actions = np.zeros(num_envs, dtype=np.int64)
+        self._started = False
+        self.copy = copy
+
+    # ------------------------------------------------------------------ episodes
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Reset every cell, or those of ``options["reset_mask"]``.
+
+        Args:
+            seed: None, an int s (cell i gets s + i) or one seed (or None) per cell.
+            options: The single env's reset options (``operator``), given to each reset
+                cell, and ``reset_mask``: an (N,) bool array of the cells to reset.
+
+        Raises:
+            ValueError: On a seed list of another length or a bad ``reset_mask``.
+        """
+        seeds = self._seeds(seed)
+        options = dict(options or {})
+        mask = self._reset_mask(options.pop("reset_mask", None))
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask).tolist():
+            self._cell_obs[i], info = self.envs[i].reset(seed=seeds[i], options=options)
+            infos = self._add_info(infos, self._fresh(i, info), i)
+        self._terminations[mask] = self._truncations[mask] = self._autoreset[mask] = False
+        self._started = True
+        return self._batched_observations(), infos
+
+    def step(self, actions: Any) -> StepResult:
+        """Step every cell with its row of ``actions``; see the module docstring.
+
+        Raises:
+            RuntimeError: Before :meth:`reset`.
+            ValueError: On an action array of another shape or kind (the expected one named).
+        """
+        if not self._started:
+            raise RuntimeError("reset() must be called before step()")
+        commands, invalid = self._commands(actions)
+        if self.autoreset_mode is AutoresetMode.DISABLED and self._autoreset.any():
+            ended = ", ".join(map(str, np.flatnonzero(self._autoreset)))
+            raise RuntimeError(
+                f"the episodes of cells {ended} ended: reset them "
+                "(options={'reset_mask': ...}) first"
+            )
+        infos: dict[str, Any] = {}
+        for i, env in enumerate(self.envs):
+            if self._autoreset[i]:
+                self._cell_obs[i], info = env.reset()
+                info = self._fresh(i, info)
+                self._rewards[i] = 0.0
+                self._terminations[i] = self._truncations[i] = False
+            else:
+                self._invalid_actions[i] += invalid[i]
+                (
+                    self._cell_obs[i],
+                    self._rewards[i],
+                    self._terminations[i],
+                    self._truncations[i],
+                    info,
+                ) = env.step_command(commands[i])
+                info["invalid_action"] = bool(invalid[i])
+                info["invalid_actions"] = int(self._invalid_actions[i])
+                if self.autoreset_mode is AutoresetMode.SAME_STEP and (
+                    self._terminations[i] or self._truncations[i]
+                ):
+                    final = {"final_obs": self._cell_obs[i], "final_info": info}
+                    infos = self._add_info(infos, final, i)
+                    self._cell_obs[i], info = env.reset()
+                    info = self._fresh(i, info)
+            infos = self._add_info(infos, info, i)
+        self._autoreset = self._terminations | self._truncations
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            self._autoreset[:] = False
+        return (
+            self._batched_observations(),
+            self._rewards.copy(),
+            self._terminations.copy(),
+            self._truncations.copy(),
+            infos,
+        )
+
+    def _batched_observations(self) -> dict[str, Any]:
+        """The cells' observations stacked (copied unless ``copy`` is off)."""
+        self._observations = cast(
+            "dict[str, Any]",
+            concatenate(self.single_observation_space, self._cell_obs, self._observations),
+        )
+        return deepcopy(self._observations) if self.copy else self._observations
+
+    def _fresh(self, cell: int, info: dict[str, Any]) -> dict[str, Any]:
+        """A reset cell's info, its invalid-action count restarted."""
+        self._invalid_actions[cell] = 0
+        return {**info, "invalid_action": False, "invalid_actions": 0}
+
+    def _seeds(self, seed: int | Sequence[int | None] | None) -> list[int | None]:
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, int | np.integer):
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed must be one per cell ({self.num_envs}), got {len(seeds)}")
+        return seeds
+
+    def _reset_mask(self, mask: Any) -> BoolArray:
+        if mask is None:
+            return np.ones(self.num_envs, dtype=np.bool_)
+        if (
+            not isinstance(mask, np.ndarray)
+            or mask.shape != (self.num_envs,)
+            or mask.dtype != np.bool_
+        ):
+            raise ValueError(
+                f"options['reset_mask'] must be a ({self.num_envs},) bool array, got {mask!r}"
+            )
+        if not self._started and not mask.all():
+            raise ValueError("the first reset must reset every cell (no reset_mask)")
+        return mask
+
+    # ------------------------------------------------------------------- actions
+
+    def _commands(self, actions: Any) -> tuple[list[SpeedCommand], BoolArray]:
+        """Each cell's command, and which actions were no command (stopped instead)."""
+        array = np.asarray(actions)
+        shape = self.action_space.shape
+        integral = isinstance(self.single_action_space, Discrete)
+        kind_ok = array.dtype.kind in "iu" if integral else array.dtype.kind == "f"
+        if array.shape != shape or not kind_ok:
+            expected = "integers" if integral else "floats"
+            raise ValueError(
+                f"actions must be an array of shape {shape} of {expected} (one row per cell), "
+                f"got shape {array.shape} dtype {array.dtype}"
+            )
+        commands: list[SpeedCommand] = []
+        invalid = np.zeros(self.num_envs, dtype=np.bool_)
+        for i, (env, action) in enumerate(zip(self.envs, array, strict=True)):
+            try:
+                commands.append(env.command_of(action))
+            except ValueError:
+                commands.append(Regime.STOP)
+                invalid[i] = True
+        return commands, invalid
+
+    # ------------------------------------------------------------- cell access
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """Each cell's attribute ``name`` (of its single env)."""
+        return tuple(getattr(env, name) for env in self.envs)
+
+    def set_attr(self, name: str, values: Any | Sequence[Any]) -> None:
+        """Set each cell's attribute ``name``: one value for all, or a sequence of N."""
+        if not isinstance(values, list | tuple):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"values must be one per cell ({self.num_envs}), got {len(values)}")
+        for env, value in zip(self.envs, values, strict=True):
+            setattr(env, name, value)
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Call each cell's method ``name`` (or read its attribute); the results."""
+        results = []
+        for env in self.envs:
+            member = getattr(env, name)
+            results.append(member(*args, **kwargs) if callable(member) else member)
+        return tuple(results)
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """Each cell's RGB image (``render_mode="rgb_array"``), else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        return tuple(image for image in self.call("render") if image is not None)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close every cell."""
+        for env in self.envs:
+            env.close()
+
+
+class IiwaCellContinuousVectorEnv(IiwaCellVectorEnv):
+    """N cells of :class:`~hri_env.envs.cell_env.IiwaCellContinuousEnv`: actions ``(N, 1)``."""
+
+    env_class = IiwaCellContinuousEnv
+
+
+__all__ = ["IiwaCellContinuousVectorEnv", "IiwaCellVectorEnv"]
