@@ -90,3 +90,30 @@ def test_unknown_operator_exits_2_before_timing(capsys):
     captured = capsys.readouterr()
     assert captured.out == ""
     assert captured.err.startswith("hri-env speed: error: unknown operator 'bob'")
+
+
+def test_vector_env_rows_per_number_of_cells(capsys):
+    args = parse(
+        "--cycles", "1", "--repeats", "1", "--num-envs", "1,3", "--vector-steps", "5", "--json"
+    )
+    assert speed.run(args) == 0
+    data = json.loads(capsys.readouterr().out)
+    vector = data["vector_env"]
+    assert (vector["env_id"], vector["policy"]) == ("hri_env/IiwaCell-v3", "scenario4")
+    assert [row["num_envs"] for row in vector["runs"]] == [1, 3]
+    for row in vector["runs"]:
+        (wall_s,) = row["wall_s"]
+        assert row["steps"] == 5
+        assert row["steps_per_s"] == pytest.approx(row["num_envs"] * 5 / wall_s)
+        assert row["relative_to_env"] == pytest.approx(
+            row["steps_per_s"] / data["env"]["steps_per_s"]
+        )
+        assert row["real_time_factor"] == pytest.approx(row["steps_per_s"] / 30.0)
+        assert row["resident_mb_per_cell"] >= 0.0 and row["construction_s"] > 0.0
+
+
+@pytest.mark.parametrize("text", ["0", "1,,4", "a", "-3"])
+def test_num_envs_must_be_counts(text, capsys):
+    with pytest.raises(SystemExit):
+        parse("--num-envs", text)
+    assert "integers >= 1 such as 1,16,64" in capsys.readouterr().err

@@ -12,7 +12,12 @@ which on a loaded machine can make it share the busy one.
 - baseline: the same with operator "none" and the perfect sensor, the cheapest
   configuration; the simulation's real-time factor is also given relative to it;
 - env: ``gymnasium.make("hri_env/IiwaCell-v3")`` with the same settings driven by the
-  scenario4 rule policy (observation, policy and judge included): steps per wall second.
+  scenario4 rule policy (observation, policy and judge included): steps per wall second;
+- vector env (``--num-envs 1,16,64``): the native vector env
+  (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) of each N cells driven
+  by a :class:`~hri_env.policies.batch.PolicyBatch` of scenario4 for ``--vector-steps``
+  steps: cell steps per wall second, the ratio to the env's figure of this run, the real
+  time factor of all cells together, and the resident memory each cell adds.
 
 With --profile FILE, one simulation run is profiled with cProfile (FILE gets the raw
 stats, readable with ``pstats``) and the top 15 functions by cumulative and by own time
@@ -34,15 +39,18 @@ import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+from tqdm import tqdm
 
 from hri_env.cell import CellSpec, load_cell
 from hri_env.commands.arguments import add_scene_arguments, positive_int
 from hri_env.config import ConfigError
 from hri_env.policies import load
+from hri_env.policies.batch import PolicyBatch
 from hri_env.robot.command import Regime
 
 if TYPE_CHECKING:
@@ -64,6 +72,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_scene_arguments(parser)
     parser.add_argument(
+        "--num-envs",
+        type=count_list,
+        metavar="N,...",
+        help="also time the native vector env at each number of cells (e.g. 1,16,64,256)",
+    )
+    parser.add_argument(
+        "--vector-steps",
+        type=positive_int,
+        default=60,
+        help="steps of each vector env run (default: 60, 2 s of every cell)",
+    )
+    parser.add_argument(
         "--profile",
         metavar="FILE",
         help=f"cProfile one simulation run into FILE and print its top {PROFILE_TOP} functions",
@@ -74,6 +94,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="pin the process to one CPU (on a loaded machine that CPU may be the busy one)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def count_list(text: str) -> tuple[int, ...]:
+    """An argparse ``type``: comma-separated integers >= 1 (``1,16,64``)."""
+    parts = [part.strip() for part in text.split(",")]
+    if not all(part.isdigit() and int(part) >= 1 for part in parts):
+        raise argparse.ArgumentTypeError(f"must be integers >= 1 such as 1,16,64, got '{text}'")
+    return tuple(int(part) for part in parts)
+
+
+def resident_mb() -> float:
+    """This process's resident memory now (MB); its peak where /proc is not there."""
+    try:
+        pages = int(Path("/proc/self/statm").read_text().split()[1])
+    except (OSError, IndexError, ValueError):
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
 @dataclass(frozen=True)
@@ -154,6 +193,92 @@ def time_env(cell: CellSpec, cycles: int, operator: str, sensor: str, seed: int 
         return Timing(float(info["time_s"]), time.perf_counter() - start, steps)
     finally:
         env.close()
+
+
+@dataclass(frozen=True)
+class VectorTiming:
+    """One timed vector env run.
+
+    Attributes:
+        timing: Simulated time of all cells together, wall time, and cell steps.
+        construction_s: Building the vector env and the policy batch.
+        resident_mb_per_cell: Resident memory the run added, per cell.
+    """
+
+    timing: Timing
+    construction_s: float
+    resident_mb_per_cell: float
+
+
+def time_vector_env(
+    cell: CellSpec, num_envs: int, steps: int, cycles: int, operator: str, sensor: str
+) -> VectorTiming:
+    """Step a vector env of ``num_envs`` cells ``steps`` times under scenario4 batches."""
+    before_mb = resident_mb()
+    start = time.perf_counter()
+    envs = gym.make_vec(
+        ENV_ID,
+        num_envs=num_envs,
+        vectorization_mode="vector_entry_point",
+        cell=cell,
+        cycles=cycles,
+        operator=operator,
+        sensor=sensor,
+    )
+    policies = PolicyBatch(load(ENV_POLICY, cell), num_envs)
+    built = time.perf_counter()
+    try:
+        obs, _ = envs.reset(seed=0)
+        policies.reset(seed=0)
+        ended = np.zeros(num_envs, dtype=np.bool_)
+        for _ in range(steps):
+            obs, _, terminated, truncated, _ = envs.step(policies.act(obs))
+            policies.reset(np.flatnonzero(ended))  # next-step autoreset restarted these
+            ended = terminated | truncated
+        wall_s = time.perf_counter() - built
+        added_mb = resident_mb() - before_mb
+    finally:
+        envs.close()
+    period_s = 1.0 / float(envs.metadata["render_fps"])
+    return VectorTiming(
+        Timing(num_envs * steps * period_s, wall_s, num_envs * steps),
+        built - start,
+        max(added_mb, 0.0) / num_envs,
+    )
+
+
+def measure_vector(
+    cell: CellSpec,
+    counts: tuple[int, ...],
+    steps: int,
+    repeats: int,
+    cycles: int,
+    operator: str,
+    sensor: str,
+    env_steps_per_s: float,
+) -> list[dict[str, Any]]:
+    """The vector env's figures at each N (medians over ``repeats``), against the env's."""
+    rows = []
+    for num_envs in tqdm(counts, desc="vector env", unit="N", disable=None, leave=False):
+        runs = [
+            time_vector_env(cell, num_envs, steps, cycles, operator, sensor) for _ in range(repeats)
+        ]
+        rate = statistics.median(r.timing.steps / r.timing.wall_s for r in runs)
+        rows.append(
+            {
+                "num_envs": num_envs,
+                "steps": steps,
+                "steps_per_s": rate,
+                "relative_to_env": rate / env_steps_per_s,
+                "real_time_factor": statistics.median(
+                    r.timing.simulated_s / r.timing.wall_s for r in runs
+                ),
+                "resident_mb_per_cell": statistics.median(r.resident_mb_per_cell for r in runs),
+                "construction_s": statistics.median(r.construction_s for r in runs),
+                "wall_s": [r.timing.wall_s for r in runs],
+            }
+        )
+    return rows
 
 
 def _median(timings: list[Timing]) -> dict[str, Any]:
@@ -243,6 +368,21 @@ def run(args: argparse.Namespace) -> int:
             },
             **measure(cell, args.cycles, args.repeats, args.operator, args.sensor),
         }
+        if args.num_envs:
+            data["vector_env"] = {
+                "env_id": ENV_ID,
+                "policy": ENV_POLICY,
+                "runs": measure_vector(
+                    cell,
+                    args.num_envs,
+                    args.vector_steps,
+                    args.repeats,
+                    args.cycles,
+                    args.operator,
+                    args.sensor,
+                    data["env"]["steps_per_s"],
+                ),
+            }
     if args.profile:
         try:
             text = profile(cell, config, args.profile)
@@ -273,6 +413,21 @@ def render(data: dict[str, Any]) -> str:
         f"{env['real_time_factor']:.1f}x real time ({env['steps']} steps, "
         f"{env['simulated_s']:.1f} s simulated)",
     ]
+    if "vector_env" in data:
+        vector = data["vector_env"]
+        lines.append(
+            f"vector env {vector['env_id']} + {vector['policy']} batches, one process "
+            f"({vector['runs'][0]['steps']} steps per cell):"
+        )
+        lines.append(
+            f"{'N':>6} {'steps/s':>9} {'x env':>7} {'real time':>10} {'MB/cell':>8} {'build s':>8}"
+        )
+        for row in vector["runs"]:
+            lines.append(
+                f"{row['num_envs']:>6} {row['steps_per_s']:>9.0f} {row['relative_to_env']:>7.2f}"
+                f" {row['real_time_factor']:>9.1f}x {row['resident_mb_per_cell']:>8.2f}"
+                f" {row['construction_s']:>8.2f}"
+            )
     if "profile" in data:
         lines.append(f"wrote profile {data['profile']}")
     return "\n".join(lines) + "\n"
