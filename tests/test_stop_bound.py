@@ -137,3 +137,51 @@ def test_stop_data_is_travel_per_level_exactly(task, bound, robot_model):
                 np.testing.assert_array_equal(data.travel_m[k], by_keypoint)
             checked += 1
     assert checked > 500
+
+
+def test_stop_data_of_many_states_is_each_state_alone(task, bound, robot_model):
+    from hri_env.robot.motion import SpeedExecutor
+    from hri_env.robot.stop_bound import keypoint_links
+
+    links = keypoint_links(robot_model, load_cell().robot.radii_m)
+    executor = SpeedExecutor(task.timing, control_period_s=0.005, passes=2)
+    states = []
+    for step in range(900):
+        executor.set_command(Regime.STOP if step % 300 > 240 else Regime.FULL)
+        states.append(executor.step())
+    states = states[::9]
+    times, travel = bound.stop_data_many(
+        np.array([s.s_rad for s in states]), np.array([s.sdot_radps for s in states]), 0.06, links
+    )
+    assert times.shape == (len(states), 11) and travel.shape == (len(states), 11, 9)
+    for n, state in enumerate(states):
+        alone = bound.stop_data(state, 0.06, links)
+        np.testing.assert_array_equal(times[n], alone.time_s)
+        np.testing.assert_array_equal(travel[n], alone.travel_m)
+
+
+@pytest.mark.parametrize(
+    ("s_rad", "follow_s", "message"),
+    [
+        ([0.5, -0.1], 0.06, "state.s_rad must be in"),
+        ([0.5, np.nan], 0.06, "state.s_rad must be in"),
+        ([0.5], -1.0, "follow_time_s must be finite and >= 0"),
+    ],
+)
+def test_stop_data_of_many_states_rejects_bad_input(bound, s_rad, follow_s, message):
+    links = np.ones((9, 8), dtype=bool)
+    with pytest.raises(ValueError, match=message):
+        bound.stop_data_many(np.array(s_rad), np.zeros(len(s_rad)), follow_s, links)
+    with pytest.raises(ValueError, match=r"must be \(N,\)"):
+        bound.stop_data_many(np.zeros(2), np.zeros(3), 0.06, links)
+
+
+def test_the_sparse_tables_answer_every_slice():
+    from hri_env.robot.stop_bound_kernel import range_max, range_min, sparse_table
+
+    values = np.random.default_rng(3).normal(size=37)
+    high, low = sparse_table(values, np.maximum), sparse_table(values, np.minimum)
+    for start in range(37):
+        for stop in range(start + 1, 40):  # a stop past the end is clipped
+            assert range_max(high, start, stop) == values[start:stop].max()
+            assert range_min(low, start, stop) == values[start:stop].min()

@@ -85,7 +85,8 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def _bisect_right(values: FloatArray, x: float) -> int:
+def bisect_right(values: FloatArray, x: float) -> int:
+    """The first index whose value is > x (Python's ``bisect.bisect_right``)."""
     low, high = 0, len(values)
     while low < high:
         middle = (low + high) // 2
@@ -99,7 +100,7 @@ def _bisect_right(values: FloatArray, x: float) -> int:
 @_jit
 def _grid_cell(curves: FloatArray, s: float) -> int:
     grid = curves[_GRID]
-    return min(max(_bisect_right(grid, s) - 1, 0), len(grid) - 2)
+    return min(max(bisect_right(grid, s) - 1, 0), len(grid) - 2)
 
 
 @_jit
@@ -168,7 +169,7 @@ def _point(path: PathArrays, s: float, piece: int, out: FloatArray) -> bool:
 def _evaluate(path: PathArrays, fstate: FloatArray, istate: IntArray, vectors: FloatArray) -> None:
     """The derived state of one cell (its rows) after a change of s or sdot."""
     s, v = fstate[S], fstate[SDOT]
-    piece = min(max(_bisect_right(path.piece[:, _PIECE_S0], s) - 1, 0), len(path.piece) - 1)
+    piece = min(max(bisect_right(path.piece[:, _PIECE_S0], s) - 1, 0), len(path.piece) - 1)
     istate[PIECE] = piece
     istate[ARC] = 1 if _point(path, s, piece, vectors) else 0
     for j in range(vectors.shape[1]):
@@ -322,7 +323,7 @@ def _step_cell(
         return
     s, v = fstate[S], fstate[SDOT]
     rest = path.rest
-    rest_index = _bisect_right(rest, s)
+    rest_index = bisect_right(rest, s)
     if rest_index == len(rest):
         _at_end(path, fstate, istate)
         _evaluate(path, fstate, istate, vectors)

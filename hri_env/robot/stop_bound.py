@@ -30,7 +30,6 @@ path bounds how much closer the link can get to anything.
 from __future__ import annotations
 
 import math
-from bisect import bisect_left, bisect_right
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -38,18 +37,16 @@ import numpy as np
 
 from hri_env.geometry import point_segment_distance
 from hri_env.observation import OVERRIDE_LEVELS, StopData
+from hri_env.robot import stop_bound_kernel as kernel
 from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.path import PathTiming, acceleration_bounds
 from hri_env.robot.sweep import axis_distances, link_sweep_radii
-from hri_env.type_aliases import BoolArray, FloatArray
+from hri_env.type_aliases import BoolArray, FloatArray, IntArray
 
 TRAVEL_GRID_STEP_RAD = 0.01
 """Spacing of the link-travel table along the path (rad of s)."""
-
-_PROFILE_SLACK = 1e-6
-"""Relative tolerance the executor allows itself on a profile (its kernel's _ON_PROFILE_REL)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,6 +66,10 @@ class StopTravel:
     stop_time_s: float
     end_s_rad: float
     link_travel_m: FloatArray
+
+
+_REST = JointState(0.0, np.zeros(0), np.zeros(0), 0.0, 0.0, 0.0, 0.0, 0)
+"""A robot at rest at the path's start (what the kernel's warm-up calls ask about)."""
 
 
 class StopBound:
@@ -107,65 +108,47 @@ class StopBound:
         full_sq = timing.full.sdot_sq
         reduced_sq = timing.reduced.sdot_sq
         # Two laps, so that a stretch starting near the end of a pass needs no wrap logic.
-        self._grid = np.concatenate((grid, grid[1:] + path.length))
-        self._grid_list: list[float] = self._grid.tolist()
-        self._last_cell = len(self._grid_list) - 2
-        self._full_sq = np.concatenate((full_sq, full_sq[1:]))
-        self._reduced_sq = np.concatenate((reduced_sq, reduced_sq[1:]))
-        self._full_max = RangeExtremum(self._full_sq, np.maximum)
-        self._reduced_max = RangeExtremum(self._reduced_sq, np.maximum)
+        two_laps_grid = np.concatenate((grid, grid[1:] + path.length))
+        two_laps_full_sq = np.concatenate((full_sq, full_sq[1:]))
         speed = np.sqrt(full_sq)
         pair = speed[:-1] + speed[1:]
         cell_time = np.where(pair > 0.0, 2.0 * np.diff(grid) / np.where(pair > 0, pair, 1.0), 0.0)
         tau = np.concatenate(([0.0], np.cumsum(cell_time)))
         self._lap_time_s = float(tau[-1])
-        self._tau = np.concatenate((tau, tau[1:] + tau[-1]))
-        """Cumulative time riding the full-speed profile (finite: it leaves rest points)."""
-        self._tau_list: list[float] = self._tau.tolist()
-        self._speed_list: list[float] = np.sqrt(self._full_sq).tolist()
-        self._full_sq_list: list[float] = self._full_sq.tolist()
         decel = _stop_deceleration(timing)
         cell_decel = np.minimum(decel[:-1], decel[1:])
-        self._cell_decel = np.concatenate((cell_decel, cell_decel))
-        self._decel_min = RangeExtremum(self._cell_decel, np.minimum)
         self._min_decel = float(cell_decel.min())
         travel_grid, travel = _link_travel_table(timing, model, travel_grid_step_rad)
-        self._travel_grid_list: list[float] = travel_grid.tolist()
-        self._travel_columns = np.ascontiguousarray(travel.T)
-        """(M, L) cumulative link travel bound at each coarse grid point."""
+        self._arrays = kernel.BoundArrays(
+            grid=two_laps_grid,
+            # Cumulative time riding the full-speed profile (finite: it leaves rest points).
+            tau=np.concatenate((tau, tau[1:] + tau[-1])),
+            speed=np.sqrt(two_laps_full_sq),
+            full_max=kernel.sparse_table(two_laps_full_sq, np.maximum),
+            reduced_max=kernel.sparse_table(
+                np.concatenate((reduced_sq, reduced_sq[1:])), np.maximum
+            ),
+            decel_min=kernel.sparse_table(np.concatenate((cell_decel, cell_decel)), np.minimum),
+            travel_grid=travel_grid,
+            travel=np.ascontiguousarray(travel.T),
+            scalars=np.array([self.control_period_s, self._min_decel]),
+        )
+        self._levels = np.array(OVERRIDE_LEVELS, dtype=np.float64)
+        # Compile (or load from the cache) every call now: a decision of the deploy loop
+        # must never wait on the compiler.
+        self.travel_under_cap(_REST, 0.0, 0.0)
+        self.link_travel_m(0.0, 0.0)
+        self.full_profile_time_s(0.0)
+        self._stop_data(np.zeros(1), np.zeros(1), 0.0, np.ones((1, travel.shape[0]), np.bool_))
 
     @property
     def min_deceleration_radps2(self) -> float:
         """The smallest path deceleration of a stop anywhere on the path."""
         return self._min_decel
 
-    def _index(self, s: float) -> int:
-        """Cell of the two-lap grid holding ``s``."""
-        return min(max(bisect_right(self._grid_list, s) - 1, 0), self._last_cell)
-
     def full_profile_time_s(self, s: float) -> float:
         """Cumulative full-profile time at ``s``: exact, sdot^2 being linear in each cell."""
-        i = self._index(s)
-        grid, tau, speed = self._grid_list, self._tau_list, self._speed_list
-        ds = s - grid[i]
-        if ds <= 0.0:
-            return tau[i]
-        v_sq = speed[i] ** 2 + (speed[i + 1] ** 2 - speed[i] ** 2) * ds / (grid[i + 1] - grid[i])
-        pair = speed[i] + math.sqrt(max(v_sq, 0.0))
-        return tau[i] + (2.0 * ds / pair if pair > 0.0 else 0.0)
-
-    def _s_at_time(self, t: float) -> float:
-        """Inverse of :meth:`full_profile_time_s`: s_i + v_i dt + a dt^2 / 2 in the cell."""
-        tau, grid, speed = self._tau_list, self._grid_list, self._speed_list
-        i = min(max(bisect_right(tau, t) - 1, 0), self._last_cell)
-        dt = min(max(t - tau[i], 0.0), tau[i + 1] - tau[i])
-        width = grid[i + 1] - grid[i]
-        accel = (speed[i + 1] ** 2 - speed[i] ** 2) / (2.0 * width)
-        return min(grid[i] + speed[i] * dt + 0.5 * accel * dt * dt, grid[i + 1])
-
-    def _window_max(self, values: RangeExtremum, s_from: float, s_to: float) -> float:
-        """Largest grid value over the cells covering [s_from, s_to] (linear in between)."""
-        return values.over(self._index(s_from), self._index(s_to) + 2)
+        return kernel.full_profile_time(self._arrays, s)
 
     def travel(
         self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
@@ -193,9 +176,7 @@ class StopBound:
         compares their cap with it and re-bounds with :meth:`travel_under_cap` only when
         it is larger.
         """
-        s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
-        cap_sq = self._speed_cap_sq(state, commands, s0, s1_profile)
-        return self._capped_travel(s0, follow, s1_profile, cap_sq), cap_sq
+        return self._travel(state, commands, follow_time_s, 0.0)
 
     def speed_cap_sq(
         self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
@@ -206,76 +187,44 @@ class StopBound:
         it can reach: :meth:`travel` is :meth:`travel_under_cap` of it, and a larger cap
         never gives a smaller bound (so a caller can tell whether more commands matter).
         """
-        s0, _, s1_profile = self._follow_phase(state, follow_time_s)
-        return self._speed_cap_sq(state, commands, s0, s1_profile)
+        return self._travel(state, commands, follow_time_s, 0.0)[1]
 
     def travel_under_cap(
         self, state: JointState, cap_sq: float, follow_time_s: float
     ) -> StopTravel:
         """:meth:`travel` for a speed cap from :meth:`speed_cap_sq` (of any commands)."""
-        s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
-        return self._capped_travel(s0, follow, s1_profile, max(cap_sq, state.sdot_radps**2))
+        return self._travel(state, (), follow_time_s, cap_sq)[0]
 
-    def _speed_cap_sq(
+    def _travel(
         self,
         state: JointState,
         commands: Iterable[SpeedCommand],
-        s0: float,
-        s1_profile: float,
-    ) -> float:
-        v0 = state.sdot_radps
-        cap_sq = v0 * v0
-        for command in commands:
-            cap_sq = max(cap_sq, self._command_max_sq(command, s0, s1_profile))
-        return cap_sq
+        follow_time_s: float,
+        cap_floor_sq: float,
+    ) -> tuple[StopTravel, float]:
+        self._check_follow(follow_time_s)
+        self._check_s(state.s_rad)
+        codes, values = _command_codes(commands)
+        time_s, stop_s, end, low, high, cap_sq = kernel.travel(
+            self._arrays,
+            state.s_rad,
+            state.sdot_radps,
+            float(follow_time_s),
+            codes,
+            values,
+            float(cap_floor_sq),
+        )
+        link_travel = self._arrays.travel[high] - self._arrays.travel[low]
+        return StopTravel(time_s, stop_s, end, link_travel), cap_sq
 
-    def _follow_phase(self, state: JointState, follow_time_s: float) -> tuple[float, float, float]:
-        """The follow phase: ``(s0, follow, s1_profile)``.
-
-        The start, the follow time with the control period, and the farthest point
-        riding the full profile from ``s0`` for that long.
-        """
+    @staticmethod
+    def _check_follow(follow_time_s: float) -> None:
         if not (math.isfinite(follow_time_s) and follow_time_s >= 0.0):
             raise ValueError(f"follow_time_s must be finite and >= 0, got {follow_time_s!r}")
-        s0 = state.s_rad
+
+    def _check_s(self, s0: float) -> None:
         if not 0.0 <= s0 <= self.length_rad * (1.0 + 1e-12):
             raise ValueError(f"state.s_rad must be in [0, {self.length_rad:.6g}], got {s0!r}")
-        follow = follow_time_s + self.control_period_s
-        # Phase 1: no farther than riding the full profile from s0 for the follow time.
-        tau_end = min(self.full_profile_time_s(s0) + follow, self._tau_list[-1])
-        return s0, follow, self._s_at_time(tau_end)
-
-    def _capped_travel(
-        self, s0: float, follow: float, s1_profile: float, cap_sq: float
-    ) -> StopTravel:
-        """Both phases from ``s0`` for a speed cap (squared) over the follow phase."""
-        time_s, stop_s, end = self._capped_stop(s0, self._index(s0), follow, s1_profile, cap_sq)
-        return StopTravel(
-            time_s=time_s,
-            stop_time_s=stop_s,
-            end_s_rad=end,
-            link_travel_m=self.link_travel_m(s0, end),
-        )
-
-    def _capped_stop(
-        self, s0: float, i0: int, follow: float, s1_profile: float, cap_sq: float
-    ) -> tuple[float, float, float]:
-        """:meth:`_capped_travel` without the link travel: ``(time_s, stop_time_s, end_s_rad)``.
-
-        ``i0`` is ``s0``'s cell (:meth:`_index`), found once for every cap of a state.
-        """
-        cap_sq *= 1.0 + _PROFILE_SLACK
-        s1 = min(s1_profile, s0 + math.sqrt(cap_sq) * follow)
-        i1 = self._index(s1)
-        # The robot is somewhere in [s0, s1] then, never above the full profile there.
-        full_max_sq = self._full_max.over(i0, i1 + 2) * (1.0 + _PROFILE_SLACK)
-        v1 = math.sqrt(min(cap_sq, full_max_sq))
-        # Phase 2: decelerate at least at the smallest rate over the reachable stretch.
-        reach = s1 + v1 * v1 / (2.0 * self._min_decel)
-        decel = self._decel_min.over(i1, self._index(reach) + 2)
-        stop_s = v1 / decel
-        end = min(s1 + v1 * v1 / (2.0 * decel), self._grid_list[-1])
-        return follow + stop_s, stop_s, end
 
     def stop_data(
         self, state: JointState, follow_time_s: float, keypoint_links: BoolArray
@@ -292,33 +241,48 @@ class StopBound:
             keypoint_links: (9, L) which capsules' travel counts for each robot keypoint
                 (:func:`keypoint_links`).
         """
-        s0, follow, s1_profile = self._follow_phase(state, follow_time_s)
-        i0 = self._index(s0)
-        full_sq = self._full_max.over(i0, self._index(s1_profile) + 2)
-        v0_sq = state.sdot_radps**2
-        times: list[float] = []
-        ends: list[float] = []
-        previous: tuple[float, float, float] | None = None
-        for level in OVERRIDE_LEVELS:
-            cap_sq = max(v0_sq, level * level * full_sq)  # as travel(state, (level,), ...)
-            if previous is None or previous[0] != cap_sq:
-                time_s, _, end = self._capped_stop(s0, i0, follow, s1_profile, cap_sq)
-                previous = (cap_sq, time_s, end)
-            times.append(previous[1])
-            ends.append(previous[2])
-        low, highs = self._travel_cells(s0, ends)
-        link_travel = self._travel_columns[highs] - self._travel_columns[low]
-        travel = np.where(keypoint_links[None], link_travel[:, None, :], 0.0).max(axis=2)
-        return StopData(np.array(times), travel)
+        self._check_follow(follow_time_s)
+        self._check_s(state.s_rad)
+        times, travel = self._stop_data(
+            np.array([state.s_rad]), np.array([state.sdot_radps]), follow_time_s, keypoint_links
+        )
+        return StopData(times[0], travel[0])
 
-    def _command_max_sq(self, command: SpeedCommand, s_from: float, s_to: float) -> float:
-        """Largest sdot^2 of a command's target profile over [s_from, s_to]."""
-        if isinstance(command, Regime):
-            if command is Regime.STOP:
-                return 0.0
-            profile = self._full_max if command is Regime.FULL else self._reduced_max
-            return self._window_max(profile, s_from, s_to)
-        return command * command * self._window_max(self._full_max, s_from, s_to)
+    def stop_data_many(
+        self,
+        s_rad: FloatArray,
+        sdot_radps: FloatArray,
+        follow_time_s: float,
+        keypoint_links: BoolArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`stop_data` of N states (path points and speeds) in one call.
+
+        Returns:
+            (N, 11) times and (N, 11, 9) travels: each state's ``StopData`` fields.
+
+        Raises:
+            ValueError: On a negative follow time or a point off the path.
+        """
+        self._check_follow(follow_time_s)
+        s0 = np.ascontiguousarray(s_rad, dtype=np.float64)
+        sdot = np.ascontiguousarray(sdot_radps, dtype=np.float64)
+        if s0.shape != sdot.shape or s0.ndim != 1:
+            raise ValueError(f"s_rad and sdot_radps must be (N,), got {s0.shape}, {sdot.shape}")
+        inside = (s0 >= 0.0) & (s0 <= self.length_rad * (1.0 + 1e-12))
+        if not inside.all():
+            self._check_s(float(s0[~inside][0]))
+        return self._stop_data(s0, sdot, follow_time_s, keypoint_links)
+
+    def _stop_data(
+        self, s0: FloatArray, sdot: FloatArray, follow_time_s: float, keypoint_links: BoolArray
+    ) -> tuple[FloatArray, FloatArray]:
+        levels = self._levels
+        times = np.empty((len(s0), len(levels)))
+        travel = np.empty((len(s0), len(levels), keypoint_links.shape[0]))
+        kernel.stop_data(
+            self._arrays, s0, sdot, float(follow_time_s), levels, keypoint_links, times, travel
+        )
+        return times, travel
 
     def link_travel_m(self, s_from: float, s_to: float) -> FloatArray:
         """(L,) bound on each capsule surface's path while the path runs from s_from to s_to.
@@ -326,46 +290,22 @@ class StopBound:
         Both may lie on the two-lap range [0, 2 * length]; the table's cells covering
         the interval are counted whole.
         """
-        low, (high,) = self._travel_cells(s_from, (s_to,))
-        return self._travel_columns[high] - self._travel_columns[low]
-
-    def _travel_cells(self, s_from: float, ends: Iterable[float]) -> tuple[int, list[int]]:
-        """Rows of the link-travel table for the interval from ``s_from`` to each end."""
-        grid = self._travel_grid_list
-        last = len(grid) - 1
-        low = min(max(bisect_right(grid, s_from) - 1, 0), last)
-        return low, [min(max(bisect_left(grid, s_to), low), last) for s_to in ends]
+        low, high = kernel.travel_rows(self._arrays, s_from, s_to)
+        travel = self._arrays.travel
+        return travel[high] - travel[low]
 
 
-class RangeExtremum:
-    """The max (or min) of any slice of a fixed array in O(1): a sparse table.
-
-    ``table[k][i]`` is the extremum of ``values[i : i + 2**k]``; a slice is covered by two
-    overlapping power-of-two windows.
-
-    Example:
-        >>> table = RangeExtremum(np.array([3.0, 1.0, 4.0, 1.0, 5.0]), np.maximum)
-        >>> table.over(1, 4), table.over(0, 1), table.over(3, 99)
-        (4.0, 3.0, 5.0)
-    """
-
-    def __init__(self, values: FloatArray, pick: np.ufunc) -> None:
-        level = np.asarray(values, dtype=np.float64)
-        self._levels: list[list[float]] = [level.tolist()]
-        width = 1
-        while 2 * width <= len(level):
-            level = pick(level[:-width], level[width:])
-            self._levels.append(level.tolist())
-            width *= 2
-        self._pick = max if pick is np.maximum else min
-        self._size = len(values)
-
-    def over(self, start: int, stop: int) -> float:
-        """Extremum of ``values[start:stop]`` (``stop`` clipped to the length; non-empty)."""
-        stop = min(stop, self._size)
-        k = (stop - start).bit_length() - 1
-        row = self._levels[k]
-        return self._pick(row[start], row[stop - (1 << k)])
+def _command_codes(commands: Iterable[SpeedCommand]) -> tuple[IntArray, FloatArray]:
+    """Commands as the kernel's codes (the ``Regime`` values, or an override) and values."""
+    codes, values = [], []
+    for command in commands:
+        if isinstance(command, Regime):
+            codes.append(int(command))
+            values.append(0.0)
+        else:
+            codes.append(kernel.OVERRIDE)
+            values.append(command)
+    return np.array(codes, dtype=np.int64), np.array(values, dtype=np.float64)
 
 
 def keypoint_links(model: RobotModel, keypoint_radius_m: FloatArray) -> BoolArray:
