@@ -397,3 +397,24 @@ def test_human_state_bundles_keypoints_and_parts():
     assert state.present.all()
     assert state.regions == model.regions
     np.testing.assert_array_equal(state.keypoints_m, op.keypoints_at(3.0))
+
+
+def test_a_gait_put_into_many_skeletons_is_each_skeleton_alone():
+    op = make_operator("walk_past", **LAYOUT)
+    op.reset(np.random.default_rng(2))
+    op.plan_until(30.0)
+    gaits = [seg for seg in op._episode.schedule.segments if seg.gait is not None]
+    assert gaits
+    segment = gaits[0]
+    s = np.linspace(0.0, 1.0, 41)
+    poses = segment.start + np.outer(s, segment.delta)
+    from hri_env.human.skeleton import YAW, synthesize_skeleton
+
+    glided = synthesize_skeleton(poses, op._episode.schedule.body, LAYOUT["floor_z_m"])
+    before = glided.copy()
+    yaw = poses[:, YAW]
+    many = segment.gait.apply_many(glided, s, yaw)
+    np.testing.assert_array_equal(glided, before)  # the input is not changed
+    for k in range(len(s)):
+        np.testing.assert_array_equal(many[k], segment.gait.apply(glided[k], s[k], yaw[k]))
+    assert not np.array_equal(many[:, K["r_ankle"]], glided[:, K["r_ankle"]])  # it stepped

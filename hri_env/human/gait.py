@@ -41,7 +41,9 @@ KNEES: Final = (COCO18_INDEX["r_knee"], COCO18_INDEX["l_knee"])
 HIPS: Final = (COCO18_INDEX["r_hip"], COCO18_INDEX["l_hip"])
 LEG_POINTS: Final = np.array([*KNEES, *ANKLES])
 """Keypoints a gait places itself (knees, ankles); the others only sink with the pelvis."""
-_UPPER_ROWS: Final = tuple(np.setdiff1d(np.arange(len(COCO18_INDEX)), LEG_POINTS).tolist())
+_UPPER_ROWS: Final = np.setdiff1d(np.arange(len(COCO18_INDEX)), LEG_POINTS)
+_LEGS: Final = np.array([ANKLES, KNEES, HIPS], dtype=np.int64)
+"""(3, 2): the ankle, knee and hip rows of the right and the left leg (the kernel's)."""
 
 DROP_FRACTION: Final = 0.04 / REFERENCE_HEIGHT_M
 """Pelvis drop while walking, per metre of stature (4 cm at 1.75 m)."""
@@ -49,14 +51,6 @@ LIFT_FRACTION: Final = 0.05 / REFERENCE_HEIGHT_M
 """Peak lift of a swinging ankle, per metre of stature."""
 _REACH_MARGIN: Final = 0.95
 _MIN_TRAVEL_M: Final = 1e-4
-
-
-def _min_jerk(u: float) -> float:
-    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
-
-
-def _smoothstep(u: float) -> float:
-    return u * u * (3.0 - 2.0 * u)
 
 
 @dataclass(frozen=True)
@@ -80,15 +74,14 @@ class Gait:
     lift_m: float
     thigh_m: float
     shank_m: float
-    _starts: list[list[list[float]]] = field(init=False, repr=False, compare=False)
-    """``starts`` as nested lists: per step, per foot, x y z."""
-    _landings: list[list[float]] = field(init=False, repr=False, compare=False)
-    """``landings`` as nested lists: per step, x y z."""
+    _sizes: FloatArray = field(init=False, repr=False, compare=False)
+    """drop, lift, thigh and shank as the kernel's array."""
 
     def __post_init__(self) -> None:
-        # Python floats for the per-call arithmetic (cheaper than numpy on 3-vectors).
-        object.__setattr__(self, "_starts", self.starts.tolist())
-        object.__setattr__(self, "_landings", self.landings.tolist())
+        for name in ("starts", "landings"):
+            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), float))
+        sizes = [self.drop_m, self.lift_m, self.thigh_m, self.shank_m]
+        object.__setattr__(self, "_sizes", np.array(sizes, dtype=np.float64))
 
     def apply(self, keypoints_m: FloatArray, s: float, yaw_rad: float) -> FloatArray:
         """The glided skeleton's keypoints at progress ``s`` with the steps put in.
@@ -101,59 +94,32 @@ class Gait:
         Returns:
             New (18, 3) keypoints.
         """
-        n = self.phases
-        j = min(int(s * n), n - 1)
-        u = min(max(s * n - j, 0.0), 1.0)
-        if j == 0:
-            sink = self.drop_m * _smoothstep(u)
-        elif j == n - 1:
-            sink = self.drop_m * _smoothstep(1.0 - u)
-        else:
-            sink = self.drop_m
-        out = keypoints_m.tolist()
-        for row in _UPPER_ROWS:
-            out[row][2] -= sink
-        swing = j % 2
-        starts, landing = self._starts[j], self._landings[j]
-        along = _min_jerk(u)
-        lift = self.lift_m * 16.0 * u * u * (1.0 - u) * (1.0 - u)
-        cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)
-        for foot in (0, 1):
-            x, y, z = starts[foot]
-            if foot == swing:
-                x += (landing[0] - x) * along
-                y += (landing[1] - y) * along
-                z += (landing[2] - z) * along + lift
-            out[ANKLES[foot]] = [x, y, z]
-            out[KNEES[foot]] = self._knee(out[HIPS[foot]], x, y, z, cos_yaw, sin_yaw)
-        return np.array(out)
+        return self.apply_many(keypoints_m[None], np.array([s]), np.array([yaw_rad]))[0]
 
-    def _knee(
-        self, hip: list[float], x: float, y: float, z: float, cos_yaw: float, sin_yaw: float
-    ) -> list[float]:
-        """Knee of a leg from ``hip`` to the ankle (x, y, z), bending toward the heading.
+    def apply_many(self, keypoints_m: FloatArray, s: FloatArray, yaw_rad: FloatArray) -> FloatArray:
+        """:meth:`apply` of K skeletons of this move in one call: (K, 18, 3) keypoints.
 
-        Straight (on the hip-ankle line) when the ankle is out of the leg's reach.
+        Args:
+            keypoints_m: (K, 18, 3) keypoints of the skeleton at each ``s`` (not changed).
+            s: (K,) progress values in [0, 1].
+            yaw_rad: (K,) headings.
         """
-        a, b = self.thigh_m, self.shank_m
-        hx, hy, hz = hip
-        ax, ay, az = x - hx, y - hy, z - hz
-        c_sq = ax * ax + ay * ay + az * az
-        c = math.sqrt(c_sq)
-        if c >= a + b:
-            k = a / (a + b)
-            return [hx + k * ax, hy + k * ay, hz + k * az]
-        ux, uy, uz = ax / c, ay / c, az / c
-        cos_hip = (a * a + c_sq - b * b) / (2.0 * a * c)
-        along = cos_yaw * ux + sin_yaw * uy
-        nx, ny, nz = cos_yaw - along * ux, sin_yaw - along * uy, -along * uz
-        length = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if length < 1e-9:
-            k = a * cos_hip
-            return [hx + k * ux, hy + k * uy, hz + k * uz]
-        k = a * math.sqrt(max(1.0 - cos_hip * cos_hip, 0.0)) / length
-        h = a * cos_hip
-        return [hx + h * ux + k * nx, hy + h * uy + k * ny, hz + h * uz + k * nz]
+        from hri_env.human.gait_kernel import apply  # numba: never loaded by a parser
+
+        keypoints = np.ascontiguousarray(keypoints_m, dtype=np.float64)
+        out = np.empty_like(keypoints)
+        apply(
+            self.starts,
+            self.landings,
+            self._sizes,
+            _LEGS,
+            _UPPER_ROWS,
+            keypoints,
+            np.ascontiguousarray(s, dtype=np.float64),
+            np.ascontiguousarray(yaw_rad, dtype=np.float64),
+            out,
+        )
+        return out
 
 
 def plan_gait(glided_ankles_m: FloatArray, body: Anthropometry, stance_m: float) -> Gait | None:

@@ -295,8 +295,14 @@ class ScriptedOperator:
             out[moving_rows] = synthesize_skeleton(
                 np.array(moving_poses), schedule.body, self.primitives.floor_z_m
             )
+        moves: dict[int, list[tuple[int, float, float]]] = {}
+        gaits: dict[int, Gait] = {}
         for row, gait, s, yaw in stepping:
-            out[row] = gait.apply(out[row], s, yaw)
+            moves.setdefault(id(gait), []).append((row, s, yaw))
+            gaits[id(gait)] = gait
+        for key, steps in moves.items():  # each move's rows in one call
+            rows, s_values, yaws = (np.array(column) for column in zip(*steps, strict=True))
+            out[rows] = gaits[key].apply_many(out[rows], s_values, yaws)
         return out
 
     def _held(self, index: int, pose: FloatArray, schedule: Schedule) -> FloatArray:

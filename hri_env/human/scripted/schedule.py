@@ -147,12 +147,7 @@ class Schedule:
         poses = self.pose + np.outer(MIN_JERK, target - self.pose)
         keypoints = synthesize_skeleton(poses, self.body, self.floor_z_m)
         if gait is not None:
-            keypoints = np.array(
-                [
-                    gait.apply(k, float(s), float(p[YAW]))
-                    for k, s, p in zip(keypoints, MIN_JERK, poses, strict=True)
-                ]
-            )
+            keypoints = gait.apply_many(keypoints, MIN_JERK, poses[:, YAW])
         return keypoints
 
     def duration_s(self, target: FloatArray, limits: Limits, gait: Gait | None = None) -> float:
