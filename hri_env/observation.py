@@ -43,7 +43,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import cast
 
 import gymnasium as gym
 import numpy as np
@@ -280,29 +279,31 @@ def make_observation(
     if not math.isfinite(robot_p.sum() + robot_v.sum()):  # NaN or inf anywhere
         raise ValueError("robot keypoint positions and velocities must be finite")
 
-    visible = cast("NDArray[np.bool_]", np.isfinite(human_p).all(axis=1))  # (H,), not a scalar
     fraction = min(max(float(robot_speed_fraction), 0.0), 1.0)
     stop = _UNKNOWN_STOP if stop is None else stop
-    if not visible.any():  # nobody tracked: every pair at the sentinel, no closing speed
-        observation = _observation(_FAR, visible, _STILL, _STILL, fraction, stop, time_s)
-        return _with_lost(observation, lost, robot_v, age_s)
-    offset = human_p[:, None, :] - robot_p[None, :, :]
-    distance = np.sqrt(np.einsum("hrk,hrk->hr", offset, offset))
-    if not math.isfinite(human_v.sum()):  # a keypoint without a finite velocity moves at 0
-        human_v = np.where(np.isfinite(human_v), human_v, 0.0)
-    # The floor only replaces distances of 0 (no warning), which the mask below zeroes.
-    inverse = 1.0 / np.maximum(distance, _TINY_M)
-    counted = visible[:, None] & (distance > 0.0)
-    # Closing = -(offset . (v_h - v_r)) / d; the robot's share is (offset . v_r) / d.
-    human_share = -np.einsum("hrk,hk->hr", offset, human_v) * inverse
-    robot_share = np.einsum("hrk,rk->hr", offset, robot_v) * inverse
-    robot_share = np.where(counted, robot_share, 0.0)
-    closing = np.where(counted, human_share + robot_share, 0.0)
-    # fmin skips NaN: rows that are not visible (NaN offsets) take the sentinel.
-    distance = np.fmin(distance, DISTANCE_SENTINEL_M, out=distance)
-    for speed in (closing, robot_share):
-        np.clip(speed, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS, out=speed)
-    observation = _observation(distance, visible, closing, robot_share, fraction, stop, time_s)
+    n_pairs = n_h * n_r
+    visible = np.empty((1, n_h), dtype=np.bool_)
+    distance = np.empty((1, n_pairs), dtype=np.float32)
+    closing = np.empty((1, n_pairs), dtype=np.float32)
+    robot_share = np.empty((1, n_pairs), dtype=np.float32)
+    from hri_env.observation_kernel import pairs  # numba: never loaded by a parser
+
+    pairs(
+        human_p[None],
+        human_v[None],
+        robot_p[None],
+        robot_v[None],
+        DISTANCE_SENTINEL_M,
+        MAX_CLOSING_SPEED_MPS,
+        _TINY_M,
+        visible,
+        distance,
+        closing,
+        robot_share,
+    )
+    observation = _observation(
+        distance[0], visible[0], closing[0], robot_share[0], fraction, stop, time_s
+    )
     return _with_lost(observation, lost, robot_v, age_s)
 
 
@@ -335,8 +336,6 @@ def _with_lost(
     return observation
 
 
-_FAR = np.full(PAIR_SHAPE, DISTANCE_SENTINEL_M)
-_STILL = np.zeros(PAIR_SHAPE)
 _UNKNOWN_STOP = StopData.unknown()
 
 
@@ -349,12 +348,12 @@ def _observation(
     stop: StopData,
     time_s: float,
 ) -> Observation:
-    """The observation dict from the (12, 9) pair matrices (new arrays, float32 / int8)."""
+    """The observation dict from the flat float32 pair rows (new arrays, float32 / int8)."""
     return {
-        "distances_m": distance_m.astype(np.float32).reshape(-1),
+        "distances_m": distance_m,
         "visible": visible.astype(np.int8),
-        "closing_speed_mps": closing_mps.astype(np.float32).reshape(-1),
-        "robot_closing_speed_mps": robot_closing_mps.astype(np.float32).reshape(-1),
+        "closing_speed_mps": closing_mps,
+        "robot_closing_speed_mps": robot_closing_mps,
         "robot_speed_fraction": np.array([fraction], dtype=np.float32),
         "stop_time_s": stop.time_s.astype(np.float32),
         "stop_travel_m": stop.travel_m.astype(np.float32).reshape(-1),

@@ -178,6 +178,9 @@ class DeployRunner:
         self._stale_seen = 0
         self._stopped = False
         self._reset()
+        # Compile (or load from the cache) the observation's kernel now, not in a decision.
+        nobody = np.full((len(_OBSERVED), 3), np.nan)
+        make_observation(nobody, nobody, _ROBOT_STILL, _ROBOT_STILL, 0.0, 0.0)
         self.robot_q_sink: Callable[[np.ndarray], None] | None = None
         """Called with every new measured position (a simulated camera's occlusion)."""
         self.end_s: float | None = None

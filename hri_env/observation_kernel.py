@@ -1,0 +1,84 @@
+"""Compiled pair matrices of the observation (:func:`hri_env.observation.make_observation`).
+
+:func:`pairs` turns the human and robot keypoints of N observations into their
+distances, closing speeds and the robot's share of them, already as the observation's
+float32 rows: the arithmetic of the numpy version it replaced, operation for operation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from hri_env.type_aliases import BoolArray, FloatArray
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def pairs(
+    human_p: FloatArray,
+    human_v: FloatArray,
+    robot_p: FloatArray,
+    robot_v: FloatArray,
+    sentinel_m: float,
+    max_speed_mps: float,
+    tiny_m: float,
+    visible: BoolArray,
+    distance_out: np.ndarray,
+    closing_out: np.ndarray,
+    robot_out: np.ndarray,
+) -> None:
+    """Pair rows of N observations.
+
+    Args:
+        human_p: (N, H, 3) tracked keypoints (a row with a NaN: not visible).
+        human_v: (N, H, 3) their velocities (a NaN of a visible keypoint counts as 0).
+        robot_p: (N, R, 3) robot keypoints (finite).
+        robot_v: (N, R, 3) their velocities (finite).
+        sentinel_m: The distance of a pair that is not seen (and the largest).
+        max_speed_mps: The closing speeds' bound.
+        tiny_m: The floor under a distance that divides.
+        visible: (N, H) out: whether each keypoint is visible.
+        distance_out: (N, H * R) float32 out: distances, row-major (human, robot).
+        closing_out: (N, H * R) float32 out: closing speeds.
+        robot_out: (N, H * R) float32 out: the robot's share of them.
+    """
+    n_h, n_r = human_p.shape[1], robot_p.shape[1]
+    for n in range(human_p.shape[0]):
+        anyone = False
+        for h in range(n_h):
+            seen = True
+            for k in range(3):
+                if not math.isfinite(human_p[n, h, k]):
+                    seen = False
+            visible[n, h] = seen
+            anyone = anyone or seen
+        for h in range(n_h):
+            hvx, hvy, hvz = human_v[n, h, 0], human_v[n, h, 1], human_v[n, h, 2]
+            hvx = hvx if math.isfinite(hvx) else 0.0
+            hvy = hvy if math.isfinite(hvy) else 0.0
+            hvz = hvz if math.isfinite(hvz) else 0.0
+            for r in range(n_r):
+                pair = h * n_r + r
+                if not anyone or not visible[n, h]:
+                    distance_out[n, pair] = sentinel_m
+                    closing_out[n, pair] = 0.0
+                    robot_out[n, pair] = 0.0
+                    continue
+                ox = human_p[n, h, 0] - robot_p[n, r, 0]
+                oy = human_p[n, h, 1] - robot_p[n, r, 1]
+                oz = human_p[n, h, 2] - robot_p[n, r, 2]
+                distance = math.sqrt(ox * ox + oy * oy + oz * oz)
+                closing = robot = 0.0
+                if distance > 0.0:
+                    inverse = 1.0 / max(distance, tiny_m)
+                    human_share = -(ox * hvx + oy * hvy + oz * hvz) * inverse
+                    v = robot_v[n, r]
+                    robot = (ox * v[0] + oy * v[1] + oz * v[2]) * inverse
+                    closing = human_share + robot
+                distance_out[n, pair] = min(distance, sentinel_m)
+                closing_out[n, pair] = min(max(closing, -max_speed_mps), max_speed_mps)
+                robot_out[n, pair] = min(max(robot, -max_speed_mps), max_speed_mps)
