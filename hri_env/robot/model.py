@@ -302,14 +302,27 @@ class RobotModel:
             The effective mass in kg; ``inf`` where the robot cannot move the point
             along ``direction`` (the fixed base, a point on the first joint's axis).
         """
+        return self.effective_mass_along(
+            self.point_jacobian(q, link_name, point_m), self.mass_matrix(q), direction
+        )
+
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """(nq, nq) joint-space mass matrix M(q) (``pin.crba``, symmetrized)."""
+        mass_matrix = pin.crba(self._model, self._data, self._check_q(q))
+        return np.triu(mass_matrix) + np.triu(mass_matrix, 1).T
+
+    def effective_mass_along(
+        self, jacobian: FloatArray, mass_matrix: FloatArray, direction: ArrayLike
+    ) -> float:
+        """:meth:`effective_mass_kg` from a point's Jacobian and M(q) already at hand.
+
+        For several contacts at one configuration (the ground truth's), M(q) once.
+        """
         u = self._check_vector3(direction, "direction")
         norm = float(np.linalg.norm(u))
         if norm < 1e-12:
             raise ValueError("direction must be a non-zero vector")
         u = u / norm
-        jacobian = self.point_jacobian(q, link_name, point_m)
-        mass_matrix = pin.crba(self._model, self._data, self._check_q(q))
-        mass_matrix = np.triu(mass_matrix) + np.triu(mass_matrix, 1).T
         ju = jacobian.T @ u
         inverse_mass = float(ju @ np.linalg.solve(mass_matrix, ju))
         return 1.0 / inverse_mass if inverse_mass > 1e-12 else float("inf")

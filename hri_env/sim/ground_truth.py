@@ -529,9 +529,12 @@ class GroundTruth:
             human_speed = human_normal_speeds(dt_s, human, previous[1], columns, on_human, normal)
         contacts = []
         fixture_gaps: dict[int, list[tuple[float, FloatArray]]] = {}
+        robot = self.robot
+        mass_matrix = robot.mass_matrix(q)  # one configuration for every contact here
         for n, (i, j) in enumerate(zip(rows.tolist(), columns.tolist(), strict=True)):
             link = pairs.links[i]
-            velocity = self.robot.point_velocity(q, qdot, link, point[n])
+            jacobian = robot.point_jacobian(q, link, point[n])
+            velocity = jacobian @ qdot  # robot.point_velocity
             speed = float(velocity @ normal[n])
             penetration = max(0.0, -float(pairs.distance_m[i, j]))
             if self.fixtures and j not in fixture_gaps:
@@ -548,8 +551,8 @@ class GroundTruth:
                     normal=normal[n],
                     robot_normal_speed_mps=speed,
                     human_speed_mps=float(human_speed[n]),
-                    robot_effective_mass_kg=self.robot.effective_mass_kg(
-                        q, link, point[n], normal[n]
+                    robot_effective_mass_kg=robot.effective_mass_along(
+                        jacobian, mass_matrix, normal[n]
                     ),
                     penetration_m=penetration,
                     pinned_against=pinned,
