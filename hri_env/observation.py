@@ -312,22 +312,20 @@ def _with_lost(
 ) -> Observation:
     """``observation`` with the lost keypoints' rows and the ages (when given)."""
     if lost is not None and lost.lost.any():
-        rows = np.flatnonzero(lost.lost)
-        offset = lost.offset_m[rows]  # (L, 9, 3), robot keypoint -> worst point
-        norm = np.linalg.norm(offset, axis=-1)
-        toward = np.einsum("lrk,rk->lr", offset, robot_v)
-        robot_share = np.divide(toward, norm, out=np.zeros_like(toward), where=norm > 0.0)
-        closing = lost.growth_mps[rows][:, None] + robot_share
-        for key, values in (
-            ("distances_m", np.minimum(lost.distance_m[rows], DISTANCE_SENTINEL_M)),
-            ("closing_speed_mps", np.clip(closing, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS)),
-            (
-                "robot_closing_speed_mps",
-                np.clip(robot_share, -MAX_CLOSING_SPEED_MPS, MAX_CLOSING_SPEED_MPS),
-            ),
-        ):
-            matrix = observation[key].reshape(PAIR_SHAPE)
-            matrix[rows] = values
+        from hri_env.observation_kernel import lost_rows  # numba: never loaded by a parser
+
+        lost_rows(
+            np.asarray(lost.lost, dtype=np.bool_)[None],
+            np.asarray(lost.offset_m, dtype=np.float64)[None],
+            np.asarray(lost.distance_m, dtype=np.float64)[None],
+            np.asarray(lost.growth_mps, dtype=np.float64)[None],
+            robot_v[None],
+            DISTANCE_SENTINEL_M,
+            MAX_CLOSING_SPEED_MPS,
+            observation["distances_m"][None],
+            observation["closing_speed_mps"][None],
+            observation["robot_closing_speed_mps"][None],
+        )
     if age_s is not None:
         age = np.minimum(
             np.nan_to_num(np.asarray(age_s, dtype=np.float64), nan=MAX_TIME_S), MAX_TIME_S

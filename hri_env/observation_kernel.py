@@ -82,3 +82,49 @@ def pairs(
                 distance_out[n, pair] = min(distance, sentinel_m)
                 closing_out[n, pair] = min(max(closing, -max_speed_mps), max_speed_mps)
                 robot_out[n, pair] = min(max(robot, -max_speed_mps), max_speed_mps)
+
+
+@_jit
+def lost_rows(
+    lost: BoolArray,
+    offset_m: FloatArray,
+    distance_m: FloatArray,
+    growth_mps: FloatArray,
+    robot_v: FloatArray,
+    sentinel_m: float,
+    max_speed_mps: float,
+    distance_out: np.ndarray,
+    closing_out: np.ndarray,
+    robot_out: np.ndarray,
+) -> None:
+    """Overwrite the pair rows of lost keypoints with their sets' worst points.
+
+    Args:
+        lost: (N, H) the rows that hold a set.
+        offset_m: (N, H, R, 3) robot keypoint -> the set's worst point.
+        distance_m: (N, H, R) the distance to it.
+        growth_mps: (N, H) the speed at which each set grows.
+        robot_v: (N, R, 3) robot keypoint velocities.
+        sentinel_m: The largest distance.
+        max_speed_mps: The closing speeds' bound.
+        distance_out: (N, H * R) float32, as :func:`pairs` wrote it.
+        closing_out: (N, H * R) float32 closing speeds: the set's growth plus the
+            robot's share.
+        robot_out: (N, H * R) float32: the robot's speed toward the worst point.
+    """
+    n_h, n_r = lost.shape[1], robot_v.shape[1]
+    for n in range(lost.shape[0]):
+        for h in range(n_h):
+            if not lost[n, h]:
+                continue
+            for r in range(n_r):
+                ox, oy, oz = offset_m[n, h, r, 0], offset_m[n, h, r, 1], offset_m[n, h, r, 2]
+                norm = math.sqrt(ox * ox + oy * oy + oz * oz)
+                v = robot_v[n, r]
+                toward = ox * v[0] + oy * v[1] + oz * v[2]
+                robot = toward / norm if norm > 0.0 else 0.0
+                closing = growth_mps[n, h] + robot
+                pair = h * n_r + r
+                distance_out[n, pair] = min(distance_m[n, h, r], sentinel_m)
+                closing_out[n, pair] = min(max(closing, -max_speed_mps), max_speed_mps)
+                robot_out[n, pair] = min(max(robot, -max_speed_mps), max_speed_mps)
