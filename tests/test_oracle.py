@@ -92,6 +92,34 @@ def test_a_snapshot_runs_on_without_touching_the_env():
     np.testing.assert_array_equal(env.sim.last.robot.q_rad, sim.last.robot.q_rad)
 
 
+def test_a_snapshot_leaves_the_envs_lost_keypoints_alone():
+    # Found 2026-12-24: the snapshot shared the lost keypoints (their measurements are
+    # state), so its simulated frames wrote the future into the env's sets.
+    env = gym.make("hri_env/IiwaCellContinuous-v3", cycles=1, operator="lean_over").unwrapped
+    env.reset(seed=0)
+    for _ in range(200):  # the person is in view and partly tracked by now
+        env.step(np.array([1.0], np.float32))
+    lost = env.sim.lost_keypoints
+    before = (lost._last_s.copy(), lost._measured_s.copy(), lost._person_seen_s)
+    sim, judge = snapshot(env)
+    for _ in range(20):
+        judge.judge(sim.step(Regime.FULL), "full")
+    assert sim.lost_keypoints is not lost and sim.lost_keypoints.view is lost.view
+    np.testing.assert_array_equal(lost._last_s, before[0])
+    np.testing.assert_array_equal(lost._measured_s, before[1])
+    assert lost._person_seen_s == before[2]
+    assert np.isfinite(sim.lost_keypoints._last_s).sum() > np.isfinite(before[0]).sum()
+    # and the env's next observation is the one a never-snapshotted env gives
+    twin = gym.make("hri_env/IiwaCellContinuous-v3", cycles=1, operator="lean_over").unwrapped
+    twin.reset(seed=0)
+    for _ in range(200):
+        twin.step(np.array([1.0], np.float32))
+    obs, *_ = env.step(np.array([1.0], np.float32))
+    expected, *_ = twin.step(np.array([1.0], np.float32))
+    for key, value in expected.items():
+        np.testing.assert_array_equal(obs[key], value, err_msg=key)
+
+
 def test_the_extrapolated_operator_goes_on_at_its_velocity():
     pose = np.arange(54, dtype=float).reshape(18, 3)
     velocity = np.full((18, 3), 0.5)

@@ -25,6 +25,7 @@ or speeds up during the escape).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -192,16 +193,17 @@ class GroundTruthOracle:
 def snapshot(env: IiwaCellEnv) -> tuple[CellSimulation, FrameJudge]:
     """A copy of the env's simulation and judge that can run on without touching them.
 
-    The parts that never change in a run (cell, robot model, task and its timed path,
-    stop bound, camera geometry) are shared, not copied.
+    The parts that never change in a run (the cell, the simulation's read-only
+    :class:`~hri_env.sim.cell_sim.CellParts`: robot model, task, stop bound, the
+    camera's floor view; the executor's timed path) are shared, not copied; everything
+    with a state (the lost keypoints' measurements among it) is copied.
     """
     sim, judge = env.sim, env.frame_judge
+    parts = sim.parts
     shared: list[object] = [
         sim.cell,
-        sim.model,
-        sim.task,
-        sim.stop_bound,
-        sim.lost_keypoints,
+        parts,
+        *(getattr(parts, field.name) for field in dataclasses.fields(parts)),
         sim.executor.path,
         sim.executor.timing,
     ]
