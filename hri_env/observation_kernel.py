@@ -2,7 +2,8 @@
 
 :func:`pairs` turns the human and robot keypoints of N observations into their
 distances, closing speeds and the robot's share of them, already as the observation's
-float32 rows: the arithmetic of the numpy version it replaced, operation for operation.
+float32 rows: the arithmetic of the numpy version it replaced, operation for operation
+(its dot products start from +0.0, as ``np.einsum``'s do, so a sum of -0.0 terms is +0.0).
 """
 
 from __future__ import annotations
@@ -75,9 +76,9 @@ def pairs(
                 closing = robot = 0.0
                 if distance > 0.0:
                     inverse = 1.0 / max(distance, tiny_m)
-                    human_share = -(ox * hvx + oy * hvy + oz * hvz) * inverse
+                    human_share = -(0.0 + ox * hvx + oy * hvy + oz * hvz) * inverse
                     v = robot_v[n, r]
-                    robot = (ox * v[0] + oy * v[1] + oz * v[2]) * inverse
+                    robot = (0.0 + ox * v[0] + oy * v[1] + oz * v[2]) * inverse
                     closing = human_share + robot
                 distance_out[n, pair] = min(distance, sentinel_m)
                 closing_out[n, pair] = min(max(closing, -max_speed_mps), max_speed_mps)
@@ -121,7 +122,7 @@ def lost_rows(
                 ox, oy, oz = offset_m[n, h, r, 0], offset_m[n, h, r, 1], offset_m[n, h, r, 2]
                 norm = math.sqrt(ox * ox + oy * oy + oz * oz)
                 v = robot_v[n, r]
-                toward = ox * v[0] + oy * v[1] + oz * v[2]
+                toward = 0.0 + ox * v[0] + oy * v[1] + oz * v[2]
                 robot = toward / norm if norm > 0.0 else 0.0
                 closing = growth_mps[n, h] + robot
                 pair = h * n_r + r
