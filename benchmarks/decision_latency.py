@@ -29,11 +29,11 @@ from hri_env.hardware.fri.bench import set_realtime
 from hri_env.hardware.keypoint_stream import KeypointSender, decode
 from hri_env.hardware.sim_source import SimulatedOperator
 from hri_env.hardware.watchdogs import WatchdogConfig
-from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX, ROBOT_KEYPOINTS
-from hri_env.observation import ROBOT_MOTION_KEYS, STOP_KEYS, make_observation
+from hri_env.keypoints import ROBOT_KEYPOINTS
+from hri_env.observation import ROBOT_MOTION_KEYS, STOP_KEYS
 from hri_env.perception.lost_keypoints import lost_keypoints_for
+from hri_env.perception.person_estimate import PersonEstimate, PersonEstimator
 from hri_env.perception.sensor import SensorConfig
-from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.policies import load
 from hri_env.policies.base import observation_keys
 from hri_env.robot.command import Regime
@@ -47,7 +47,6 @@ AIM_P99_US = 1000.0
 CONTROL_PERIOD_S = 0.005
 FRAME_AGE_S = SensorConfig.nominal().latency_s
 """The age of the frame decided on (the nominal sensor's latency)."""
-OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
 ROBOT_STILL = np.zeros((len(ROBOT_KEYPOINTS), 3))
 STAGES = (
     "decode",
@@ -117,9 +116,8 @@ class Chain:
         keys = observation_keys(self.policy)  # as the runner, skip what no key read needs
         self.reads_stop = not keys.isdisjoint(STOP_KEYS)
         self.reads_robot_motion = not keys.isdisjoint(ROBOT_MOTION_KEYS)
-        self.tracker = KeypointTracker(TrackerConfig())
-        self.lost = lost_keypoints_for(cell, camera, SensorConfig.nominal())
-        self.lost.reset()
+        self.perception = PersonEstimator(lost_keypoints_for(cell, camera, SensorConfig.nominal()))
+        self.perception.reset()
         self.camera = camera
         self.stages: dict[str, list[float]] = {name: [] for name in STAGES}
 
@@ -131,10 +129,10 @@ class Chain:
         marks.append(clock())
         frame = datagram.to_base(self.camera, datagram.t_capture_s)
         marks.append(clock())
-        self.tracker.ingest(frame)
+        self.perception.ingest(frame)
         marks.append(clock())
         t_estimate = frame.t_capture_s + FRAME_AGE_S
-        human_p, human_v = self.tracker.positions_at(t_estimate, OBSERVED)
+        human_p, human_v, tracked = self.perception.track(t_estimate)
         marks.append(clock())
         robot_p = self.model.keypoint_positions(state.q_rad)
         robot_v = (
@@ -143,24 +141,12 @@ class Chain:
             else ROBOT_STILL
         )
         marks.append(clock())
-        tracked = np.isfinite(human_p).all(axis=1)
-        self.lost.update(t_estimate, human_p, tracked, self.tracker.last_measured_s(OBSERVED))
-        lost = self.lost.worst(t_estimate, tracked, robot_p)
-        age = self.lost.age_s(t_estimate)
+        lost, age = self.perception.bound(t_estimate, human_p, tracked, robot_p)
         marks.append(clock())
         stop = self.stop_data(state, FRAME_AGE_S) if self.reads_stop else None
         marks.append(clock())
-        observation = make_observation(
-            human_p,
-            human_v,
-            robot_p,
-            robot_v,
-            state.speed_fraction,
-            state.t_s,
-            stop=stop,
-            lost=lost,
-            age_s=age,
-        )
+        estimate = PersonEstimate(human_p, human_v, lost, age)
+        observation = estimate.observation(robot_p, robot_v, state.speed_fraction, state.t_s, stop)
         marks.append(clock())
         self.policy.act(observation)
         marks.append(clock())

@@ -35,7 +35,6 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import cast
 
 import numpy as np
 
@@ -48,7 +47,7 @@ from hri_env.hardware.policy_worker import PolicyFailure, PolicyWorker
 from hri_env.hardware.watchdogs import LatencyWatchdog, WatchdogConfig
 from hri_env.human.anthropometry import Anthropometry
 from hri_env.human.skeleton import Pose, synthesize_skeleton
-from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX, ROBOT_KEYPOINTS
+from hri_env.keypoints import ROBOT_KEYPOINTS
 from hri_env.observation import (
     ROBOT_MOTION_KEYS,
     STOP_KEYS,
@@ -59,15 +58,14 @@ from hri_env.observation import (
 )
 from hri_env.perception.camera import PinholeCamera
 from hri_env.perception.lost_keypoints import LostKeypoints
+from hri_env.perception.person_estimate import OBSERVED, PersonEstimator
 from hri_env.perception.sensor import KeypointFrame
-from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.policies.base import Policy, observation_keys
 from hri_env.policies.shield import ShieldedPolicy
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
-from hri_env.type_aliases import BoolArray, FloatArray
+from hri_env.type_aliases import FloatArray
 
-_OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
 _ROBOT_STILL = np.zeros((len(ROBOT_KEYPOINTS), 3))
 _RECEIVE_S = 0.01
 """Longest wait for a frame between heartbeats (and requests, and the FRI's messages)."""
@@ -179,7 +177,7 @@ class DeployRunner:
         self._stopped = False
         self._reset()
         # Compile (or load from the cache) the observation's kernel now, not in a decision.
-        nobody = np.full((len(_OBSERVED), 3), np.nan)
+        nobody = np.full((len(OBSERVED), 3), np.nan)
         make_observation(nobody, nobody, _ROBOT_STILL, _ROBOT_STILL, 0.0, 0.0)
         self.robot_q_sink: Callable[[np.ndarray], None] | None = None
         """Called with every new measured position (a simulated camera's occlusion)."""
@@ -187,8 +185,9 @@ class DeployRunner:
         """An earlier end (``time.perf_counter()``), e.g. when a simulated source ends."""
 
     def _reset(self) -> None:
-        self.tracker = KeypointTracker(TrackerConfig())
-        self.lost_keypoints.reset()
+        self.perception = PersonEstimator(self.lost_keypoints)
+        self.perception.reset()
+        self.tracker = self.perception.tracker
         self.policy.reset()
 
     @property
@@ -216,34 +215,24 @@ class DeployRunner:
         self, frame: KeypointFrame, robot: RobotRecord, now: float, frame_age_s: float
     ) -> Observation:
         """The observation of one frame in the base frame, against the measured robot."""
-        tracker = self.tracker
-        tracker.ingest(frame)
-        t_estimate = max(now, frame.t_capture_s)
-        human_p, human_v = tracker.positions_at(t_estimate, _OBSERVED)
+        self.perception.ingest(frame)
         q, state = robot.measured_rad, robot.state
         robot_p = self.model.keypoint_positions(q)
-        tracked = cast(BoolArray, np.isfinite(human_p).all(axis=1))  # (12,)
-        self.lost_keypoints.update(t_estimate, human_p, tracked, tracker.last_measured_s(_OBSERVED))
-        lost = self.lost_keypoints.worst(t_estimate, tracked, robot_p)
-        age = self.lost_keypoints.age_s(t_estimate)
+        estimate = self.perception.estimate(max(now, frame.t_capture_s), robot_p)
         stop_data, on_task = self.stop_data, not robot.off_task
         stop = (
             stop_data(state, frame_age_s)
             if self._reads_stop and on_task and state is not None and stop_data is not None
             else None
         )
-        return make_observation(
-            human_p,
-            human_v,
+        return estimate.observation(
             robot_p,
             self.model.keypoint_velocities(q, robot.velocity_radps)
             if self._reads_robot_motion
             else _ROBOT_STILL,
             state.speed_fraction if state is not None else 0.0,
             max(now, 0.0),
-            stop=stop,
-            lost=lost,
-            age_s=age,
+            stop,
         )
 
     def _decide(self, got: Received) -> bool:

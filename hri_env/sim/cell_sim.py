@@ -33,14 +33,13 @@ from hri_env.human.operator import (
     RobotView,
     reacts_to_robot,
 )
-from hri_env.keypoints import HUMAN_KEYPOINT_COCO_INDEX
 from hri_env.observation import Observation, StopData, WorstPoints, make_observation
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
 from hri_env.perception.floor_view import FloorView
 from hri_env.perception.lost_keypoints import LostConfig, LostKeypoints, lost_keypoints_for
+from hri_env.perception.person_estimate import PersonEstimate, PersonEstimator
 from hri_env.perception.sensor import KeypointSensor, SensorConfig
 from hri_env.perception.sensor_file import sensor_model
-from hri_env.perception.tracker import KeypointTracker, TrackerConfig
 from hri_env.presets import OPERATOR_NAMES
 from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
@@ -50,7 +49,6 @@ from hri_env.robot.task import PickPlaceTask
 from hri_env.sim.ground_truth import Fixture, GroundTruth, GroundTruthSample
 from hri_env.type_aliases import BoolArray, FloatArray
 
-_OBSERVED = np.array(HUMAN_KEYPOINT_COCO_INDEX)
 SENSOR_FAULT_FRAMES = 3
 """Frame periods past the sensor's latency without a frame after which it is a fault."""
 _FRAMES_AHEAD = 32
@@ -265,10 +263,11 @@ class CellSimulation:
         self.operator: Operator = make_operator(config.operator, **operator_layout(cell))
         self._operators: dict[str, Operator] = {str(config.operator): self.operator}
         self.sensor = KeypointSensor(config.sensor_config(), sensor_camera(cell))
-        self.tracker = KeypointTracker(TrackerConfig())
-        self.lost_keypoints = LostKeypoints(
-            parts.lost_limits, parts.floor_view, cell.layout.floor_z_m
+        self.perception = PersonEstimator(
+            LostKeypoints(parts.lost_limits, parts.floor_view, cell.layout.floor_z_m)
         )
+        self.tracker = self.perception.tracker
+        self.lost_keypoints = self.perception.lost_keypoints
         self.body = BodyModel(1.75)
         self.ground_truth = GroundTruth(
             self.model, BodyModel.names, BodyModel.regions, fixtures=(Fixture.table(cell),)
@@ -282,7 +281,7 @@ class CellSimulation:
         self._t_s = 0.0
         self._newest_capture_s = 0.0
         self._frame_index = 0
-        self._tracked: tuple[FloatArray, FloatArray] | None = None
+        self._estimate: PersonEstimate | None = None
         self._last: FrameResult | None = None
         self._ahead: dict[float, tuple[FloatArray, CapsuleSet]] = {}
         self._reactive = reacts_to_robot(self.operator)
@@ -373,9 +372,8 @@ class CellSimulation:
         self.operator.reset(rng)
         self.body = BodyModel(self.operator.height_m)
         self.sensor.reset(rng)
-        self.tracker.reset()
+        self.perception.reset()
         self._newest_capture_s = 0.0  # the camera streams from t = 0
-        self.lost_keypoints.reset()
         self._ahead = {}
         state = self.executor.reset()
         self._t_s = 0.0
@@ -388,7 +386,7 @@ class CellSimulation:
         sample = self.ground_truth.reset(
             0.0, state.q_rad, state.qdot_radps, human, robot_capsules=robot_caps, state=state
         )
-        self._perceive(0.0, keypoints, robot_caps, human)
+        self._perceive(0.0, keypoints, robot_caps, human, robot_keypoints)
         self._last = self._result(state, (state,), robot_keypoints, keypoints, (sample,))
         return self._last
 
@@ -428,7 +426,7 @@ class CellSimulation:
             states=states,
         )
         self._t_s = t_frame
-        self._perceive(t_frame, keypoints, robot_caps, human)
+        self._perceive(t_frame, keypoints, robot_caps, human, robot_keypoints)
         self._last = self._result(end, tuple(states), robot_keypoints, keypoints, tuple(samples))
         return self._last
 
@@ -486,7 +484,12 @@ class CellSimulation:
         return times
 
     def _perceive(
-        self, t_s: float, keypoints: FloatArray, robot_caps: CapsuleSet, human: CapsuleSet
+        self,
+        t_s: float,
+        keypoints: FloatArray,
+        robot_caps: CapsuleSet,
+        human: CapsuleSet,
+        robot_keypoints: FloatArray,
     ) -> None:
         # Frame ends sit on the control grid, up to half a control period off the
         # sensor's frame clock: a capture is due when its clock tick falls in that band.
@@ -495,12 +498,9 @@ class CellSimulation:
                 t_s, keypoints, (robot_caps, human), (None, self.body.keypoint_parts)
             )
         for frame in self.sensor.pop_available(t_s):
-            self.tracker.ingest(frame)
+            self.perception.ingest(frame)
             self._newest_capture_s = frame.t_capture_s
-        self._tracked = self.tracker.positions_at(t_s, _OBSERVED)
-        positions = self._tracked[0]
-        tracked = cast(BoolArray, np.isfinite(positions).all(axis=1))  # (12,)
-        self.lost_keypoints.update(t_s, positions, tracked, self.tracker.last_measured_s(_OBSERVED))
+        self._estimate = self.perception.estimate(t_s, robot_keypoints)
 
     def _result(
         self,
@@ -510,11 +510,9 @@ class CellSimulation:
         keypoints: FloatArray,
         samples: tuple[GroundTruthSample, ...],
     ) -> FrameResult:
-        assert self._tracked is not None
+        estimate = self._estimate
+        assert estimate is not None
         task = self.task
-        tracked = cast(BoolArray, np.isfinite(self._tracked[0]).all(axis=1))  # (12,)
-        lost = self.lost_keypoints.worst(state.t_s, tracked, robot_keypoints)
-        age = self.lost_keypoints.age_s(state.t_s)
         sensor = self.sensor.config
         silent_s = state.t_s - self._newest_capture_s - sensor.latency_s
         return FrameResult(
@@ -525,14 +523,14 @@ class CellSimulation:
             robot_keypoint_velocities_mps=self.model.keypoint_velocities(
                 state.q_rad, state.qdot_radps
             ),
-            human_keypoints_m=self._tracked[0],
-            human_velocities_mps=self._tracked[1],
+            human_keypoints_m=estimate.positions_m,
+            human_velocities_mps=estimate.velocities_mps,
             true_keypoints_m=keypoints,
             ground_truth=samples,
             cycles_completed=task.cycles_completed(state),
             progress=task.total_progress(state),
             finished=self.executor.finished,
-            lost=lost,
-            keypoint_age_s=age,
+            lost=estimate.lost,
+            keypoint_age_s=estimate.age_s,
             sensor_fault=silent_s > SENSOR_FAULT_FRAMES * sensor.period_s + 1e-9,
         )
