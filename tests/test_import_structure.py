@@ -26,6 +26,7 @@ LAYERS: dict[str, int] = {
             "distance_kernel",
             "tolerances",
             "observation",
+            "observation_kernel",
             "type_aliases",
             "resources",
             "presets",
