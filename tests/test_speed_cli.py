@@ -109,7 +109,7 @@ def test_vector_env_rows_per_number_of_cells(capsys):
             row["steps_per_s"] / data["env"]["steps_per_s"]
         )
         assert row["real_time_factor"] == pytest.approx(row["steps_per_s"] / 30.0)
-        assert row["resident_mb_per_cell"] >= 0.0 and row["construction_s"] > 0.0
+        assert 0.05 < row["mb_per_cell"] < 5.0 and row["construction_s"] > 0.0
 
 
 @pytest.mark.parametrize("text", ["0", "1,,4", "a", "-3"])

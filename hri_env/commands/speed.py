@@ -17,7 +17,8 @@ which on a loaded machine can make it share the busy one.
   (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) of each N cells driven
   by a :class:`~hri_env.policies.batch.PolicyBatch` of scenario4 for ``--vector-steps``
   steps: cell steps per wall second, the ratio to the env's figure of this run, the real
-  time factor of all cells together, and the resident memory each cell adds.
+  time factor of all cells together, and the memory a cell holds (Python's and numpy's
+  allocations, traced over a separate build, reset and 5 steps of the N cells).
 
 With --profile FILE, one simulation run is profiled with cProfile (FILE gets the raw
 stats, readable with ``pstats``) and the top 15 functions by cumulative and by own time
@@ -29,6 +30,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
+import gc
 import io
 import json
 import os
@@ -37,9 +39,9 @@ import pstats
 import statistics
 import sys
 import time
+import tracemalloc
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -102,17 +104,6 @@ def count_list(text: str) -> tuple[int, ...]:
     if not all(part.isdigit() and int(part) >= 1 for part in parts):
         raise argparse.ArgumentTypeError(f"must be integers >= 1 such as 1,16,64, got '{text}'")
     return tuple(int(part) for part in parts)
-
-
-def resident_mb() -> float:
-    """This process's resident memory now (MB); its peak where /proc is not there."""
-    try:
-        pages = int(Path("/proc/self/statm").read_text().split()[1])
-    except (OSError, IndexError, ValueError):
-        import resource
-
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
 @dataclass(frozen=True)
@@ -202,21 +193,14 @@ class VectorTiming:
     Attributes:
         timing: Simulated time of all cells together, wall time, and cell steps.
         construction_s: Building the vector env and the policy batch.
-        resident_mb_per_cell: Resident memory the run added, per cell.
     """
 
     timing: Timing
     construction_s: float
-    resident_mb_per_cell: float
 
 
-def time_vector_env(
-    cell: CellSpec, num_envs: int, steps: int, cycles: int, operator: str, sensor: str
-) -> VectorTiming:
-    """Step a vector env of ``num_envs`` cells ``steps`` times under scenario4 batches."""
-    before_mb = resident_mb()
-    start = time.perf_counter()
-    envs = gym.make_vec(
+def _vector_env(cell: CellSpec, num_envs: int, cycles: int, operator: str, sensor: str) -> Any:
+    return gym.make_vec(
         ENV_ID,
         num_envs=num_envs,
         vectorization_mode="vector_entry_point",
@@ -225,26 +209,57 @@ def time_vector_env(
         operator=operator,
         sensor=sensor,
     )
+
+
+def _run_vector(envs: Any, policies: PolicyBatch, steps: int) -> None:
+    """Reset and step ``envs`` ``steps`` times under ``policies`` (restarted with their cells)."""
+    obs, _ = envs.reset(seed=0)
+    policies.reset(seed=0)
+    ended = np.zeros(envs.num_envs, dtype=np.bool_)
+    for _ in range(steps):
+        obs, _, terminated, truncated, _ = envs.step(policies.act(obs))
+        policies.reset(np.flatnonzero(ended))  # next-step autoreset restarted these
+        ended = terminated | truncated
+
+
+def time_vector_env(
+    cell: CellSpec, num_envs: int, steps: int, cycles: int, operator: str, sensor: str
+) -> VectorTiming:
+    """Step a vector env of ``num_envs`` cells ``steps`` times under scenario4 batches."""
+    start = time.perf_counter()
+    envs = _vector_env(cell, num_envs, cycles, operator, sensor)
     policies = PolicyBatch(load(ENV_POLICY, cell), num_envs)
     built = time.perf_counter()
     try:
-        obs, _ = envs.reset(seed=0)
-        policies.reset(seed=0)
-        ended = np.zeros(num_envs, dtype=np.bool_)
-        for _ in range(steps):
-            obs, _, terminated, truncated, _ = envs.step(policies.act(obs))
-            policies.reset(np.flatnonzero(ended))  # next-step autoreset restarted these
-            ended = terminated | truncated
+        _run_vector(envs, policies, steps)
         wall_s = time.perf_counter() - built
-        added_mb = resident_mb() - before_mb
     finally:
         envs.close()
     period_s = 1.0 / float(envs.metadata["render_fps"])
     return VectorTiming(
-        Timing(num_envs * steps * period_s, wall_s, num_envs * steps),
-        built - start,
-        max(added_mb, 0.0) / num_envs,
+        Timing(num_envs * steps * period_s, wall_s, num_envs * steps), built - start
     )
+
+
+def memory_per_cell_mb(
+    cell: CellSpec, num_envs: int, cycles: int, operator: str, sensor: str
+) -> float:
+    """The memory (MB) each of ``num_envs`` cells holds after a reset and 5 steps.
+
+    Python's and numpy's allocations as ``tracemalloc`` traces them (the process's
+    resident size would count memory freed by earlier runs and reused).
+    """
+    gc.collect()
+    tracemalloc.start()
+    try:
+        envs = _vector_env(cell, num_envs, cycles, operator, sensor)
+        policies = PolicyBatch(load(ENV_POLICY, cell), num_envs)
+        _run_vector(envs, policies, 5)
+        held, _ = tracemalloc.get_traced_memory()
+        envs.close()
+    finally:
+        tracemalloc.stop()
+    return held / 1e6 / num_envs
 
 
 def measure_vector(
@@ -264,6 +279,7 @@ def measure_vector(
             time_vector_env(cell, num_envs, steps, cycles, operator, sensor) for _ in range(repeats)
         ]
         rate = statistics.median(r.timing.steps / r.timing.wall_s for r in runs)
+        memory = memory_per_cell_mb(cell, num_envs, cycles, operator, sensor)
         rows.append(
             {
                 "num_envs": num_envs,
@@ -273,7 +289,7 @@ def measure_vector(
                 "real_time_factor": statistics.median(
                     r.timing.simulated_s / r.timing.wall_s for r in runs
                 ),
-                "resident_mb_per_cell": statistics.median(r.resident_mb_per_cell for r in runs),
+                "mb_per_cell": memory,
                 "construction_s": statistics.median(r.construction_s for r in runs),
                 "wall_s": [r.timing.wall_s for r in runs],
             }
@@ -425,7 +441,7 @@ def render(data: dict[str, Any]) -> str:
         for row in vector["runs"]:
             lines.append(
                 f"{row['num_envs']:>6} {row['steps_per_s']:>9.0f} {row['relative_to_env']:>7.2f}"
-                f" {row['real_time_factor']:>9.1f}x {row['resident_mb_per_cell']:>8.2f}"
+                f" {row['real_time_factor']:>9.1f}x {row['mb_per_cell']:>8.2f}"
                 f" {row['construction_s']:>8.2f}"
             )
     if "profile" in data:
