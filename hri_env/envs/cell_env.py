@@ -51,6 +51,7 @@ from hri_env.observation import (
     COLUMNS,
     ROWS,
     Observation,
+    StopData,
     closest_pair,
     observation_space,
 )
@@ -231,15 +232,30 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         self, command: SpeedCommand
     ) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
         """:meth:`step` with the executor command itself (a vector env's fail-safe stop)."""
+        frame = self.advance(command)
+        return self.finish_step(command, frame, self.sim.stop_data(frame.robot))
+
+    def advance(self, command: SpeedCommand) -> FrameResult:
+        """The first half of a step: the simulation's frame under ``command``.
+
+        :meth:`finish_step` then judges it and observes it with its stop data (which a
+        vector env computes for all its cells in one call).
+        """
         if self._frame is None:
             raise RuntimeError("reset() must be called before step()")
+        self._frame = self.sim.step(command)
+        return self._frame
+
+    def finish_step(
+        self, command: SpeedCommand, frame: FrameResult, stop: StopData
+    ) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
+        """The second half of a step: judge ``frame`` and observe it with ``stop``."""
         regime = regime_name(command)
-        frame = self._frame = self.sim.step(command)
         judgement = self.frame_judge.judge(frame, regime)
         reward, self._progress = frame.progress - self._progress, frame.progress
         terminated = frame.finished
         truncated = not terminated and frame.t_s >= self.max_episode_time_s
-        obs = self.sim.observation_of(frame)
+        obs = self.sim.observation_of(frame, stop)
         info = self._info(frame, obs, regime, judgement)
         if terminated or truncated:
             info["episode_metrics"] = self.frame_judge.finish().as_dict()

@@ -6,7 +6,9 @@ returns :class:`IiwaCellVectorEnv` (``IiwaCellContinuous-v3``:
 ``reset(seed=s)`` it is seeded with s + i (as Gymnasium's vector envs do) and runs the
 episode the single env runs with seed s + i, to the last digit. The cells share the
 simulation's read-only parts (robot model, task, stop bound, floor view), so a cell costs
-its per-episode state only.
+its per-episode state only. A step runs in two halves (``IiwaCellEnv.advance`` and
+``finish_step``) with the stop data of every cell in between, in one call of the shared
+stop bound; the rest of a cell's step still runs cell after cell.
 
 Autoreset follows Gymnasium's ``autoreset_mode`` (``metadata["autoreset_mode"]``):
 next-step (the default: the step after a cell's episode ended resets it and returns the
@@ -47,8 +49,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv
-from hri_env.observation import Observation
+from hri_env.observation import Observation, StopData
 from hri_env.robot.command import Regime, SpeedCommand
+from hri_env.sim.cell_sim import FrameResult
 from hri_env.type_aliases import BoolArray, FloatArray
 
 StepResult = tuple[dict[str, Any], FloatArray, BoolArray, BoolArray, dict[str, Any]]
@@ -160,6 +163,9 @@ class IiwaCellVectorEnv(VectorEnv):
                 "(options={'reset_mask': ...}) first"
             )
         infos: dict[str, Any] = {}
+        stepping = np.flatnonzero(~self._autoreset).tolist()
+        frames = [self.envs[i].advance(commands[i]) for i in stepping]
+        stops = dict(zip(stepping, self._stop_data(frames), strict=True))
         for i, env in enumerate(self.envs):
             if self._autoreset[i]:
                 self._cell_obs[i], info = env.reset()
@@ -174,7 +180,7 @@ class IiwaCellVectorEnv(VectorEnv):
                     self._terminations[i],
                     self._truncations[i],
                     info,
-                ) = env.step_command(commands[i])
+                ) = env.finish_step(commands[i], env.last_frame, stops[i])
                 info["invalid_action"] = bool(invalid[i])
                 info["invalid_actions"] = int(self._invalid_actions[i])
                 if self.autoreset_mode is AutoresetMode.SAME_STEP and (
@@ -195,6 +201,19 @@ class IiwaCellVectorEnv(VectorEnv):
             self._truncations.copy(),
             infos,
         )
+
+    def _stop_data(self, frames: list[FrameResult]) -> list[StopData]:
+        """The stop data of the cells' frames, in one call of the shared stop bound."""
+        if not frames:
+            return []
+        sim = self.envs[0].sim
+        times, travel = sim.stop_bound.stop_data_many(
+            np.array([frame.robot.s_rad for frame in frames]),
+            np.array([frame.robot.sdot_radps for frame in frames]),
+            sim.follow_time_s,
+            sim.keypoint_links,
+        )
+        return [StopData(t, d) for t, d in zip(times, travel, strict=True)]
 
     def _batched_observations(self) -> dict[str, Any]:
         """The cells' observations stacked (copied unless ``copy`` is off)."""

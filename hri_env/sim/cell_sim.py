@@ -349,8 +349,14 @@ class CellSimulation:
         """The observation's stop data at ``state`` (hazard seen now: :attr:`follow_time_s`)."""
         return self.stop_bound.stop_data(state, self.follow_time_s, self.keypoint_links)
 
-    def observation_of(self, frame: FrameResult) -> Observation:
-        """The observation of one of this simulation's frames (the env's observation)."""
+    def observation_of(self, frame: FrameResult, stop: StopData | None = None) -> Observation:
+        """The observation of one of this simulation's frames (the env's observation).
+
+        Args:
+            frame: The frame.
+            stop: Its stop data when the caller has them (:meth:`stop_data` of the
+                frame's robot state; computed here when None).
+        """
         return make_observation(
             frame.human_keypoints_m,
             frame.human_velocities_mps,
@@ -358,7 +364,7 @@ class CellSimulation:
             frame.robot_keypoint_velocities_mps,
             frame.robot.speed_fraction,
             frame.t_s,
-            stop=self.stop_data(frame.robot),
+            stop=self.stop_data(frame.robot) if stop is None else stop,
             lost=frame.lost,
             age_s=frame.keypoint_age_s,
         )
