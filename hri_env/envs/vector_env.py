@@ -58,6 +58,44 @@ StepResult = tuple[dict[str, Any], FloatArray, BoolArray, BoolArray, dict[str, A
 """Observations, rewards, terminations, truncations and infos of every cell."""
 
 
+def stack_infos(num_envs: int, entries: list[tuple[int, dict[str, Any]]]) -> dict[str, Any]:
+    """The vector infos of per-cell ``(cell, info)`` entries, key by key.
+
+    What Gymnasium's ``VectorEnv._add_info`` of each entry in turn gives: each key an
+    (N, ...) array (numbers, bools and numpy scalars typed as the first cell's value;
+    arrays stacked; anything else, and ``final_obs``, an object array), a dict a nested
+    dict, and ``_key`` the mask of the cells that have it.
+    """
+    grouped: dict[str, list[tuple[int, Any]]] = {}
+    for cell, info in entries:
+        for key, value in info.items():
+            grouped.setdefault(key, []).append((cell, value))
+    infos: dict[str, Any] = {}
+    for key, items in grouped.items():
+        cells = [cell for cell, _ in items]
+        values = [value for _, value in items]
+        first = values[0]
+        array: Any
+        if key != "final_obs" and isinstance(first, dict):
+            array = stack_infos(num_envs, items)
+        elif key != "final_obs" and (
+            type(first) in (int, float, bool) or isinstance(first, np.number)
+        ):
+            array = np.zeros(num_envs, dtype=type(first))
+            array[cells] = values
+        elif key != "final_obs" and isinstance(first, np.ndarray):
+            array = np.zeros((num_envs, *first.shape), dtype=first.dtype)
+            array[cells] = np.stack(values)
+        else:
+            array = np.full(num_envs, None, dtype=object)
+            for cell, value in items:
+                array[cell] = value
+        mask = np.zeros(num_envs, dtype=np.bool_)
+        mask[cells] = True
+        infos[key], infos[f"_{key}"] = array, mask
+    return infos
+
+
 class IiwaCellVectorEnv(VectorEnv):
     """N cells of :class:`~hri_env.envs.cell_env.IiwaCellEnv`, actions ``(N,)`` integers.
 
@@ -138,10 +176,11 @@ class IiwaCellVectorEnv(VectorEnv):
         seeds = self._seeds(seed)
         options = dict(options or {})
         mask = self._reset_mask(options.pop("reset_mask", None))
-        infos: dict[str, Any] = {}
+        entries: list[tuple[int, dict[str, Any]]] = []
         for i in np.flatnonzero(mask).tolist():
             self._cell_obs[i], info = self.envs[i].reset(seed=seeds[i], options=options)
-            infos = self._add_info(infos, self._fresh(i, info), i)
+            entries.append((i, self._fresh(i, info)))
+        infos = stack_infos(self.num_envs, entries)
         self._terminations[mask] = self._truncations[mask] = self._autoreset[mask] = False
         self._started = True
         return self._batched_observations(), infos
@@ -162,7 +201,7 @@ class IiwaCellVectorEnv(VectorEnv):
                 f"the episodes of cells {ended} ended: reset them "
                 "(options={'reset_mask': ...}) first"
             )
-        infos: dict[str, Any] = {}
+        entries: list[tuple[int, dict[str, Any]]] = []
         stepping = np.flatnonzero(~self._autoreset).tolist()
         frames = [self.envs[i].advance(commands[i]) for i in stepping]
         stops = dict(zip(stepping, self._stop_data(frames), strict=True))
@@ -186,11 +225,11 @@ class IiwaCellVectorEnv(VectorEnv):
                 if self.autoreset_mode is AutoresetMode.SAME_STEP and (
                     self._terminations[i] or self._truncations[i]
                 ):
-                    final = {"final_obs": self._cell_obs[i], "final_info": info}
-                    infos = self._add_info(infos, final, i)
+                    entries.append((i, {"final_obs": self._cell_obs[i], "final_info": info}))
                     self._cell_obs[i], info = env.reset()
                     info = self._fresh(i, info)
-            infos = self._add_info(infos, info, i)
+            entries.append((i, info))
+        infos = stack_infos(self.num_envs, entries)
         self._autoreset = self._terminations | self._truncations
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             self._autoreset[:] = False
