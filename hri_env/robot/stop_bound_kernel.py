@@ -74,23 +74,27 @@ def sparse_table(values: FloatArray, pick: np.ufunc) -> FloatArray:
 
 
 @_jit
-def range_max(table: FloatArray, start: int, stop: int) -> float:
-    """Max of ``values[start:stop]`` (``stop`` clipped to the length; non-empty)."""
+def _windows(table: FloatArray, start: int, stop: int) -> tuple[int, int]:
+    """The row and the second window's start of two windows covering ``values[start:stop]``."""
     stop = min(stop, table.shape[1])
     k = 0
     while (2 << k) <= stop - start:
         k += 1
-    return max(table[k, start], table[k, stop - (1 << k)])
+    return k, stop - (1 << k)
+
+
+@_jit
+def range_max(table: FloatArray, start: int, stop: int) -> float:
+    """Max of ``values[start:stop]`` (``stop`` clipped to the length; non-empty)."""
+    k, second = _windows(table, start, stop)
+    return max(table[k, start], table[k, second])
 
 
 @_jit
 def range_min(table: FloatArray, start: int, stop: int) -> float:
     """Min of ``values[start:stop]`` (``stop`` clipped to the length; non-empty)."""
-    stop = min(stop, table.shape[1])
-    k = 0
-    while (2 << k) <= stop - start:
-        k += 1
-    return min(table[k, start], table[k, stop - (1 << k)])
+    k, second = _windows(table, start, stop)
+    return min(table[k, start], table[k, second])
 
 
 @_jit
