@@ -204,7 +204,9 @@ class IiwaCellVectorEnv(VectorEnv):
         entries: list[tuple[int, dict[str, Any]]] = []
         stepping = np.flatnonzero(~self._autoreset).tolist()
         frames = [self.envs[i].advance(commands[i]) for i in stepping]
-        stops = dict(zip(stepping, self._stop_data(frames), strict=True))
+        advanced = dict(
+            zip(stepping, zip(frames, self._stop_data(frames), strict=True), strict=True)
+        )
         for i, env in enumerate(self.envs):
             if self._autoreset[i]:
                 self._cell_obs[i], info = env.reset()
@@ -219,7 +221,7 @@ class IiwaCellVectorEnv(VectorEnv):
                     self._terminations[i],
                     self._truncations[i],
                     info,
-                ) = env.finish_step(commands[i], env.last_frame, stops[i])
+                ) = env.finish_step(commands[i], *advanced[i])
                 info["invalid_action"] = bool(invalid[i])
                 info["invalid_actions"] = int(self._invalid_actions[i])
                 if self.autoreset_mode is AutoresetMode.SAME_STEP and (
