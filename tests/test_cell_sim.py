@@ -46,3 +46,17 @@ def test_same_seed_same_frames_and_results_do_not_alias(cell):
     later = first[11].true_keypoints_m.copy()
     first[10].true_keypoints_m[:] = 0.0  # a caller's change stays in its frame
     np.testing.assert_array_equal(first[11].true_keypoints_m, later)
+
+
+def test_parts_are_shared_or_built_never_both():
+    from hri_env.sim.cell_sim import CellParts
+
+    cell = load_cell()
+    config = SimulationConfig(cycles=1, sensor="perfect")
+    parts = CellParts.build(cell, config)
+    sim = CellSimulation(cell, config, parts=parts)
+    assert sim.parts is parts and sim.model is parts.model and sim.task is parts.task
+    with pytest.raises(ValueError, match="either parts or model and task"):
+        CellSimulation(cell, config, model=parts.model, parts=parts)
+    with pytest.raises(ValueError, match="task has 1 cycles, config 2"):
+        CellParts.build(cell, SimulationConfig(cycles=2), task=parts.task)

@@ -152,6 +152,7 @@ def test_the_cells_share_the_read_only_parts():
     envs = make_vec(3, sensor="perfect", **SHORT)
     sims = envs.get_attr("sim")
     assert sims[0].parts is sims[1].parts is sims[2].parts
+    assert sims[1].model is sims[0].parts.model and sims[2].stop_bound is sims[0].stop_bound
     assert sims[0].executor is not sims[1].executor and sims[0].tracker is not sims[2].tracker
     envs.close()
 

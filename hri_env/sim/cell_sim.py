@@ -179,7 +179,7 @@ def sensor_camera(cell: CellSpec) -> PinholeCamera:
 
 @dataclass(frozen=True, eq=False)
 class CellParts:
-    """The read-only parts of a cell's simulation: built once, shared by its siblings.
+    """The read-only parts of a cell's simulation: built once, shared by the cells of a batch.
 
     Attributes:
         model: The robot model.
@@ -232,7 +232,8 @@ class CellSimulation:
         model: A robot model to share (built from the cell's URDF when omitted).
         task: A task to share (built from the cell when omitted).
         parts: The read-only parts of another simulation of ``cell`` under ``config``
-            (:attr:`parts`; :meth:`sibling`), instead of ``model`` and ``task``.
+            (its :attr:`parts`, as a vector env's cells share them), instead of ``model``
+            and ``task``.
 
     Raises:
         ValueError: On an unknown operator or invalid settings.
@@ -285,14 +286,6 @@ class CellSimulation:
         self._last: FrameResult | None = None
         self._ahead: dict[float, tuple[FloatArray, CapsuleSet]] = {}
         self._reactive = reacts_to_robot(self.operator)
-
-    def sibling(self) -> CellSimulation:
-        """A new simulation of the same cell and configuration, sharing :attr:`parts`.
-
-        What a batch of cells builds once per cell: only the per-episode state (executor,
-        operator, sensor, tracker, ground truth) is new.
-        """
-        return CellSimulation(self.cell, self.config, parts=self.parts)
 
     def set_operator(self, operator: Operator | str | Path) -> None:
         """Use ``operator`` from the next reset on.
