@@ -242,3 +242,41 @@ def test_rgb_array_render():
     assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
     assert image.std() > 5.0
     env.close()
+
+
+def test_restore_goes_back_to_the_snapshot_and_can_again():
+    env = gym.make("hri_env/IiwaCellContinuous-v3", cycles=1, operator="lean_over").unwrapped
+    env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(80):
+        env.step(np.array([rng.random()], np.float32))
+    snap = env.snapshot()
+    actions = [np.array([rng.random()], np.float32) for _ in range(60)]
+
+    def run():
+        out = []
+        for action in actions:
+            obs, reward, terminated, _, info = env.step(action)
+            out.append((obs, reward, terminated, info["cost"], info["time_s"]))
+        return out, env.frame_judge.metrics.as_dict()
+
+    first, metrics = run()
+    for _ in range(2):  # a snapshot restores any number of times
+        env.restore(snap)
+        again, again_metrics = run()
+        assert again_metrics == metrics
+        for (obs, *rest), (obs2, *rest2) in zip(first, again, strict=True):
+            assert rest == rest2
+            for key in obs:
+                assert obs[key].tobytes() == obs2[key].tobytes(), key
+    # after a restore, a reset without a seed draws what it drew the first time
+    env.restore(snap)
+    first_reset = env.reset()[0]
+    env.restore(snap)
+    assert env.reset()[0]["distances_m"].tobytes() == first_reset["distances_m"].tobytes()
+
+
+def test_snapshot_before_reset_is_an_error():
+    env = gym.make("hri_env/IiwaCell-v3", cycles=1).unwrapped
+    with pytest.raises(RuntimeError, match=r"reset\(\) must be called before snapshot"):
+        env.snapshot()

@@ -12,7 +12,6 @@ from hri_env.bench.oracle import (
     DEPLOY_REFUSAL,
     ExtrapolatedOperator,
     GroundTruthOracle,
-    snapshot,
 )
 from hri_env.bench.runner import BenchmarkConfig, run_benchmark, run_episode
 from hri_env.cli import main
@@ -78,7 +77,8 @@ def test_a_snapshot_runs_on_without_touching_the_env():
     for _ in range(30):
         env.step(np.array([1.0], np.float32))
     before = (env.sim.last.t_s, env.sim.executor.state.s_rad, env.frame_judge.metrics.as_dict())
-    sim, judge = snapshot(env)
+    escape = env.snapshot()
+    sim, judge = escape.sim, escape.judge
     for _ in range(10):
         judge.judge(sim.step(Regime.FULL), "full")
     assert sim.last.t_s > before[0]
@@ -101,7 +101,8 @@ def test_a_snapshot_leaves_the_envs_lost_keypoints_alone():
         env.step(np.array([1.0], np.float32))
     lost = env.sim.lost_keypoints
     before = (lost._last_s.copy(), lost._measured_s.copy(), lost._person_seen_s)
-    sim, judge = snapshot(env)
+    escape = env.snapshot()
+    sim, judge = escape.sim, escape.judge
     for _ in range(20):
         judge.judge(sim.step(Regime.FULL), "full")
     assert sim.lost_keypoints is not lost and sim.lost_keypoints.view is lost.view
@@ -167,7 +168,8 @@ def test_a_copied_reacting_operator_leaves_the_original_alone(operator):
         env.step(full)
         twin.step(full)
     assert env.sim.operator._episode.wait is not None
-    sim, judge = snapshot(env)
+    escape = env.snapshot()
+    sim, judge = escape.sim, escape.judge
     for k in range(240):  # the copy's robot stops and goes, the person reacts to that
         judge.judge(sim.step(Regime.STOP if (k // 30) % 2 else Regime.FULL), "stop")
     for _ in range(240):

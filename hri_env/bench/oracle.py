@@ -24,8 +24,6 @@ or speeds up during the escape).
 
 from __future__ import annotations
 
-import copy
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -38,7 +36,6 @@ from hri_env.robot.command import ActionKind, Regime, SpeedCommand, regime_name
 
 if TYPE_CHECKING:
     from hri_env.envs.cell_env import IiwaCellEnv
-    from hri_env.envs.judging import FrameJudge
     from hri_env.sim.cell_sim import CellSimulation
 
 ORACLES: tuple[str, ...] = ("oracle", "oracle_present")
@@ -169,7 +166,8 @@ class GroundTruthOracle:
     def _escape_clears(self, override: float) -> bool:
         """Whether the judge finds no violation and no unsafe contact in the escape."""
         assert self._env is not None
-        sim, judge = snapshot(self._env)
+        escape = self._env.snapshot()
+        sim, judge = escape.sim, escape.judge
         if not self.foresight:
             extrapolate(sim)
         self.counts.escapes += 1
@@ -188,27 +186,6 @@ class GroundTruthOracle:
                 return True
             command = Regime.STOP
         return False
-
-
-def snapshot(env: IiwaCellEnv) -> tuple[CellSimulation, FrameJudge]:
-    """A copy of the env's simulation and judge that can run on without touching them.
-
-    The parts that never change in a run (the cell, the simulation's read-only
-    :class:`~hri_env.sim.cell_sim.CellParts`: robot model, task, stop bound, the
-    camera's floor view; the executor's timed path) are shared, not copied; everything
-    with a state (the lost keypoints' measurements among it) is copied.
-    """
-    sim, judge = env.sim, env.frame_judge
-    parts = sim.parts
-    shared: list[object] = [
-        sim.cell,
-        parts,
-        *(getattr(parts, field.name) for field in dataclasses.fields(parts)),
-        sim.executor.path,
-        sim.executor.timing,
-    ]
-    memo: dict[int, Any] = {id(item): item for item in shared}
-    return copy.deepcopy((sim, judge), memo)
 
 
 def extrapolate(sim: CellSimulation) -> None:

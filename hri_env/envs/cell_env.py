@@ -34,7 +34,10 @@ Example:
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
@@ -63,6 +66,30 @@ DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
 
 RESET_OPTIONS: tuple[str, ...] = ("operator",)
 """The keys of ``reset(options=...)`` (:meth:`IiwaCellEnv.reset`)."""
+
+
+@dataclass(frozen=True, eq=False)
+class EnvSnapshot:
+    """An env's episode state (:meth:`IiwaCellEnv.snapshot`); its parts are copies."""
+
+    sim: CellSimulation
+    judge: FrameJudge
+    np_random: np.random.Generator | None
+    frame: FrameResult
+    progress: float
+
+
+def _unchanging(sim: CellSimulation) -> dict[int, Any]:
+    """A ``deepcopy`` memo that shares what never changes in a run of ``sim``."""
+    parts = sim.parts
+    shared: list[object] = [
+        sim.cell,
+        parts,
+        *(getattr(parts, field.name) for field in dataclasses.fields(parts)),
+        sim.executor.path,
+        sim.executor.timing,
+    ]
+    return {id(item): item for item in shared}
 
 
 class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
@@ -291,6 +318,34 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             **binding_info(judgement, self.sim.model.link_names, self.sim.body.names),
             "cycles_completed": frame.cycles_completed,
         }
+
+    # ------------------------------------------------------ snapshot, restore
+
+    def snapshot(self) -> EnvSnapshot:
+        """A copy of the episode's whole state, to go back to (:meth:`restore`).
+
+        The simulation (executor, operator, sensor, tracker, lost sets, ground truth), the
+        judge and its metrics, the generator and the progress are copied; the parts that
+        never change in a run (the cell, the simulation's
+        :class:`~hri_env.sim.cell_sim.CellParts`, the executor's timed path) are shared.
+        An oracle's look-ahead steps the snapshot's ``sim`` and ``judge`` themselves.
+
+        Raises:
+            RuntimeError: Before :meth:`reset`.
+        """
+        if self._frame is None:
+            raise RuntimeError("reset() must be called before snapshot()")
+        state = (self.sim, self.frame_judge, self._np_random, self._frame, self._progress)
+        return EnvSnapshot(*copy.deepcopy(state, _unchanging(self.sim)))
+
+    def restore(self, snapshot: EnvSnapshot) -> None:
+        """Go back to ``snapshot``'s state: the next steps are those that followed it.
+
+        The snapshot is copied again, so it can be restored any number of times.
+        """
+        twin = copy.deepcopy(snapshot, _unchanging(snapshot.sim))
+        self.sim, self.frame_judge = twin.sim, twin.judge
+        self._np_random, self._frame, self._progress = twin.np_random, twin.frame, twin.progress
 
     # --------------------------------------------------------------- rendering
 
