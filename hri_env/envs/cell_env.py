@@ -59,7 +59,14 @@ from hri_env.observation import (
     observation_space,
 )
 from hri_env.robot.command import ActionKind, SpeedCommand, decode_action, regime_name
-from hri_env.sim.cell_sim import CellParts, CellSimulation, FrameResult, SimulationConfig
+from hri_env.robot.motion import JointState
+from hri_env.sim.cell_sim import (
+    CellParts,
+    CellSimulation,
+    FrameResult,
+    RobotAt,
+    SimulationConfig,
+)
 
 DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
 """Default truncation: this many simulated seconds per task cycle."""
@@ -268,9 +275,17 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         :meth:`finish_step` then judges it and observes it with its stop data (which a
         vector env computes for all its cells in one call).
         """
+        return self.sense(self.move(command))
+
+    def move(self, command: SpeedCommand) -> list[JointState]:
+        """The robot's part of :meth:`advance`: the executor's states of the frame."""
         if self._frame is None:
             raise RuntimeError("reset() must be called before step()")
-        self._frame = self.sim.step(command)
+        return self.sim.move(command)
+
+    def sense(self, states: list[JointState], robot: RobotAt | None = None) -> FrameResult:
+        """The rest of :meth:`advance` (``robot``: the geometry a batch computed, or None)."""
+        self._frame = self.sim.sense(states, robot)
         return self._frame
 
     def finish_step(

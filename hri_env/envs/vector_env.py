@@ -6,9 +6,11 @@ returns :class:`IiwaCellVectorEnv` (``IiwaCellContinuous-v3``:
 ``reset(seed=s)`` it is seeded with s + i (as Gymnasium's vector envs do) and runs the
 episode the single env runs with seed s + i, to the last digit. The cells share the
 simulation's read-only parts (robot model, task, stop bound, floor view), so a cell costs
-its per-episode state only. A step runs in two halves (``IiwaCellEnv.advance`` and
-``finish_step``) with the stop data of every cell in between, in one call of the shared
-stop bound; the rest of a cell's step still runs cell after cell.
+its per-episode state only. A step runs in stages over the cells: each cell's executor
+(``IiwaCellEnv.move``), the robot's kinematics at every cell's frame end in one batch
+(:func:`~hri_env.sim.cell_sim.robot_at`), the rest of each cell's frame
+(``IiwaCellEnv.sense``), every cell's stop data in one call of the shared stop bound,
+then each cell's judge, observation and info (``IiwaCellEnv.finish_step``).
 
 Autoreset follows Gymnasium's ``autoreset_mode`` (``metadata["autoreset_mode"]``):
 next-step (the default: the step after a cell's episode ended resets it and returns the
@@ -51,7 +53,7 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv
 from hri_env.observation import Observation, StopData
 from hri_env.robot.command import Regime, SpeedCommand
-from hri_env.sim.cell_sim import FrameResult
+from hri_env.sim.cell_sim import FrameResult, robot_at
 from hri_env.type_aliases import BoolArray, FloatArray
 
 StepResult = tuple[dict[str, Any], FloatArray, BoolArray, BoolArray, dict[str, Any]]
@@ -203,7 +205,12 @@ class IiwaCellVectorEnv(VectorEnv):
             )
         entries: list[tuple[int, dict[str, Any]]] = []
         stepping = np.flatnonzero(~self._autoreset).tolist()
-        frames = [self.envs[i].advance(commands[i]) for i in stepping]
+        moved = [self.envs[i].move(commands[i]) for i in stepping]
+        robots = robot_at(self.envs[0].sim.model, [states[-1] for states in moved]) if moved else []
+        frames = [
+            self.envs[i].sense(states, robot)
+            for i, states, robot in zip(stepping, moved, robots, strict=True)
+        ]
         advanced = dict(
             zip(stepping, zip(frames, self._stop_data(frames), strict=True), strict=True)
         )

@@ -16,9 +16,10 @@ observation with :meth:`CellSimulation.observation_of`.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -151,6 +152,41 @@ class FrameResult:
     lost: WorstPoints | None = None
     keypoint_age_s: FloatArray | None = None
     sensor_fault: bool = False
+
+
+class RobotAt(NamedTuple):
+    """The robot's geometry at a frame's end, as the frame's stages read it.
+
+    Attributes:
+        capsules: The collision capsules.
+        keypoints_m: (9, 3) the robot keypoints.
+        keypoint_velocities_mps: (9, 3) their velocities.
+    """
+
+    capsules: CapsuleSet
+    keypoints_m: FloatArray
+    keypoint_velocities_mps: FloatArray
+
+
+def robot_at(model: RobotModel, states: Sequence[JointState]) -> list[RobotAt]:
+    """The robot's geometry at each state, computed for all of them in one batch.
+
+    Each cell's result is, to the last digit, what one state alone gives (the batched
+    kinematics evaluate every row alike).
+    """
+    q = np.array([state.q_rad for state in states])
+    qdot = np.array([state.qdot_radps for state in states])
+    capsules = model.collision_capsules(q)
+    keypoints = model.keypoint_positions(q)
+    velocities = model.keypoint_velocities(q, qdot)
+    return [
+        RobotAt(
+            CapsuleSet(capsules.names, capsules.start_m[i], capsules.end_m[i], capsules.radius_m),
+            keypoints[i],
+            velocities[i],
+        )
+        for i in range(len(states))
+    ]
 
 
 def operator_layout(cell: CellSpec) -> OperatorLayout:
@@ -377,26 +413,33 @@ class CellSimulation:
         state = self.executor.reset()
         self._t_s = 0.0
         self._frame_index = 0
-        robot_caps = self.model.collision_capsules(state.q_rad)
-        robot_keypoints = self.model.keypoint_positions(state.q_rad)
-        self._show_robot(state, robot_keypoints, robot_caps)
+        robot = robot_at(self.model, [state])[0]
+        self._show_robot(state, robot.keypoints_m, robot.capsules)
         keypoints = self.operator.keypoints_at(0.0)
         human = self.body.capsules(keypoints)
         sample = self.ground_truth.reset(
-            0.0, state.q_rad, state.qdot_radps, human, robot_capsules=robot_caps, state=state
+            0.0, state.q_rad, state.qdot_radps, human, robot_capsules=robot.capsules, state=state
         )
-        self._perceive(0.0, keypoints, robot_caps, human, robot_keypoints)
-        self._last = self._result(state, (state,), robot_keypoints, keypoints, (sample,))
+        self._perceive(0.0, keypoints, robot.capsules, human, robot.keypoints_m)
+        self._last = self._result(state, (state,), robot, keypoints, (sample,))
         return self._last
 
     def step(self, command: SpeedCommand) -> FrameResult:
-        """Run one perception frame under ``command``.
+        """Run one perception frame under ``command``: :meth:`move`, then :meth:`sense`.
 
         Args:
             command: A :class:`~hri_env.robot.command.Regime` or an override in [0, 1].
 
         Returns:
             The frame's result.
+
+        Raises:
+            ValueError: On an invalid command (the robot keeps its previous command).
+        """
+        return self.sense(self.move(command))
+
+    def move(self, command: SpeedCommand) -> list[JointState]:
+        """The robot's half of a frame: the executor's states up to the frame's end.
 
         Raises:
             ValueError: On an invalid command (the robot keeps its previous command).
@@ -409,11 +452,20 @@ class CellSimulation:
         states = self.executor.run_until(self._frame_index * self.config.frame_period_s)
         if not states:
             states.append(self.executor.state)
+        return states
+
+    def sense(self, states: list[JointState], robot: RobotAt | None = None) -> FrameResult:
+        """The rest of a frame after :meth:`move`: operator, ground truth, sensor, tracker.
+
+        Args:
+            states: :meth:`move`'s states.
+            robot: The robot's geometry at the last state (:func:`robot_at` of it, as a
+                batch of cells computes for all of them at once); computed when None.
+        """
         end = states[-1]
         t_frame = end.t_s
-        robot_caps = self.model.collision_capsules(end.q_rad)
-        robot_keypoints = self.model.keypoint_positions(end.q_rad)
-        self._show_robot(end, robot_keypoints, robot_caps)
+        robot = robot_at(self.model, [end])[0] if robot is None else robot
+        self._show_robot(end, robot.keypoints_m, robot.capsules)
         keypoints, human = self._human_at_frame_end(t_frame)
         samples = self.ground_truth.advance(
             [s.t_s for s in states],
@@ -421,12 +473,12 @@ class CellSimulation:
             [s.qdot_radps for s in states],
             human,
             human_at=self._human_at,
-            robot_capsules=robot_caps,
+            robot_capsules=robot.capsules,
             states=states,
         )
         self._t_s = t_frame
-        self._perceive(t_frame, keypoints, robot_caps, human, robot_keypoints)
-        self._last = self._result(end, tuple(states), robot_keypoints, keypoints, tuple(samples))
+        self._perceive(t_frame, keypoints, robot.capsules, human, robot.keypoints_m)
+        self._last = self._result(end, tuple(states), robot, keypoints, tuple(samples))
         return self._last
 
     def _show_robot(
@@ -505,7 +557,7 @@ class CellSimulation:
         self,
         state: JointState,
         states: tuple[JointState, ...],
-        robot_keypoints: FloatArray,
+        robot: RobotAt,
         keypoints: FloatArray,
         samples: tuple[GroundTruthSample, ...],
     ) -> FrameResult:
@@ -518,10 +570,8 @@ class CellSimulation:
             t_s=state.t_s,
             robot=state,
             robot_states=states,
-            robot_keypoints_m=robot_keypoints,
-            robot_keypoint_velocities_mps=self.model.keypoint_velocities(
-                state.q_rad, state.qdot_radps
-            ),
+            robot_keypoints_m=robot.keypoints_m,
+            robot_keypoint_velocities_mps=robot.keypoint_velocities_mps,
             human_keypoints_m=estimate.positions_m,
             human_velocities_mps=estimate.velocities_mps,
             true_keypoints_m=keypoints,
