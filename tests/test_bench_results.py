@@ -12,8 +12,9 @@ import re
 import numpy as np
 import pytest
 
+from hri_env.bench.episodes import decimate
 from hri_env.bench.records import RunRecord, Timeline, without_flicker
-from hri_env.bench.runner import BenchmarkConfig, decimate, watched_pairs
+from hri_env.bench.runner import BenchmarkConfig, watched_pairs
 from hri_env.bench.stats import COUNT, Stat, summarize
 from hri_env.bench.tables import TABLE_COLUMNS, summary_table
 from hri_env.bench.writers import (

@@ -10,13 +10,9 @@ import pytest
 from PIL import Image
 
 import hri_env  # noqa: F401 (registers the envs)
+from hri_env.bench.episodes import EpisodeRun, run_episode
 from hri_env.bench.records import RunRecord
-from hri_env.bench.runner import (
-    DISCRETE_ENV_ID,
-    BenchmarkConfig,
-    run_episode,
-    watched_pairs,
-)
+from hri_env.bench.runner import DISCRETE_ENV_ID, BenchmarkConfig, watched_pairs
 from hri_env.bench.video import record_episode, replay_differs, worst_runs
 from hri_env.cell import load_cell
 from hri_env.policies import load
@@ -42,10 +38,10 @@ def full_episode():
     env = InfoLog(gym.make(DISCRETE_ENV_ID, disable_env_checker=True, cycles=1))
     policy = load("full", cell)
     watched = watched_pairs("full", cell)
-    whole = run_episode(env, policy, 0, watched, 1, timeline_points=100_000)
+    whole = run_episode(env, EpisodeRun(policy, 0, watched), 1, timeline_points=100_000)
     infos = env.infos
     env.infos = []
-    thinned = run_episode(env, policy, 0, watched, 1, timeline_points=40)
+    thinned = run_episode(env, EpisodeRun(policy, 0, watched), 1, timeline_points=40)
     env.close()
     return whole, thinned, infos
 

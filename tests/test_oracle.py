@@ -8,12 +8,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from hri_env.bench.episodes import EpisodeRun, run_episode
 from hri_env.bench.oracle import (
     DEPLOY_REFUSAL,
     ExtrapolatedOperator,
     GroundTruthOracle,
 )
-from hri_env.bench.runner import BenchmarkConfig, run_benchmark, run_episode
+from hri_env.bench.runner import BenchmarkConfig, run_benchmark
 from hri_env.cli import main
 from hri_env.robot.command import Regime
 from hri_env.robot.stop_data import StaleStopDataWarning
@@ -140,7 +141,7 @@ def test_an_unbound_oracle_and_a_bad_grid_say_so():
 def test_run_episode_binds_the_oracle_to_its_env():
     env = gym.make("hri_env/IiwaCellContinuous-v3", cycles=1, operator="none", sensor="perfect")
     oracle = GroundTruthOracle(foresight=False)
-    record, _ = run_episode(env, oracle, 0, EVERY_PAIR, 1)
+    record, _ = run_episode(env, EpisodeRun(oracle, 0, EVERY_PAIR), 1)
     env.close()
     assert record.policy == "oracle_present" and record.completed
     assert record.metrics["oracle_below_full"] == 0  # nobody there: full speed throughout

@@ -202,21 +202,22 @@ def test_a_misshapen_action_array_is_an_error_naming_the_expected_one(actions, m
     envs.close()
 
 
-def test_disabled_autoreset_resets_by_mask():
+def test_disabled_autoreset_parks_ended_cells_until_reset_by_mask():
     envs = make_vec(2, autoreset_mode="Disabled", sensor="perfect", **SHORT)
     envs.reset(seed=0)
     for _ in range(30):
-        _, _, _, truncated, _ = envs.step(np.array([1, 1]))
+        obs, _, _, truncated, _ = envs.step(np.array([1, 1]))
     assert truncated.all()
-    with pytest.raises(RuntimeError, match="cells 0, 1 ended"):
-        envs.step(np.array([1, 1]))
+    parked, reward, _, truncated, infos = envs.step(np.array([1, 1]))
+    assert truncated.all() and reward.tolist() == [0.0, 0.0] and "_time_s" not in infos
+    assert all(np.array_equal(parked[key], obs[key]) for key in obs)
     _, infos = envs.reset(options={"reset_mask": np.array([True, False])})
     assert infos["_time_s"].tolist() == [True, False]
-    with pytest.raises(RuntimeError, match="cells 1 ended"):
-        envs.step(np.array([1, 1]))
+    _, _, _, truncated, infos = envs.step(np.array([1, 1]))
+    assert truncated.tolist() == [False, True] and infos["_time_s"].tolist() == [True, False]
     envs.reset(options={"reset_mask": np.array([False, True])})
     _, _, _, truncated, infos = envs.step(np.array([1, 1]))
-    assert not truncated.any() and infos["time_s"][0] == infos["time_s"][1] > 0.0
+    assert not truncated.any() and infos["time_s"][0] > infos["time_s"][1] > 0.0
     envs.close()
 
 

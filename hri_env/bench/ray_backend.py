@@ -28,8 +28,10 @@ from hri_env.bench.runner import (
     Finish,
     Result,
     RunFailure,
+    Task,
     init_worker,
     run_in_worker,
+    task_chunks,
 )
 
 LOOPBACK = "127.0.0.1"
@@ -144,13 +146,13 @@ def cluster_cpus(ray: Any) -> int:
 
 
 class _RunActor:
-    """A Ray actor with a process-pool worker's state; each method call is one run."""
+    """A Ray actor with a process-pool worker's state; each method call is one chunk."""
 
     def __init__(self, config: BenchmarkConfig) -> None:
         init_worker(config)
 
-    def run(self, policy_arg: str, seed: int) -> Result:
-        return run_in_worker(policy_arg, seed)
+    def run(self, tasks: list[Task]) -> list[Result]:
+        return run_in_worker(tasks)
 
 
 @dataclass(frozen=True)
@@ -176,40 +178,48 @@ class RayBackend:
 def run_on_actors(
     ray: Any, config: BenchmarkConfig, tasks: list[tuple[str, int]], finish: Finish
 ) -> None:
-    """Run ``tasks`` on ``min(config.jobs, len(tasks))`` actors of a connected Ray.
+    """Run ``tasks`` on ``min(config.jobs, chunks)`` actors of a connected Ray.
 
-    An actor that dies turns its run into a :class:`RunFailure` and leaves the pool; runs
-    left when no actor is alive fail too, so the call never hangs on a lost worker.
+    Each actor runs a chunk of :func:`~hri_env.bench.runner.task_chunks` at a time. An
+    actor that dies turns its chunk's runs into :class:`RunFailure` s and leaves the pool;
+    runs left when no actor is alive fail too, so the call never hangs on a lost worker.
     """
     from ray.exceptions import RayActorError, RayError
 
+    chunks = task_chunks(config, tasks)
     actor_class = ray.remote(num_cpus=1)(_RunActor)
-    actors = [actor_class.remote(config) for _ in range(min(config.jobs, len(tasks)))]
-    queue = list(reversed(tasks))
-    pending: dict[Any, tuple[Any, tuple[str, int]]] = {}
+    actors = [actor_class.remote(config) for _ in range(min(config.jobs, len(chunks)))]
+    queue = list(reversed(chunks))
+    pending: dict[Any, tuple[Any, list[Task]]] = {}
 
     def submit(actor: Any) -> None:
         if queue:
-            task = queue.pop()
-            pending[actor.run.remote(*task)] = (actor, task)
+            chunk = queue.pop()
+            pending[actor.run.remote(chunk)] = (actor, chunk)
+
+    def fail(chunk: list[Task], why: str) -> None:
+        for task in chunk:
+            finish(task, RunFailure(*task, why))
 
     try:
         for actor in actors:
             submit(actor)
         while pending:
             (ref,), _ = ray.wait(list(pending), num_returns=1)
-            actor, task = pending.pop(ref)
+            actor, chunk = pending.pop(ref)
             try:
-                result = ray.get(ref)
+                results = ray.get(ref)
             except RayActorError as exc:
-                finish(task, RunFailure(*task, f"Ray actor died: {exc}"))
+                fail(chunk, f"Ray actor died: {exc}")
                 continue
             except RayError as exc:
-                result = RunFailure(*task, f"Ray task failed: {exc}")
-            finish(task, result)
+                fail(chunk, f"Ray task failed: {exc}")
+            else:
+                for task, result in zip(chunk, results, strict=True):
+                    finish(task, result)
             submit(actor)
-        for task in reversed(queue):
-            finish(task, RunFailure(*task, "no Ray actor was left to run it"))
+        for chunk in reversed(queue):
+            fail(chunk, "no Ray actor was left to run it")
     finally:
         for actor in actors:
             ray.kill(actor)

@@ -28,6 +28,13 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from hri_env.bench.episodes import (
+    DEFAULT_TIMELINE_POINTS,
+    EpisodeRun,
+    RunOutcome,
+    run_episode,
+    run_episodes,
+)
 from hri_env.bench.oracle import ORACLES, GroundTruthOracle, is_oracle
 from hri_env.bench.records import RunRecord, Timeline
 from hri_env.cell import CellSpec, load_cell
@@ -36,16 +43,17 @@ from hri_env.human.learned import is_learned, model_path
 from hri_env.human.motions import PREFIX as MOTIONS_PREFIX
 from hri_env.human.motions import clip_files, is_motions
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
-from hri_env.observation import closest_pair, pair_matrix
 from hri_env.policies import Policy, load_policy_spec, policy_kind, resolve
 from hri_env.policies.loading import NO_SHIELD, is_model_path, load_shielded
-from hri_env.policies.shield import ShieldedPolicy
 from hri_env.presets import SENSOR_PRESETS
-from hri_env.robot.command import ActionKind, Regime, encode_action
+from hri_env.robot.command import ActionKind
 from hri_env.robot.stop_data import StaleStopDataWarning
 
 if TYPE_CHECKING:
-    from hri_env.envs.cell_env import IiwaCellEnv
+    from hri_env.envs.vector_env import IiwaCellVectorEnv
+
+if TYPE_CHECKING:
+    pass
 
 DISCRETE_ENV_ID = "hri_env/IiwaCell-v3"
 """Env for policies that command a regime (``Discrete(3)``)."""
@@ -66,22 +74,6 @@ DEFAULT_POLICIES: tuple[str, ...] = (
 
 SENSORS: tuple[str, ...] = SENSOR_PRESETS
 """Sensor presets of the env (besides them, the path of a sensor file)."""
-
-DEFAULT_TIMELINE_POINTS = 1000
-"""About how many steps a timeline keeps."""
-
-STEP_INFO_KEYS: tuple[str, ...] = (
-    "violation",
-    "contacts",
-    "unsafe_contacts",
-    "head_contacts",
-    "clamp_contacts",
-    "robot_caused_unsafe_contacts",
-    "binding_pair",
-    "binding_separation_m",
-    "binding_required_separation_m",
-)
-"""The judge's per-step ``info`` entries a timeline traces beside the distances."""
 
 
 def unique_labels(arguments: Sequence[str], names: Sequence[str]) -> tuple[str, ...]:
@@ -133,6 +125,9 @@ class BenchmarkConfig:
         sensor: Sensor preset (one of :data:`SENSORS`) or the path of a sensor file.
         cell: Cell file; the default cell when None.
         jobs: Worker processes (1 runs in this process).
+        num_envs: Cells of a worker's vector env: up to this many runs of a policy
+            step together (1: each run in a single env, one after another); the
+            records and timelines are the same either way, but the wall times.
         timeline_points: About how many steps each timeline keeps.
         shield: A shield every policy is wrapped in (a policy name or file), or ``none``;
             a model that carries its own shield keeps it inside.
@@ -140,8 +135,8 @@ class BenchmarkConfig:
             (:func:`unique_labels`); empty: each policy's own name.
 
     Raises:
-        ValueError: For an empty policy or seed list, a duplicate seed, cycles, jobs or
-            timeline_points < 1, an unknown sensor or operator; ConfigError (a
+        ValueError: For an empty policy or seed list, a duplicate seed, cycles, jobs,
+            num_envs or timeline_points < 1, an unknown sensor or operator; ConfigError (a
             ValueError) for an invalid sensor file.
     """
 
@@ -152,6 +147,7 @@ class BenchmarkConfig:
     sensor: str = "nominal"
     cell: str | None = None
     jobs: int = 1
+    num_envs: int = 1
     timeline_points: int = DEFAULT_TIMELINE_POINTS
     shield: str = NO_SHIELD
     labels: tuple[str, ...] = ()
@@ -170,7 +166,7 @@ class BenchmarkConfig:
             raise ValueError(
                 f"seeds must be a non-empty list of distinct integers, got {self.seeds}"
             )
-        for name in ("cycles", "jobs", "timeline_points"):
+        for name in ("cycles", "jobs", "num_envs", "timeline_points"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
@@ -304,218 +300,96 @@ def env_id_for(policy: Policy) -> str:
     return ENV_ID_OF[policy.action_kind]
 
 
-EPISODE_INFO_KEYS: tuple[str, ...] = ("episode_metrics", "episode")
-"""Keys under which the env's final ``info`` may hold the judge's episode metrics."""
-
-
-def _episode_metrics(info: dict[str, Any]) -> dict[str, Any]:
-    for key in EPISODE_INFO_KEYS:
-        if key in info:
-            return dict(info[key])
-    raise KeyError(
-        f"the env's final info has no episode metrics (looked for {', '.join(EPISODE_INFO_KEYS)})"
-    )
-
-
-def decimate(
-    regime: NDArray,
-    distances: Sequence[NDArray[np.float64]],
-    max_points: int,
-    *,
-    violation: NDArray[np.bool_] | None = None,
-    contact: NDArray[np.bool_] | None = None,
-) -> NDArray[np.intp]:
-    """Indices of the steps a timeline keeps: about ``max_points`` of ``len(regime)``.
-
-    Keeps evenly spaced steps, each block's minimum of every series in ``distances`` (so
-    closest approaches survive), both sides of every regime change and of every change
-    of ``violation``, and every step where ``contact`` is true (these two can add to
-    ``max_points``).
-    """
-    n = len(regime)
-    if n <= max_points:
-        return np.arange(n)
-    stride = math.ceil(n * (1 + len(distances)) / max_points)
-    blocks = math.ceil(n / stride)
-    keep = [np.arange(0, n, stride), np.array([n - 1])]
-    for series in distances:
-        padded = np.full(blocks * stride, np.inf)
-        padded[:n] = np.where(np.isnan(series), np.inf, series)
-        keep.append(np.argmin(padded.reshape(blocks, stride), axis=1) + np.arange(blocks) * stride)
-    for flags in (regime, violation):
-        if flags is not None:
-            change = np.flatnonzero(np.diff(np.asarray(flags, dtype=np.int8)) != 0)
-            keep += [change, change + 1]
-    if contact is not None:
-        keep.append(np.flatnonzero(contact))
-    return np.unique(np.concatenate(keep))
-
-
-def run_episode(
-    env: gym.Env,
-    policy: Policy,
-    seed: int,
-    watched: NDArray[np.bool_],
-    cycles: int,
-    timeline_points: int = DEFAULT_TIMELINE_POINTS,
-    label: str | None = None,
-) -> tuple[RunRecord, Timeline]:
-    """Run one episode to its end and return its record and timeline.
-
-    Args:
-        env: An env of the policy's action kind (reset here with ``seed``).
-        policy: The policy (reset here with ``seed``).
-        seed: Episode seed.
-        watched: (12, 9) mask of the pairs whose closest distance the timeline traces.
-        cycles: The cycles the env was asked for (a run is complete when it did them all).
-        timeline_points: About how many steps the timeline keeps.
-        label: The name the run is recorded under (default: the policy's).
-
-    Raises:
-        KeyError: If the env's final info lacks the episode metrics.
-        TypeError: If the policy's command does not fit the env.
-    """
-    start = time.perf_counter()
-    kind = cast("IiwaCellEnv", env.unwrapped).action_kind
-    if isinstance(policy, GroundTruthOracle):
-        policy.bind(env)
-    policy.reset(seed)
-    obs, info = env.reset(seed=seed)
-    distances, visible = [], []
-    time_s, regime, observed, true_sep, speed = [], [], [], [], []
-    flags: dict[str, list] = {key: [] for key in STEP_INFO_KEYS}
-    done = terminated = truncated = False
-    while not done:
-        distances.append(pair_matrix(obs["distances_m"]).astype(np.float32))
-        visible.append(np.array(obs["visible"], dtype=bool))
-        obs, _, terminated, truncated, info = env.step(encode_action(kind, policy.act(obs)))
-        done = terminated or truncated
-        time_s.append(info["time_s"])
-        regime.append(Regime.parse(info["regime"]))
-        observed.append(info["min_observed_pair_distance_m"])
-        true_sep.append(info["min_true_separation_m"])
-        speed.append(info["speed_fraction"])
-        for key, values in flags.items():
-            values.append(info[key])
-    wall_time_s = time.perf_counter() - start
-    metrics = _episode_metrics(info)
-    if isinstance(policy, ShieldedPolicy):
-        metrics.update(policy.counts())
-    if isinstance(policy, GroundTruthOracle):
-        metrics.update(policy.counts_dict())
-    completed = bool(terminated and not truncated and metrics.get("cycles", 0) >= cycles)
-    name = policy.name if label is None else label
-    record = RunRecord(name, seed, metrics, completed, len(time_s), wall_time_s)
-    return record, _timeline(
-        name,
-        seed,
-        np.array(distances),
-        np.array(visible),
-        watched,
-        time_s,
-        regime,
-        observed,
-        true_sep,
-        speed,
-        flags,
-        timeline_points,
-    )
-
-
-def _timeline(
-    policy: str,
-    seed: int,
-    distances: NDArray,
-    visible: NDArray,
-    watched: NDArray,
-    time_s: list,
-    regime: list,
-    observed: list,
-    true_sep: list,
-    speed: list,
-    flags: dict[str, list],
-    max_points: int,
-) -> Timeline:
-    closest, human, robot = closest_pair(distances, visible, watched)
-    closest[~np.isfinite(closest)] = np.nan
-    regimes = np.array(regime, dtype=np.int8)
-    observed_m = np.array(observed, dtype=np.float64)
-    observed_m[~np.isfinite(observed_m)] = np.nan
-    true_m = np.array(true_sep, dtype=np.float64)
-    violation = np.array(flags["violation"], dtype=bool)
-    counts = {
-        key: np.array(flags[key], dtype=np.int16)
-        for key in ("contacts", "unsafe_contacts", "head_contacts", "clamp_contacts")
-    }
-    robot_caused = np.array(flags["robot_caused_unsafe_contacts"], dtype=np.int16)
-    binding_m = np.array(flags["binding_separation_m"], dtype=np.float64)
-    required_m = np.array(flags["binding_required_separation_m"], dtype=np.float64)
-    keep = decimate(
-        regimes,
-        [closest, true_m, binding_m - required_m],
-        max_points,
-        violation=violation,
-        contact=counts["contacts"] > 0,
-    )
-    pairs = flags["binding_pair"]
-    return Timeline(
-        policy=policy,
-        seed=seed,
-        time_s=np.array(time_s, dtype=np.float64)[keep],
-        regime=regimes[keep],
-        distance_m=closest[keep],
-        human_index=human.astype(np.int8)[keep],
-        robot_index=robot.astype(np.int8)[keep],
-        observed_min_m=observed_m[keep],
-        true_separation_m=true_m[keep],
-        speed_fraction=np.array(speed, dtype=np.float64)[keep],
-        violation=violation[keep],
-        contacts=counts["contacts"][keep],
-        unsafe_contacts=counts["unsafe_contacts"][keep],
-        binding_pair=[pairs[k] for k in keep],
-        binding_separation_m=binding_m[keep],
-        binding_required_m=required_m[keep],
-        head_contacts=counts["head_contacts"][keep],
-        clamp_contacts=counts["clamp_contacts"][keep],
-        robot_caused_contacts=robot_caused[keep],
-    )
+Task = tuple[str, int]
+"""One run: a policy as given in the config, and a seed."""
 
 
 class _Worker:
-    """Per-process state: the cell, one env per env id, loaded policies and their masks."""
+    """Per-process state: the cell, its envs by env id, loaded policies and their masks."""
 
     def __init__(self, config: BenchmarkConfig) -> None:
         self.config = config
         self.cell = load_cell(config.cell)
         self.envs: dict[str, gym.Env] = {}
+        self.vector_envs: dict[tuple[str, int], IiwaCellVectorEnv] = {}
         self.policies: dict[str, tuple[Policy, NDArray[np.bool_]]] = {}
 
-    def run(self, policy_arg: str, seed: int) -> tuple[RunRecord, Timeline]:
+    def run(self, tasks: Sequence[Task]) -> list[Result]:
+        """Each task's result, in order.
+
+        One run at a time in a single env, or, with ``num_envs`` above 1, the runs of
+        each env id together in the cells of a vector env.
+        """
+        runs: list[EpisodeRun | RunFailure] = []
+        for task in tasks:
+            try:
+                runs.append(self._episode_run(*task))
+            except Exception:
+                runs.append(RunFailure(*task, traceback.format_exc()))
+        results: list[Result | None] = [
+            run if isinstance(run, RunFailure) else None for run in runs
+        ]
+        groups: dict[str, list[int]] = {}
+        for k, run in enumerate(runs):
+            if not isinstance(run, RunFailure):
+                groups.setdefault(env_id_for(run.policy), []).append(k)
+        for env_id, members in groups.items():
+            batch = [cast("EpisodeRun", runs[k]) for k in members]
+            for k, result in zip(members, self._run_group(env_id, batch), strict=True):
+                results[k] = (
+                    RunFailure(*tasks[k], "".join(traceback.format_exception(result)))
+                    if isinstance(result, BaseException)
+                    else result
+                )
+        return cast("list[Result]", results)
+
+    def _episode_run(self, policy_arg: str, seed: int) -> EpisodeRun:
         if policy_arg not in self.policies:
             policy = load_bench_policy(policy_arg, self.config.shield, self.cell)
             self.policies[policy_arg] = (policy, watched_pairs(policy_arg, self.cell))
         policy, watched = self.policies[policy_arg]
-        env_id = env_id_for(policy)
-        if env_id not in self.envs:
-            self.envs[env_id] = gym.make(
-                env_id, disable_env_checker=True, **self.config.env_kwargs()
-            )
         config = self.config
         label = config.labels[config.policies.index(policy_arg)] if config.labels else None
-        return run_episode(
-            self.envs[env_id],
-            policy,
-            seed,
-            watched,
-            config.cycles,
-            config.timeline_points,
-            label,
-        )
+        return EpisodeRun(policy, seed, watched, label)
+
+    def _run_group(self, env_id: str, runs: list[EpisodeRun]) -> list[RunOutcome]:
+        config = self.config
+        if config.num_envs == 1:
+            if env_id not in self.envs:
+                self.envs[env_id] = gym.make(
+                    env_id, disable_env_checker=True, **config.env_kwargs()
+                )
+            outcomes: list[RunOutcome] = []
+            for run in runs:
+                try:
+                    outcome: RunOutcome = run_episode(
+                        self.envs[env_id], run, config.cycles, config.timeline_points
+                    )
+                except Exception as error:
+                    outcome = error
+                outcomes.append(outcome)
+            return outcomes
+        key = (env_id, len(runs))
+        if key not in self.vector_envs:
+            self.vector_envs[key] = cast(
+                "IiwaCellVectorEnv",
+                gym.make_vec(
+                    env_id,
+                    num_envs=len(runs),
+                    vectorization_mode="vector_entry_point",
+                    autoreset_mode="Disabled",
+                    **config.env_kwargs(),
+                ),
+            )
+        return run_episodes(self.vector_envs[key], runs, config.cycles, config.timeline_points)
 
     def close(self) -> None:
         for env in self.envs.values():
             env.close()
+        for vector_env in self.vector_envs.values():
+            vector_env.close()
         self.envs.clear()
+        self.vector_envs.clear()
 
 
 _WORKER: _Worker | None = None
@@ -538,14 +412,33 @@ def init_worker(config: BenchmarkConfig) -> None:
         _WORKER_ERROR = traceback.format_exc()
 
 
-def run_in_worker(policy_arg: str, seed: int) -> Result:
-    """One run on this process's worker state; an exception comes back as a failure."""
+def run_in_worker(tasks: Sequence[Task]) -> list[Result]:
+    """A chunk of runs (:func:`task_chunks`) on this process's worker state.
+
+    Returns a result per task; an exception comes back as a failure.
+    """
     if _WORKER is None:
-        return RunFailure(policy_arg, seed, _WORKER_ERROR or "worker was not initialised")
+        error = _WORKER_ERROR or "worker was not initialised"
+        return [RunFailure(*task, error) for task in tasks]
     try:
-        return _WORKER.run(policy_arg, seed)
+        return _WORKER.run(tasks)
     except Exception:
-        return RunFailure(policy_arg, seed, traceback.format_exc())
+        error = traceback.format_exc()
+        return [RunFailure(*task, error) for task in tasks]
+
+
+def task_chunks(config: BenchmarkConfig, tasks: Sequence[Task]) -> list[list[Task]]:
+    """The tasks in the chunks a worker runs at once.
+
+    One task a chunk, or with ``num_envs`` above 1, a policy's seeds together: up to
+    ``num_envs`` a chunk, and no more than the ``jobs`` workers share evenly.
+    """
+    if config.num_envs == 1:
+        return [[task] for task in tasks]
+    order = {policy: k for k, policy in enumerate(config.policies)}
+    ordered = sorted(tasks, key=lambda task: (order[task[0]], config.seeds.index(task[1])))
+    size = min(config.num_envs, math.ceil(len(ordered) / config.jobs))
+    return [ordered[k : k + size] for k in range(0, len(ordered), size)]
 
 
 def _context() -> multiprocessing.context.BaseContext:
@@ -627,55 +520,57 @@ def run_benchmark(
     return outcome
 
 
-def run_process_pool(config: BenchmarkConfig, tasks: list[tuple[str, int]], finish: Finish) -> None:
-    """The default :data:`Backend`: ``config.jobs`` worker processes (1: this process)."""
-    if config.jobs == 1 or len(tasks) == 1:
-        _run_inline(config, tasks, finish)
+def run_process_pool(config: BenchmarkConfig, tasks: list[Task], finish: Finish) -> None:
+    """The default :data:`Backend`: ``config.jobs`` worker processes (1: this process).
+
+    Each runs a chunk of :func:`task_chunks` at a time.
+    """
+    chunks = task_chunks(config, tasks)
+    if config.jobs == 1 or len(chunks) == 1:
+        _run_inline(config, chunks, finish)
     else:
-        _run_pool(config, tasks, finish)
+        _run_pool(config, chunks, finish)
 
 
-def _run_inline(
-    config: BenchmarkConfig,
-    tasks: list[tuple[str, int]],
-    finish: Finish,
-) -> None:
+def _run_inline(config: BenchmarkConfig, chunks: list[list[Task]], finish: Finish) -> None:
     try:
         worker = _Worker(config)
     except Exception:
         error = traceback.format_exc()
-        for task in tasks:
-            finish(task, RunFailure(*task, error))
+        for chunk in chunks:
+            for task in chunk:
+                finish(task, RunFailure(*task, error))
         return
     try:
-        for task in tasks:
+        for chunk in chunks:
             try:
-                finish(task, worker.run(*task))
+                results = worker.run(chunk)
             except Exception:
-                finish(task, RunFailure(*task, traceback.format_exc()))
+                error = traceback.format_exc()
+                results = [RunFailure(*task, error) for task in chunk]
+            for task, result in zip(chunk, results, strict=True):
+                finish(task, result)
     finally:
         worker.close()
 
 
-def _run_pool(
-    config: BenchmarkConfig,
-    tasks: list[tuple[str, int]],
-    finish: Finish,
-) -> None:
+def _run_pool(config: BenchmarkConfig, chunks: list[list[Task]], finish: Finish) -> None:
     executor = ProcessPoolExecutor(
-        max_workers=min(config.jobs, len(tasks)),
+        max_workers=min(config.jobs, len(chunks)),
         mp_context=_context(),
         initializer=init_worker,
         initargs=(config,),
     )
-    futures: dict[Future, tuple[str, int]] = {}
+    futures: dict[Future, list[Task]] = {}
     try:
-        futures = {executor.submit(run_in_worker, *task): task for task in tasks}
+        futures = {executor.submit(run_in_worker, chunk): chunk for chunk in chunks}
         for future in as_completed(futures):
-            task = futures[future]
+            chunk = futures[future]
             try:
-                finish(task, future.result())
+                results = future.result()
             except Exception as exc:
-                finish(task, RunFailure(*task, f"worker process failed: {exc!r}"))
+                results = [RunFailure(*task, f"worker process failed: {exc!r}") for task in chunk]
+            for task, result in zip(chunk, results, strict=True):
+                finish(task, result)
     finally:
         executor.shutdown(wait=True, cancel_futures=True)

@@ -3,7 +3,7 @@
 A benchmark run is deterministic (the same seed gives the same episode, bit for bit),
 so the episode worth watching is chosen from the records (:func:`worst_runs`) and run
 again in a fresh env with a recorder wrapped around it (:func:`record_episode`), through
-the same :func:`~hri_env.bench.runner.run_episode` as the benchmark. Rendering costs, so
+the same :func:`~hri_env.bench.episodes.run_episode` as the benchmark. Rendering costs, so
 the benchmark does this only when asked (``--videos``).
 """
 
@@ -16,14 +16,9 @@ from typing import TYPE_CHECKING, Any, SupportsFloat, cast
 
 import gymnasium as gym
 
+from hri_env.bench.episodes import EpisodeRun, run_episode
 from hri_env.bench.records import RunRecord
-from hri_env.bench.runner import (
-    BenchmarkConfig,
-    env_id_for,
-    load_bench_policy,
-    run_episode,
-    watched_pairs,
-)
+from hri_env.bench.runner import BenchmarkConfig, env_id_for, load_bench_policy, watched_pairs
 from hri_env.cell import load_cell
 from hri_env.sim.video import DEFAULT_SIZE, DEFAULT_STRIDE, EpisodeVideo, FrameOverlay
 
@@ -125,9 +120,7 @@ def record_episode(
     try:
         record, _ = run_episode(
             VideoRecorder(env, video),
-            policy,
-            seed,
-            watched_pairs(policy_arg, cell),
+            EpisodeRun(policy, seed, watched_pairs(policy_arg, cell)),
             config.cycles,
         )
         video.save(path)

@@ -112,6 +112,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "cluster, its CPUs)",
     )
     parser.add_argument(
+        "--num-envs",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="cells of each worker's vector env: up to N runs of a policy step together "
+        "(the same results, but the wall times) (default: %(default)s)",
+    )
+    parser.add_argument(
         "--backend",
         choices=BACKENDS,
         default="process",
@@ -315,6 +323,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
             sensor=args.sensor,
             cell=str(cell.path),
             jobs=args.jobs or 1,
+            num_envs=args.num_envs,
             shield=args.shield,
             labels=tuple(labels.values()),
         )
@@ -596,6 +605,7 @@ def _config_document(
         "judge_reaction_jitter_s": cell.timing.reaction_jitter_s,
         "judge_commands": cell.judge.commands,
         "jobs": config.jobs,
+        "num_envs": config.num_envs,
         "hri_env_version": __version__,
         "started_utc": started,
         "wall_time_s": outcome.wall_time_s,

@@ -16,7 +16,9 @@ Autoreset follows Gymnasium's ``autoreset_mode`` (``metadata["autoreset_mode"]``
 next-step (the default: the step after a cell's episode ended resets it and returns the
 first observation, reward 0), same-step (the ending step returns the new episode's first
 observation, the last one in ``infos["final_obs"]`` and its info in
-``infos["final_info"]``) or disabled (``reset(options={"reset_mask": mask})``).
+``infos["final_info"]``) or disabled (a cell whose episode ended is not stepped until
+``reset(options={"reset_mask": mask})`` resets it: its row keeps its last observation
+and flags, reward 0, no infos; so a batch of episodes runs to its longest one).
 ``infos`` holds each single-env key as an array over the cells with its mask ``_key``.
 
 Bad actions: an array of another shape, or of floats for the discrete env, is a
@@ -154,6 +156,9 @@ class IiwaCellVectorEnv(VectorEnv):
         self._truncations = np.zeros(num_envs, dtype=np.bool_)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
         self._invalid_actions = np.zeros(num_envs, dtype=np.int64)
+        self.cell_infos: list[dict[str, Any] | None] = [None] * num_envs
+        """Each cell's info of the last step as its single env gave it (before an
+        autoreset), or of its reset; None for a cell the last step did not step."""
         self._started = False
         self.copy = copy
 
@@ -181,7 +186,8 @@ class IiwaCellVectorEnv(VectorEnv):
         entries: list[tuple[int, dict[str, Any]]] = []
         for i in np.flatnonzero(mask).tolist():
             self._cell_obs[i], info = self.envs[i].reset(seed=seeds[i], options=options)
-            entries.append((i, self._fresh(i, info)))
+            self.cell_infos[i] = info = self._fresh(i, info)
+            entries.append((i, info))
         infos = stack_infos(self.num_envs, entries)
         self._terminations[mask] = self._truncations[mask] = self._autoreset[mask] = False
         self._started = True
@@ -197,12 +203,7 @@ class IiwaCellVectorEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("reset() must be called before step()")
         commands, invalid = self._commands(actions)
-        if self.autoreset_mode is AutoresetMode.DISABLED and self._autoreset.any():
-            ended = ", ".join(map(str, np.flatnonzero(self._autoreset)))
-            raise RuntimeError(
-                f"the episodes of cells {ended} ended: reset them "
-                "(options={'reset_mask': ...}) first"
-            )
+        parked = self.autoreset_mode is AutoresetMode.DISABLED
         entries: list[tuple[int, dict[str, Any]]] = []
         stepping = np.flatnonzero(~self._autoreset).tolist()
         moved = [self.envs[i].move(commands[i]) for i in stepping]
@@ -215,9 +216,13 @@ class IiwaCellVectorEnv(VectorEnv):
             zip(stepping, zip(frames, self._stop_data(frames), strict=True), strict=True)
         )
         for i, env in enumerate(self.envs):
+            self.cell_infos[i] = None
+            if self._autoreset[i] and parked:
+                self._rewards[i] = 0.0
+                continue
             if self._autoreset[i]:
                 self._cell_obs[i], info = env.reset()
-                info = self._fresh(i, info)
+                self.cell_infos[i] = info = self._fresh(i, info)
                 self._rewards[i] = 0.0
                 self._terminations[i] = self._truncations[i] = False
             else:
@@ -231,6 +236,7 @@ class IiwaCellVectorEnv(VectorEnv):
                 ) = env.finish_step(commands[i], *advanced[i])
                 info["invalid_action"] = bool(invalid[i])
                 info["invalid_actions"] = int(self._invalid_actions[i])
+                self.cell_infos[i] = info
                 if self.autoreset_mode is AutoresetMode.SAME_STEP and (
                     self._terminations[i] or self._truncations[i]
                 ):

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from hri_env.bench.runner import run_episode
+from hri_env.bench.episodes import EpisodeRun, run_episode
 from hri_env.envs.wrappers import dual_ascent
 from hri_env.fileio import atomic_write
 from hri_env.policies.base import Policy
@@ -136,7 +136,7 @@ def evaluate(
     rows = []
     shielded = []
     for seed in seeds:
-        record, _ = run_episode(env, policy, seed, watched, cycles, timeline_points=10)
+        record, _ = run_episode(env, EpisodeRun(policy, seed, watched), cycles, timeline_points=10)
         m = record.metrics
         rows.append(
             (
@@ -169,12 +169,11 @@ def full_speed_times(env: Any, seeds: tuple[int, ...], cycles: int) -> dict[int,
     """The full-speed task time of each seed in ``env`` (the ``x full`` baseline)."""
     full = ConstantPolicy(Regime.FULL, name="full")
     watched = np.ones((12, 9), dtype=bool)
-    return {
-        seed: run_episode(env, full, seed, watched, cycles, timeline_points=10)[0].metrics[
-            "task_time_s"
-        ]
+    records = {
+        seed: run_episode(env, EpisodeRun(full, seed, watched), cycles, timeline_points=10)[0]
         for seed in seeds
     }
+    return {seed: record.metrics["task_time_s"] for seed, record in records.items()}
 
 
 class EvaluationCallback(BaseCallback):
