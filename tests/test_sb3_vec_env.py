@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -14,7 +15,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 from hri_env.envs.vector_env import IiwaCellContinuousVectorEnv, IiwaCellVectorEnv
+from hri_env.envs.wrappers import ShieldAction
+from hri_env.training.config import parse_train_config
 from hri_env.training.sb3_vec_env import SB3VectorEnv
+from hri_env.training.trainer import build_vec_env
 
 SETTINGS = {"cycles": 1, "max_episode_time_s": 1.0, "sensor": "nominal"}
 
@@ -39,18 +43,18 @@ def same(a: Any, b: Any) -> None:
         assert a == b or (a != a and b != b), (a, b)
 
 
-def test_the_adapter_gives_what_dummy_vec_env_of_the_single_envs_gives():
-    num_envs, steps = 3, 70  # two episode ends per cell
-    adapter = SB3VectorEnv(IiwaCellVectorEnv(num_envs, autoreset_mode="SameStep", **SETTINGS))
-    dummy = DummyVecEnv(
-        [lambda: gym.make("hri_env/IiwaCell-v3", **SETTINGS) for _ in range(num_envs)]
-    )
-    actions = np.random.default_rng(0).integers(0, 3, size=(steps, num_envs))
+def assert_same_runs(adapter, dummy, actions, before_step=None) -> int:
+    """Both venvs seeded 5, reset and stepped with ``actions``: the same at every step.
+
+    ``before_step(venv, k)`` runs before step k in each. Returns the episode ends.
+    """
     results = []
     for venv in (adapter, dummy):
-        assert venv.seed(5) == [5, 6, 7]
+        assert venv.seed(5) == list(range(5, 5 + venv.num_envs))
         run = [(venv.reset(), [dict(info) for info in venv.reset_infos])]
-        for row in actions:
+        for k, row in enumerate(actions):
+            if before_step is not None:
+                before_step(venv, k)
             run.append(venv.step(row))
         results.append(run)
         venv.close()
@@ -68,7 +72,46 @@ def test_the_adapter_gives_what_dummy_vec_env_of_the_single_envs_gives():
         for info_a, info_d in zip(infos_a, infos_d, strict=True):
             same(info_a, info_d)
         dones += int(done_a.sum())
+    return dones
+
+
+def test_the_adapter_gives_what_dummy_vec_env_of_the_single_envs_gives():
+    num_envs, steps = 3, 70  # two episode ends per cell
+    adapter = SB3VectorEnv(IiwaCellVectorEnv(num_envs, autoreset_mode="SameStep", **SETTINGS))
+    dummy = DummyVecEnv(
+        [lambda: gym.make("hri_env/IiwaCell-v3", **SETTINGS) for _ in range(num_envs)]
+    )
+    actions = np.random.default_rng(0).integers(0, 3, size=(steps, num_envs))
+    dones = assert_same_runs(adapter, dummy, actions)
     assert dones == 2 * num_envs  # truncations at 1 s, with terminal observations compared
+
+
+@pytest.mark.parametrize("continuing", [False, True])
+def test_trainings_native_envs_are_dummy_vec_env_of_its_wrapped_single_envs(continuing):
+    """The operator mix, the shield, the Lagrangian penalty (changed mid-run), continuing."""
+    config = parse_train_config(
+        {
+            "env_id": "hri_env/IiwaCellContinuous-v3",
+            "operators": ["lean_in", "walk_past", "lean_over"],
+            "shield": "ssm_dynamic",
+            "continuing": continuing,
+            "n_envs": 3,
+            "env": {"cycles": 1, "max_episode_time_s": 1.0},
+            "cost": {"mode": "lagrangian", "initial_multiplier": 0.5},
+        }
+    )
+    adapter = build_vec_env(config).venv
+    dummy = build_vec_env(dataclasses.replace(config, vec_env="dummy")).venv
+    assert isinstance(adapter, SB3VectorEnv) and isinstance(dummy, DummyVecEnv)
+    assert adapter.env_is_wrapped(ShieldAction) == [True] * 3
+    actions = np.random.default_rng(1).uniform(0.0, 1.0, size=(70, 3, 1)).astype(np.float32)
+
+    def change_multiplier(venv, k):
+        if k == 35:
+            venv.env_method("set_multiplier", 2.0)
+
+    dones = assert_same_runs(adapter, dummy, actions, change_multiplier)
+    assert dones == 2 * 3
 
 
 def test_ppo_learns_on_the_adapter_under_a_monitor():

@@ -43,22 +43,24 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from copy import deepcopy
 from typing import Any, cast
 
+import gymnasium as gym
 import numpy as np
 from gymnasium.spaces import Discrete
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv
+from hri_env.envs.wrappers import OperatorMix, StepHooks, StepResult
 from hri_env.observation import Observation, StopData
-from hri_env.robot.command import Regime, SpeedCommand
+from hri_env.robot.command import ActionKind, Regime, SpeedCommand, encode_action
 from hri_env.sim.cell_sim import FrameResult, robot_at
 from hri_env.type_aliases import BoolArray, FloatArray
 
-StepResult = tuple[dict[str, Any], FloatArray, BoolArray, BoolArray, dict[str, Any]]
+VectorStepResult = tuple[dict[str, Any], FloatArray, BoolArray, BoolArray, dict[str, Any]]
 """Observations, rewards, terminations, truncations and infos of every cell."""
 
 
@@ -100,11 +102,38 @@ def stack_infos(num_envs: int, entries: list[tuple[int, dict[str, Any]]]) -> dic
     return infos
 
 
+def step_hooks(front: gym.Env, cell: IiwaCellEnv) -> list[StepHooks]:
+    """The step hooks of the layers from ``front`` in to ``cell``, outermost first.
+
+    Raises:
+        ValueError: On a layer that is neither a :class:`StepHooks` nor an
+            :class:`OperatorMix` (whose step is its inner env's).
+    """
+    hooks: list[StepHooks] = []
+    layer = front
+    while layer is not cell:
+        if isinstance(layer, StepHooks):
+            hooks.append(layer)
+        elif not isinstance(layer, OperatorMix):
+            raise ValueError(
+                f"a vector env cell's wrapper must be a StepHooks wrapper or an OperatorMix, "
+                f"got {type(layer).__name__}"
+            )
+        layer = layer.env
+    return hooks
+
+
 class IiwaCellVectorEnv(VectorEnv):
     """N cells of :class:`~hri_env.envs.cell_env.IiwaCellEnv`, actions ``(N,)`` integers.
 
     Args:
         num_envs: Number of cells N (>= 1).
+        wrap: Wraps each cell in the single env's training wrappers (e.g.
+            ``lambda cell: ShieldAction(cell, shield)``): every layer a
+            :class:`~hri_env.envs.wrappers.StepHooks` or an
+            :class:`~hri_env.envs.wrappers.OperatorMix` around the cell; cell i is then
+            the wrapped single env (its resets go through the wrappers, its staged step
+            between their hooks). None: the bare cells.
         autoreset_mode: An :class:`~gymnasium.vector.AutoresetMode` or its value
             (``"NextStep"``, ``"SameStep"``, ``"Disabled"``).
         copy: Return copies of the observations (else arrays that the next step
@@ -113,7 +142,8 @@ class IiwaCellVectorEnv(VectorEnv):
             the same for every cell.
 
     Raises:
-        ValueError: On a bad ``num_envs`` or ``autoreset_mode``, or the single env's errors.
+        ValueError: On a bad ``num_envs`` or ``autoreset_mode``, a wrapper layer of
+            another kind, or the single env's errors.
     """
 
     env_class: type[IiwaCellEnv] = IiwaCellEnv
@@ -123,6 +153,7 @@ class IiwaCellVectorEnv(VectorEnv):
         self,
         num_envs: int = 1,
         *,
+        wrap: Callable[[IiwaCellEnv], gym.Env] | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         copy: bool = True,
         **env_kwargs: Any,
@@ -140,9 +171,14 @@ class IiwaCellVectorEnv(VectorEnv):
         self.envs: list[IiwaCellEnv] = [first] + [
             self.env_class(**env_kwargs, parts=parts) for _ in range(num_envs - 1)
         ]
+        self.fronts: list[gym.Env] = [cell if wrap is None else wrap(cell) for cell in self.envs]
+        """Each cell as its user steps it: the cell, or its wrappers around it."""
+        self._hooks = [
+            step_hooks(front, cell) for front, cell in zip(self.fronts, self.envs, strict=True)
+        ]
         self.num_envs = num_envs
-        self.single_observation_space = first.observation_space
-        self.single_action_space = first.action_space
+        self.single_observation_space = self.fronts[0].observation_space
+        self.single_action_space = self.fronts[0].action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metadata = {**first.metadata, "autoreset_mode": self.autoreset_mode}
@@ -156,6 +192,8 @@ class IiwaCellVectorEnv(VectorEnv):
         self._truncations = np.zeros(num_envs, dtype=np.bool_)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
         self._invalid_actions = np.zeros(num_envs, dtype=np.int64)
+        kind = first.action_kind
+        self._stop_action = encode_action(kind, Regime.STOP if kind is ActionKind.DISCRETE else 0.0)
         self.cell_infos: list[dict[str, Any] | None] = [None] * num_envs
         """Each cell's info of the last step as its single env gave it (before an
         autoreset), or of its reset; None for a cell the last step did not step."""
@@ -185,7 +223,7 @@ class IiwaCellVectorEnv(VectorEnv):
         mask = self._reset_mask(options.pop("reset_mask", None))
         entries: list[tuple[int, dict[str, Any]]] = []
         for i in np.flatnonzero(mask).tolist():
-            self._cell_obs[i], info = self.envs[i].reset(seed=seeds[i], options=options)
+            self._cell_obs[i], info = self.fronts[i].reset(seed=seeds[i], options=options)
             self.cell_infos[i] = info = self._fresh(i, info)
             entries.append((i, info))
         infos = stack_infos(self.num_envs, entries)
@@ -193,7 +231,7 @@ class IiwaCellVectorEnv(VectorEnv):
         self._started = True
         return self._batched_observations(), infos
 
-    def step(self, actions: Any) -> StepResult:
+    def step(self, actions: Any) -> VectorStepResult:
         """Step every cell with its row of ``actions``; see the module docstring.
 
         Raises:
@@ -202,10 +240,10 @@ class IiwaCellVectorEnv(VectorEnv):
         """
         if not self._started:
             raise RuntimeError("reset() must be called before step()")
-        commands, invalid = self._commands(actions)
         parked = self.autoreset_mode is AutoresetMode.DISABLED
         entries: list[tuple[int, dict[str, Any]]] = []
         stepping = np.flatnonzero(~self._autoreset).tolist()
+        commands, invalid = self._commands(actions, stepping)
         moved = [self.envs[i].move(commands[i]) for i in stepping]
         robots = robot_at(self.envs[0].sim.model, [states[-1] for states in moved]) if moved else []
         frames = [
@@ -215,33 +253,30 @@ class IiwaCellVectorEnv(VectorEnv):
         advanced = dict(
             zip(stepping, zip(frames, self._stop_data(frames), strict=True), strict=True)
         )
-        for i, env in enumerate(self.envs):
+        for i, front in enumerate(self.fronts):
             self.cell_infos[i] = None
             if self._autoreset[i] and parked:
                 self._rewards[i] = 0.0
                 continue
             if self._autoreset[i]:
-                self._cell_obs[i], info = env.reset()
+                self._cell_obs[i], info = front.reset()
                 self.cell_infos[i] = info = self._fresh(i, info)
                 self._rewards[i] = 0.0
                 self._terminations[i] = self._truncations[i] = False
             else:
                 self._invalid_actions[i] += invalid[i]
-                (
-                    self._cell_obs[i],
-                    self._rewards[i],
-                    self._terminations[i],
-                    self._truncations[i],
-                    info,
-                ) = env.finish_step(commands[i], *advanced[i])
-                info["invalid_action"] = bool(invalid[i])
-                info["invalid_actions"] = int(self._invalid_actions[i])
+                result: StepResult = self.envs[i].finish_step(commands[i], *advanced[i])
+                result[4]["invalid_action"] = bool(invalid[i])
+                result[4]["invalid_actions"] = int(self._invalid_actions[i])
+                for hook in reversed(self._hooks[i]):
+                    result = hook.after_step(result)
+                obs, reward, terminated, truncated, info = result
+                self._cell_obs[i], self._rewards[i] = obs, float(reward)
+                self._terminations[i], self._truncations[i] = terminated, truncated
                 self.cell_infos[i] = info
-                if self.autoreset_mode is AutoresetMode.SAME_STEP and (
-                    self._terminations[i] or self._truncations[i]
-                ):
-                    entries.append((i, {"final_obs": self._cell_obs[i], "final_info": info}))
-                    self._cell_obs[i], info = env.reset()
+                if self.autoreset_mode is AutoresetMode.SAME_STEP and (terminated or truncated):
+                    entries.append((i, {"final_obs": obs, "final_info": info}))
+                    self._cell_obs[i], info = front.reset()
                     info = self._fresh(i, info)
             entries.append((i, info))
         infos = stack_infos(self.num_envs, entries)
@@ -309,8 +344,14 @@ class IiwaCellVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------- actions
 
-    def _commands(self, actions: Any) -> tuple[list[SpeedCommand], BoolArray]:
-        """Each cell's command, and which actions were no command (stopped instead)."""
+    def _commands(
+        self, actions: Any, stepping: list[int]
+    ) -> tuple[dict[int, SpeedCommand], BoolArray]:
+        """The stepping cells' commands, and which actions were no command.
+
+        An action that is no command is the stop action instead; the cell's wrappers
+        then make the command of what reaches the cell (their ``before_step``).
+        """
         array = np.asarray(actions)
         shape = self.action_space.shape
         integral = isinstance(self.single_action_space, Discrete)
@@ -321,14 +362,18 @@ class IiwaCellVectorEnv(VectorEnv):
                 f"actions must be an array of shape {shape} of {expected} (one row per cell), "
                 f"got shape {array.shape} dtype {array.dtype}"
             )
-        commands: list[SpeedCommand] = []
+        commands: dict[int, SpeedCommand] = {}
         invalid = np.zeros(self.num_envs, dtype=np.bool_)
-        for i, (env, action) in enumerate(zip(self.envs, array, strict=True)):
+        for i in stepping:
+            cell, action = self.envs[i], array[i]
             try:
-                commands.append(env.command_of(action))
+                cell.command_of(action)
             except ValueError:
-                commands.append(Regime.STOP)
+                action = self._stop_action
                 invalid[i] = True
+            for hook in self._hooks[i]:
+                action = hook.before_step(action)
+            commands[i] = cell.command_of(action)
         return commands, invalid
 
     # ------------------------------------------------------------- cell access

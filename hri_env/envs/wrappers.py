@@ -8,6 +8,12 @@
   before the env steps (the agent learns under the shield).
 - :class:`ContinuingTask`: the end of the last cycle reported as a cut-off, not an end.
 
+Each step-changing wrapper is a :class:`StepHooks`: what it does to the action before
+the inner env steps (:meth:`~StepHooks.before_step`) and to the step's result after
+(:meth:`~StepHooks.after_step`). Its ``step`` is the two around the inner env's step, and
+the native vector env applies the same two around each cell's staged step, so a
+wrapped cell of the vector env is the wrapped single env, by construction.
+
 The env's own ``info["cost"]`` (the judge's cost: violation time plus 10 per unsafe
 contact) is left as it is, so evaluation and logging see the true cost.
 """
@@ -31,6 +37,7 @@ from hri_env.policies.shield import (
 from hri_env.robot.command import (
     ActionKind,
     Regime,
+    SpeedCommand,
     command_fraction,
     decode_action,
     encode_action,
@@ -38,6 +45,30 @@ from hri_env.robot.command import (
 
 if TYPE_CHECKING:
     from hri_env.envs.cell_env import IiwaCellEnv
+
+
+StepResult = tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]
+"""An env step's observation, reward, terminated, truncated and info."""
+
+
+class StepHooks(gym.Wrapper):
+    """A wrapper whose step is a change of the action before and of the result after.
+
+    Subclasses override :meth:`before_step` and :meth:`after_step` (each is the
+    identity here), never ``step``.
+    """
+
+    def before_step(self, action: Any) -> Any:
+        """The action the inner env steps with."""
+        return action
+
+    def after_step(self, result: StepResult) -> StepResult:
+        """The step's result as this wrapper returns it."""
+        return result
+
+    def step(self, action: Any) -> StepResult:
+        """:meth:`after_step` of the inner env's step with :meth:`before_step` of ``action``."""
+        return self.after_step(self.env.step(self.before_step(action)))
 
 
 def dual_ascent(multiplier: float, episode_cost: float, budget: float, lr: float) -> float:
@@ -55,7 +86,7 @@ def dual_ascent(multiplier: float, episode_cost: float, budget: float, lr: float
     return max(0.0, multiplier + lr * (episode_cost - budget))
 
 
-class CostShaping(gym.Wrapper):
+class CostShaping(StepHooks):
     """Reward minus a fixed multiple of the step's cost.
 
     Example:
@@ -78,13 +109,13 @@ class CostShaping(gym.Wrapper):
         super().__init__(env)
         self.weight = float(weight)
 
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env and subtract ``weight * info["cost"]`` from the reward."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
+    def after_step(self, result: StepResult) -> StepResult:
+        """Subtract ``weight * info["cost"]`` from the reward."""
+        obs, reward, terminated, truncated, info = result
         return obs, float(reward) - self.weight * float(info["cost"]), terminated, truncated, info
 
 
-class LagrangianPenalty(gym.Wrapper):
+class LagrangianPenalty(StepHooks):
     """Reward minus the current Lagrange multiplier times the step's cost.
 
     The multiplier is set from outside (``set_multiplier``; through a vectorized env:
@@ -117,14 +148,14 @@ class LagrangianPenalty(gym.Wrapper):
             raise ValueError(f"the multiplier must be >= 0, got {value!r}")
         self.multiplier = float(value)
 
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env and subtract ``multiplier * info["cost"]`` from the reward."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
+    def after_step(self, result: StepResult) -> StepResult:
+        """Subtract ``multiplier * info["cost"]`` from the reward."""
+        obs, reward, terminated, truncated, info = result
         penalty = self.multiplier * float(info["cost"])
         return obs, float(reward) - penalty, terminated, truncated, info
 
 
-class ContinuingTask(gym.Wrapper):
+class ContinuingTask(StepHooks):
     """The task as a continuing one: the episode's end at its last cycle is a cut-off.
 
     A cell repeats its cycle; an episode of N cycles is a window on that, so its end
@@ -145,9 +176,9 @@ class ContinuingTask(gym.Wrapper):
         ((False, True), 1)
     """
 
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env; a terminal end becomes a truncation."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
+    def after_step(self, result: StepResult) -> StepResult:
+        """A terminal end becomes a truncation."""
+        obs, reward, terminated, truncated, info = result
         return obs, reward, False, terminated or truncated, info
 
 
@@ -221,7 +252,7 @@ class OperatorMix(gym.Env):
         self.env.close()
 
 
-class ShieldAction(gym.Wrapper):
+class ShieldAction(StepHooks):
     """The agent's action made no faster than a shield's command before the env steps it.
 
     Each step the shield acts on the observation the agent acted on; the env executes
@@ -265,6 +296,8 @@ class ShieldAction(gym.Wrapper):
             reduced_fraction = reduced_fraction_of(cell_env.cell)
         self.reduced_fraction = reduced_fraction
         self._observation: Observation | None = None
+        self._step: tuple[Any, SpeedCommand, bool] = (None, Regime.STOP, False)
+        """The step in progress: the agent's action, the shield's command, intervened."""
         self._reset_counts()
 
     def _reset_counts(self) -> None:
@@ -282,8 +315,8 @@ class ShieldAction(gym.Wrapper):
         self._reset_counts()
         return obs, info
 
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env with the shielded action; see the class docstring for ``info``."""
+    def before_step(self, action: Any) -> Any:
+        """The agent's action made no faster than the shield's command."""
         if self._observation is None:
             raise RuntimeError("reset() must be called before step()")
         own = decode_action(self.kind, action)
@@ -296,7 +329,13 @@ class ShieldAction(gym.Wrapper):
         )
         self.decisions += 1
         self.interventions += intervened
-        obs, reward, terminated, truncated, info = self.env.step(encode_action(self.kind, command))
+        self._step = (action, shield, intervened)
+        return encode_action(self.kind, command)
+
+    def after_step(self, result: StepResult) -> StepResult:
+        """The step's ``info`` gains the shield's entries (the class docstring)."""
+        obs, reward, terminated, truncated, info = result
+        action, shield, intervened = self._step
         self._observation = obs
         info["shield_intervened"] = intervened
         info["agent_action"] = action

@@ -45,8 +45,9 @@ ENV_ACTION_TYPE: dict[str, ActionType] = {
 COST_MODES: tuple[str, ...] = ("none", "shaping", "lagrangian")
 """How ``info["cost"]`` enters training: ignored, a fixed penalty, or a learned multiplier."""
 
-VEC_ENVS: tuple[str, ...] = ("auto", "subproc", "dummy")
-"""``auto``: subprocesses when n_envs > 1, else in this process."""
+VEC_ENVS: tuple[str, ...] = ("auto", "native", "subproc", "dummy")
+"""``auto``: the robot's native vector env (``native``), in this process; for the operator
+env, which has none, subprocesses when n_envs > 1, else in this process."""
 
 NO_SHIELD = "none"
 """``shield`` value for training without a shield; any other value names a policy."""

@@ -130,6 +130,10 @@ def parse_operator_config(
     if not isinstance(against, str) or not against:
         raise root.error("against", "missing: give --against POLICY (e.g. scenario5)")
     reward = _reward(root)
+    if data.get("vec_env") == "native":
+        raise ConfigError(
+            path, "vec_env", "the operator env has no native vector env: use auto, subproc or dummy"
+        )
     rest = {k: v for k, v in data.items() if k not in _OPERATOR_KEYS}
     rest.setdefault("env_id", OPERATOR_ENV_ID)
     keys = tuple(k for k in ROOT_KEYS if k not in _NOT_FOR_OPERATORS)

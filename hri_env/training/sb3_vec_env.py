@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
@@ -116,26 +117,26 @@ class SB3VectorEnv(VecEnv):
         return list(self.envs.call("render"))
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        """Attribute ``attr_name`` of the selected cells' single envs."""
-        return [getattr(self.envs.envs[i], attr_name) for i in self._indices(indices)]
+        """Attribute ``attr_name`` of the selected cells (in their wrappers, outermost first)."""
+        return [self.envs.fronts[i].get_wrapper_attr(attr_name) for i in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        """Set attribute ``attr_name`` of the selected cells' single envs."""
+        """Set attribute ``attr_name`` of the selected cells (their outermost wrappers)."""
         for i in self._indices(indices):
-            setattr(self.envs.envs[i], attr_name, value)
+            setattr(self.envs.fronts[i], attr_name, value)
 
     def env_method(
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kwargs: Any
     ) -> list[Any]:
-        """Call method ``method_name`` of the selected cells' single envs."""
+        """Call method ``method_name`` of the selected cells (found as :meth:`get_attr`)."""
         return [
-            getattr(self.envs.envs[i], method_name)(*method_args, **kwargs)
+            self.envs.fronts[i].get_wrapper_attr(method_name)(*method_args, **kwargs)
             for i in self._indices(indices)
         ]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        """The cells are the single envs themselves: never wrapped."""
-        return [False for _ in self._indices(indices)]
+        """Whether each selected cell is wrapped in ``wrapper_class``."""
+        return [is_wrapped(self.envs.fronts[i], wrapper_class) for i in self._indices(indices)]
 
     def _indices(self, indices: VecEnvIndices) -> Iterable[int]:
         if indices is None:

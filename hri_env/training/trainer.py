@@ -57,9 +57,11 @@ from hri_env.training.callbacks import (
     safety_key,
 )
 from hri_env.training.config import NO_SHIELD, TrainConfig
+from hri_env.training.sb3_vec_env import SB3VectorEnv
 
 if TYPE_CHECKING:
     from hri_env.envs.cell_env import IiwaCellEnv
+    from hri_env.envs.vector_env import IiwaCellVectorEnv
 
 POLICY = "MultiInputPolicy"
 """The SB3 policy class: the observation is a Dict."""
@@ -112,36 +114,75 @@ def build_env(
 
     Args:
         config: The training config.
-        operator: A single operator instead of the config's mix (evaluation).
+        operator: A single operator instead of the config's mix (evaluation: no
+            continuing task, no cost handling).
         shielded: Apply the config's shield (:class:`ShieldAction`); False for the
             full-speed baseline.
     """
-
-    def make(name: str) -> gym.Env:
-        return gym.make(config.env_id, disable_env_checker=True, **config.env_kwargs(name))
-
     operators = (operator,) if operator else config.operators
-    env: gym.Env = make(operators[0]) if len(operators) == 1 else OperatorMix(make, operators)
-    if operator is None and config.continuing:
+    env = gym.make(config.env_id, disable_env_checker=True, **config.env_kwargs(operators[0]))
+    return wrap_cell(config, env, operators, training=operator is None, shielded=shielded)
+
+
+def wrap_cell(
+    config: TrainConfig,
+    env: gym.Env,
+    operators: tuple[str, ...],
+    *,
+    training: bool = True,
+    shielded: bool = True,
+) -> gym.Env:
+    """``env`` (built with ``operators[0]``) in the wrappers of ``config``.
+
+    Args:
+        config: The training config.
+        env: A cell env, bare (a cell of the native vector env) or made.
+        operators: The operators its episodes draw from (:class:`OperatorMix`).
+        training: Add the continuing task and the cost handling.
+        shielded: Apply the config's shield.
+    """
+    if len(operators) > 1:
+        env = OperatorMix(lambda _: env, operators)
+    if training and config.continuing:
         env = ContinuingTask(env)
     if shielded and config.shield != NO_SHIELD:
         cell = cast("IiwaCellEnv", env.unwrapped).cell
         env = ShieldAction(env, load(config.shield, cell), mode=config.shield_mode)
-    if operator is None and config.cost.mode == "shaping":
+    if training and config.cost.mode == "shaping":
         env = CostShaping(env, config.cost.weight)
-    elif operator is None and config.cost.mode == "lagrangian":
+    elif training and config.cost.mode == "lagrangian":
         env = LagrangianPenalty(env, config.cost.initial_multiplier)
     return env
 
 
 def build_vec_env(config: TrainConfig) -> Any:
-    """``n_envs`` training envs (subprocesses when asked or ``auto`` with n_envs > 1)."""
+    """``n_envs`` training envs under a ``VecMonitor``, as ``config.vec_env`` asks.
+
+    ``auto`` and ``native``: the cells of one native vector env, in this process, each
+    in the wrappers of :func:`wrap_cell` (what ``DummyVecEnv`` of :func:`build_env`'s
+    envs gives, number for number); ``subproc`` and ``dummy``: SB3's vectorized envs.
+    """
+    if config.vec_env in ("auto", "native"):
+        vector = gym.make_vec(
+            config.env_id,
+            num_envs=config.n_envs,
+            vectorization_mode="vector_entry_point",
+            wrap=functools.partial(_wrapped_cell, config),
+            autoreset_mode="SameStep",
+            **config.env_kwargs(config.operators[0]),
+        )
+        return VecMonitor(SB3VectorEnv(cast("IiwaCellVectorEnv", vector)))
     return vec_env_of([functools.partial(build_env, config) for _ in range(config.n_envs)], config)
+
+
+def _wrapped_cell(config: TrainConfig, cell: gym.Env) -> gym.Env:
+    return wrap_cell(config, cell, config.operators)
 
 
 def vec_env_of(factories: list[Callable[[], gym.Env]], config: TrainConfig) -> Any:
     """The envs of ``factories`` under a ``VecMonitor``: in subprocesses as the config asks.
 
+    ``subproc``, or ``auto`` with more than one env: subprocesses; else in this process.
     Subprocess workers ignore SIGINT: Ctrl-C reaches the whole process group, and the
     trainer, not each worker, decides what an interrupt does (it saves the model).
     """
