@@ -527,3 +527,38 @@ def test_workers_left_mid_step_by_ctrl_c_are_stopped_not_waited_on():
     closing.join(timeout=10.0)
     assert not closing.is_alive() and ended  # its wait ends with the workers
     envs.close()  # and closing again is a no-op
+
+
+def test_ppo_on_the_native_vector_env_trains_the_model_dummy_vec_env_trains(tmp_path):
+    """The shipped policy's recipe, shortened: the same weights to the last bit either way."""
+    pytest.importorskip("stable_baselines3")
+    import torch
+
+    from hri_env.training.trainer import Trainer
+
+    overrides = [
+        "n_envs=3",
+        "env.cycles=1",
+        "env.max_episode_time_s=2.0",
+        "hyperparameters.n_steps=48",
+        "hyperparameters.batch_size=48",
+        "hyperparameters.n_epochs=2",
+        "checkpoint_every_steps=0",
+        "evaluation.every_steps=0",
+        "evaluation.seeds=[2]",
+        "evaluation.cycles=1",
+        "cost.budget=0.0",
+    ]
+    weights, multipliers = [], []
+    for vec_env in ("native", "dummy"):
+        config = load_train_config(
+            CONFIG.parent / "ppo_shielded.toml", [*overrides, f"vec_env={vec_env}"]
+        )
+        trainer = Trainer(config, tmp_path / vec_env, progress=False)
+        trainer.run(288)  # two rollouts, episode ends in both
+        weights.append(trainer.model.policy.state_dict())
+        multipliers.append(trainer.model.get_env().env_method("get_wrapper_attr", "multiplier"))
+    assert weights[0].keys() == weights[1].keys()
+    for key in weights[0]:
+        assert torch.equal(weights[0][key], weights[1][key]), key
+    assert multipliers[0] == multipliers[1] and multipliers[0][0] > 0.0
