@@ -12,9 +12,11 @@ from gymnasium.vector import AutoresetMode
 
 import hri_env  # noqa: F401 (registers the envs)
 from hri_env.envs.vector_env import IiwaCellContinuousVectorEnv, IiwaCellVectorEnv
+from hri_env.human import KeypointRecorder
 from hri_env.robot.command import Regime
 
 CLIPS = Path(__file__).parents[1] / "assets" / "motions" / "PickPlaceCloseHuman"
+ADVERSARY = Path(__file__).parents[1] / "policies" / "operators" / "adversary_scenario5.zip"
 SHORT = {"cycles": 1, "max_episode_time_s": 1.0}
 """Episodes of 30 steps: a few of them fit in a test."""
 
@@ -125,10 +127,36 @@ def test_same_step_autoreset_returns_the_next_episode_and_the_final_one():
 
 @pytest.mark.parametrize(
     ("operator", "sensor"),
-    [("lean_over", "dropout_90"), (f"motions:{CLIPS}", "noisy"), ("walk_past", "laggy")],
+    [
+        ("lean_over", "dropout_90"),  # a reacting operator
+        ("reach_into_path", "dropout_50"),
+        ("handover_early", "dropout_99"),
+        ("replace_object", "perfect"),
+        ("none", "nominal"),  # nobody
+        (f"motions:{CLIPS}", "noisy"),  # recorded clips
+        ("walk_past", "laggy"),
+        (f"learned:{ADVERSARY}", "nominal"),  # a learned operator, through its model
+        ("recording", "nominal"),  # a recording file
+    ],
 )
-def test_equivalence_over_operator_kinds_and_sensors(operator, sensor):
+def test_equivalence_over_operator_kinds_and_sensors(operator, sensor, tmp_path):
+    if operator.startswith("learned:"):
+        pytest.importorskip("stable_baselines3")
+    if operator == "recording":
+        operator = str(record_scripted_run(tmp_path / "run.npz"))
     check_equivalence(3, AutoresetMode.NEXT_STEP, 40, operator=operator, sensor=sensor, **SHORT)
+
+
+def record_scripted_run(path: Path) -> Path:
+    """A recording file of 2 s of the default scripted operator (seed 3)."""
+    env = gym.make("hri_env/IiwaCell-v3", cycles=1).unwrapped
+    env.reset(seed=3)
+    recorder = KeypointRecorder(source="scripted seed 3", height_m=env.operator.height_m)
+    for t in np.arange(0.0, 2.0, 1 / 30):
+        recorder.record(t, env.operator.keypoints_at(t))
+    env.close()
+    recorder.save(path)
+    return path
 
 
 def test_spaces_metadata_and_observations_in_the_space():
