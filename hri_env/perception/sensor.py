@@ -213,6 +213,47 @@ class KeypointFrame:
     measurement_std_m: FloatArray | None = None
 
 
+def view_parameters(config: SensorConfig, camera: PinholeCamera) -> FloatArray:
+    """A camera's row of the capture kernel's constants (``sensor_kernel.PARAMS``)."""
+    from hri_env.perception.sensor_kernel import PARAMS  # numba: never loaded by a parser
+
+    k = camera.intrinsics
+    mean_focal_px = 0.5 * (k.fx_px + k.fy_px)
+    margin = config.border_margin_px
+    far_span_m = k.max_depth_m - config.far_start_m
+    far_slope = (1.0 - config.far_confidence_factor) / far_span_m if far_span_m > 0 else 0.0
+    values = {
+        "fx_px": k.fx_px,
+        "fy_px": k.fy_px,
+        "cx_px": k.cx_px,
+        "cy_px": k.cy_px,
+        "width_px": float(k.width_px),
+        "height_px": float(k.height_px),
+        "min_depth_m": k.min_depth_m,
+        "max_depth_m": k.max_depth_m,
+        "field_of_view": float(config.field_of_view),
+        "dropout_probability": config.dropout_probability,
+        "confidence_model": float(config.confidence_model),
+        "border_margin_px": margin,
+        "border_slope": (1.0 - config.border_confidence_factor) / margin if margin > 0 else 0.0,
+        "border_confidence_factor": config.border_confidence_factor,
+        "far_slope": far_slope,
+        "far_start_m": config.far_start_m,
+        "far_offset": 1.0 + far_slope * config.far_start_m,
+        "confidence_noise_sd": config.confidence_noise_sd,
+        "confidence_threshold": config.confidence_threshold,
+        # Scales of the standard normal draws: lateral offset per metre of depth (u, v)
+        # and the depth noise coefficient.
+        "noise_u": config.pixel_noise_px / k.fx_px,
+        "noise_v": config.pixel_noise_px / k.fy_px,
+        "noise_z": config.depth_noise_per_m,
+        # Per-axis variance over z^2: a third of the depth's and two of the lateral's.
+        "axial_sq_third": config.depth_noise_per_m**2 / 3.0,
+        "lateral_sq_third": 2.0 * (config.pixel_noise_px / mean_focal_px) ** 2 / 3.0,
+    }
+    return np.array([float(values[name]) for name in PARAMS])
+
+
 class KeypointSensor:
     """The camera + pose estimator: true keypoints in, delayed noisy detections out.
 
@@ -234,31 +275,7 @@ class KeypointSensor:
         self.config = config
         self.camera = camera
         self._base_confidence = np.asarray(config.base_confidence, dtype=float)
-        k = camera.intrinsics
-        self._focal_px = np.array([k.fx_px, k.fy_px])
-        self._centre_px = np.array([k.cx_px, k.cy_px])
-        self._size_px = np.array([float(k.width_px), float(k.height_px)])
-        # Scales of the standard normal draws: lateral offset per metre of depth (u, v) and
-        # the depth noise coefficient.
-        self._noise_scale = np.array(
-            [
-                [config.pixel_noise_px / k.fx_px],
-                [config.pixel_noise_px / k.fy_px],
-                [config.depth_noise_per_m],
-            ]
-        )
-        mean_focal_px = 0.5 * (k.fx_px + k.fy_px)
-        self._lateral_sq_third = 2.0 * (config.pixel_noise_px / mean_focal_px) ** 2 / 3.0
-        self._axial_sq_third = config.depth_noise_per_m**2 / 3.0
-        if config.border_margin_px > 0:
-            self._border_slope = (1.0 - config.border_confidence_factor) / config.border_margin_px
-        far_span_m = k.max_depth_m - config.far_start_m
-        self._far_slope = (
-            (1.0 - config.far_confidence_factor) / far_span_m if far_span_m > 0 else 0.0
-        )
-        self._far_offset = 1.0 + self._far_slope * config.far_start_m
-        self._min_depth_m = k.min_depth_m
-        self._max_depth_m = k.max_depth_m
+        self._params = view_parameters(config, camera)[None]
         self._period_s = config.period_s
         self._rng: np.random.Generator | None = None
         self._queue: deque[KeypointFrame] = deque()
@@ -346,19 +363,18 @@ class KeypointSensor:
         if cfg.failure_time_s is not None and t_s >= cfg.failure_time_s:
             return self._queue_frame(t_s, np.full((NUM_KEYPOINTS, 3), np.nan), None)
 
-        pc = (kp - cam.position_m) @ cam.rotation
-        z = pc[:, 2]
-        z_safe = z if z.all() else np.where(z != 0.0, z, 1.0)
-        uv = pc[:, :2] / z_safe[:, None] * self._focal_px + self._centre_px
-        if cfg.field_of_view:
-            # Comparisons with NaN are False: a NaN keypoint is never seen.
-            seen = (z >= self._min_depth_m) & (z <= self._max_depth_m)
-            seen &= ((uv >= 0.0) & (uv < self._size_px)).all(axis=1)
-        else:
-            seen = np.isfinite(z)  # a NaN coordinate makes every camera coordinate NaN
+        from hri_env.perception import sensor_kernel  # numba: never loaded by a parser
 
+        pc = (kp - cam.position_m) @ cam.rotation
+        views = pc[None]
+        z_safe = np.empty((1, NUM_KEYPOINTS))
+        uv = np.empty((1, NUM_KEYPOINTS, 2))
+        seen_views = np.empty((1, NUM_KEYPOINTS), dtype=np.bool_)
+        sensor_kernel.project(views, self._params, z_safe, uv, seen_views)
+        seen = seen_views[0]
         if not seen.any():  # nothing in view (or nobody there): nothing to detect
             return self._queue_frame(t_s, np.full((NUM_KEYPOINTS, 3), np.nan), seen)
+        z = pc[:, 2]
         depth_read = z
         if cfg.occlusion and occluders:
             hidden, edge_rows, edge_depth = self._occlusion.hidden(kp, pc, occluders, ignore)
@@ -366,42 +382,34 @@ class KeypointSensor:
             if edge_rows is not None:
                 depth_read = z.copy()
                 depth_read[edge_rows] = edge_depth
-
-        seen &= uniforms >= cfg.dropout_probability
-        if cfg.confidence_model:
-            confidence = self._confidence(uv, z, normals[3])
-            confidence[~seen] = 0.0
-            detected = seen & (confidence >= cfg.confidence_threshold)
-        else:
-            confidence = seen.astype(float)
-            detected = seen if cfg.confidence_threshold <= 1.0 else np.zeros_like(seen)
-
-        # Noisy pixel and depth, deprojected; written as an offset from the true point
-        # (the same algebra as deprojecting the noisy pixel at the noisy depth) so that a
-        # sensor without noise returns the true keypoints bit for bit.
-        noise = normals[:3] * self._noise_scale
-        dz = depth_read * depth_read
-        dz *= noise[2]
-        if depth_read is not z:
-            dz += depth_read - z
-        z_read = z + dz
-        dz /= z_safe
-        offset = pc * dz[:, None]
-        offset[:, :2] += noise[:2].T * z_read[:, None]
-        positions = offset @ cam.rotation.T
+        detected = np.empty((1, NUM_KEYPOINTS), dtype=np.bool_)
+        confidence = np.empty((1, NUM_KEYPOINTS))
+        offset = np.empty((1, NUM_KEYPOINTS, 3))
+        std = np.empty((1, NUM_KEYPOINTS))
+        sensor_kernel.measure(
+            views,
+            z_safe,
+            uv,
+            depth_read[None],
+            np.array([depth_read is not z]),
+            seen_views,
+            normals[None],
+            uniforms[None],
+            self._base_confidence[None],
+            self._params,
+            detected,
+            confidence,
+            offset,
+            std,
+        )
+        # The noisy measurement, written as an offset from the true point (the same
+        # algebra as deprojecting the noisy pixel at the noisy depth) so that a sensor
+        # without noise returns the true keypoints bit for bit.
+        positions = offset[0] @ cam.rotation.T
         positions += kp
-        # Per-axis standard deviation: the mean of the depth variance and twice the lateral
-        # variance, an isotropic stand-in for the ray-aligned covariance.
-        std = z_read * z_read
-        std *= self._axial_sq_third
-        std += self._lateral_sq_third
-        np.sqrt(std, out=std)
-        std *= z_read
         if not detected.all():
-            missed = ~detected
-            positions[missed] = np.nan
-            std[missed] = np.nan
-        return self._queue_frame(t_s, positions, detected, confidence, std)
+            positions[~detected[0]] = np.nan
+        return self._queue_frame(t_s, positions, detected[0], confidence[0], std[0])
 
     def _queue_frame(
         self,
@@ -432,29 +440,6 @@ class KeypointSensor:
         period = self._period_s
         self._next_capture_s = (round(t_capture_s / period) + 1) * period
         return frame
-
-    def _confidence(self, uv: FloatArray, z: FloatArray, noise: FloatArray) -> FloatArray:
-        """Estimator confidence: base value, falling off at the image border and far away."""
-        # In place where possible (same operations, commuted operands only): these run
-        # on 18 values, where each numpy temporary costs about as much as the arithmetic.
-        cfg = self.config
-        confidence = self._base_confidence
-        if cfg.border_margin_px > 0:
-            ramp = np.minimum(uv, self._size_px - uv).min(axis=1)
-            np.maximum(ramp, 0.0, out=ramp)
-            np.minimum(ramp, cfg.border_margin_px, out=ramp)
-            ramp *= self._border_slope
-            ramp += cfg.border_confidence_factor
-            confidence = ramp * confidence
-        if self._far_slope:
-            far = np.maximum(z, cfg.far_start_m)
-            np.minimum(far, self._max_depth_m, out=far)
-            far *= self._far_slope
-            np.subtract(self._far_offset, far, out=far)
-            confidence = far * confidence
-        confidence = noise * cfg.confidence_noise_sd + confidence
-        np.maximum(confidence, 0.0, out=confidence)
-        return np.minimum(confidence, 1.0, out=confidence)
 
     def pop_available(self, t_s: float) -> list[KeypointFrame]:
         """Frames that have become available by ``t_s``, oldest first, removed from the queue."""
