@@ -64,32 +64,21 @@ class Occlusion:
             only by an occluder's edge (None when there are none or the option is off) and
             the camera depth of the occluder along their sight lines.
         """
+        from hri_env.perception import sensor_kernel  # numba: never loaded by a parser
+
         starts, ends, radius = self._stack(occluders)
         clearance, along = ray_segment_clearance(
             self.camera_position_m, kp, starts, ends, radius, self.margin_m
         )
         if ignore is not None:
             clearance += self._ignore_offsets(occluders, ignore)
-        # fmin skips NaN: an absent capsule (NaN end points) or keypoint never blocks.
-        worst_m = np.fmin.reduce(clearance, axis=1)
-        hidden = worst_m < 0.0
-        if self.edge_band_m is None:
+        hidden = np.empty(len(kp), dtype=np.bool_)
+        depth_m = np.empty(len(kp))
+        band = np.nan if self.edge_band_m is None else self.edge_band_m
+        if not sensor_kernel.occluded(clearance, along, radius, pc, band, hidden, depth_m):
             return hidden, None, None
-        at_edge = hidden & (worst_m > -self.edge_band_m)
-        rows = at_edge.nonzero()[0]
-        if not len(rows):
-            return hidden, None, None
-        clearance = clearance[rows]
-        # Entry of the sight line into the capsule, as for a sphere of the capsule's radius
-        # around the closest axis point (exact for spheres, slightly deep for slanted
-        # cylinders): along - sqrt(r^2 - axis^2), with axis = clearance + r.
-        chord_sq = -clearance * (clearance + radius + radius)
-        entry_m = along[rows] - np.sqrt(np.maximum(chord_sq, 0.0))
-        entry_m = np.where(clearance < 0.0, entry_m, np.inf).min(axis=1)
-        p = pc[rows]
-        depth_m = p[:, 2] * entry_m / np.maximum(np.sqrt((p * p).sum(axis=1)), 1e-12)
-        hidden[rows] = False
-        return hidden, rows, depth_m
+        rows = np.flatnonzero(~np.isnan(depth_m))
+        return hidden, rows, depth_m[rows]
 
     def _stack(self, occluders: Sequence[CapsuleSet]) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The occluders' starts, ends and radii stacked, in buffers reused per set sizes.

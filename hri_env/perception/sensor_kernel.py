@@ -199,4 +199,56 @@ def measure(
                 std[v, k] = np.nan
 
 
-__all__ = ["PARAMS", "measure", "project"]
+@_jit
+def occluded(
+    clearance: FloatArray,
+    along: FloatArray,
+    radius: FloatArray,
+    pc: FloatArray,
+    edge_band_m: float,
+    hidden: BoolArray,
+    edge_depth_m: FloatArray,
+) -> int:
+    """Which keypoints the capsules hide, and those an occluder's edge shows at its depth.
+
+    Args:
+        clearance: (K, N) how far each sight line passes outside each capsule (+inf for
+            a capsule that may not hide the keypoint; NaN: an absent capsule or keypoint).
+        along: (K, N) distance from the camera to the line's point closest to each axis.
+        radius: (N,) the capsules' radii.
+        pc: (K, 3) the keypoints in the camera frame.
+        edge_band_m: Keypoints hidden by less than this take the occluder's depth
+            instead (NaN: never).
+        hidden: (K,) out: hidden keypoints.
+        edge_depth_m: (K,) out: the camera depth of the occluder along the sight line of
+            a keypoint at an edge (NaN elsewhere).
+
+    Returns:
+        The number of keypoints at an edge.
+    """
+    edges = 0
+    for k in range(clearance.shape[0]):
+        worst = np.nan
+        for n in range(clearance.shape[1]):
+            worst = np.fmin(worst, clearance[k, n])
+        hidden[k] = worst < 0.0
+        edge_depth_m[k] = np.nan
+        if not (hidden[k] and worst > -edge_band_m):
+            continue
+        # Entry of the sight line into the capsule, as for a sphere of the capsule's radius
+        # around the closest axis point (exact for spheres, slightly deep for slanted
+        # cylinders): along - sqrt(r^2 - axis^2), with axis = clearance + r.
+        entry = np.inf
+        for n in range(clearance.shape[1]):
+            c = clearance[k, n]
+            if c < 0.0:
+                chord_sq = -c * (c + radius[n] + radius[n])
+                entry = min(entry, along[k, n] - np.sqrt(np.maximum(chord_sq, 0.0)))
+        x, y, z = pc[k, 0], pc[k, 1], pc[k, 2]
+        edge_depth_m[k] = z * entry / np.maximum(np.sqrt(x * x + y * y + z * z), 1e-12)
+        hidden[k] = False
+        edges += 1
+    return edges
+
+
+__all__ = ["PARAMS", "measure", "occluded", "project"]
