@@ -9,6 +9,7 @@ import pstats
 
 import pytest
 
+from hri_env.bench.vector_speed import STAGES
 from hri_env.commands import speed
 
 
@@ -110,6 +111,23 @@ def test_vector_env_rows_per_number_of_cells(capsys):
         )
         assert row["real_time_factor"] == pytest.approx(row["steps_per_s"] / 30.0)
         assert 0.05 < row["mb_per_cell"] < 5.0 and row["construction_s"] > 0.0
+
+
+def test_both_cores_and_the_stages_of_a_cell_step(capsys):
+    args = parse(
+        "--cycles", "1", "--repeats", "1", "--num-envs", "2", "--vector-steps", "6",
+        "--processes", "2", "--stages", "--json",
+    )  # fmt: skip
+    assert speed.run(args) == 0
+    (row,) = json.loads(capsys.readouterr().out)["vector_env"]["runs"]
+    assert row["processes"] == 2 and row["steps_per_s_all_processes"] > 0.0
+    stages = row["stages_us_per_cell_step"]
+    assert set(stages) == {*STAGES, "other"}
+    assert all(stages[name] > 0.0 for name in STAGES)  # each names a function that runs
+    # the stages and the rest add up to a cell step's measured time, most of it named
+    total_us = 1e6 / row["steps_per_s"]
+    assert sum(stages.values()) == pytest.approx(total_us)
+    assert abs(stages["other"]) < 0.5 * total_us
 
 
 @pytest.mark.parametrize("text", ["0", "1,,4", "a", "-3"])

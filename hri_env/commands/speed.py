@@ -18,7 +18,10 @@ which on a loaded machine can make it share the busy one.
   by a :class:`~hri_env.policies.batch.PolicyBatch` of scenario4 for ``--vector-steps``
   steps: cell steps per wall second, the ratio to the env's figure of this run, the real
   time factor of all cells together, and the memory a cell holds (Python's and numpy's
-  allocations, traced over a separate build, reset and 5 steps of the N cells).
+  allocations, traced over a separate build, reset and 5 steps of the N cells); with
+  --processes P, also each N in P processes at once (all their cell steps per second,
+  both cores of this box with P = 2); with --stages, a cell step's microseconds by
+  stage (:mod:`hri_env.bench.vector_speed`).
 
 With --profile FILE, one simulation run is profiled with cProfile (FILE gets the raw
 stats, readable with ``pstats``) and the top 15 functions by cumulative and by own time
@@ -30,7 +33,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
-import gc
 import io
 import json
 import os
@@ -39,27 +41,22 @@ import pstats
 import statistics
 import sys
 import time
-import tracemalloc
 from collections.abc import Iterator
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
-from tqdm import tqdm
 
+from hri_env.bench.vector_speed import ENV_ID, ENV_POLICY, Scene, Timing, measure_vector
 from hri_env.cell import CellSpec, load_cell
 from hri_env.commands.arguments import add_scene_arguments, positive_int
 from hri_env.config import ConfigError
 from hri_env.policies import load
-from hri_env.policies.batch import PolicyBatch
 from hri_env.robot.command import Regime
 
 if TYPE_CHECKING:
     from hri_env.sim.cell_sim import SimulationConfig
 
-ENV_ID = "hri_env/IiwaCell-v3"
-ENV_POLICY = "scenario4"
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 PROFILE_TOP = 15
 
@@ -86,6 +83,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="steps of each vector env run (default: 60, 2 s of every cell)",
     )
     parser.add_argument(
+        "--processes",
+        type=positive_int,
+        default=1,
+        metavar="P",
+        help="with --num-envs: also run each N in P processes at once (one per core), "
+        "e.g. 2 for both cores of a 2-core machine (default: 1)",
+    )
+    parser.add_argument(
+        "--stages",
+        action="store_true",
+        help="with --num-envs: break a cell step's time down by stage (one cProfile run "
+        "per N, scaled to the measured time)",
+    )
+    parser.add_argument(
         "--profile",
         metavar="FILE",
         help=f"cProfile one simulation run into FILE and print its top {PROFILE_TOP} functions",
@@ -104,21 +115,6 @@ def count_list(text: str) -> tuple[int, ...]:
     if not all(part.isdigit() and int(part) >= 1 for part in parts):
         raise argparse.ArgumentTypeError(f"must be integers >= 1 such as 1,16,64, got '{text}'")
     return tuple(int(part) for part in parts)
-
-
-@dataclass(frozen=True)
-class Timing:
-    """One timed run.
-
-    Attributes:
-        simulated_s: Simulated time covered.
-        wall_s: Wall time taken.
-        steps: Frames (env steps) taken.
-    """
-
-    simulated_s: float
-    wall_s: float
-    steps: int
 
 
 @contextlib.contextmanager
@@ -184,117 +180,6 @@ def time_env(cell: CellSpec, cycles: int, operator: str, sensor: str, seed: int 
         return Timing(float(info["time_s"]), time.perf_counter() - start, steps)
     finally:
         env.close()
-
-
-@dataclass(frozen=True)
-class VectorTiming:
-    """One timed vector env run.
-
-    Attributes:
-        timing: Simulated time of all cells together, wall time, and cell steps.
-        construction_s: Building the vector env and the policy batch.
-    """
-
-    timing: Timing
-    construction_s: float
-
-
-def _vector_env(cell: CellSpec, num_envs: int, cycles: int, operator: str, sensor: str) -> Any:
-    return gym.make_vec(
-        ENV_ID,
-        num_envs=num_envs,
-        vectorization_mode="vector_entry_point",
-        cell=cell,
-        cycles=cycles,
-        operator=operator,
-        sensor=sensor,
-    )
-
-
-def _run_vector(envs: Any, policies: PolicyBatch, steps: int) -> None:
-    """Reset and step ``envs`` ``steps`` times under ``policies`` (restarted with their cells)."""
-    obs, _ = envs.reset(seed=0)
-    policies.reset(seed=0)
-    ended = np.zeros(envs.num_envs, dtype=np.bool_)
-    for _ in range(steps):
-        obs, _, terminated, truncated, _ = envs.step(policies.act(obs))
-        policies.reset(np.flatnonzero(ended))  # next-step autoreset restarted these
-        ended = terminated | truncated
-
-
-def time_vector_env(
-    cell: CellSpec, num_envs: int, steps: int, cycles: int, operator: str, sensor: str
-) -> VectorTiming:
-    """Step a vector env of ``num_envs`` cells ``steps`` times under scenario4 batches."""
-    start = time.perf_counter()
-    envs = _vector_env(cell, num_envs, cycles, operator, sensor)
-    policies = PolicyBatch(load(ENV_POLICY, cell), num_envs)
-    built = time.perf_counter()
-    try:
-        _run_vector(envs, policies, steps)
-        wall_s = time.perf_counter() - built
-    finally:
-        envs.close()
-    period_s = 1.0 / float(envs.metadata["render_fps"])
-    return VectorTiming(
-        Timing(num_envs * steps * period_s, wall_s, num_envs * steps), built - start
-    )
-
-
-def memory_per_cell_mb(
-    cell: CellSpec, num_envs: int, cycles: int, operator: str, sensor: str
-) -> float:
-    """The memory (MB) each of ``num_envs`` cells holds after a reset and 5 steps.
-
-    Python's and numpy's allocations as ``tracemalloc`` traces them (the process's
-    resident size would count memory freed by earlier runs and reused).
-    """
-    gc.collect()
-    tracemalloc.start()
-    try:
-        envs = _vector_env(cell, num_envs, cycles, operator, sensor)
-        policies = PolicyBatch(load(ENV_POLICY, cell), num_envs)
-        _run_vector(envs, policies, 5)
-        held, _ = tracemalloc.get_traced_memory()
-        envs.close()
-    finally:
-        tracemalloc.stop()
-    return held / 1e6 / num_envs
-
-
-def measure_vector(
-    cell: CellSpec,
-    counts: tuple[int, ...],
-    steps: int,
-    repeats: int,
-    cycles: int,
-    operator: str,
-    sensor: str,
-    env_steps_per_s: float,
-) -> list[dict[str, Any]]:
-    """The vector env's figures at each N (medians over ``repeats``), against the env's."""
-    rows = []
-    for num_envs in tqdm(counts, desc="vector env", unit="N", disable=None, leave=False):
-        runs = [
-            time_vector_env(cell, num_envs, steps, cycles, operator, sensor) for _ in range(repeats)
-        ]
-        rate = statistics.median(r.timing.steps / r.timing.wall_s for r in runs)
-        memory = memory_per_cell_mb(cell, num_envs, cycles, operator, sensor)
-        rows.append(
-            {
-                "num_envs": num_envs,
-                "steps": steps,
-                "steps_per_s": rate,
-                "relative_to_env": rate / env_steps_per_s,
-                "real_time_factor": statistics.median(
-                    r.timing.simulated_s / r.timing.wall_s for r in runs
-                ),
-                "mb_per_cell": memory,
-                "construction_s": statistics.median(r.construction_s for r in runs),
-                "wall_s": [r.timing.wall_s for r in runs],
-            }
-        )
-    return rows
 
 
 def _median(timings: list[Timing]) -> dict[str, Any]:
@@ -389,14 +274,13 @@ def run(args: argparse.Namespace) -> int:
                 "env_id": ENV_ID,
                 "policy": ENV_POLICY,
                 "runs": measure_vector(
-                    cell,
+                    Scene(str(cell.path), args.cycles, args.operator, args.sensor),
                     args.num_envs,
                     args.vector_steps,
                     args.repeats,
-                    args.cycles,
-                    args.operator,
-                    args.sensor,
                     data["env"]["steps_per_s"],
+                    processes=args.processes,
+                    stages=args.stages,
                 ),
             }
     if args.profile:
@@ -444,6 +328,18 @@ def render(data: dict[str, Any]) -> str:
                 f" {row['real_time_factor']:>9.1f}x {row['mb_per_cell']:>8.2f}"
                 f" {row['construction_s']:>8.2f}"
             )
+        for row in vector["runs"]:
+            if "processes" in row:
+                lines.append(
+                    f"N = {row['num_envs']} in {row['processes']} processes at once: "
+                    f"{row['steps_per_s_all_processes']:.0f} cell steps/s in all"
+                )
+        for row in vector["runs"]:
+            if "stages_us_per_cell_step" in row:
+                parts = ", ".join(
+                    f"{stage} {us:.0f}" for stage, us in row["stages_us_per_cell_step"].items()
+                )
+                lines.append(f"N = {row['num_envs']}, us per cell step: {parts}")
     if "profile" in data:
         lines.append(f"wrote profile {data['profile']}")
     return "\n".join(lines) + "\n"
