@@ -189,19 +189,21 @@ def closest_pair(
         >>> closest_pair(d, seen)
         (array(1.5), array(3), array(2))
     """
+    from hri_env.observation_kernel import closest  # numba: never loaded by a parser
+
     distance = np.asarray(distances_m, dtype=np.float64)
     lead = distance.shape[: -1 if distance.shape[-1] == PAIR_SHAPE[0] * PAIR_SHAPE[1] else -2]
-    distance = distance.reshape((*lead, *PAIR_SHAPE))
-    counts = np.asarray(visible, dtype=bool)[..., :, None]
+    distance = distance.reshape((-1, *PAIR_SHAPE))
+    counts = np.asarray(visible, dtype=bool).reshape((-1, PAIR_SHAPE[0]))[..., :, None]
     if watched is not None:
         counts = counts & np.asarray(watched, dtype=bool)
-    masked = np.where(counts, distance, np.inf).reshape((*lead, -1))
-    flat = np.argmin(masked, axis=-1)
-    best = np.take_along_axis(masked, flat[..., None], axis=-1)[..., 0]
-    seen = np.isfinite(best)
-    human = np.where(seen, flat // PAIR_SHAPE[1], -1)
-    robot = np.where(seen, flat % PAIR_SHAPE[1], -1)
-    return best, human, robot
+    counts = np.ascontiguousarray(np.broadcast_to(counts, distance.shape))
+    rows = len(distance)
+    best = np.empty(rows)
+    human = np.empty(rows, dtype=np.intp)
+    robot = np.empty(rows, dtype=np.intp)
+    closest(distance, counts, best, human, robot)
+    return best.reshape(lead), human.reshape(lead), robot.reshape(lead)
 
 
 def observation_space() -> gym.spaces.Dict:

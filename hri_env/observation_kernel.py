@@ -1,5 +1,8 @@
 """Compiled pair matrices of the observation (:func:`hri_env.observation.make_observation`).
 
+:func:`closest` finds the closest counted pair of each observation
+(:func:`hri_env.observation.closest_pair`).
+
 :func:`pairs` turns the human and robot keypoints of N observations into their
 distances, closing speeds and the robot's share of them, already as the observation's
 float32 rows: the arithmetic of the numpy version it replaced, operation for operation
@@ -129,3 +132,43 @@ def lost_rows(
                 distance_out[n, pair] = min(distance_m[n, h, r], sentinel_m)
                 closing_out[n, pair] = min(max(closing, -max_speed_mps), max_speed_mps)
                 robot_out[n, pair] = min(max(robot, -max_speed_mps), max_speed_mps)
+
+
+@_jit
+def closest(
+    distance_m: FloatArray,
+    counts: BoolArray,
+    best_m: FloatArray,
+    human: np.ndarray,
+    robot: np.ndarray,
+) -> None:
+    """The closest counted pair of each row: ``np.argmin`` over the counted pairs.
+
+    As ``argmin`` of the distances with the pairs that do not count at +inf: the first
+    of equal minima, and a NaN among the counted pairs is the result (then no pair).
+
+    Args:
+        distance_m: (N, H, R) pair distances.
+        counts: (N, H, R) the pairs that count.
+        best_m: (N,) out: the closest counted distance (+inf: none; NaN: a NaN counted).
+        human: (N,) out: its human keypoint index, -1 where no finite pair counts.
+        robot: (N,) out: its robot keypoint index, -1 there.
+    """
+    n_h, n_r = distance_m.shape[1], distance_m.shape[2]
+    for n in range(distance_m.shape[0]):
+        best, at_h, at_r = np.inf, -1, -1
+        for h in range(n_h):
+            for r in range(n_r):
+                if not counts[n, h, r]:
+                    continue
+                d = distance_m[n, h, r]
+                if d != d:  # NaN: argmin stops at the first one
+                    best, at_h, at_r = d, -1, -1
+                    break
+                if d < best:
+                    best, at_h, at_r = d, h, r
+            if best != best:
+                break
+        if not math.isfinite(best):
+            at_h = at_r = -1
+        best_m[n], human[n], robot[n] = best, at_h, at_r

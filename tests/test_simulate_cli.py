@@ -177,3 +177,32 @@ def test_shield_slows_the_fixed_speed_and_counts_the_frames(capsys):
     assert "shield" not in plain and near["task_time_s"] > plain["task_time_s"]
     assert near["violation_time_s"] < plain["violation_time_s"]
     assert f"shield reduced:           {reduced['shield_decisions']} of" in simulate.render(reduced)
+
+
+def argmin_closest_pair(distances, visible, watched=None):
+    """The closest pair as masked argmin (the numpy formulation before the kernel)."""
+    lead = np.shape(visible)[:-1]
+    counts = np.asarray(visible, dtype=bool)[..., :, None] & np.ones((12, 9), dtype=bool)
+    if watched is not None:
+        counts = counts & watched
+    flat_counts = counts.reshape((*lead, 108))
+    distance = np.asarray(distances, dtype=np.float64).reshape((*lead, 108))
+    masked = np.where(flat_counts, distance, np.inf)
+    flat = np.argmin(masked, axis=-1)
+    best = np.take_along_axis(masked, flat[..., None], axis=-1)[..., 0]
+    seen = np.isfinite(best)
+    return best, np.where(seen, flat // 9, -1), np.where(seen, flat % 9, -1)
+
+
+def test_closest_pair_is_argmin_over_the_counted_pairs_with_ties_nan_and_inf():
+    rng = np.random.default_rng(0)
+    values = [0.5, 1.0, 2.0, 10.0, np.inf, -0.0, 0.0, np.nan]
+    for trial in range(600):
+        shape = [(), (5,), (3, 4)][trial % 3]
+        distances = rng.choice(values, size=(*shape, 108)).astype(np.float32)
+        visible = rng.random((*shape, 12)) < 0.6
+        watched = rng.random((12, 9)) < 0.5 if trial % 2 else None
+        got = closest_pair(distances, visible, watched)
+        expected = argmin_closest_pair(distances, visible, watched)
+        for a, b in zip(got, expected, strict=True):
+            assert a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
