@@ -464,12 +464,41 @@ class SafetyJudge:
             stop_time_s: Time until the robot is at rest (>= 0).
             human_speed_mps: Optional (P,) measured part speeds (NaN: unknown).
         """
-        rest = np.asarray(robot_travel_m, dtype=np.float64)[:, None] + self._constant_m
+        travel = np.asarray(robot_travel_m, dtype=np.float64)
+        absent = np.full((len(travel), len(self.part_names)), np.nan)
+        return self._separation(absent, travel, stop_time_s, human_speed_mps)[0]
+
+    def _separation(
+        self,
+        distance_m: FloatArray,
+        travel_m: FloatArray,
+        stop_time_s: float,
+        human_speed_mps: ArrayLike | None,
+    ) -> tuple[FloatArray, BoolArray, bool]:
+        """The pairs' protective separations and SSM verdicts.
+
+        Returns:
+            ``(required, ssm_fails, any_fail)``: (L, P) protective separations, (L, P)
+            pairs below theirs, and whether any pair fails.
+        """
+        from hri_env.safety.judge_kernel import separation  # numba: never loaded by a parser
+
+        rest = travel_m + self._constant_m
         standard = iso13855_separation_m(stop_time_s, rest)
-        if human_speed_mps is None:
-            return np.broadcast_to(standard, (len(rest), len(self.part_names))).copy()
-        measured = np.asarray(human_speed_mps, dtype=np.float64)[None, :] * stop_time_s + rest
-        return np.fmax(standard, measured)  # fmax: NaN (unknown speed) keeps the standard
+        parts = distance_m.shape[1]
+        human = (
+            np.empty(0)
+            if human_speed_mps is None
+            else np.ascontiguousarray(human_speed_mps, dtype=np.float64)
+        )
+        if human_speed_mps is not None and human.shape != (parts,):
+            raise ValueError(f"human_speed_mps must have shape ({parts},), got {human.shape}")
+        required = np.empty(distance_m.shape)
+        fails = np.empty(distance_m.shape, dtype=np.bool_)
+        any_fail = separation(
+            distance_m, rest, standard, float(stop_time_s), human, required, fails
+        )
+        return required, fails, bool(any_fail)
 
     def pfl_limits_mps(self, robot_effective_mass_kg: FloatArray) -> FloatArray:
         """Per-part transient contact limit for a per-part robot effective mass.
@@ -550,13 +579,12 @@ class SafetyJudge:
         else:
             limit = self.pfl_limits_mps(sample.robot_effective_mass_kg)
             floor = np.maximum(limit, self.standstill_speed_mps)
-        required = self.required_separation_m(travel, stop_s, human)
+        required, ssm_fails, any_fail = self._separation(d, travel, stop_s, human)
         moving = max_speed >= self.standstill_speed_mps
         n = len(self.part_names)
         violating_pairs = np.zeros(d.shape, dtype=bool)
         relative = np.full(n, np.nan)
-        ssm_fails = d < required  # False for absent parts: d is NaN
-        if moving and ssm_fails.any():
+        if moving and any_fail:  # ssm_fails is False for absent parts: their d is NaN
             point_bound = self._point_speed_bound(sample)
             pfl_fails, relative_pairs = self._pfl_fails(sample, ssm_fails, floor, point_bound)
             violating_pairs[ssm_fails] = pfl_fails
