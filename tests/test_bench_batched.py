@@ -95,17 +95,21 @@ def test_task_chunks_keep_a_policys_seeds_together_and_share_them_among_jobs():
 
 
 class FailsOnSeed(Policy):
-    """Full speed, but raises on its tenth decision in the episode of ``seed``."""
+    """Full speed, but raises on its tenth decision in the episode of ``seed``, and in
+    its reset for ``reset_seed``."""
 
     name = "fails_on_seed"
     action_kind = ActionKind.DISCRETE
 
-    def __init__(self, seed: int) -> None:
+    def __init__(self, seed: int, reset_seed: int | None = None) -> None:
         self.failing_seed = seed
+        self.failing_reset = reset_seed
         self.seed: int | None = None
         self.decisions = 0
 
     def reset(self, seed: int | None = None) -> None:
+        if seed is not None and seed == self.failing_reset:
+            raise RuntimeError("reset broke")
         self.seed, self.decisions = seed, 0
 
     def act(self, observation: Observation) -> SpeedCommand:
@@ -118,20 +122,21 @@ class FailsOnSeed(Policy):
 def test_a_policy_that_raises_fails_its_own_run_only():
     envs = gym.make_vec(
         "hri_env/IiwaCell-v3",
-        num_envs=3,
+        num_envs=4,
         vectorization_mode="vector_entry_point",
         autoreset_mode="Disabled",
         cycles=1,
         sensor="perfect",
     )
-    policy = FailsOnSeed(seed=1)
-    runs = [EpisodeRun(policy, seed, EVERY_PAIR) for seed in (0, 1, 2)]
+    policy = FailsOnSeed(seed=1, reset_seed=3)
+    runs = [EpisodeRun(policy, seed, EVERY_PAIR) for seed in (0, 1, 2, 3)]
     done: list[int] = []
     outcomes = run_episodes(envs, runs, cycles=1, on_done=lambda k, _: done.append(k))
     envs.close()
     assert isinstance(outcomes[1], RuntimeError) and "policy broke" in str(outcomes[1])
-    assert done[0] == 1 and sorted(done) == [0, 1, 2]
-    records = [outcome[0] for k, outcome in enumerate(outcomes) if k != 1]
+    assert isinstance(outcomes[3], RuntimeError) and "reset broke" in str(outcomes[3])
+    assert done[:2] == [3, 1] and sorted(done) == [0, 1, 2, 3]
+    records = [outcome[0] for k, outcome in enumerate(outcomes) if k in (0, 2)]
     assert all(record.completed and record.steps > 10 for record in records)
     assert [record.seed for record in records] == [0, 2]
     assert policy.seed is None  # each cell ran its own copy

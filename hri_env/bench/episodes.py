@@ -269,7 +269,8 @@ def run_episodes(
 
     Each cell runs a deep copy of its run's policy, reset with its seed; a cell whose
     episode ended waits (the vector env's disabled autoreset) until the longest is done.
-    A policy that raises fails its own run only: its cell is stopped from then on.
+    A policy that raises (in its reset or a decision) fails its own run only: its cell is
+    stopped from then on.
 
     Args:
         envs: A vector env of ``len(runs)`` cells in ``autoreset_mode="Disabled"``, of
@@ -295,10 +296,19 @@ def run_episodes(
         if isinstance(policy, GroundTruthOracle):
             policy.bind(cell)
     traces = [EpisodeTrace(run, cycles, timeline_points) for run in runs]
-    for policy, run in zip(policies, runs, strict=True):
-        policy.reset(run.seed)
-    obs, _ = envs.reset(seed=[run.seed for run in runs])
     outcomes: list[RunOutcome | None] = [None] * len(runs)
+
+    def fail(k: int, error: BaseException) -> None:
+        outcomes[k] = error
+        if on_done is not None:
+            on_done(k, error)
+
+    for k, (policy, run) in enumerate(zip(policies, runs, strict=True)):
+        try:
+            policy.reset(run.seed)
+        except Exception as error:
+            fail(k, error)
+    obs, _ = envs.reset(seed=[run.seed for run in runs])
     stop = encode_action(kind, Regime.STOP if kind is ActionKind.DISCRETE else 0.0)
     actions = np.array([stop] * len(runs))
     while any(outcome is None for outcome in outcomes):
@@ -311,9 +321,7 @@ def run_episodes(
                 actions[k] = encode_action(kind, policy.act(row))
             except Exception as error:
                 actions[k] = stop
-                outcomes[k] = error
-                if on_done is not None:
-                    on_done(k, error)
+                fail(k, error)
         obs, _, terminated, truncated, _ = envs.step(actions)
         for k, info in enumerate(envs.cell_infos):
             if info is None or outcomes[k] is not None:
