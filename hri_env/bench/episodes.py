@@ -23,7 +23,7 @@ from hri_env.bench.records import RunRecord, Timeline
 from hri_env.observation import Observation, closest_pair, pair_matrix
 from hri_env.policies import Policy
 from hri_env.policies.shield import ShieldedPolicy
-from hri_env.robot.command import ActionKind, Regime, encode_action
+from hri_env.robot.command import Regime, encode_action, stop_action
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -309,7 +309,7 @@ def run_episodes(
         except Exception as error:
             fail(k, error)
     obs, _ = envs.reset(seed=[run.seed for run in runs])
-    stop = encode_action(kind, Regime.STOP if kind is ActionKind.DISCRETE else 0.0)
+    stop = stop_action(kind)
     actions = np.array([stop] * len(runs))
     while any(outcome is None for outcome in outcomes):
         for k, (policy, trace) in enumerate(zip(policies, traces, strict=True)):

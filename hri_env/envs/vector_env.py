@@ -56,7 +56,7 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv
 from hri_env.envs.wrappers import OperatorMix, StepHooks, StepResult
 from hri_env.observation import Observation, StopData
-from hri_env.robot.command import ActionKind, Regime, SpeedCommand, encode_action
+from hri_env.robot.command import SpeedCommand, stop_action
 from hri_env.sim.cell_sim import FrameResult, robot_at
 from hri_env.type_aliases import BoolArray, FloatArray
 
@@ -192,8 +192,7 @@ class IiwaCellVectorEnv(VectorEnv):
         self._truncations = np.zeros(num_envs, dtype=np.bool_)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
         self._invalid_actions = np.zeros(num_envs, dtype=np.int64)
-        kind = first.action_kind
-        self._stop_action = encode_action(kind, Regime.STOP if kind is ActionKind.DISCRETE else 0.0)
+        self._stop_action = stop_action(first.action_kind)
         self.cell_infos: list[dict[str, Any] | None] = [None] * num_envs
         """Each cell's info of the last step as its single env gave it (before an
         autoreset), or of its reset; None for a cell the last step did not step."""

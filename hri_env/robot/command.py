@@ -151,6 +151,11 @@ def encode_action(kind: ActionKind, command: SpeedCommand) -> int | np.ndarray:
     return np.array([command], dtype=np.float32)
 
 
+def stop_action(kind: ActionKind) -> int | np.ndarray:
+    """The env action that stops the robot: the stop regime, or an override of 0."""
+    return encode_action(kind, Regime.STOP if kind is ActionKind.DISCRETE else 0.0)
+
+
 def command_fraction(command: SpeedCommand, reduced_fraction: float) -> float:
     """The fraction of the full-speed path speed a command asks for.
 
