@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import gymnasium as gym
 import pytest
 
 from hri_env.bench.runner import BenchmarkConfig, run_benchmark
@@ -29,8 +28,11 @@ CONFIG = Path(__file__).parent.parent / "configs" / "ppo_discrete.toml"
 SCENARIOS = Path(__file__).parent.parent / "policies"
 
 
-class Episodes(gym.Wrapper):
-    """Keeps, per episode, the observations actions were chosen on and the actions executed."""
+class Episodes(wrappers.StepHooks):
+    """Keeps, per episode, the observations actions were chosen on and the actions executed.
+
+    A step-hooks wrapper, as a cell of the native vector env needs its wrappers to be.
+    """
 
     episodes: list[tuple[int | None, list]] = []  # noqa: RUF012 (shared by every env of a test)
 
@@ -41,10 +43,13 @@ class Episodes(gym.Wrapper):
         self._obs = obs
         return obs, info
 
-    def step(self, action):
+    def before_step(self, action):
         self.steps.append((self._obs, action))
-        self._obs, *rest = self.env.step(action)
-        return (self._obs, *rest)
+        return action
+
+    def after_step(self, result):
+        self._obs = result[0]
+        return result
 
 
 class RecordedShield(wrappers.ShieldAction):
