@@ -21,7 +21,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
@@ -80,8 +80,8 @@ class SB3VectorEnv(VecEnv):
         if any(other != options for other in self._options[1:]):
             raise ValueError("the cells of one vector env take the same reset options")
         seeds = None if all(seed is None for seed in self._seeds) else self._seeds
-        obs, infos = self.envs.reset(seed=seeds, options=options or None)
-        self.reset_infos = [cell_info(infos, i) for i in range(self.num_envs)]
+        obs, _ = self.envs.reset(seed=seeds, options=options or None)
+        self.reset_infos = [dict(cast("dict[str, Any]", info)) for info in self.envs.cell_infos]
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -99,10 +99,11 @@ class SB3VectorEnv(VecEnv):
         dones = terminated | truncated
         cell_infos: list[dict[str, Any]] = []
         for i in range(self.num_envs):
-            info = cell_info(infos, i)
+            # Same-step autoreset steps every cell: its own info is the step's (the
+            # ending step's, for a cell that reset), not rebuilt from the stacked arrays.
+            info = dict(cast("dict[str, Any]", self.envs.cell_infos[i]))
             if dones[i]:
-                self.reset_infos[i] = info
-                info = cell_info(infos["final_info"], i)
+                self.reset_infos[i] = cell_info(infos, i)
                 info["terminal_observation"] = infos["final_obs"][i]
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             cell_infos.append(info)
