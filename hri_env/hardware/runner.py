@@ -306,6 +306,9 @@ class DeployRunner:
             wait_s = self.send_period_s * ((k * _GOLDEN) % 1.0)  # evenly spread phases
             with_wait_us.append(times_us[-1] + wait_s * 1e6)
             failed |= dog.add(with_wait_us[-1] * 1e-6)
+        # The log's closest pair is compiled code too: load or compile it now, not in the
+        # first decision of the loop (that took longer than the 20 ms deadline).
+        closest_pair(observation["distances_m"], observation["visible"])
         self._reset()
         self.outcome.self_test_us = times_us
         p99_ms = float(np.percentile(with_wait_us, 99)) / 1000.0
