@@ -41,7 +41,7 @@ largest values of their boxes: a policy reading them assumes the worst.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -129,11 +129,9 @@ class StopData:
                 f"StopData needs time_s {STOP_SHAPE[:1]} and travel_m {STOP_SHAPE}, "
                 f"got {time.shape} and {travel.shape}"
             )
-        if not (np.isfinite(time).all() and np.isfinite(travel).all()):
-            raise ValueError("StopData must be finite")
-        # The ufuncs, not np.clip: this runs on every decision, and np.clip's wrapper costs more.
-        object.__setattr__(self, "time_s", np.minimum(np.maximum(time, 0.0), MAX_STOP_TIME_S))
-        object.__setattr__(self, "travel_m", np.minimum(np.maximum(travel, 0.0), MAX_STOP_TRAVEL_M))
+        time, travel = clamped_stop_data(time, travel)
+        object.__setattr__(self, "time_s", time)
+        object.__setattr__(self, "travel_m", travel)
 
     @classmethod
     def unknown(cls) -> StopData:
@@ -204,6 +202,16 @@ def closest_pair(
     robot = np.empty(rows, dtype=np.intp)
     closest(distance, counts, best, human, robot)
     return best.reshape(lead), human.reshape(lead), robot.reshape(lead)
+
+
+ClosestPair = tuple[float, int, int]
+"""A closest observed pair: its distance (inf: none), human and robot keypoint index (-1)."""
+
+
+def closest_pairs(batch: Observation) -> list[ClosestPair]:
+    """The closest visible pair of each row of a batch of observations (:func:`closest_pair`)."""
+    distance, human, robot = closest_pair(batch["distances_m"], batch["visible"])
+    return list(zip(distance.tolist(), human.tolist(), robot.tolist(), strict=True))
 
 
 def observation_space() -> gym.spaces.Dict:
@@ -278,23 +286,67 @@ def make_observation(
     ):
         if arr.shape != (rows, 3):
             raise ValueError(f"{name} must have shape ({rows}, 3), got {arr.shape}")
-    if not math.isfinite(robot_p.sum() + robot_v.sum()):  # NaN or inf anywhere
-        raise ValueError("robot keypoint positions and velocities must be finite")
-
-    fraction = min(max(float(robot_speed_fraction), 0.0), 1.0)
     stop = _UNKNOWN_STOP if stop is None else stop
-    n_pairs = n_h * n_r
-    visible = np.empty((1, n_h), dtype=np.bool_)
-    distance = np.empty((1, n_pairs), dtype=np.float32)
-    closing = np.empty((1, n_pairs), dtype=np.float32)
-    robot_share = np.empty((1, n_pairs), dtype=np.float32)
-    from hri_env.observation_kernel import pairs  # numba: never loaded by a parser
-
-    pairs(
+    batch = observations_of(
         human_p[None],
         human_v[None],
         robot_p[None],
         robot_v[None],
+        [float(robot_speed_fraction)],
+        [float(time_s)],
+        stop.time_s[None],
+        stop.travel_m[None],
+        [lost],
+        None if age_s is None else np.asarray(age_s, dtype=np.float64)[None],
+    )
+    return observation_row(batch, 0)
+
+
+def observation_row(batch: Observation, row: int) -> Observation:
+    """Row ``row`` of a batch of observations (:func:`observations_of`): views of its arrays."""
+    return {key: value[row] for key, value in batch.items()}
+
+
+def observations_of(
+    human_positions_m: NDArray,
+    human_velocities_mps: NDArray,
+    robot_positions_m: NDArray,
+    robot_velocities_mps: NDArray,
+    robot_speed_fraction: Sequence[float],
+    time_s: Sequence[float],
+    stop_time_s: NDArray,
+    stop_travel_m: NDArray,
+    lost: Sequence[WorstPoints | None],
+    age_s: NDArray | None,
+) -> Observation:
+    """:func:`make_observation` of N cells in one call: each value an (N, ...) array.
+
+    Row i is, to the last bit, :func:`make_observation` of row i of every argument (which
+    is this batch's N = 1 case). The arguments are as there with a leading cell axis (the
+    fractions and times as floats), their shapes unchecked (the caller's: a simulation's
+    frames); the stop data as :meth:`~hri_env.robot.stop_bound.StopBound.stop_data_many`
+    gives them, (N, 11) times and (N, 11, 9) travels, already in their boxes
+    (:func:`clamped_stop_data`, or a :class:`StopData`'s).
+
+    Raises:
+        ValueError: On non-finite robot keypoints.
+    """
+    from hri_env.observation_kernel import pairs  # numba: never loaded by a parser
+
+    robot_p = np.asarray(robot_positions_m, dtype=np.float64)
+    robot_v = np.asarray(robot_velocities_mps, dtype=np.float64)
+    if not math.isfinite(robot_p.sum() + robot_v.sum()):  # NaN or inf anywhere
+        raise ValueError("robot keypoint positions and velocities must be finite")
+    cells, n_pairs = len(robot_p), len(ROWS) * len(COLUMNS)
+    visible = np.empty((cells, len(ROWS)), dtype=np.bool_)
+    distance = np.empty((cells, n_pairs), dtype=np.float32)
+    closing = np.empty((cells, n_pairs), dtype=np.float32)
+    robot_share = np.empty((cells, n_pairs), dtype=np.float32)
+    pairs(
+        np.asarray(human_positions_m, dtype=np.float64),
+        np.asarray(human_velocities_mps, dtype=np.float64),
+        robot_p,
+        robot_v,
         DISTANCE_SENTINEL_M,
         MAX_CLOSING_SPEED_MPS,
         _TINY_M,
@@ -303,59 +355,80 @@ def make_observation(
         closing,
         robot_share,
     )
-    observation = _observation(
-        distance[0], visible[0], closing[0], robot_share[0], fraction, stop, time_s
-    )
-    return _with_lost(observation, lost, robot_v, age_s)
-
-
-def _with_lost(
-    observation: Observation, lost: WorstPoints | None, robot_v: NDArray, age_s: NDArray | None
-) -> Observation:
-    """``observation`` with the lost keypoints' rows and the ages (when given)."""
-    if lost is not None and lost.lost.any():
-        from hri_env.observation_kernel import lost_rows  # numba: never loaded by a parser
-
-        lost_rows(
-            np.asarray(lost.lost, dtype=np.bool_)[None],
-            np.asarray(lost.offset_m, dtype=np.float64)[None],
-            np.asarray(lost.distance_m, dtype=np.float64)[None],
-            np.asarray(lost.growth_mps, dtype=np.float64)[None],
-            robot_v[None],
-            DISTANCE_SENTINEL_M,
-            MAX_CLOSING_SPEED_MPS,
-            observation["distances_m"][None],
-            observation["closing_speed_mps"][None],
-            observation["robot_closing_speed_mps"][None],
-        )
+    sets = [(i, points) for i, points in enumerate(lost) if points and points.lost.any()]
+    if sets:
+        _write_lost_rows(sets, robot_v, distance, closing, robot_share)
+    observation: Observation = {
+        "distances_m": distance,
+        "visible": visible.astype(np.int8),
+        "closing_speed_mps": closing,
+        "robot_closing_speed_mps": robot_share,
+        "robot_speed_fraction": _clamped_column(robot_speed_fraction, 1.0),
+        "stop_time_s": np.asarray(stop_time_s).astype(np.float32),
+        "stop_travel_m": np.asarray(stop_travel_m).astype(np.float32).reshape(cells, -1),
+        "time_s": _clamped_column(time_s, MAX_TIME_S),
+    }
     if age_s is not None:
-        age = np.minimum(
-            np.nan_to_num(np.asarray(age_s, dtype=np.float64), nan=MAX_TIME_S), MAX_TIME_S
-        )
+        age = np.fmin(np.asarray(age_s, dtype=np.float64), MAX_TIME_S)  # NaN: the top too
         observation[AGE_KEY] = np.maximum(age, 0.0).astype(np.float32)
     return observation
 
 
+def _write_lost_rows(
+    sets: list[tuple[int, WorstPoints]],
+    robot_v: NDArray,
+    distance: NDArray,
+    closing: NDArray,
+    robot_share: NDArray,
+) -> None:
+    """Overwrite the pair rows of the lost keypoints of the cells ``sets`` names."""
+    from hri_env.observation_kernel import lost_rows  # numba: never loaded by a parser
+
+    every = len(sets) == len(distance)
+    cells = [i for i, _ in sets]
+    points = [points for _, points in sets]
+    rows = (distance, closing, robot_share)
+    if not every:
+        rows = (distance[cells], closing[cells], robot_share[cells])
+    lost_rows(
+        stack_cells([np.asarray(p.lost, dtype=np.bool_) for p in points]),
+        stack_cells([np.asarray(p.offset_m, dtype=np.float64) for p in points]),
+        stack_cells([np.asarray(p.distance_m, dtype=np.float64) for p in points]),
+        stack_cells([np.asarray(p.growth_mps, dtype=np.float64) for p in points]),
+        robot_v if every else robot_v[cells],
+        DISTANCE_SENTINEL_M,
+        MAX_CLOSING_SPEED_MPS,
+        *rows,
+    )
+    if not every:
+        distance[cells], closing[cells], robot_share[cells] = rows
+
+
+def stack_cells(arrays: Sequence[NDArray]) -> NDArray:
+    """Arrays of equal shape along a new leading (cell) axis; one array: a view of it."""
+    return arrays[0][None] if len(arrays) == 1 else np.stack(arrays)
+
+
+def clamped_stop_data(time_s: ArrayLike, travel_m: ArrayLike) -> tuple[NDArray, NDArray]:
+    """Stop times and travels (of any leading shape) clamped to their boxes.
+
+    Raises:
+        ValueError: If any is not finite.
+    """
+    time = np.asarray(time_s, dtype=np.float64)
+    travel = np.asarray(travel_m, dtype=np.float64)
+    if not (np.isfinite(time).all() and np.isfinite(travel).all()):
+        raise ValueError("StopData must be finite")
+    # The ufuncs, not np.clip: this runs on every decision, and np.clip's wrapper costs more.
+    return (
+        np.minimum(np.maximum(time, 0.0), MAX_STOP_TIME_S),
+        np.minimum(np.maximum(travel, 0.0), MAX_STOP_TRAVEL_M),
+    )
+
+
+def _clamped_column(values: Sequence[float], top: float) -> NDArray:
+    """(N, 1) float32 of ``min(max(v, 0.0), top)`` of each value (Python's, which keeps -0.0)."""
+    return np.array([[min(max(value, 0.0), top)] for value in values], dtype=np.float32)
+
+
 _UNKNOWN_STOP = StopData.unknown()
-
-
-def _observation(
-    distance_m: NDArray,
-    visible: NDArray,
-    closing_mps: NDArray,
-    robot_closing_mps: NDArray,
-    fraction: float,
-    stop: StopData,
-    time_s: float,
-) -> Observation:
-    """The observation dict from the flat float32 pair rows (new arrays, float32 / int8)."""
-    return {
-        "distances_m": distance_m,
-        "visible": visible.astype(np.int8),
-        "closing_speed_mps": closing_mps,
-        "robot_closing_speed_mps": robot_closing_mps,
-        "robot_speed_fraction": np.array([fraction], dtype=np.float32),
-        "stop_time_s": stop.time_s.astype(np.float32),
-        "stop_travel_m": stop.travel_m.astype(np.float32).reshape(-1),
-        "time_s": np.array([min(max(time_s, 0.0), MAX_TIME_S)], dtype=np.float32),
-    }

@@ -11,10 +11,15 @@ from hri_env.observation import (
     MAX_CLOSING_SPEED_MPS,
     MAX_STOP_TIME_S,
     MAX_STOP_TRAVEL_M,
+    MAX_TIME_S,
     OVERRIDE_LEVELS,
     StopData,
+    WorstPoints,
+    clamped_stop_data,
     make_observation,
+    observation_row,
     observation_space,
+    observations_of,
     pair_matrix,
 )
 
@@ -146,3 +151,48 @@ def test_the_envs_stop_data_is_the_stop_bound_per_override(paper_cell):
         assert np.allclose(travel[k], by_link, rtol=1e-6)
     assert (np.diff(times) >= 0.0).all() and (np.diff(travel, axis=0) >= -1e-7).all()
     assert (travel[:, 0] <= travel[:, -1]).all()  # the base keypoint (links 0, 1) moves least
+
+
+def random_worst_points(rng: np.random.Generator) -> WorstPoints:
+    lost = rng.random(12) < 0.3
+    distance = np.where(lost[:, None], rng.uniform(0.0, 12.0, (12, 9)), np.nan)
+    offset = np.where(lost[:, None, None], rng.normal(size=(12, 9, 3)), np.nan)
+    return WorstPoints(distance, offset, lost, rng.uniform(-1.0, 25.0, 12))
+
+
+def test_a_batch_of_observations_is_each_rows_observation_to_the_bit():
+    """observations_of row i == make_observation of row i: sets in some rows, edge values."""
+    rng = np.random.default_rng(7)
+    cells = 9
+    human = rng.normal(0.0, 1.5, (cells, 12, 3))
+    human[rng.random((cells, 12)) < 0.3] = np.nan
+    human[4] = np.nan  # nobody seen
+    velocity = rng.normal(0.0, 3.0, (cells, 12, 3))
+    velocity[rng.random((cells, 12, 3)) < 0.1] = np.nan
+    robot = rng.normal(0.0, 1.0, (cells, 9, 3))
+    robot_v = rng.normal(0.0, 1.0, (cells, 9, 3))
+    fractions = [-0.0, 0.5, 1.5, -0.2, float("nan"), 0.0, 1.0, 0.25, 0.75]
+    times = [0.0, -0.0, 3.0, 2e6, 1.5, -1.0, 7.0, 0.1, 1e-9]
+    stop_time = rng.uniform(-1.0, 12.0, (cells, 11))
+    stop_travel = rng.uniform(-1.0, 12.0, (cells, 11, 9))
+    lost = [random_worst_points(rng) if i % 3 else None for i in range(cells)]
+    age = rng.uniform(-1.0, 2.0, (cells, 12))
+    age[0, :3] = [np.nan, np.inf, -0.0]
+    batch = observations_of(
+        human, velocity, robot, robot_v, fractions, times,
+        *clamped_stop_data(stop_time, stop_travel), lost, age,
+    )  # fmt: skip
+    for i in range(cells):
+        single = make_observation(
+            human[i], velocity[i], robot[i], robot_v[i], fractions[i], times[i],
+            StopData(stop_time[i], stop_travel[i]), lost[i], age[i],
+        )  # fmt: skip
+        row = observation_row(batch, i)
+        assert list(row) == list(single)
+        for key, value in single.items():
+            assert row[key].dtype == value.dtype and row[key].shape == value.shape, key
+            assert row[key].tobytes() == value.tobytes(), (i, key)
+    assert any(points is not None and points.lost.any() for points in lost)
+    assert batch["robot_speed_fraction"][0, 0] == 0.0
+    assert np.signbit(batch["robot_speed_fraction"][0, 0])  # Python's max keeps -0.0
+    assert batch["keypoint_age_s"][0, :2].tolist() == [MAX_TIME_S, MAX_TIME_S]

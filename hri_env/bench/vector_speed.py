@@ -48,7 +48,7 @@ STAGES: dict[str, tuple[str, str]] = {
     "tracker and lost sets": ("perception/person_estimate.py", "estimate"),
     "stop data": ("envs/vector_env.py", "_stop_data"),
     "judge": ("envs/judging.py", "judge"),
-    "observation": ("sim/cell_sim.py", "observation_of"),
+    "observation": ("sim/cell_sim.py", "observe"),
     "info": ("envs/cell_env.py", "_info"),
     "vector infos": ("envs/vector_env.py", "stack_infos"),
     "vector observations": ("envs/vector_env.py", "_batched_observations"),

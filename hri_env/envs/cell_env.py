@@ -53,9 +53,10 @@ from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 from hri_env.observation import (
     COLUMNS,
     ROWS,
+    ClosestPair,
     Observation,
-    StopData,
-    closest_pair,
+    closest_pairs,
+    observation_row,
     observation_space,
 )
 from hri_env.robot.command import ActionKind, SpeedCommand, decode_action, regime_name
@@ -253,8 +254,8 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         self.frame_judge.reset(frame)
         self._frame = frame
         self._progress = frame.progress
-        obs = self.sim.observation_of(frame)
-        return obs, self._info(frame, obs, "stop", None)
+        batch = self.sim.observe([frame])
+        return observation_row(batch, 0), self._info(frame, closest_pairs(batch)[0], "stop", None)
 
     def step(self, action: Any) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
         """Run one perception frame with the action's speed command."""
@@ -267,13 +268,14 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
     ) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
         """:meth:`step` with the executor command itself (a vector env's fail-safe stop)."""
         frame = self.advance(command)
-        return self.finish_step(command, frame, self.sim.stop_data(frame.robot))
+        batch = self.sim.observe([frame])
+        return self.finish_step(command, frame, observation_row(batch, 0), closest_pairs(batch)[0])
 
     def advance(self, command: SpeedCommand) -> FrameResult:
         """The first half of a step: the simulation's frame under ``command``.
 
-        :meth:`finish_step` then judges it and observes it with its stop data (which a
-        vector env computes for all its cells in one call).
+        :meth:`finish_step` then judges it, with its observation (which a vector env
+        computes for all its cells in one call, :meth:`CellSimulation.observe`).
         """
         return self.sense(self.move(command))
 
@@ -289,16 +291,22 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         return self._frame
 
     def finish_step(
-        self, command: SpeedCommand, frame: FrameResult, stop: StopData
+        self, command: SpeedCommand, frame: FrameResult, obs: Observation, closest: ClosestPair
     ) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
-        """The second half of a step: judge ``frame`` and observe it with ``stop``."""
+        """The second half of a step: judge ``frame``; its result with ``obs``.
+
+        Args:
+            command: The step's command.
+            frame: :meth:`advance`'s frame.
+            obs: The frame's observation (:meth:`CellSimulation.observe`).
+            closest: Its closest observed pair (:func:`closest_pairs`).
+        """
         regime = regime_name(command)
         judgement = self.frame_judge.judge(frame, regime)
         reward, self._progress = frame.progress - self._progress, frame.progress
         terminated = frame.finished
         truncated = not terminated and frame.t_s >= self.max_episode_time_s
-        obs = self.sim.observation_of(frame, stop)
-        info = self._info(frame, obs, regime, judgement)
+        info = self._info(frame, closest, regime, judgement)
         if terminated or truncated:
             info["episode_metrics"] = self.frame_judge.finish().as_dict()
         return obs, float(reward), terminated, truncated, info
@@ -306,12 +314,12 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
     def _info(
         self,
         frame: FrameResult,
-        obs: Observation,
+        closest: ClosestPair,
         regime: str,
         judgement: FrameJudgement | None,
     ) -> dict[str, Any]:
-        distance, h, r = closest_pair(obs["distances_m"], obs["visible"])
-        seen = bool(h >= 0)
+        distance, h, r = closest
+        seen = h >= 0
         cost_violation = judgement.cost_violation if judgement else 0.0
         cost_contact = judgement.cost_contact if judgement else 0.0
         return {
@@ -327,7 +335,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
             "regime": regime,
             "speed_fraction": frame.robot.speed_fraction,
             "ee_speed_mps": frame.robot.ee_speed_mps,
-            "min_observed_pair_distance_m": float(distance),
+            "min_observed_pair_distance_m": distance,
             "closest_observed_pair": (HUMAN_KEYPOINTS[h], ROBOT_KEYPOINTS[r]) if seen else None,
             "min_true_separation_m": frame.ground_truth[-1].min_distance_m,
             **binding_info(judgement, self.sim.model.link_names, self.sim.body.names),

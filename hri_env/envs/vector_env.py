@@ -9,8 +9,8 @@ simulation's read-only parts (robot model, task, stop bound, floor view), so a c
 its per-episode state only. A step runs in stages over the cells: each cell's executor
 (``IiwaCellEnv.move``), the robot's kinematics at every cell's frame end in one batch
 (:func:`~hri_env.sim.cell_sim.robot_at`), the rest of each cell's frame
-(``IiwaCellEnv.sense``), every cell's stop data in one call of the shared stop bound,
-then each cell's judge, observation and info (``IiwaCellEnv.finish_step``).
+(``IiwaCellEnv.sense``), every cell's stop data and observation in one call
+(``CellSimulation.observe``), then each cell's judge and info (``IiwaCellEnv.finish_step``).
 
 Autoreset follows Gymnasium's ``autoreset_mode`` (``metadata["autoreset_mode"]``):
 next-step (the default: the step after a cell's episode ended resets it and returns the
@@ -55,9 +55,9 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv
 from hri_env.envs.wrappers import OperatorMix, StepHooks, StepResult
-from hri_env.observation import Observation, StopData
+from hri_env.observation import Observation, closest_pairs, observation_row
 from hri_env.robot.command import SpeedCommand, stop_action
-from hri_env.sim.cell_sim import FrameResult, robot_at
+from hri_env.sim.cell_sim import robot_at
 from hri_env.type_aliases import BoolArray, FloatArray
 
 VectorStepResult = tuple[dict[str, Any], FloatArray, BoolArray, BoolArray, dict[str, Any]]
@@ -249,9 +249,14 @@ class IiwaCellVectorEnv(VectorEnv):
             self.envs[i].sense(states, robot)
             for i, states, robot in zip(stepping, moved, robots, strict=True)
         ]
-        advanced = dict(
-            zip(stepping, zip(frames, self._stop_data(frames), strict=True), strict=True)
-        )
+        batch = self.envs[0].sim.observe(frames) if frames else {}
+        advanced = {
+            i: (frame, observation_row(batch, row), closest)
+            for row, (i, frame, closest) in enumerate(
+                zip(stepping, frames, closest_pairs(batch) if frames else [], strict=True)
+            )
+        }
+        renewed: list[int] = []
         for i, front in enumerate(self.fronts):
             self.cell_infos[i] = None
             if self._autoreset[i] and parked:
@@ -259,6 +264,7 @@ class IiwaCellVectorEnv(VectorEnv):
                 continue
             if self._autoreset[i]:
                 self._cell_obs[i], info = front.reset()
+                renewed.append(i)
                 self.cell_infos[i] = info = self._fresh(i, info)
                 self._rewards[i] = 0.0
                 self._terminations[i] = self._truncations[i] = False
@@ -276,6 +282,7 @@ class IiwaCellVectorEnv(VectorEnv):
                 if self.autoreset_mode is AutoresetMode.SAME_STEP and (terminated or truncated):
                     entries.append((i, {"final_obs": obs, "final_info": info}))
                     self._cell_obs[i], info = front.reset()
+                    renewed.append(i)
                     info = self._fresh(i, info)
             entries.append((i, info))
         infos = stack_infos(self.num_envs, entries)
@@ -283,25 +290,44 @@ class IiwaCellVectorEnv(VectorEnv):
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             self._autoreset[:] = False
         return (
-            self._batched_observations(),
+            self._stepped_observations(stepping, batch, advanced, renewed),
             self._rewards.copy(),
             self._terminations.copy(),
             self._truncations.copy(),
             infos,
         )
 
-    def _stop_data(self, frames: list[FrameResult]) -> list[StopData]:
-        """The stop data of the cells' frames, in one call of the shared stop bound."""
-        if not frames:
-            return []
-        sim = self.envs[0].sim
-        times, travel = sim.stop_bound.stop_data_many(
-            np.array([frame.robot.s_rad for frame in frames]),
-            np.array([frame.robot.sdot_radps for frame in frames]),
-            sim.follow_time_s,
-            sim.keypoint_links,
-        )
-        return [StopData(t, d) for t, d in zip(times, travel, strict=True)]
+    def _stepped_observations(
+        self,
+        stepping: list[int],
+        batch: dict[str, Any],
+        advanced: dict[int, tuple[Any, Observation, Any]],
+        renewed: list[int],
+    ) -> dict[str, Any]:
+        """The observations after a step, the stepped cells' rows copied from ``batch``.
+
+        A stepped cell's observation is its row of ``batch``, a cell reset in the step
+        (``renewed``) has its reset's, a parked cell keeps its row. Where a cell's wrappers
+        changed its observation, every row comes from its cell
+        (:meth:`_batched_observations`).
+        """
+        fresh = set(renewed)
+        kept = [(row, i) for row, i in enumerate(stepping) if i not in fresh]
+        keys = self._observations.keys()
+        if (
+            batch.keys() != keys
+            or any(self._cell_obs[i] is not advanced[i][1] for _, i in kept)
+            or any(self._cell_obs[i].keys() != keys for i in renewed)
+        ):
+            return self._batched_observations()
+        rows, cells = [row for row, _ in kept], [i for _, i in kept]
+        whole = len(rows) == len(stepping)
+        for key, values in batch.items():
+            self._observations[key][cells] = values if whole else values[rows]
+        for i in renewed:
+            for key, value in self._cell_obs[i].items():
+                self._observations[key][i] = value
+        return deepcopy(self._observations) if self.copy else self._observations
 
     def _batched_observations(self) -> dict[str, Any]:
         """The cells' observations stacked (copied unless ``copy`` is off)."""

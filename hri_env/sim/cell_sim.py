@@ -34,7 +34,15 @@ from hri_env.human.operator import (
     RobotView,
     reacts_to_robot,
 )
-from hri_env.observation import Observation, StopData, WorstPoints, make_observation
+from hri_env.observation import (
+    Observation,
+    StopData,
+    WorstPoints,
+    clamped_stop_data,
+    make_observation,
+    observations_of,
+    stack_cells,
+)
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
 from hri_env.perception.floor_view import FloorView
 from hri_env.perception.lost_keypoints import LostConfig, LostKeypoints, lost_keypoints_for
@@ -396,6 +404,38 @@ class CellSimulation:
             stop=self.stop_data(frame.robot) if stop is None else stop,
             lost=frame.lost,
             age_s=frame.keypoint_age_s,
+        )
+
+    def observe(self, frames: Sequence[FrameResult]) -> Observation:
+        """The observations of N frames (of cells that share this simulation's parts) at once.
+
+        Their stop data come from one call of the stop bound
+        (:meth:`~hri_env.robot.stop_bound.StopBound.stop_data_many`).
+
+        Returns:
+            Each observation key as an (N, ...) array: row i is, to the last bit,
+            :meth:`observation_of` frame i (:func:`~hri_env.observation.observation_row`).
+        """
+        stop_time_s, stop_travel_m = clamped_stop_data(
+            *self.stop_bound.stop_data_many(
+                np.array([frame.robot.s_rad for frame in frames]),
+                np.array([frame.robot.sdot_radps for frame in frames]),
+                self.follow_time_s,
+                self.keypoint_links,
+            )
+        )
+        ages = [frame.keypoint_age_s for frame in frames]
+        return observations_of(
+            stack_cells([frame.human_keypoints_m for frame in frames]),
+            stack_cells([frame.human_velocities_mps for frame in frames]),
+            stack_cells([frame.robot_keypoints_m for frame in frames]),
+            stack_cells([frame.robot_keypoint_velocities_mps for frame in frames]),
+            [frame.robot.speed_fraction for frame in frames],
+            [frame.t_s for frame in frames],
+            stop_time_s,
+            stop_travel_m,
+            [frame.lost for frame in frames],
+            None if any(age is None for age in ages) else stack_cells(cast(list[FloatArray], ages)),
         )
 
     def reset(self, rng: np.random.Generator) -> FrameResult:
