@@ -469,3 +469,22 @@ def test_the_compiled_separation_has_the_digits_of_the_numpy_formulation():
         assert (
             np.array_equal(fails, distance < expected) and any_fail == (distance < expected).any()
         )
+
+
+def test_the_compiled_binding_pair_is_nanargmin_of_the_margins():
+    """Ties, NaN, absent parts, signed zeros, violating masks: numpy's index every time."""
+    from hri_env.safety.judge_kernel import binding
+
+    rng = np.random.default_rng(1)
+    for trial in range(3000):
+        distance = rng.choice([0.0, -0.0, 0.25, 0.5, np.nan], size=(8, 17))
+        required = rng.choice([0.0, -0.0, 0.25, 0.5], size=(8, 17))
+        if trial % 5 == 0:
+            distance[:] = np.nan  # nobody present
+        mask = rng.random((8, 17)) < 0.05
+        violated = bool(trial % 2 and mask.any())
+        margin = distance - required
+        if violated:
+            margin = np.where(mask, margin, np.inf)
+        expected = -1 if not violated and np.isnan(margin).all() else int(np.nanargmin(margin))
+        assert binding(distance, required, mask, violated) == expected

@@ -308,13 +308,12 @@ class Verdict:
         PFL holds does not explain a violation), else among all. None when no part is
         present.
         """
-        margin = self.pair_distance_m - self.required_separation_m
-        if self.violation:
-            margin = np.where(self.violating_pairs, margin, np.inf)
-        elif np.isnan(margin).all():
-            return None
-        link, part = np.unravel_index(np.nanargmin(margin), margin.shape)
-        return int(link), int(part)
+        from hri_env.safety.judge_kernel import binding  # numba: never loaded by a parser
+
+        index = binding(
+            self.pair_distance_m, self.required_separation_m, self.violating_pairs, self.violation
+        )
+        return None if index < 0 else divmod(index, self.pair_distance_m.shape[1])
 
     @property
     def unsafe_contacts(self) -> tuple[ContactVerdict, ...]:

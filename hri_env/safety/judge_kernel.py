@@ -6,10 +6,13 @@ cost some 20 us a sample, nearly all of it numpy's per-call cost; compiled, the 
 operations in the same order give the same digits. ISO 13855's rule itself stays
 :func:`hri_env.standard.ssm.iso13855_separation_m`, whose result comes in; the parts'
 closest distances and margins stay numpy's ``fmin`` reductions (whose choice between
-+0.0 and -0.0 depends on the lane numpy's SIMD loop gives a column).
++0.0 and -0.0 depends on the lane numpy's SIMD loop gives a column). :func:`binding`
+finds the pair that binds (``Verdict.binding_pair``) in ``np.nanargmin``'s order.
 """
 
 from __future__ import annotations
+
+import math
 
 import numba
 import numpy as np
@@ -58,4 +61,33 @@ def separation(
     return any_fail
 
 
-__all__ = ["separation"]
+@numba.njit(cache=True, nogil=True)
+def binding(
+    distance_m: FloatArray, required_m: FloatArray, violating_pairs: BoolArray, violated: bool
+) -> int:
+    """The flat (link, part) index of the pair with the smallest margin d - S.
+
+    Among the violating pairs when ``violated``, else among all, in ``np.nanargmin``'s
+    order (a NaN margin counts as +inf, the first of equal margins wins).
+
+    Returns:
+        The index into the (L, P) arrays; -1 when not ``violated`` and every margin is
+        NaN (no part present).
+    """
+    links, parts = distance_m.shape
+    best, best_margin, present = -1, math.inf, False
+    for link in range(links):
+        for part in range(parts):
+            margin = distance_m[link, part] - required_m[link, part]
+            if violated and not violating_pairs[link, part]:
+                margin = math.inf
+            if margin != margin:
+                margin = math.inf
+            else:
+                present = True
+            if best < 0 or margin < best_margin:
+                best, best_margin = link * parts + part, margin
+    return best if violated or present else -1
+
+
+__all__ = ["binding", "separation"]
