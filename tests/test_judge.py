@@ -441,34 +441,36 @@ def test_assess_rejects_bad_input(change: dict[str, object], message: str) -> No
 
 
 def test_the_compiled_separation_has_the_digits_of_the_numpy_formulation():
-    """Required separations and SSM verdicts: ties, NaN, signed zeros, unknown speeds."""
+    """Required separations and SSM verdicts, a batch of samples at once: ties, NaN, signed
+    zeros, unknown speeds; each sample's rows are the numpy formulation's of that sample."""
     from hri_env.safety.judge_kernel import separation
     from hri_env.standard.ssm import iso13855_separation_m
 
     rng = np.random.default_rng(0)
-    for trial in range(2000):
-        distance = rng.choice([0.0, -0.0, 0.25, 0.3, 0.5, 1.0, np.nan], size=(8, 17))
+    for trial in range(200):
+        samples = int(rng.integers(1, 12))
+        distance = rng.choice([0.0, -0.0, 0.25, 0.3, 0.5, 1.0, np.nan], size=(samples, 8, 17))
         if trial % 3 == 0:
-            distance = rng.uniform(-0.1, 2.0, size=(8, 17))
-        rest = rng.choice([0.0, 0.1, 0.2, 0.25], size=8) + 0.2
-        stop_s = float(rng.choice([0.0, 0.1, 0.3]))
-        human = None if trial % 2 else rng.choice([np.nan, -0.0, 0.0, 1.0, 2.0], size=17)
-        standard = iso13855_separation_m(stop_s, rest[:, None])
-        expected = (
-            np.broadcast_to(standard, distance.shape)
-            if human is None
-            else np.fmax(standard, human[None, :] * stop_s + rest[:, None])
-        )
+            distance = rng.uniform(-0.1, 2.0, size=(samples, 8, 17))
+        rest = rng.choice([0.0, 0.1, 0.2, 0.25], size=(samples, 8)) + 0.2
+        stop_s = rng.choice([0.0, 0.1, 0.3], size=samples)
+        measured = rng.random(samples) < 0.5
+        human = rng.choice([np.nan, -0.0, 0.0, 1.0, 2.0], size=(samples, 17))
         required = np.empty(distance.shape)
         fails = np.empty(distance.shape, dtype=bool)
-        speeds = np.empty(0) if human is None else human
-        any_fail = separation(
-            distance, rest, iso13855_separation_m(stop_s, rest), stop_s, speeds, required, fails
-        )
-        assert required.tobytes() == np.ascontiguousarray(expected).tobytes()
-        assert (
-            np.array_equal(fails, distance < expected) and any_fail == (distance < expected).any()
-        )
+        any_fail = np.empty(samples, dtype=bool)
+        standard = iso13855_separation_m(stop_s[:, None], rest)
+        separation(distance, rest, standard, stop_s, human, measured, required, fails, any_fail)
+        for k in range(samples):
+            alone = iso13855_separation_m(stop_s[k], rest[k][:, None])
+            expected = (
+                np.fmax(alone, human[k][None, :] * stop_s[k] + rest[k][:, None])
+                if measured[k]
+                else np.broadcast_to(alone, distance[k].shape)
+            )
+            assert required[k].tobytes() == np.ascontiguousarray(expected).tobytes()
+            below = distance[k] < expected
+            assert np.array_equal(fails[k], below) and any_fail[k] == below.any()
 
 
 def test_the_compiled_binding_pair_is_nanargmin_of_the_margins():

@@ -11,7 +11,7 @@ from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
 from hri_env.human.skeleton import Pose, synthesize_skeleton
 from hri_env.keypoints import COCO18_INDEX
-from hri_env.robot.command import Regime
+from hri_env.robot.command import Regime, regime_name
 from hri_env.robot.motion import JointState
 from hri_env.sim.cell_sim import CellSimulation, SimulationConfig
 from hri_env.sim.ground_truth import GroundTruth
@@ -223,3 +223,40 @@ def test_each_violated_step_names_a_binding_pair_inside_its_separation(issued_ru
         assert info["binding_separation_m"] < info["binding_required_separation_m"]
     calm = [info for info in infos if not info["violation"] and info["binding_pair"]]
     assert calm and all(math.isfinite(info["binding_required_separation_m"]) for info in calm)
+
+
+def test_judging_frames_of_several_cells_at_once_is_judging_each_alone():
+    """judge_frames over cells of three operators = each cell's judge alone, to the bit."""
+    from hri_env.envs.judging import judge_frames
+
+    operators = ("reach_into_path", "replace_object", "walk_past")
+    sims = [
+        CellSimulation(CELL, SimulationConfig(cycles=1, sensor="nominal", operator=operator))
+        for operator in operators
+    ]
+    batched, alone = [FrameJudge(sim) for sim in sims], [FrameJudge(sim) for sim in sims]
+    for i, sim in enumerate(sims):
+        frame = sim.reset(np.random.default_rng(i))
+        batched[i].reset(frame)
+        alone[i].reset(frame)
+    rng = np.random.default_rng(5)
+    regimes = (Regime.STOP, Regime.REDUCED, Regime.FULL)
+    violations = 0
+    for _ in range(150):
+        commands = [regimes[int(k)] for k in rng.integers(0, 3, len(sims))]
+        frames = [sim.step(command) for sim, command in zip(sims, commands, strict=True)]
+        names = [regime_name(command) for command in commands]
+        together = judge_frames(batched, frames, names)
+        for judge, frame, name, judgement in zip(alone, frames, names, together, strict=True):
+            single = judge.judge(frame, name)
+            assert (judgement.cost, judgement.revised, judgement.unsafe_contacts) == (
+                single.cost, single.revised, single.unsafe_contacts,
+            )  # fmt: skip
+            for ours, theirs in zip(judgement.verdicts, single.verdicts, strict=True):
+                violations += ours.violation
+                for field in ("required_separation_m", "separation_margin_m", "violating_pairs"):
+                    assert getattr(ours, field).tobytes() == getattr(theirs, field).tobytes()
+                assert ours.relative_speed_mps.tobytes() == theirs.relative_speed_mps.tobytes()
+    assert violations > 0, "the random regimes drive some cell into a violation"
+    for ours, theirs in zip(batched, alone, strict=True):
+        assert ours.finish().as_dict() == theirs.finish().as_dict()

@@ -46,12 +46,12 @@ STAGES: dict[str, tuple[str, str]] = {
     "ground truth": ("sim/ground_truth.py", "advance"),
     "sensor": ("perception/sensor.py", "capture"),
     "tracker and lost sets": ("perception/person_estimate.py", "estimate"),
-    "stop data": ("envs/vector_env.py", "_stop_data"),
-    "judge": ("envs/judging.py", "judge"),
-    "observation": ("sim/cell_sim.py", "observe"),
+    "stop data": ("robot/stop_bound.py", "stop_data_many"),
+    "judge": ("envs/judging.py", "judge_frames"),
+    "observation": ("observation.py", "observations_of"),
     "info": ("envs/cell_env.py", "_info"),
     "vector infos": ("envs/vector_env.py", "stack_infos"),
-    "vector observations": ("envs/vector_env.py", "_batched_observations"),
+    "vector observations": ("envs/vector_env.py", "_stepped_observations"),
     "policy": ("policies/batch.py", "act"),
 }
 """A stage of a cell step, by the (file, function) whose cumulative time it is."""

@@ -268,14 +268,17 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
     ) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
         """:meth:`step` with the executor command itself (a vector env's fail-safe stop)."""
         frame = self.advance(command)
+        judgement = self.frame_judge.judge(frame, regime_name(command))
         batch = self.sim.observe([frame])
-        return self.finish_step(command, frame, observation_row(batch, 0), closest_pairs(batch)[0])
+        closest = closest_pairs(batch)[0]
+        return self.finish_step(command, frame, observation_row(batch, 0), closest, judgement)
 
     def advance(self, command: SpeedCommand) -> FrameResult:
         """The first half of a step: the simulation's frame under ``command``.
 
-        :meth:`finish_step` then judges it, with its observation (which a vector env
-        computes for all its cells in one call, :meth:`CellSimulation.observe`).
+        :meth:`finish_step` then gives the step's result from its judgement and
+        observation (which a vector env computes for all its cells at once:
+        :func:`~hri_env.envs.judging.judge_frames`, :meth:`CellSimulation.observe`).
         """
         return self.sense(self.move(command))
 
@@ -291,18 +294,24 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         return self._frame
 
     def finish_step(
-        self, command: SpeedCommand, frame: FrameResult, obs: Observation, closest: ClosestPair
+        self,
+        command: SpeedCommand,
+        frame: FrameResult,
+        obs: Observation,
+        closest: ClosestPair,
+        judgement: FrameJudgement,
     ) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
-        """The second half of a step: judge ``frame``; its result with ``obs``.
+        """The second half of a step: its result from the frame seen and judged.
 
         Args:
             command: The step's command.
             frame: :meth:`advance`'s frame.
             obs: The frame's observation (:meth:`CellSimulation.observe`).
             closest: Its closest observed pair (:func:`closest_pairs`).
+            judgement: Its judgement by :attr:`frame_judge` (``judge``, or
+                :func:`~hri_env.envs.judging.judge_frames` for a vector env's cells).
         """
         regime = regime_name(command)
-        judgement = self.frame_judge.judge(frame, regime)
         reward, self._progress = frame.progress - self._progress, frame.progress
         terminated = frame.finished
         truncated = not terminated and frame.t_s >= self.max_episode_time_s

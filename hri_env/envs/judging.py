@@ -211,10 +211,40 @@ class FrameJudge:
             frame: The frame, after the previous one judged.
             regime: The regime the frame counts as (``stop``, ``reduced`` or ``full``).
         """
+        return judge_frames([self], [frame], [regime])[0]
+
+    def _inputs(self, frame: FrameResult) -> list[tuple[GroundTruthSample, JudgeInput, float]]:
+        """Each sample of ``frame`` with its judge input and speed cap, in time order.
+
+        The part speeds' history and the last sample's time advance here (they depend on
+        the samples alone, not on any verdict).
+        """
+        inputs = []
+        for sample in frame.ground_truth:
+            judge_input, cap_sq = self._input_and_cap(
+                sample, sample.t_s - self._last_t_s, self._reference()
+            )
+            self._last_t_s = sample.t_s
+            self._remember(sample)
+            inputs.append((sample, judge_input, cap_sq))
+        return inputs
+
+    def _conclude(
+        self,
+        frame: FrameResult,
+        regime: str,
+        inputs: list[tuple[GroundTruthSample, JudgeInput, float]],
+        verdicts: list[Verdict],
+    ) -> FrameJudgement:
+        """The frame's judgement from its samples' SSM and PFL verdicts (:meth:`_inputs`').
+
+        Sample by sample in time order: the windows that closed go to the metrics, a new
+        command revises the open samples, then the sample's contacts complete its verdict.
+        """
         entries: list[_OpenSample] = []
         cost_violation = cost_contact = 0.0
         unsafe = revised = 0
-        for sample in frame.ground_truth:
+        for (sample, judge_input, cap_sq), separation in zip(inputs, verdicts, strict=True):
             state = _state_of(sample)
             self._close_before(sample.t_s - self._window_s)
             commands = (state.command, *state.pending)
@@ -225,11 +255,7 @@ class FrameJudge:
                     if revision:
                         revised += 1
                         cost_violation += revision
-            dt_s = sample.t_s - self._last_t_s
-            judge_input, cap_sq = self._input_and_cap(sample, dt_s, self._reference())
-            verdict = self.safety_judge.assess(judge_input)
-            self._last_t_s = sample.t_s
-            self._remember(sample)
+            verdict = self.safety_judge.with_contacts(separation, judge_input)
             entry = _OpenSample(sample, judge_input, verdict, regime, cap_sq)
             self._open.append(entry)
             entries.append(entry)
@@ -349,6 +375,30 @@ class FrameJudge:
             ),
         )
         return judge_input, cap_sq
+
+
+def judge_frames(
+    judges: Sequence[FrameJudge], frames: Sequence[FrameResult], regimes: Sequence[str]
+) -> list[FrameJudgement]:
+    """Each judge's judgement of its frame, the SSM and PFL of every sample in one batch.
+
+    ``judges[i].judge(frames[i], regimes[i])`` for every i (which is this call with one
+    judge), to the last digit: the judges (a vector env's cells) must judge the same cell
+    with the same body parts, since the batch goes through the first one's
+    :class:`~hri_env.safety.judge.SafetyJudge`; each keeps its own windows, contact
+    episodes and metrics.
+    """
+    inputs = [judge._inputs(frame) for judge, frame in zip(judges, frames, strict=True)]
+    if not inputs:
+        return []
+    verdicts = judges[0].safety_judge.separation_verdicts(
+        [judge_input for cell in inputs for _, judge_input, _ in cell]
+    )
+    judgements, start = [], 0
+    for judge, frame, regime, cell in zip(judges, frames, regimes, inputs, strict=True):
+        judgements.append(judge._conclude(frame, regime, cell, verdicts[start : start + len(cell)]))
+        start += len(cell)
+    return judgements
 
 
 @dataclass(slots=True, eq=False)

@@ -9,8 +9,9 @@ simulation's read-only parts (robot model, task, stop bound, floor view), so a c
 its per-episode state only. A step runs in stages over the cells: each cell's executor
 (``IiwaCellEnv.move``), the robot's kinematics at every cell's frame end in one batch
 (:func:`~hri_env.sim.cell_sim.robot_at`), the rest of each cell's frame
-(``IiwaCellEnv.sense``), every cell's stop data and observation in one call
-(``CellSimulation.observe``), then each cell's judge and info (``IiwaCellEnv.finish_step``).
+(``IiwaCellEnv.sense``), every cell's judgement with the SSM and PFL of all their samples
+in one batch (``judging.judge_frames``), every cell's stop data and observation in one
+call (``CellSimulation.observe``), then each cell's info (``IiwaCellEnv.finish_step``).
 
 Autoreset follows Gymnasium's ``autoreset_mode`` (``metadata["autoreset_mode"]``):
 next-step (the default: the step after a cell's episode ended resets it and returns the
@@ -54,9 +55,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv
+from hri_env.envs.judging import judge_frames
 from hri_env.envs.wrappers import OperatorMix, StepHooks, StepResult
 from hri_env.observation import Observation, closest_pairs, observation_row
-from hri_env.robot.command import SpeedCommand, stop_action
+from hri_env.robot.command import SpeedCommand, regime_name, stop_action
 from hri_env.sim.cell_sim import robot_at
 from hri_env.type_aliases import BoolArray, FloatArray
 
@@ -249,11 +251,22 @@ class IiwaCellVectorEnv(VectorEnv):
             self.envs[i].sense(states, robot)
             for i, states, robot in zip(stepping, moved, robots, strict=True)
         ]
+        judgements = judge_frames(
+            [self.envs[i].frame_judge for i in stepping],
+            frames,
+            [regime_name(commands[i]) for i in stepping],
+        )
         batch = self.envs[0].sim.observe(frames) if frames else {}
         advanced = {
-            i: (frame, observation_row(batch, row), closest)
-            for row, (i, frame, closest) in enumerate(
-                zip(stepping, frames, closest_pairs(batch) if frames else [], strict=True)
+            i: (frame, observation_row(batch, row), closest, judgement)
+            for row, (i, frame, closest, judgement) in enumerate(
+                zip(
+                    stepping,
+                    frames,
+                    closest_pairs(batch) if frames else [],
+                    judgements,
+                    strict=True,
+                )
             )
         }
         renewed: list[int] = []
@@ -301,7 +314,7 @@ class IiwaCellVectorEnv(VectorEnv):
         self,
         stepping: list[int],
         batch: dict[str, Any],
-        advanced: dict[int, tuple[Any, Observation, Any]],
+        advanced: dict[int, tuple[Any, Observation, Any, Any]],
         renewed: list[int],
     ) -> dict[str, Any]:
         """The observations after a step, the stepped cells' rows copied from ``batch``.

@@ -343,6 +343,11 @@ def _readonly(values: Sequence[float] | FloatArray) -> FloatArray:
     return array
 
 
+def stack_rows(arrays: Sequence[FloatArray]) -> FloatArray:
+    """Arrays of equal shape along a new leading axis; one array: a view of it."""
+    return arrays[0][None] if len(arrays) == 1 else np.stack(arrays)
+
+
 def transient_limit_mps(
     force_n: FloatArray | float,
     spring_constant_n_per_m: FloatArray | float,
@@ -474,30 +479,60 @@ class SafetyJudge:
         stop_time_s: float,
         human_speed_mps: ArrayLike | None,
     ) -> tuple[FloatArray, BoolArray, bool]:
-        """The pairs' protective separations and SSM verdicts.
+        """The pairs' protective separations and SSM verdicts of one sample.
 
         Returns:
             ``(required, ssm_fails, any_fail)``: (L, P) protective separations, (L, P)
             pairs below theirs, and whether any pair fails.
         """
+        parts = distance_m.shape[1]
+        human = np.full((1, parts), np.nan)
+        if human_speed_mps is not None:
+            speeds = np.asarray(human_speed_mps, dtype=np.float64)
+            if speeds.shape != (parts,):
+                raise ValueError(f"human_speed_mps must have shape ({parts},), got {speeds.shape}")
+            human[0] = speeds
+        required, fails, any_fail = self._separations(
+            distance_m[None],
+            travel_m[None],
+            np.array([float(stop_time_s)]),
+            human,
+            np.array([human_speed_mps is not None]),
+        )
+        return required[0], fails[0], bool(any_fail[0])
+
+    def _separations(
+        self,
+        distance_m: FloatArray,
+        travel_m: FloatArray,
+        stop_time_s: FloatArray,
+        human_speed_mps: FloatArray,
+        measured: BoolArray,
+    ) -> tuple[FloatArray, BoolArray, BoolArray]:
+        """:meth:`_separation` of S samples: (S, L, P) distances, (S, L) travels, (S,) stops.
+
+        Returns:
+            ``(required, ssm_fails, any_fail)``: (S, L, P), (S, L, P) and (S,).
+        """
         from hri_env.safety.judge_kernel import separation  # numba: never loaded by a parser
 
         rest = travel_m + self._constant_m
-        standard = iso13855_separation_m(stop_time_s, rest)
-        parts = distance_m.shape[1]
-        human = (
-            np.empty(0)
-            if human_speed_mps is None
-            else np.ascontiguousarray(human_speed_mps, dtype=np.float64)
-        )
-        if human_speed_mps is not None and human.shape != (parts,):
-            raise ValueError(f"human_speed_mps must have shape ({parts},), got {human.shape}")
+        standard = iso13855_separation_m(stop_time_s[:, None], rest)
         required = np.empty(distance_m.shape)
         fails = np.empty(distance_m.shape, dtype=np.bool_)
-        any_fail = separation(
-            distance_m, rest, standard, float(stop_time_s), human, required, fails
+        any_fail = np.empty(len(distance_m), dtype=np.bool_)
+        separation(
+            np.ascontiguousarray(distance_m),
+            rest,
+            standard,
+            stop_time_s,
+            human_speed_mps,
+            measured,
+            required,
+            fails,
+            any_fail,
         )
-        return required, fails, bool(any_fail)
+        return required, fails, any_fail
 
     def pfl_limits_mps(self, robot_effective_mass_kg: FloatArray) -> FloatArray:
         """Per-part transient contact limit for a per-part robot effective mass.
@@ -542,7 +577,17 @@ class SafetyJudge:
                 stop time, travel or speed, missing pair speeds while the robot moves,
                 or an unknown contact part or region.
         """
-        verdict = self._separation_verdict(sample)
+        return self.with_contacts(self.separation_verdicts([sample])[0], sample)
+
+    def with_contacts(self, verdict: Verdict, sample: JudgeInput) -> Verdict:
+        """``verdict`` (:meth:`separation_verdicts`' of ``sample``) completed by its contacts.
+
+        Advances the contact episodes: call it once per sample, in time order
+        (:meth:`assess` is both steps).
+
+        Raises:
+            ValueError: On an unknown contact part or region, or a bad contact speed.
+        """
         contacts, charged = self._contacts(
             sample.contacts, verdict.moving, sample.robot_effective_mass_kg
         )
@@ -560,59 +605,98 @@ class SafetyJudge:
         Raises:
             ValueError: As :meth:`assess`.
         """
-        verdict = self._separation_verdict(sample)
+        (verdict,) = self.separation_verdicts([sample])
         verdict.contacts = previous.contacts
         verdict.contact_cost = previous.contact_cost
         verdict.cost = verdict.violation_cost + verdict.contact_cost
         return verdict
 
-    def _separation_verdict(self, sample: JudgeInput) -> Verdict:
-        """The verdict's SSM and PFL part (no contacts yet)."""
-        d, travel, human = self._check(sample)
+    def separation_verdicts(self, samples: Sequence[JudgeInput]) -> list[Verdict]:
+        """The SSM and PFL part of each sample's verdict (no contacts yet), in one batch.
+
+        The judge's state is not used: samples of different episodes (a vector env's
+        cells, each with its own judge of the same cell) may come together. Each
+        verdict's arrays are rows of the batch's.
+
+        Raises:
+            ValueError: As :meth:`assess` (contacts aside).
+        """
+        if not samples:
+            return []
+        checked = [self._check(sample) for sample in samples]
+        parts = len(self.part_names)
+        if len({d.shape for d, _, _ in checked}) > 1:  # samples of other link counts
+            return [verdict for sample in samples for verdict in self.separation_verdicts([sample])]
         owner = "JudgeInput"
-        dt_s = _number(owner, "dt_s", sample.dt_s)
-        stop_s = _number(owner, "stop_time_s", sample.stop_time_s)
-        max_speed = _number(owner, "robot_max_point_speed_mps", sample.robot_max_point_speed_mps)
-        if sample.robot_effective_mass_kg is None:
-            limit, floor = self.pfl_limit_mps, self._pfl_floor_mps
-        else:
-            limit = self.pfl_limits_mps(sample.robot_effective_mass_kg)
-            floor = np.maximum(limit, self.standstill_speed_mps)
-        required, ssm_fails, any_fail = self._separation(d, travel, stop_s, human)
-        moving = max_speed >= self.standstill_speed_mps
-        n = len(self.part_names)
-        violating_pairs = np.zeros(d.shape, dtype=bool)
-        relative = np.full(n, np.nan)
-        if moving and any_fail:  # ssm_fails is False for absent parts: their d is NaN
-            point_bound = self._point_speed_bound(sample)
-            pfl_fails, relative_pairs = self._pfl_fails(sample, ssm_fails, floor, point_bound)
-            violating_pairs[ssm_fails] = pfl_fails
-            np.fmax.at(relative, np.nonzero(ssm_fails)[1], relative_pairs)
-        violating = cast(BoolArray, violating_pairs.any(axis=0))  # (P,): an array, not a scalar
-        violation = bool(violating.any())
-        names = self.part_names
-        violating_parts = tuple(names[i] for i in np.flatnonzero(violating)) if violation else ()
-        violation_cost = dt_s if violation else 0.0
-        return Verdict(
-            t_s=float(sample.t_s),
-            dt_s=dt_s,
-            moving=moving,
-            violation=violation,
-            violating_parts=violating_parts,
-            violating=violating,
-            violating_pairs=violating_pairs,
-            distance_m=np.fmin.reduce(d, axis=0),
-            pair_distance_m=d,
-            required_separation_m=required,
-            separation_margin_m=np.fmin.reduce(d - required, axis=0),
-            relative_speed_mps=relative,
-            pfl_limit_mps=limit,
-            human_speed_mps=np.full(n, np.nan) if human is None else human,
-            contacts=(),
-            violation_cost=violation_cost,
-            contact_cost=0.0,
-            cost=violation_cost,
+        dt_s, stop_s, moving = [], [], []
+        for sample in samples:  # checked in the order a single sample's are
+            dt_s.append(_number(owner, "dt_s", sample.dt_s))
+            stop_s.append(_number(owner, "stop_time_s", sample.stop_time_s))
+            speed = _number(owner, "robot_max_point_speed_mps", sample.robot_max_point_speed_mps)
+            moving.append(speed >= self.standstill_speed_mps)
+        limits = [self._pfl_limits(sample) for sample in samples]
+        d = stack_rows([d for d, _, _ in checked])
+        travel = stack_rows([travel for _, travel, _ in checked])
+        measured = np.array([human is not None for _, _, human in checked])
+        human = np.full((len(samples), parts), np.nan)
+        for row, (_, _, speeds) in enumerate(checked):
+            if speeds is not None:
+                human[row] = speeds
+        required, ssm_fails, any_fail = self._separations(
+            d, travel, np.array(stop_s), human, measured
         )
+        violating_pairs = np.zeros(d.shape, dtype=bool)
+        relative = np.full((len(samples), parts), np.nan)
+        for row, sample in enumerate(samples):
+            if moving[row] and any_fail[row]:  # ssm_fails is False for absent parts (NaN d)
+                fails_here = ssm_fails[row]
+                point_bound = self._point_speed_bound(sample)
+                pfl_fails, relative_pairs = self._pfl_fails(
+                    sample, fails_here, limits[row][1], point_bound
+                )
+                violating_pairs[row][fails_here] = pfl_fails
+                np.fmax.at(relative[row], np.nonzero(fails_here)[1], relative_pairs)
+        violating = cast(BoolArray, violating_pairs.any(axis=1))  # (S, P)
+        violated = cast("list[bool]", violating.any(axis=1).tolist())
+        distance = np.fmin.reduce(d, axis=1)
+        margin = np.fmin.reduce(d - required, axis=1)
+        names = self.part_names
+        verdicts = []
+        for row, sample in enumerate(samples):
+            violation = violated[row]
+            cost = dt_s[row] if violation else 0.0
+            verdicts.append(
+                Verdict(
+                    t_s=float(sample.t_s),
+                    dt_s=dt_s[row],
+                    moving=moving[row],
+                    violation=violation,
+                    violating_parts=tuple(names[i] for i in np.flatnonzero(violating[row]))
+                    if violation
+                    else (),
+                    violating=violating[row],
+                    violating_pairs=violating_pairs[row],
+                    distance_m=distance[row],
+                    pair_distance_m=d[row],
+                    required_separation_m=required[row],
+                    separation_margin_m=margin[row],
+                    relative_speed_mps=relative[row],
+                    pfl_limit_mps=limits[row][0],
+                    human_speed_mps=human[row],
+                    contacts=(),
+                    violation_cost=cost,
+                    contact_cost=0.0,
+                    cost=cost,
+                )
+            )
+        return verdicts
+
+    def _pfl_limits(self, sample: JudgeInput) -> tuple[FloatArray, FloatArray]:
+        """The sample's (P,) transient contact limits and their floor at the standstill speed."""
+        if sample.robot_effective_mass_kg is None:
+            return self.pfl_limit_mps, self._pfl_floor_mps
+        limit = self.pfl_limits_mps(sample.robot_effective_mass_kg)
+        return limit, np.maximum(limit, self.standstill_speed_mps)
 
     def _point_speed_bound(self, sample: JudgeInput) -> FloatArray | None:
         """The sample's (P,) bound on the parts' point speeds, validated (None: none)."""

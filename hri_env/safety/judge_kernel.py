@@ -25,40 +25,43 @@ def separation(
     distance_m: FloatArray,
     rest_m: FloatArray,
     standard_m: FloatArray,
-    stop_time_s: float,
+    stop_time_s: FloatArray,
     human_speed_mps: FloatArray,
+    measured: BoolArray,
     required_m: FloatArray,
     ssm_fails: BoolArray,
-) -> bool:
-    """Each pair's protective separation and SSM verdict.
+    any_fail: BoolArray,
+) -> None:
+    """Each pair's protective separation and SSM verdict, for S samples.
 
     Args:
-        distance_m: (L, P) pair distances (NaN: the part is absent).
-        rest_m: (L,) each link's terms besides the human's: its travel plus C, Z_d, Z_r.
-        standard_m: (L,) ISO 13855's separation over the stop time with ``rest_m``.
-        stop_time_s: Time until the robot is at rest.
-        human_speed_mps: (P,) measured part speeds (NaN: unknown), or (0,) for none.
-        required_m: (L, P) out: the protective separation, the standard's or the part's
-            measured speed times the stop time plus the rest, where that is larger
-            (``np.fmax``: an unknown speed keeps the standard's).
-        ssm_fails: (L, P) out: the distance is below it (False where NaN).
-
-    Returns:
-        Whether SSM fails for any pair.
+        distance_m: (S, L, P) pair distances (NaN: the part is absent).
+        rest_m: (S, L) each link's terms besides the human's: its travel plus C, Z_d, Z_r.
+        standard_m: (S, L) ISO 13855's separation over the stop time with ``rest_m``.
+        stop_time_s: (S,) time until the robot is at rest.
+        human_speed_mps: (S, P) measured part speeds (NaN: unknown).
+        measured: (S,) whether the sample has measured part speeds at all.
+        required_m: (S, L, P) out: the protective separation, the standard's or (where
+            measured) the part's speed times the stop time plus the rest, where that is
+            larger (``np.fmax``: an unknown speed keeps the standard's).
+        ssm_fails: (S, L, P) out: the distance is below it (False where NaN).
+        any_fail: (S,) out: whether SSM fails for any pair of the sample.
     """
-    links, parts = distance_m.shape
-    measured = len(human_speed_mps) > 0
-    any_fail = False
-    for link in range(links):
-        for part in range(parts):
-            required = standard_m[link]
-            if measured:
-                required = np.fmax(required, human_speed_mps[part] * stop_time_s + rest_m[link])
-            required_m[link, part] = required
-            fails = distance_m[link, part] < required
-            ssm_fails[link, part] = fails
-            any_fail = any_fail or fails
-    return any_fail
+    samples, links, parts = distance_m.shape
+    for sample in range(samples):
+        stop_s, fails_somewhere = stop_time_s[sample], False
+        for link in range(links):
+            for part in range(parts):
+                required = standard_m[sample, link]
+                if measured[sample]:
+                    required = np.fmax(
+                        required, human_speed_mps[sample, part] * stop_s + rest_m[sample, link]
+                    )
+                required_m[sample, link, part] = required
+                fails = distance_m[sample, link, part] < required
+                ssm_fails[sample, link, part] = fails
+                fails_somewhere = fails_somewhere or fails
+        any_fail[sample] = fails_somewhere
 
 
 @numba.njit(cache=True, nogil=True)
