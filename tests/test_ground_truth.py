@@ -345,3 +345,27 @@ def test_nobody_present_skips_the_geometry_and_never_refines(robot, body):
     assert not sample.pairs.distance_m.flags.writeable  # shared between samples
     assert np.isnan(sample.part_robot_velocity_mps).all()
     assert set(sample.region_distance_m.values()) == {math.inf}
+
+
+def test_pair_distances_of_many_cells_are_each_cells_alone(robot):
+    """One kernel call for every cell: each entry's arrays equal its own call, as bytes."""
+    from hri_env.sim.ground_truth import pair_distances_many
+
+    rng = np.random.default_rng(3)
+    robots, humans = [], []
+    for cell in range(7):
+        robots.append(robot.collision_capsules(rng.uniform(-2.0, 2.0, 7)))
+        centres = rng.uniform(-1.0, 1.0, (2, 3)) + np.array([0.3, 0.0, 0.6])
+        if cell in (2, 5):
+            centres[:] = np.nan  # nobody in these cells
+        elif cell == 3:
+            centres[1] = np.nan  # the head absent
+        humans.append(balls(centres))
+    for chosen in ([0, 1, 2, 3, 4, 5, 6], [2, 3], [5], [4]):
+        together = pair_distances_many([robots[i] for i in chosen], [humans[i] for i in chosen])
+        for i, pairs in zip(chosen, together, strict=True):
+            (alone,) = pair_distances_many([robots[i]], [humans[i]])
+            assert pairs.links == alone.links and pairs.parts == alone.parts
+            for field in ("distance_m", "robot_point_m", "human_point_m", "normal"):
+                assert getattr(pairs, field).tobytes() == getattr(alone, field).tobytes(), field
+            assert np.isnan(pairs.distance_m).all() == (i in (2, 5))

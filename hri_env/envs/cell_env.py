@@ -37,6 +37,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -67,6 +68,7 @@ from hri_env.sim.cell_sim import (
     FrameResult,
     RobotAt,
     SimulationConfig,
+    sense_cells,
 )
 
 DEFAULT_TIME_LIMIT_PER_CYCLE_S = 60.0
@@ -290,8 +292,7 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
 
     def sense(self, states: list[JointState], robot: RobotAt | None = None) -> FrameResult:
         """The rest of :meth:`advance` (``robot``: the geometry a batch computed, or None)."""
-        self._frame = self.sim.sense(states, robot)
-        return self._frame
+        return sense_envs([self], [states], [robot])[0]
 
     def finish_step(
         self,
@@ -401,6 +402,24 @@ class IiwaCellEnv(gym.Env[Observation, Any], EzPickle):
         if self._world is not None:
             self._world.close()
             self._world = None
+
+
+def sense_envs(
+    envs: Sequence[IiwaCellEnv],
+    states: Sequence[list[JointState]],
+    robots: Sequence[RobotAt | None],
+) -> list[FrameResult]:
+    """:meth:`IiwaCellEnv.sense` of several envs (a vector env's cells) at once.
+
+    Their simulations sense together (:func:`~hri_env.sim.cell_sim.sense_cells`).
+    """
+    for env in envs:
+        if env._frame is None:
+            raise RuntimeError("reset() must be called before step()")
+    frames = sense_cells([env.sim for env in envs], states, robots)
+    for env, frame in zip(envs, frames, strict=True):
+        env._frame = frame
+    return frames
 
 
 class IiwaCellContinuousEnv(IiwaCellEnv):

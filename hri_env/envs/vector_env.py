@@ -8,10 +8,11 @@ episode the single env runs with seed s + i, to the last digit. The cells share 
 simulation's read-only parts (robot model, task, stop bound, floor view), so a cell costs
 its per-episode state only. A step runs in stages over the cells: each cell's executor
 (``IiwaCellEnv.move``), the robot's kinematics at every cell's frame end in one batch
-(:func:`~hri_env.sim.cell_sim.robot_at`), the rest of each cell's frame
-(``IiwaCellEnv.sense``), every cell's judgement with the SSM and PFL of all their samples
-in one batch (``judging.judge_frames``), every cell's stop data and observation in one
-call (``CellSimulation.observe``), then each cell's info (``IiwaCellEnv.finish_step``).
+(:func:`~hri_env.sim.cell_sim.robot_at`), the rest of every cell's frame with all their
+ground truths' pair distances in one call (``cell_env.sense_envs``), every cell's
+judgement with the SSM and PFL of all their samples in one batch
+(``judging.judge_frames``), every cell's stop data and observation in one call
+(``CellSimulation.observe``), then each cell's info (``IiwaCellEnv.finish_step``).
 
 Autoreset follows Gymnasium's ``autoreset_mode`` (``metadata["autoreset_mode"]``):
 next-step (the default: the step after a cell's episode ended resets it and returns the
@@ -54,7 +55,7 @@ from gymnasium.spaces import Discrete
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
-from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv
+from hri_env.envs.cell_env import IiwaCellContinuousEnv, IiwaCellEnv, sense_envs
 from hri_env.envs.judging import judge_frames
 from hri_env.envs.wrappers import OperatorMix, StepHooks, StepResult
 from hri_env.observation import Observation, closest_pairs, observation_row
@@ -247,10 +248,7 @@ class IiwaCellVectorEnv(VectorEnv):
         commands, invalid = self._commands(actions, stepping)
         moved = [self.envs[i].move(commands[i]) for i in stepping]
         robots = robot_at(self.envs[0].sim.model, [states[-1] for states in moved]) if moved else []
-        frames = [
-            self.envs[i].sense(states, robot)
-            for i, states, robot in zip(stepping, moved, robots, strict=True)
-        ]
+        frames = sense_envs([self.envs[i] for i in stepping], moved, robots)
         judgements = judge_frames(
             [self.envs[i].frame_judge for i in stepping],
             frames,

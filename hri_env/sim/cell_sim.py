@@ -55,7 +55,7 @@ from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound, keypoint_links
 from hri_env.robot.task import PickPlaceTask
-from hri_env.sim.ground_truth import Fixture, GroundTruth, GroundTruthSample
+from hri_env.sim.ground_truth import Fixture, GroundTruth, GroundTruthSample, advance_all
 from hri_env.type_aliases import BoolArray, FloatArray
 
 SENSOR_FAULT_FRAMES = 3
@@ -174,6 +174,36 @@ class RobotAt(NamedTuple):
     capsules: CapsuleSet
     keypoints_m: FloatArray
     keypoint_velocities_mps: FloatArray
+
+
+def sense_cells(
+    sims: Sequence[CellSimulation],
+    states: Sequence[list[JointState]],
+    robots: Sequence[RobotAt | None],
+) -> list[FrameResult]:
+    """:meth:`CellSimulation.sense` of several simulations (a vector env's cells) at once.
+
+    Entry i is ``sims[i].sense(states[i], robots[i])`` to the last digit (which is this
+    call with one simulation); their ground truths advance together
+    (:func:`~hri_env.sim.ground_truth.advance_all`).
+    """
+    ends = [sim._frame_end(s, robot) for sim, s, robot in zip(sims, states, robots, strict=True)]
+    samples = advance_all(
+        [sim.ground_truth for sim in sims],
+        [[state.t_s for state in s] for s in states],
+        [[state.q_rad for state in s] for s in states],
+        [[state.qdot_radps for state in s] for s in states],
+        [human for _, _, human in ends],
+        human_at=[sim._human_at for sim in sims],
+        robot_capsules=[robot.capsules for robot, _, _ in ends],
+        states=states,
+    )
+    return [
+        sim._finish_frame(s, robot, keypoints, human, frame_samples)
+        for sim, s, (robot, keypoints, human), frame_samples in zip(
+            sims, states, ends, samples, strict=True
+        )
+    ]
 
 
 def robot_at(model: RobotModel, states: Sequence[JointState]) -> list[RobotAt]:
@@ -502,22 +532,30 @@ class CellSimulation:
             robot: The robot's geometry at the last state (:func:`robot_at` of it, as a
                 batch of cells computes for all of them at once); computed when None.
         """
+        return sense_cells([self], [states], [robot])[0]
+
+    def _frame_end(
+        self, states: list[JointState], robot: RobotAt | None
+    ) -> tuple[RobotAt, FloatArray, CapsuleSet]:
+        """The robot's geometry and the operator at the frame's end (shown the robot first)."""
         end = states[-1]
-        t_frame = end.t_s
         robot = robot_at(self.model, [end])[0] if robot is None else robot
         self._show_robot(end, robot.keypoints_m, robot.capsules)
-        keypoints, human = self._human_at_frame_end(t_frame)
-        samples = self.ground_truth.advance(
-            [s.t_s for s in states],
-            [s.q_rad for s in states],
-            [s.qdot_radps for s in states],
-            human,
-            human_at=self._human_at,
-            robot_capsules=robot.capsules,
-            states=states,
-        )
-        self._t_s = t_frame
-        self._perceive(t_frame, keypoints, robot.capsules, human, robot.keypoints_m)
+        keypoints, human = self._human_at_frame_end(end.t_s)
+        return robot, keypoints, human
+
+    def _finish_frame(
+        self,
+        states: list[JointState],
+        robot: RobotAt,
+        keypoints: FloatArray,
+        human: CapsuleSet,
+        samples: list[GroundTruthSample],
+    ) -> FrameResult:
+        """The frame's perception and result, after its ground truth."""
+        end = states[-1]
+        self._t_s = end.t_s
+        self._perceive(end.t_s, keypoints, robot.capsules, human, robot.keypoints_m)
         self._last = self._result(end, tuple(states), robot, keypoints, tuple(samples))
         return self._last
 

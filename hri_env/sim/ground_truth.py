@@ -392,6 +392,26 @@ class GroundTruth:
             RuntimeError: Before :meth:`reset`.
             ValueError: On malformed or non-increasing inputs.
         """
+        return advance_all(
+            [self],
+            [t_s],
+            [q],
+            [qdot],
+            [human],
+            human_at=[human_at],
+            robot_capsules=[robot_capsules],
+            states=[states],
+        )[0]
+
+    def _begin_frame(
+        self,
+        t_s: ArrayLike,
+        q: ArrayLike,
+        qdot: ArrayLike,
+        human: CapsuleSet,
+        robot_capsules: CapsuleSet | None,
+    ) -> tuple[_State, list[float], FloatArray, FloatArray, CapsuleSet]:
+        """:meth:`advance`'s inputs checked, and the robot's capsules at the frame's end."""
         last = self._last
         if last is None:
             raise RuntimeError("GroundTruth.advance called before reset")
@@ -400,7 +420,19 @@ class GroundTruth:
         end_robot = robot_capsules
         if end_robot is None:
             end_robot = self.robot.collision_capsules(q_arr[-1])
-        end = self._closest(_pair_distances(end_robot, human))
+        return last, times, q_arr, qdot_arr, end_robot
+
+    def _finish_frame(
+        self,
+        begun: tuple[_State, list[float], FloatArray, FloatArray, CapsuleSet],
+        human: CapsuleSet,
+        end_pairs: PairDistances,
+        human_at: HumanAt | None,
+        states: Sequence[JointState] | None,
+    ) -> list[GroundTruthSample]:
+        """:meth:`advance`'s samples, given the pair distances at the frame's end."""
+        last, times, q_arr, qdot_arr, end_robot = begun
+        end = self._closest(end_pairs)
         samples: list[GroundTruthSample] = []
         if len(times) > 1 and self._may_touch(last, times[-1], q_arr, human, end):
             span_s = times[-1] - last.t_s
@@ -742,12 +774,90 @@ def _closest_axis_point_to_box(
     return best
 
 
-def _pair_distances(robot: CapsuleSet, human: CapsuleSet) -> PairDistances:
+def _nobody(human: CapsuleSet) -> bool:
+    """Whether no part of ``human`` is present (every capsule has a NaN end)."""
     start = np.asarray(human.start_m, dtype=np.float64)
-    if math.isnan(start.sum()) and np.isnan(start).any(axis=1).all():
-        return _absent_pairs(robot.names, human.names)  # nobody: every distance is NaN
-    distance, on_robot, on_human, normal = capsule_distances(robot, human)
-    return PairDistances(robot.names, human.names, distance, on_robot, on_human, normal)
+    return math.isnan(start.sum()) and bool(np.isnan(start).any(axis=1).all())
+
+
+def _stacked(sets: Sequence[CapsuleSet]) -> CapsuleSet:
+    """Capsule sets of the same capsules along a leading axis (their first one's names)."""
+    return CapsuleSet(
+        sets[0].names,
+        np.stack([capsules.start_m for capsules in sets]),
+        np.stack([capsules.end_m for capsules in sets]),
+        np.stack([capsules.radius_m for capsules in sets]),
+    )
+
+
+def _pair_distances(robot: CapsuleSet, human: CapsuleSet) -> PairDistances:
+    return pair_distances_many([robot], [human])[0]
+
+
+def pair_distances_many(
+    robots: Sequence[CapsuleSet], humans: Sequence[CapsuleSet]
+) -> list[PairDistances]:
+    """The pair distances of each robot with its human, in one kernel call for all.
+
+    Entry i is, to the last digit, the pair distances of ``robots[i]`` and ``humans[i]``
+    alone (the capsule distances are batch-invariant); an entry with no part present is
+    the shared all-NaN matrix.
+    """
+    present = [i for i, human in enumerate(humans) if not _nobody(human)]
+    out = [
+        _absent_pairs(robot.names, human.names) for robot, human in zip(robots, humans, strict=True)
+    ]
+    if len(present) == 1:  # one cell's arrays, without a leading axis
+        i = present[0]
+        out[i] = PairDistances(
+            robots[i].names, humans[i].names, *capsule_distances(robots[i], humans[i])
+        )
+    elif present:
+        distance, on_robot, on_human, normal = capsule_distances(
+            _stacked([robots[i] for i in present]), _stacked([humans[i] for i in present])
+        )
+        for row, i in enumerate(present):
+            out[i] = PairDistances(
+                robots[i].names,
+                humans[i].names,
+                distance[row],
+                on_robot[row],
+                on_human[row],
+                normal[row],
+            )
+    return out
+
+
+def advance_all(
+    truths: Sequence[GroundTruth],
+    t_s: Sequence[ArrayLike],
+    q: Sequence[ArrayLike],
+    qdot: Sequence[ArrayLike],
+    humans: Sequence[CapsuleSet],
+    *,
+    human_at: Sequence[HumanAt | None],
+    robot_capsules: Sequence[CapsuleSet | None],
+    states: Sequence[Sequence[JointState] | None],
+) -> list[list[GroundTruthSample]]:
+    """:meth:`GroundTruth.advance` of several ground truths (a vector env's cells) at once.
+
+    Entry i is ``truths[i].advance(t_s[i], q[i], ...)`` to the last digit (which is this
+    call with one truth); the pair distances at every frame's end come from one kernel
+    call (:func:`pair_distances_many`).
+    """
+    begun = [
+        truth._begin_frame(times, joints, rates, human, robot)
+        for truth, times, joints, rates, human, robot in zip(
+            truths, t_s, q, qdot, humans, robot_capsules, strict=True
+        )
+    ]
+    end_pairs = pair_distances_many([frame[4] for frame in begun], humans)
+    return [
+        truth._finish_frame(frame, human, pairs, at, frame_states)
+        for truth, frame, human, pairs, at, frame_states in zip(
+            truths, begun, humans, end_pairs, human_at, states, strict=True
+        )
+    ]
 
 
 @functools.lru_cache(maxsize=8)
