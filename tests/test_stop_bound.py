@@ -160,6 +160,31 @@ def test_stop_data_of_many_states_is_each_state_alone(task, bound, robot_model):
         np.testing.assert_array_equal(travel[n], alone.travel_m)
 
 
+def test_travel_of_many_states_is_each_state_alone(task, bound):
+    """Each state with its own commands (none, one, several, overrides): the same digits."""
+    from hri_env.robot.motion import SpeedExecutor
+
+    executor = SpeedExecutor(task.timing, control_period_s=0.005, passes=2)
+    rng = np.random.default_rng(4)
+    choices = (Regime.STOP, Regime.REDUCED, Regime.FULL, 0.3, 0.85)
+    states, commands = [], []
+    for step in range(600):
+        executor.set_command(Regime.STOP if step % 200 > 150 else Regime.FULL)
+        state = executor.step()
+        if step % 7 == 0:
+            states.append(state)
+            picks = rng.integers(0, len(choices), int(rng.integers(0, 4)))
+            commands.append(tuple(choices[int(k)] for k in picks))
+    together = bound.travel_and_cap_many(states, commands, 0.06)
+    for state, own, (travel, cap_sq) in zip(states, commands, together, strict=True):
+        alone, alone_cap_sq = bound.travel_and_cap(state, own, 0.06)
+        assert (travel.time_s, travel.stop_time_s, travel.end_s_rad, cap_sq) == (
+            alone.time_s, alone.stop_time_s, alone.end_s_rad, alone_cap_sq,
+        )  # fmt: skip
+        assert travel.link_travel_m.tobytes() == alone.link_travel_m.tobytes()
+    assert any(not own for own in commands) and any(len(own) > 1 for own in commands)
+
+
 @pytest.mark.parametrize(
     ("s_rad", "follow_s", "message"),
     [

@@ -43,7 +43,7 @@ STAGES: dict[str, tuple[str, str]] = {
     "executor": ("sim/cell_sim.py", "move"),
     "kinematics": ("sim/cell_sim.py", "robot_at"),
     "operator": ("sim/cell_sim.py", "_human_at_frame_end"),
-    "ground truth": ("sim/ground_truth.py", "advance"),
+    "ground truth": ("sim/ground_truth.py", "advance_all"),
     "sensor": ("perception/sensor.py", "capture"),
     "tracker and lost sets": ("perception/person_estimate.py", "estimate"),
     "stop data": ("robot/stop_bound.py", "stop_data_many"),

@@ -24,7 +24,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -35,7 +35,14 @@ from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound
-from hri_env.safety.judge import CLAMP, ContactInput, JudgeInput, SafetyJudge, Verdict
+from hri_env.safety.judge import (
+    CLAMP,
+    ContactInput,
+    JudgeInput,
+    SafetyJudge,
+    Verdict,
+    stack_rows,
+)
 from hri_env.safety.metrics import EpisodeMetrics
 from hri_env.sim.cell_sim import CellSimulation, FrameResult
 from hri_env.sim.ground_truth import GroundTruthSample, human_normal_speeds
@@ -46,6 +53,11 @@ PART_SPEED_WINDOW_S = 0.25
 this long). The approach that matters lasts the stop time (0.5-1.1 s); a swinging foot
 peaks at 2-6 m/s for about 0.1 s while the person walks at 1-1.6 m/s, and a reaching
 hand (0.3-0.5 s) still shows its speed over a quarter second."""
+
+
+Moment = tuple[GroundTruthSample, float, "tuple[float, CapsuleSet] | None"]
+"""A sample to judge, its time span and the ``(t_s, body)`` its part speeds are measured
+from (None: the sample before)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -213,21 +225,18 @@ class FrameJudge:
         """
         return judge_frames([self], [frame], [regime])[0]
 
-    def _inputs(self, frame: FrameResult) -> list[tuple[GroundTruthSample, JudgeInput, float]]:
-        """Each sample of ``frame`` with its judge input and speed cap, in time order.
+    def _moments(self, frame: FrameResult) -> list[Moment]:
+        """Each sample of ``frame`` with its time span and part-speed reference, in order.
 
         The part speeds' history and the last sample's time advance here (they depend on
         the samples alone, not on any verdict).
         """
-        inputs = []
+        moments = []
         for sample in frame.ground_truth:
-            judge_input, cap_sq = self._input_and_cap(
-                sample, sample.t_s - self._last_t_s, self._reference()
-            )
+            moments.append((sample, sample.t_s - self._last_t_s, self._reference()))
             self._last_t_s = sample.t_s
             self._remember(sample)
-            inputs.append((sample, judge_input, cap_sq))
-        return inputs
+        return moments
 
     def _conclude(
         self,
@@ -345,36 +354,55 @@ class FrameJudge:
         reference: tuple[float, CapsuleSet] | None,
     ) -> tuple[JudgeInput, float]:
         """:meth:`judge_input` and the speed cap of its bound (the sample's own commands)."""
-        state = _state_of(sample)
-        commands = self._commands((state.command, *state.pending))
-        travel, cap_sq = self._bound.travel_and_cap(state, commands, self.follow_time_s)
-        moving = state.sdot_radps > 0.0
-        present = sample.min_distance_m != math.inf
-        judge_input = JudgeInput(
-            t_s=sample.t_s,
-            dt_s=dt_s,
-            distance_m=sample.pairs.distance_m,
-            robot_travel_m=travel.link_travel_m,
-            stop_time_s=travel.time_s,
-            robot_max_point_speed_mps=_max_point_speed(sample, state) if moving else 0.0,
-            human_speed_mps=part_speeds_mps(sample, reference) if present else None,
-            part_point_speed_bound_mps=part_speeds_mps(sample) if present else None,
-            pair_speeds=SamplePairSpeeds(self._model, sample, state)
-            if moving and present
-            else None,
-            contacts=tuple(
-                ContactInput(
-                    part=c.part,
-                    robot_normal_speed_mps=c.robot_normal_speed_mps,
-                    human_speed_mps=c.human_speed_mps,
-                    region=c.region,
-                    pinned_against=c.pinned_against,
-                    closing_speed_mps=c.closing_speed_mps,
-                )
-                for c in sample.contacts
-            ),
+        return self._inputs_and_caps([(sample, dt_s, reference)])[0]
+
+    def _inputs_and_caps(self, moments: Sequence[Moment]) -> list[tuple[JudgeInput, float]]:
+        """:meth:`_input_and_cap` of each moment, the stop bounds and part speeds at once.
+
+        The moments may be other judges' (a vector env's cells) that share this one's
+        stop bound, follow time and robot model.
+        """
+        states = [_state_of(sample) for sample, _, _ in moments]
+        bounds = self._bound.travel_and_cap_many(
+            states,
+            [self._commands((state.command, *state.pending)) for state in states],
+            self.follow_time_s,
         )
-        return judge_input, cap_sq
+        present = [sample.min_distance_m != math.inf for sample, _, _ in moments]
+        seen = [moment for moment, here in zip(moments, present, strict=True) if here]
+        measured = iter(part_speeds_many([(sample, reference) for sample, _, reference in seen]))
+        point_bounds = iter(part_speeds_many([(sample, None) for sample, _, _ in seen]))
+        out = []
+        for (sample, dt_s, _), state, (travel, cap_sq), here in zip(
+            moments, states, bounds, present, strict=True
+        ):
+            moving = state.sdot_radps > 0.0
+            judge_input = JudgeInput(
+                t_s=sample.t_s,
+                dt_s=dt_s,
+                distance_m=sample.pairs.distance_m,
+                robot_travel_m=travel.link_travel_m,
+                stop_time_s=travel.time_s,
+                robot_max_point_speed_mps=_max_point_speed(sample, state) if moving else 0.0,
+                human_speed_mps=next(measured) if here else None,
+                part_point_speed_bound_mps=next(point_bounds) if here else None,
+                pair_speeds=SamplePairSpeeds(self._model, sample, state)
+                if moving and here
+                else None,
+                contacts=tuple(
+                    ContactInput(
+                        part=c.part,
+                        robot_normal_speed_mps=c.robot_normal_speed_mps,
+                        human_speed_mps=c.human_speed_mps,
+                        region=c.region,
+                        pinned_against=c.pinned_against,
+                        closing_speed_mps=c.closing_speed_mps,
+                    )
+                    for c in sample.contacts
+                ),
+            )
+            out.append((judge_input, cap_sq))
+        return out
 
 
 def judge_frames(
@@ -384,20 +412,26 @@ def judge_frames(
 
     ``judges[i].judge(frames[i], regimes[i])`` for every i (which is this call with one
     judge), to the last digit: the judges (a vector env's cells) must judge the same cell
-    with the same body parts, since the batch goes through the first one's
-    :class:`~hri_env.safety.judge.SafetyJudge`; each keeps its own windows, contact
-    episodes and metrics.
+    with the same body parts, sensor and robot, since the batch goes through the first
+    one's stop bound, follow time and :class:`~hri_env.safety.judge.SafetyJudge`; each
+    keeps its own history, windows, contact episodes and metrics.
     """
-    inputs = [judge._inputs(frame) for judge, frame in zip(judges, frames, strict=True)]
-    if not inputs:
+    if not judges:
         return []
-    verdicts = judges[0].safety_judge.separation_verdicts(
-        [judge_input for cell in inputs for _, judge_input, _ in cell]
-    )
+    moments = [judge._moments(frame) for judge, frame in zip(judges, frames, strict=True)]
+    first = judges[0]
+    flat = [moment for cell in moments for moment in cell]
+    inputs = first._inputs_and_caps(flat)
+    verdicts = first.safety_judge.separation_verdicts([judge_input for judge_input, _ in inputs])
     judgements, start = [], 0
-    for judge, frame, regime, cell in zip(judges, frames, regimes, inputs, strict=True):
-        judgements.append(judge._conclude(frame, regime, cell, verdicts[start : start + len(cell)]))
-        start += len(cell)
+    for judge, frame, regime, cell in zip(judges, frames, regimes, moments, strict=True):
+        end = start + len(cell)
+        cell_inputs = [
+            (sample, judge_input, cap_sq)
+            for (sample, _, _), (judge_input, cap_sq) in zip(cell, inputs[start:end], strict=True)
+        ]
+        judgements.append(judge._conclude(frame, regime, cell_inputs, verdicts[start:end]))
+        start = end
     return judgements
 
 
@@ -445,21 +479,43 @@ def part_speeds_mps(
     Returns:
         NaN without a reference, and where the part is absent now or was then.
     """
-    if reference is None:
-        reference = sample.previous_human
-    if reference is None:
-        return np.full(len(sample.human.names), np.nan)
-    before_t_s, before = reference
-    dt_s = sample.t_s - before_t_s
-    if dt_s <= 0.0:
-        return np.full(len(sample.human.names), np.nan)
-    return _end_shift_m(before, sample.human) / dt_s
+    return part_speeds_many([(sample, reference)])[0]
 
 
-def _end_shift_m(before: CapsuleSet, after: CapsuleSet) -> FloatArray:
-    start = after.start_m - before.start_m
-    end = after.end_m - before.end_m
-    return np.sqrt(np.maximum((start * start).sum(axis=1), (end * end).sum(axis=1)))
+def part_speeds_many(
+    measured: Sequence[tuple[GroundTruthSample, tuple[float, CapsuleSet] | None]],
+) -> list[FloatArray]:
+    """:func:`part_speeds_mps` of each ``(sample, reference)``, the displacements at once."""
+    out: list[FloatArray | None] = [None] * len(measured)
+    rows: list[tuple[int, CapsuleSet, CapsuleSet, float]] = []
+    for k, (sample, reference) in enumerate(measured):
+        if reference is None:
+            reference = sample.previous_human
+        dt_s = math.nan if reference is None else sample.t_s - reference[0]
+        if reference is None or dt_s <= 0.0:
+            out[k] = np.full(len(sample.human.names), np.nan)
+        else:
+            rows.append((k, reference[1], sample.human, dt_s))
+    if rows:
+        shift = _end_shift_m(
+            stack_rows([before.start_m for _, before, _, _ in rows]),
+            stack_rows([before.end_m for _, before, _, _ in rows]),
+            stack_rows([after.start_m for _, _, after, _ in rows]),
+            stack_rows([after.end_m for _, _, after, _ in rows]),
+        )
+        speeds = shift / np.array([dt_s for _, _, _, dt_s in rows])[:, None]
+        for row, (k, _, _, _) in enumerate(rows):
+            out[k] = speeds[row]
+    return cast("list[FloatArray]", out)
+
+
+def _end_shift_m(
+    before_start: FloatArray, before_end: FloatArray, after_start: FloatArray, after_end: FloatArray
+) -> FloatArray:
+    """(..., P) the larger of each capsule's two end displacements, of (..., P, 3) ends."""
+    start = after_start - before_start
+    end = after_end - before_end
+    return np.sqrt(np.maximum((start * start).sum(axis=-1), (end * end).sum(axis=-1)))
 
 
 @dataclass(frozen=True, slots=True)

@@ -30,7 +30,7 @@ path bounds how much closer the link can get to anything.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -176,7 +176,7 @@ class StopBound:
         compares their cap with it and re-bounds with :meth:`travel_under_cap` only when
         it is larger.
         """
-        return self._travel(state, commands, follow_time_s, 0.0)
+        return self._travel([state], [commands], follow_time_s, [0.0])[0]
 
     def speed_cap_sq(
         self, state: JointState, commands: Iterable[SpeedCommand], follow_time_s: float
@@ -187,35 +187,66 @@ class StopBound:
         it can reach: :meth:`travel` is :meth:`travel_under_cap` of it, and a larger cap
         never gives a smaller bound (so a caller can tell whether more commands matter).
         """
-        return self._travel(state, commands, follow_time_s, 0.0)[1]
+        return self._travel([state], [commands], follow_time_s, [0.0])[0][1]
 
     def travel_under_cap(
         self, state: JointState, cap_sq: float, follow_time_s: float
     ) -> StopTravel:
         """:meth:`travel` for a speed cap from :meth:`speed_cap_sq` (of any commands)."""
-        return self._travel(state, (), follow_time_s, cap_sq)[0]
+        return self._travel([state], [()], follow_time_s, [cap_sq])[0][0]
+
+    def travel_and_cap_many(
+        self,
+        states: Sequence[JointState],
+        commands: Sequence[Sequence[SpeedCommand]],
+        follow_time_s: float,
+    ) -> list[tuple[StopTravel, float]]:
+        """:meth:`travel_and_cap` of several states (each with its commands) in one call.
+
+        Entry k is ``travel_and_cap(states[k], commands[k], follow_time_s)`` to the last
+        digit (which is this call with one state).
+
+        Raises:
+            ValueError: On a negative follow time or a state off the path.
+        """
+        return self._travel(states, commands, follow_time_s, [0.0] * len(states))
 
     def _travel(
         self,
-        state: JointState,
-        commands: Iterable[SpeedCommand],
+        states: Sequence[JointState],
+        commands: Sequence[Iterable[SpeedCommand]],
         follow_time_s: float,
-        cap_floor_sq: float,
-    ) -> tuple[StopTravel, float]:
+        cap_floor_sq: Sequence[float],
+    ) -> list[tuple[StopTravel, float]]:
         self._check_follow(follow_time_s)
-        self._check_s(state.s_rad)
-        codes, values = _command_codes(commands)
-        time_s, stop_s, end, low, high, cap_sq = kernel.travel(
+        for state in states:
+            self._check_s(state.s_rad)
+        coded = [_command_codes(each) for each in commands]
+        width = max((len(codes) for codes, _ in coded), default=0)
+        codes = np.zeros((len(states), max(width, 1)), dtype=np.int64)
+        values = np.zeros(codes.shape)
+        for k, (state_codes, state_values) in enumerate(coded):
+            codes[k, : len(state_codes)], values[k, : len(state_values)] = state_codes, state_values
+        floats = np.empty((len(states), 4))
+        rows = np.empty((len(states), 2), dtype=np.int64)
+        kernel.travel_many(
             self._arrays,
-            state.s_rad,
-            state.sdot_radps,
+            np.array([state.s_rad for state in states], dtype=np.float64),
+            np.array([state.sdot_radps for state in states], dtype=np.float64),
             float(follow_time_s),
             codes,
             values,
-            float(cap_floor_sq),
+            np.array([len(state_codes) for state_codes, _ in coded], dtype=np.int64),
+            np.array(cap_floor_sq, dtype=np.float64),
+            floats,
+            rows,
         )
-        link_travel = self._arrays.travel[high] - self._arrays.travel[low]
-        return StopTravel(time_s, stop_s, end, link_travel), cap_sq
+        table = self._arrays.travel
+        link_travel = table[rows[:, 1]] - table[rows[:, 0]]
+        return [
+            (StopTravel(time_s, stop_s, end, link_travel[k]), cap_sq)
+            for k, (time_s, stop_s, end, cap_sq) in enumerate(floats.tolist())
+        ]
 
     @staticmethod
     def _check_follow(follow_time_s: float) -> None:

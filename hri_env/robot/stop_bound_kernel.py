@@ -220,6 +220,42 @@ def travel(
 
 
 @_jit
+def travel_many(
+    bound: BoundArrays,
+    s0: FloatArray,
+    sdot: FloatArray,
+    follow_time_s: float,
+    codes: IntArray,
+    values: FloatArray,
+    counts: IntArray,
+    cap_floor_sq: FloatArray,
+    floats: FloatArray,
+    rows: IntArray,
+) -> None:
+    """:func:`travel` of S states at once.
+
+    Args:
+        bound: The bound's arrays.
+        s0: (S,) path points.
+        sdot: (S,) path speeds.
+        follow_time_s: The follow time of every state.
+        codes: (S, C) each state's command codes (its first ``counts`` are used).
+        values: (S, C) their values.
+        counts: (S,) how many commands each state has.
+        cap_floor_sq: (S,) each state's floor under the follow phase's squared cap.
+        floats: (S, 4) out: time_s, stop_time_s, end_s_rad and cap_sq of each state.
+        rows: (S, 2) out: its link-travel rows low and high.
+    """
+    for k in range(len(s0)):
+        n = counts[k]
+        time_s, stop_s, end, low, high, cap_sq = travel(
+            bound, s0[k], sdot[k], follow_time_s, codes[k, :n], values[k, :n], cap_floor_sq[k]
+        )
+        floats[k, 0], floats[k, 1], floats[k, 2], floats[k, 3] = time_s, stop_s, end, cap_sq
+        rows[k, 0], rows[k, 1] = low, high
+
+
+@_jit
 def stop_data(
     bound: BoundArrays,
     s0: FloatArray,
