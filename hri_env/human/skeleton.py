@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
 from dataclasses import astuple, dataclass, field
 from typing import Any, Final, Literal
 
@@ -140,18 +139,6 @@ class Pose:
         )
 
 
-def _trunk_axes(c: Sequence[Any], s: Sequence[Any]) -> tuple[Vec, Vec, Vec]:
-    """Forward, left and up axes of the trunk frame in the base frame.
-
-    ``c`` and ``s`` start with the cosines and sines of yaw, pitch and roll.
-    """
-    cy, sy, cp, sp, cr, sr = c[0], s[0], c[1], s[1], c[2], s[2]
-    forward = (cy * cp, sy * cp, -sp)
-    left = (cy * sp * sr - sy * cr, sy * sp * sr + cy * cr, cp * sr)
-    up = (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
-    return forward, left, up
-
-
 def _arm_axes(ce: Any, se: Any, ca: Any, sa: Any, outward: float) -> tuple[Vec, Vec, Vec]:
     """Upper-arm direction d_u and the bending axes e_e, e_a in the trunk frame."""
     d_u = (se * ca, outward * se * sa, -ce)
@@ -160,168 +147,37 @@ def _arm_axes(ce: Any, se: Any, ca: Any, sa: Any, outward: float) -> tuple[Vec, 
     return d_u, e_e, e_a
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Dimensions:
-    """The lengths the skeleton needs, read once per stature."""
+    """The lengths the skeleton needs, read once per stature.
 
-    half_hip: float
-    half_shoulder: float
-    ankle: float
-    knee: float
-    """Knee position along the hip-to-ankle line (thigh / leg)."""
-    leg_sq: float
-    trunk: float
-    pivot: float
-    """Neck keypoint to head pivot, along the trunk axis."""
-    upper_arm: float
-    forearm: float
-    head: tuple[Vec, ...]
-    """Head keypoints in the head frame, in metres."""
+    Attributes:
+        lengths: Half hip and shoulder widths, ankle height, the knee's place along the
+            hip-to-ankle line (thigh / leg), the leg's length squared, the trunk, the neck
+            keypoint to the head pivot, upper arm and forearm (``skeleton_kernel``'s order).
+        head_m: (5, 3) the nose, eyes and ears in the head frame.
+    """
+
+    lengths: FloatArray
+    head_m: FloatArray
 
 
 @functools.lru_cache(maxsize=64)
 def _dimensions(body: Anthropometry) -> _Dimensions:
     leg = body.thigh_m + body.shank_m
-    return _Dimensions(
-        half_hip=0.5 * body.hip_width_m,
-        half_shoulder=0.5 * body.shoulder_width_m,
-        ankle=body.ankle_height_m,
-        knee=body.thigh_m / leg,
-        leg_sq=leg * leg,
-        trunk=body.trunk_m,
-        pivot=body.chin_height_m - body.shoulder_height_m,
-        upper_arm=body.upper_arm_m,
-        forearm=body.forearm_m,
-        head=tuple(
-            (body.height_m * x, body.height_m * y, body.height_m * z) for x, y, z in HEAD_OFFSETS
-        ),
-    )
-
-
-def _arm(
-    shoulder: Vec,
-    c: Sequence[Any],
-    s: Sequence[Any],
-    outward: float,
-    axes: tuple[Vec, Vec, Vec],
-    d: _Dimensions,
-) -> tuple[Any, ...]:
-    """Elbow and wrist coordinates (6) in the base frame.
-
-    ``c`` and ``s`` hold the cosines and sines of elevation, azimuth, flexion and
-    swivel; d_u, e_e and e_a are those of :func:`_arm_axes`, written out.
-    """
-    ce, ca, cb, cw = c
-    se, sa, sb, sw = s
-    (fx, fy, fz), (lx, ly, lz), (ux, uy, uz) = axes
-    ua, ub, uc = se * ca, outward * se * sa, -ce
-    fa = cb * ua + sb * (cw * ce * ca - sw * sa)
-    fb = cb * ub + sb * (cw * outward * ce * sa + sw * outward * ca)
-    fc = cb * uc + sb * cw * se
-    k = d.upper_arm
-    ex = shoulder[0] + k * (ua * fx + ub * lx + uc * ux)
-    ey = shoulder[1] + k * (ua * fy + ub * ly + uc * uy)
-    ez = shoulder[2] + k * (ua * fz + ub * lz + uc * uz)
-    k = d.forearm
-    return (
-        ex,
-        ey,
-        ez,
-        ex + k * (fa * fx + fb * lx + fc * ux),
-        ey + k * (fa * fy + fb * ly + fc * uy),
-        ez + k * (fa * fz + fb * lz + fc * uz),
-    )
-
-
-def _skeleton(
-    p: Sequence[Any],
-    c: Sequence[Any],
-    s: Sequence[Any],
-    drop: Any,
-    d: _Dimensions,
-    floor_z_m: float,
-) -> list[Any]:
-    """The 54 keypoint coordinates (COCO-18 order, x y z each) of one or many poses.
-
-    ``p`` holds the 17 pose values, ``c`` and ``s`` the cosines and sines of the 13
-    angles, ``drop`` the height of the hips above the ankles. Each is a float (one
-    pose) or an array (many poses): only arithmetic operators are used, so the same
-    code serves the fast scalar path and the batched one.
-    """
-    cy, sy = c[0], s[0]
-    px, py = p[PELVIS_X], p[PELVIS_Y]
-    lateral, forward = 0.5 * p[FOOT_SPREAD], 0.5 * p[STRIDE]
-    pz = floor_z_m + d.ankle + drop
-    hh, kf = d.half_hip, d.knee
-    rhx, rhy, lhx, lhy = px + hh * sy, py - hh * cy, px - hh * sy, py + hh * cy
-    ankle_z = pz - drop
-    knee_z = pz - kf * drop
-    rax, ray = rhx + forward * cy + lateral * sy, rhy + forward * sy - lateral * cy
-    lax, lay = lhx - forward * cy - lateral * sy, lhy - forward * sy + lateral * cy
-
-    trunk = _trunk_axes(c, s)
-    (fx, fy, fz), (lx, ly, lz), (ux, uy, uz) = trunk
-    t = d.trunk
-    nx, ny, nz = px + t * ux, py + t * uy, pz + t * uz
-    hs = d.half_shoulder
-    r_shoulder = (nx - hs * lx, ny - hs * ly, nz - hs * lz)
-    l_shoulder = (nx + hs * lx, ny + hs * ly, nz + hs * lz)
-    r_arm = _arm(r_shoulder, c[5:9], s[5:9], _OUTWARD["right"], trunk, d)
-    l_arm = _arm(l_shoulder, c[9:13], s[9:13], _OUTWARD["left"], trunk, d)
-
-    # Head axes: the trunk frame turned by Rz(head yaw) Ry(head pitch).
-    chy, shy, chp, shp = c[3], s[3], c[4], s[4]
-    a, b, e = chy * chp, shy * chp, -shp
-    hfx, hfy, hfz = a * fx + b * lx + e * ux, a * fy + b * ly + e * uy, a * fz + b * lz + e * uz
-    hlx, hly, hlz = chy * lx - shy * fx, chy * ly - shy * fy, chy * lz - shy * fz
-    a, b = chy * shp, shy * shp
-    hux, huy, huz = (
-        a * fx + b * lx + chp * ux,
-        a * fy + b * ly + chp * uy,
-        a * fz + b * lz + chp * uz,
-    )
-    k = d.pivot
-    qx, qy, qz = nx + k * ux, ny + k * uy, nz + k * uz
-    nose, r_eye, l_eye, r_ear, l_ear = (
-        (
-            qx + a * hfx + b * hlx + e * hux,
-            qy + a * hfy + b * hly + e * huy,
-            qz + a * hfz + b * hlz + e * huz,
-        )
-        for a, b, e in d.head
-    )
-    return [
-        *nose,
-        nx,
-        ny,
-        nz,
-        *r_shoulder,
-        *r_arm,
-        *l_shoulder,
-        *l_arm,
-        rhx,
-        rhy,
-        pz,
-        rhx + kf * (rax - rhx),
-        rhy + kf * (ray - rhy),
-        knee_z,
-        rax,
-        ray,
-        ankle_z,
-        lhx,
-        lhy,
-        pz,
-        lhx + kf * (lax - lhx),
-        lhy + kf * (lay - lhy),
-        knee_z,
-        lax,
-        lay,
-        ankle_z,
-        *r_eye,
-        *l_eye,
-        *r_ear,
-        *l_ear,
+    lengths = [
+        0.5 * body.hip_width_m,
+        0.5 * body.shoulder_width_m,
+        body.ankle_height_m,
+        body.thigh_m / leg,
+        leg * leg,
+        body.trunk_m,
+        body.chin_height_m - body.shoulder_height_m,
+        body.upper_arm_m,
+        body.forearm_m,
     ]
+    head = [(body.height_m * x, body.height_m * y, body.height_m * z) for x, y, z in HEAD_OFFSETS]
+    return _Dimensions(np.array(lengths), np.array(head))
 
 
 def synthesize_skeleton(
@@ -348,29 +204,29 @@ def synthesize_skeleton(
         raise ValueError(
             f"pose vectors must hold {POSE_SIZE} values on the last axis, got {p.shape}"
         )
+    from hri_env.human.skeleton_kernel import skeleton  # numba: never loaded by a parser
+
     d = _dimensions(body)
-    if p.ndim == 1:
-        values = p.tolist()
-        c = [math.cos(a) for a in values[_ANGLES]]
-        s = [math.sin(a) for a in values[_ANGLES]]
-        lateral, forward = 0.5 * values[FOOT_SPREAD], 0.5 * values[STRIDE]
-        drop = math.sqrt(max(d.leg_sq - lateral * lateral - forward * forward, 0.0))
-        return np.array(_skeleton(values, c, s, drop, d, floor_z_m)).reshape(len(COCO18), 3)
-    angles = p[..., _ANGLES]
-    c = list(np.moveaxis(np.cos(angles), -1, 0))
-    s = list(np.moveaxis(np.sin(angles), -1, 0))
-    half_spread, half_stride = 0.5 * p[..., FOOT_SPREAD], 0.5 * p[..., STRIDE]
-    drops = np.sqrt(
-        np.maximum(d.leg_sq - half_spread * half_spread - half_stride * half_stride, 0.0)
-    )
-    coords = _skeleton(list(np.moveaxis(p, -1, 0)), c, s, drops, d, floor_z_m)
-    return np.stack(coords, axis=-1).reshape((*p.shape[:-1], len(COCO18), 3))
+    if p.ndim == 1:  # Python's cosines and sines for one pose, numpy's for a batch
+        angles = p[_ANGLES].tolist()
+        c = np.array([[math.cos(a) for a in angles]])
+        s = np.array([[math.sin(a) for a in angles]])
+    else:
+        angles = p[..., _ANGLES].reshape(-1, p[..., _ANGLES].shape[-1])
+        c, s = np.cos(angles), np.sin(angles)
+    poses = np.ascontiguousarray(p.reshape(-1, POSE_SIZE))
+    out = np.empty((len(poses), len(COCO18), 3))
+    skeleton(poses, c, s, d.lengths, d.head_m, float(floor_z_m), out)
+    return out.reshape((*p.shape[:-1], len(COCO18), 3))
 
 
 def trunk_rotation(pose: FloatArray) -> FloatArray:
     """(3, 3) rotation of the trunk frame (columns: forward, left, up) of one pose vector."""
+    from hri_env.human.skeleton_kernel import trunk_axes  # numba: never loaded by a parser
+
     angles = np.asarray(pose, dtype=float)[YAW:HEAD_YAW]
-    forward, left, up = _trunk_axes(np.cos(angles).tolist(), np.sin(angles).tolist())
+    (cy, cp, cr), (sy, sp, sr) = np.cos(angles).tolist(), np.sin(angles).tolist()
+    forward, left, up = trunk_axes(cy, sy, cp, sp, cr, sr)
     return np.array([forward, left, up]).T
 
 
