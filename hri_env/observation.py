@@ -48,6 +48,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hri_env.arrays import stack_rows
 from hri_env.keypoints import HUMAN_KEYPOINTS, ROBOT_KEYPOINTS
 
 DISTANCE_SENTINEL_M = 10.0
@@ -391,10 +392,10 @@ def _write_lost_rows(
     if not every:
         rows = (distance[cells], closing[cells], robot_share[cells])
     lost_rows(
-        stack_cells([np.asarray(p.lost, dtype=np.bool_) for p in points]),
-        stack_cells([np.asarray(p.offset_m, dtype=np.float64) for p in points]),
-        stack_cells([np.asarray(p.distance_m, dtype=np.float64) for p in points]),
-        stack_cells([np.asarray(p.growth_mps, dtype=np.float64) for p in points]),
+        stack_rows([np.asarray(p.lost, dtype=np.bool_) for p in points]),
+        stack_rows([np.asarray(p.offset_m, dtype=np.float64) for p in points]),
+        stack_rows([np.asarray(p.distance_m, dtype=np.float64) for p in points]),
+        stack_rows([np.asarray(p.growth_mps, dtype=np.float64) for p in points]),
         robot_v if every else robot_v[cells],
         DISTANCE_SENTINEL_M,
         MAX_CLOSING_SPEED_MPS,
@@ -402,11 +403,6 @@ def _write_lost_rows(
     )
     if not every:
         distance[cells], closing[cells], robot_share[cells] = rows
-
-
-def stack_cells(arrays: Sequence[NDArray]) -> NDArray:
-    """Arrays of equal shape along a new leading (cell) axis; one array: a view of it."""
-    return arrays[0][None] if len(arrays) == 1 else np.stack(arrays)
 
 
 def clamped_stop_data(time_s: ArrayLike, travel_m: ArrayLike) -> tuple[NDArray, NDArray]:

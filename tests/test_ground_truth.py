@@ -369,3 +369,30 @@ def test_pair_distances_of_many_cells_are_each_cells_alone(robot):
             for field in ("distance_m", "robot_point_m", "human_point_m", "normal"):
                 assert getattr(pairs, field).tobytes() == getattr(alone, field).tobytes(), field
             assert np.isnan(pairs.distance_m).all() == (i in (2, 5))
+
+
+def test_the_compiled_closest_parts_follow_numpys_argmins():
+    """Ties, signed zeros, absent parts (NaN columns), nobody present: numpy's choices."""
+    from hri_env.sim.ground_truth_kernel import closest_parts
+
+    rng = np.random.default_rng(8)
+    cells, links, parts = 400, 8, 17
+    distance = rng.choice([0.0, -0.0, 0.1, 0.2, -0.05, 1.0], size=(cells, links, parts))
+    absent = rng.random((cells, parts)) < 0.2
+    absent[::7] = True  # nobody in every seventh cell
+    distance[np.broadcast_to(absent[:, None, :], distance.shape)] = np.nan
+    rows = np.empty((cells, parts), dtype=np.intp)
+    part_distance = np.empty((cells, parts))
+    column = np.empty(cells, dtype=np.intp)
+    complete = np.empty(cells, dtype=bool)
+    closest_parts(distance, rows, part_distance, column, complete)
+    for n in range(cells):
+        d = distance[n]
+        expected_rows = np.where(np.isnan(d), np.inf, d).argmin(axis=0)
+        chosen = d[expected_rows, np.arange(parts)]
+        present = ~np.isnan(chosen)
+        best = int(np.where(present, chosen, np.inf).argmin())
+        assert rows[n].tolist() == expected_rows.tolist()
+        assert part_distance[n].tobytes() == chosen.tobytes()
+        assert column[n] == (best if present[best] else -1)
+        assert complete[n] == (not np.isnan(d).any())

@@ -21,6 +21,7 @@ LAYERS: dict[str, int] = {
     **dict.fromkeys(
         [
             "keypoints",
+            "arrays",
             "config",
             "geometry",
             "distance_kernel",

@@ -28,6 +28,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from hri_env.arrays import stack_rows
 from hri_env.geometry import CapsuleSet
 from hri_env.human.coverage import untracked_regions
 from hri_env.keypoints import HUMAN_KEYPOINTS
@@ -41,7 +42,6 @@ from hri_env.safety.judge import (
     JudgeInput,
     SafetyJudge,
     Verdict,
-    stack_rows,
 )
 from hri_env.safety.metrics import EpisodeMetrics
 from hri_env.sim.cell_sim import CellSimulation, FrameResult
@@ -176,7 +176,8 @@ class FrameJudge:
             untracked regions.
 
     Example:
-        >>> from hri_env.cell import load_cell
+        >>> from hri_env.arrays import stack_rows
+    from hri_env.cell import load_cell
         >>> from hri_env.robot.command import Regime
         >>> from hri_env.sim.cell_sim import SimulationConfig
         >>> sim = CellSimulation(load_cell(), SimulationConfig(cycles=1, sensor="perfect"))

@@ -104,12 +104,16 @@ def _velocity_fields(
 
 @_jit
 def _transform(frames: FloatArray, joint: IntArray, local: FloatArray, out: FloatArray) -> None:
-    """Fill ``out`` (N, P, 3) with ``frames[cell, joint[k]] @ (local[c, k], 1)`` (c: cell or 0)."""
-    shared = len(local) == 1
+    """Fill ``out`` (N, P, 3) with ``frames[cell, joint[c, k]] @ (local[c, k], 1)``.
+
+    ``joint`` and ``local`` have one row per cell, or one row (c = 0) that every cell shares.
+    """
+    shared_points, shared_joints = len(local) == 1, len(joint) == 1
     for cell in range(len(frames)):
-        points = local[0] if shared else local[cell]
-        for k in range(len(joint)):
-            m = frames[cell, joint[k]]
+        points = local[0] if shared_points else local[cell]
+        joints = joint[0] if shared_joints else joint[cell]
+        for k in range(joints.shape[0]):
+            m = frames[cell, joints[k]]
             x, y, z = points[k, 0], points[k, 1], points[k, 2]
             for r in range(3):
                 out[cell, k, r] = (m[r, 0] * x + m[r, 1] * y + m[r, 2] * z) + m[r, 3]
@@ -208,10 +212,11 @@ class ChainKinematics:
         Args:
             frames: (N, F, 3, 4) placements (:meth:`frames`) or velocity fields
                 (:meth:`velocity_fields`: then the points' velocities).
-            joint: (P,) each point's frame.
+            joint: (P,) each point's frame, or (N, P) per cell.
             local_m: (P, 3) each point in its frame, or (N, P, 3) per cell (for fields:
                 the points in the base frame).
         """
-        out = np.empty((len(frames), len(joint), 3))
-        _transform(frames, joint, local_m.reshape(-1, len(joint), 3), out)
+        points = joint.shape[-1]
+        out = np.empty((len(frames), points, 3))
+        _transform(frames, joint.reshape(-1, points), local_m.reshape(-1, points, 3), out)
         return out

@@ -25,7 +25,7 @@ from hri_env.geometry import CapsuleSet
 from hri_env.keypoints import ROBOT_KEYPOINTS
 from hri_env.resources import DEFAULT_URDF_PATH
 from hri_env.robot.kinematics import ChainKinematics
-from hri_env.type_aliases import FloatArray
+from hri_env.type_aliases import FloatArray, IntArray
 
 FLANGE_FRAME = "iiwa_flange"
 
@@ -222,11 +222,30 @@ class RobotModel:
             capsule_index: (N,) index into :meth:`collision_capsules` of each point's capsule.
             points_m: (N, 3) the points in the base frame at configuration ``q``.
         """
-        q, qdot = self._check_q(q)[None], self._check_q(qdot, "qdot")[None]
         index = np.asarray(capsule_index, dtype=np.intp)
-        points = np.ascontiguousarray(points_m, dtype=np.float64).reshape(len(index), 3)
-        fields = self._velocity_fields(q, qdot)
-        return self._chain.transform(fields, self._cap_joint[index], points)[0]
+        points = np.asarray(points_m, dtype=np.float64).reshape(1, len(index), 3)
+        return self.capsule_point_velocities_many(
+            self._check_q(q)[None], self._check_q(qdot, "qdot")[None], index[None], points
+        )[0]
+
+    def capsule_point_velocities_many(
+        self, q: FloatArray, qdot: FloatArray, capsule_index: IntArray, points_m: FloatArray
+    ) -> FloatArray:
+        """:meth:`capsule_point_velocities` of M configurations, each with its own points.
+
+        Row m is, to the last digit, ``capsule_point_velocities(q[m], qdot[m], ...)``.
+
+        Args:
+            q: (M, nq) joint positions (rad), finite (the caller's check).
+            qdot: (M, nq) joint velocities (rad/s), finite.
+            capsule_index: (M, N) each point's capsule.
+            points_m: (M, N, 3) the points in the base frame.
+        """
+        fields = self._velocity_fields(
+            np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(qdot, dtype=np.float64)
+        )
+        index = self._cap_joint[np.asarray(capsule_index, dtype=np.intp)]
+        return self._chain.transform(fields, index, np.ascontiguousarray(points_m))
 
     def frame_jacobian(self, q: ArrayLike, frame_name: str) -> FloatArray:
         """(6, nq) Jacobian of a frame, LOCAL_WORLD_ALIGNED: rows v (m/s) then omega (rad/s)."""

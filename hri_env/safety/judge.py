@@ -41,6 +41,7 @@ from typing import Protocol, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hri_env.arrays import stack_rows
 from hri_env.cell.pfl import effective_mass_kg as cell_effective_mass_kg
 from hri_env.cell.spec import CellSpec
 from hri_env.standard.pfl import BODY_MODEL, PflLimit, body_region, max_relative_speed
@@ -341,11 +342,6 @@ def _readonly(values: Sequence[float] | FloatArray) -> FloatArray:
     array = np.array(values, dtype=np.float64)
     array.flags.writeable = False
     return array
-
-
-def stack_rows(arrays: Sequence[FloatArray]) -> FloatArray:
-    """Arrays of equal shape along a new leading axis; one array: a view of it."""
-    return arrays[0][None] if len(arrays) == 1 else np.stack(arrays)
 
 
 def transient_limit_mps(

@@ -23,6 +23,7 @@ from typing import NamedTuple, cast
 
 import numpy as np
 
+from hri_env.arrays import stack_rows
 from hri_env.cell import CellSpec
 from hri_env.geometry import CapsuleSet
 from hri_env.human.body import BodyModel
@@ -41,7 +42,6 @@ from hri_env.observation import (
     clamped_stop_data,
     make_observation,
     observations_of,
-    stack_cells,
 )
 from hri_env.perception.camera import CameraIntrinsics, PinholeCamera
 from hri_env.perception.floor_view import FloorView
@@ -456,16 +456,16 @@ class CellSimulation:
         )
         ages = [frame.keypoint_age_s for frame in frames]
         return observations_of(
-            stack_cells([frame.human_keypoints_m for frame in frames]),
-            stack_cells([frame.human_velocities_mps for frame in frames]),
-            stack_cells([frame.robot_keypoints_m for frame in frames]),
-            stack_cells([frame.robot_keypoint_velocities_mps for frame in frames]),
+            stack_rows([frame.human_keypoints_m for frame in frames]),
+            stack_rows([frame.human_velocities_mps for frame in frames]),
+            stack_rows([frame.robot_keypoints_m for frame in frames]),
+            stack_rows([frame.robot_keypoint_velocities_mps for frame in frames]),
             [frame.robot.speed_fraction for frame in frames],
             [frame.t_s for frame in frames],
             stop_time_s,
             stop_travel_m,
             [frame.lost for frame in frames],
-            None if any(age is None for age in ages) else stack_cells(cast(list[FloatArray], ages)),
+            None if any(age is None for age in ages) else stack_rows(cast(list[FloatArray], ages)),
         )
 
     def reset(self, rng: np.random.Generator) -> FrameResult:

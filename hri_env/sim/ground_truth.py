@@ -27,10 +27,12 @@ import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hri_env.arrays import stack_rows
 from hri_env.cell.spec import CellSpec
 from hri_env.geometry import CapsuleSet, capsule_distances
 from hri_env.robot.model import RobotModel
@@ -426,13 +428,13 @@ class GroundTruth:
         self,
         begun: tuple[_State, list[float], FloatArray, FloatArray, CapsuleSet],
         human: CapsuleSet,
-        end_pairs: PairDistances,
+        end: _Closest,
+        end_velocities: tuple[FloatArray, FloatArray],
         human_at: HumanAt | None,
         states: Sequence[JointState] | None,
     ) -> list[GroundTruthSample]:
-        """:meth:`advance`'s samples, given the pair distances at the frame's end."""
+        """:meth:`advance`'s samples, from the closest pairs and point velocities at its end."""
         last, times, q_arr, qdot_arr, end_robot = begun
-        end = self._closest(end_pairs)
         samples: list[GroundTruthSample] = []
         if len(times) > 1 and self._may_touch(last, times[-1], q_arr, human, end):
             span_s = times[-1] - last.t_s
@@ -446,7 +448,9 @@ class GroundTruth:
                 samples.append(self._sample(t_k, q_arr[k], qdot_arr[k], inner, None, state=state))
         end_state = None if states is None else states[-1]
         samples.append(
-            self._sample(times[-1], q_arr[-1], qdot_arr[-1], human, end_robot, end, end_state)
+            self._sample(
+                times[-1], q_arr[-1], qdot_arr[-1], human, end_robot, end, end_state, end_velocities
+            )
         )
         return samples
 
@@ -461,6 +465,7 @@ class GroundTruth:
         robot_capsules: CapsuleSet | None,
         closest: _Closest | None = None,
         state: JointState | None = None,
+        velocities: tuple[FloatArray, FloatArray] | None = None,
     ) -> GroundTruthSample:
         if closest is None:
             if robot_capsules is None:
@@ -475,7 +480,9 @@ class GroundTruth:
         if closest.column is not None:
             closest_link = pairs.links[rows[closest.column]]
             closest_part = pairs.parts[closest.column]
-        velocity, robot_speed = self._robot_point_velocities(q, qdot, closest)
+        if velocities is None:
+            velocities = self._robot_point_velocities(q, qdot, closest)
+        velocity, robot_speed = velocities
         last = self._last
         previous = None if last is None else (last.t_s, last.human)
         contacts: list[Contact] = []
@@ -502,24 +509,7 @@ class GroundTruth:
 
     def _closest(self, pairs: PairDistances) -> _Closest:
         """Each part's closest link and the closest pair overall."""
-        distance = pairs.distance_m
-        parts = self._part_index
-        # An absent part has a NaN column; with every part present (the usual case) the
-        # NaN handling is skipped.
-        if not math.isnan(distance.sum()):
-            rows = distance.argmin(axis=0)
-            part_distance = distance[rows, parts]
-            column: int | None = int(part_distance.argmin())
-            present = None
-        else:
-            rows = np.where(np.isnan(distance), np.inf, distance).argmin(axis=0)
-            part_distance = distance[rows, parts]
-            present = ~np.isnan(part_distance)
-            column = int(np.where(present, part_distance, np.inf).argmin())
-            if not present[column]:
-                column = None  # nobody present
-        min_distance = math.inf if column is None else float(part_distance[column])
-        return _Closest(pairs, rows, part_distance, present, column, min_distance)
+        return closest_many([pairs])[0]
 
     def _robot_point_velocities(
         self, q: FloatArray, qdot: FloatArray, closest: _Closest
@@ -528,18 +518,7 @@ class GroundTruth:
 
         NaN for absent parts.
         """
-        rows, parts = closest.rows, self._part_index
-        if not qdot.any():
-            velocity = np.zeros((len(rows), 3))
-            speed = np.zeros(len(rows))
-            if closest.present is not None:
-                velocity[~closest.present] = np.nan
-                speed[~closest.present] = np.nan
-            return velocity, speed
-        pairs = closest.pairs
-        points = pairs.robot_point_m[rows, parts]
-        velocity = self.robot.capsule_point_velocities(q, qdot, rows, points)
-        return velocity, (velocity * pairs.normal[rows, parts]).sum(axis=1)
+        return point_velocities_many(self.robot, [q], [qdot], [closest])[0]
 
     def _contacts(
         self,
@@ -842,20 +821,27 @@ def advance_all(
     """:meth:`GroundTruth.advance` of several ground truths (a vector env's cells) at once.
 
     Entry i is ``truths[i].advance(t_s[i], q[i], ...)`` to the last digit (which is this
-    call with one truth); the pair distances at every frame's end come from one kernel
-    call (:func:`pair_distances_many`).
+    call with one truth): the truths (a vector env's cells) must share one robot model.
+    At every frame's end the pair distances, the closest pairs and the robot's point
+    velocities come from one call each (:func:`pair_distances_many`,
+    :func:`closest_many`, :func:`point_velocities_many`).
     """
+    if not truths:
+        return []
     begun = [
         truth._begin_frame(times, joints, rates, human, robot)
         for truth, times, joints, rates, human, robot in zip(
             truths, t_s, q, qdot, humans, robot_capsules, strict=True
         )
     ]
-    end_pairs = pair_distances_many([frame[4] for frame in begun], humans)
+    end = closest_many(pair_distances_many([frame[4] for frame in begun], humans))
+    velocities = point_velocities_many(
+        truths[0].robot, [frame[2][-1] for frame in begun], [frame[3][-1] for frame in begun], end
+    )
     return [
-        truth._finish_frame(frame, human, pairs, at, frame_states)
-        for truth, frame, human, pairs, at, frame_states in zip(
-            truths, begun, humans, end_pairs, human_at, states, strict=True
+        truth._finish_frame(frame, human, closest, moving, at, frame_states)
+        for truth, frame, human, closest, moving, at, frame_states in zip(
+            truths, begun, humans, end, velocities, human_at, states, strict=True
         )
     ]
 
@@ -868,6 +854,69 @@ def _absent_pairs(links: tuple[str, ...], parts: tuple[str, ...]) -> PairDistanc
     for array in (distance, points):
         array.flags.writeable = False
     return PairDistances(links, parts, distance, points, points, points)
+
+
+def closest_many(matrices: Sequence[PairDistances]) -> list[_Closest]:
+    """Each matrix's closest link per part and closest part, in one kernel call for all."""
+    from hri_env.sim.ground_truth_kernel import closest_parts  # numba: never loaded by a parser
+
+    if not matrices:
+        return []
+    distance = stack_rows([pairs.distance_m for pairs in matrices])
+    cells, parts = len(matrices), distance.shape[2]
+    rows = np.empty((cells, parts), dtype=np.intp)
+    part_distance = np.empty((cells, parts))
+    column = np.empty(cells, dtype=np.intp)
+    complete = np.empty(cells, dtype=np.bool_)
+    closest_parts(np.ascontiguousarray(distance), rows, part_distance, column, complete)
+    out = []
+    for n, (pairs, best, whole) in enumerate(
+        zip(matrices, column.tolist(), complete.tolist(), strict=True)
+    ):
+        present = None if whole else ~np.isnan(part_distance[n])
+        chosen = None if best < 0 else best
+        min_distance = math.inf if chosen is None else float(part_distance[n, best])
+        out.append(_Closest(pairs, rows[n], part_distance[n], present, chosen, min_distance))
+    return out
+
+
+def point_velocities_many(
+    robot: RobotModel,
+    q: Sequence[FloatArray],
+    qdot: Sequence[FloatArray],
+    closest: Sequence[_Closest],
+) -> list[tuple[FloatArray, FloatArray]]:
+    """Per sample, the robot's point velocities nearest the parts, and along the normals.
+
+    NaN for absent parts; the moving samples' velocities in one call of the robot model.
+    """
+    out: list[tuple[FloatArray, FloatArray] | None] = [None] * len(closest)
+    moving = []
+    for k, (rates, best) in enumerate(zip(qdot, closest, strict=True)):
+        if rates.any():
+            moving.append(k)
+            continue
+        velocity = np.zeros((len(best.rows), 3))
+        speed = np.zeros(len(best.rows))
+        if best.present is not None:
+            velocity[~best.present] = np.nan
+            speed[~best.present] = np.nan
+        out[k] = (velocity, speed)
+    if moving:
+        chosen = [closest[k] for k in moving]
+        parts = np.arange(len(chosen[0].rows))
+        points = stack_rows([c.pairs.robot_point_m[c.rows, parts] for c in chosen])
+        normals = stack_rows([c.pairs.normal[c.rows, parts] for c in chosen])
+        velocity = robot.capsule_point_velocities_many(
+            stack_rows([q[k] for k in moving]),
+            stack_rows([qdot[k] for k in moving]),
+            stack_rows([c.rows for c in chosen]),
+            points,
+        )
+        speed = (velocity * normals).sum(axis=-1)
+        for row, k in enumerate(moving):
+            out[k] = (velocity[row], speed[row])
+    return cast("list[tuple[FloatArray, FloatArray]]", out)
 
 
 def human_normal_speeds(
