@@ -43,7 +43,7 @@ from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.path import PathTiming, acceleration_bounds
 from hri_env.robot.sweep import axis_distances, link_sweep_radii
-from hri_env.type_aliases import BoolArray, FloatArray, IntArray
+from hri_env.type_aliases import BoolArray, FloatArray
 
 TRAVEL_GRID_STEP_RAD = 0.01
 """Spacing of the link-travel table along the path (rad of s)."""
@@ -222,11 +222,10 @@ class StopBound:
         for state in states:
             self._check_s(state.s_rad)
         coded = [_command_codes(each) for each in commands]
-        width = max((len(codes) for codes, _ in coded), default=0)
-        codes = np.zeros((len(states), max(width, 1)), dtype=np.int64)
-        values = np.zeros(codes.shape)
-        for k, (state_codes, state_values) in enumerate(coded):
-            codes[k, : len(state_codes)], values[k, : len(state_values)] = state_codes, state_values
+        width = max(1, max((len(state) for state in coded), default=0))
+        padding = [(kernel.STOP, 0.0)] * width
+        codes = np.array([[c for c, _ in (state + padding)[:width]] for state in coded])
+        values = np.array([[v for _, v in (state + padding)[:width]] for state in coded])
         floats = np.empty((len(states), 4))
         rows = np.empty((len(states), 2), dtype=np.int64)
         kernel.travel_many(
@@ -234,9 +233,9 @@ class StopBound:
             np.array([state.s_rad for state in states], dtype=np.float64),
             np.array([state.sdot_radps for state in states], dtype=np.float64),
             float(follow_time_s),
-            codes,
-            values,
-            np.array([len(state_codes) for state_codes, _ in coded], dtype=np.int64),
+            codes.astype(np.int64, copy=False),
+            values.astype(np.float64, copy=False),
+            np.array([len(state) for state in coded], dtype=np.int64),
             np.array(cap_floor_sq, dtype=np.float64),
             floats,
             rows,
@@ -326,17 +325,12 @@ class StopBound:
         return travel[high] - travel[low]
 
 
-def _command_codes(commands: Iterable[SpeedCommand]) -> tuple[IntArray, FloatArray]:
-    """Commands as the kernel's codes (the ``Regime`` values, or an override) and values."""
-    codes, values = [], []
-    for command in commands:
-        if isinstance(command, Regime):
-            codes.append(int(command))
-            values.append(0.0)
-        else:
-            codes.append(kernel.OVERRIDE)
-            values.append(command)
-    return np.array(codes, dtype=np.int64), np.array(values, dtype=np.float64)
+def _command_codes(commands: Iterable[SpeedCommand]) -> list[tuple[int, float]]:
+    """Commands as the kernel's (code, value): a ``Regime``'s value and 0, or an override's."""
+    return [
+        (int(command), 0.0) if isinstance(command, Regime) else (kernel.OVERRIDE, float(command))
+        for command in commands
+    ]
 
 
 def keypoint_links(model: RobotModel, keypoint_radius_m: FloatArray) -> BoolArray:

@@ -565,6 +565,32 @@ class SafetyJudge:
                 )
         return d, travel, human
 
+    def _check_many(
+        self, samples: Sequence[JudgeInput]
+    ) -> list[tuple[FloatArray, FloatArray, FloatArray | None]]:
+        """:meth:`_check` of each sample, the travels' finiteness and signs in one test."""
+        parts = len(self.part_names)
+        checked = []
+        for sample in samples:
+            d = np.asarray(sample.distance_m, dtype=np.float64)
+            travel = np.asarray(sample.robot_travel_m, dtype=np.float64)
+            human = sample.human_speed_mps
+            if human is not None:
+                human = np.asarray(human, dtype=np.float64)
+            if (
+                d.ndim != 2
+                or d.shape[1] != parts
+                or travel.shape != (d.shape[0],)
+                or (human is not None and human.shape != (parts,))
+            ):
+                self._check(sample)  # raises, naming what is wrong
+            checked.append((d, travel, human))
+        if len({d.shape for d, _, _ in checked}) == 1:
+            travels = stack_rows([travel for _, travel, _ in checked])
+            if np.isfinite(travels).all() and (travels >= 0.0).all():
+                return checked
+        return [self._check(sample) for sample in samples]  # raises where one is bad
+
     def assess(self, sample: JudgeInput) -> Verdict:
         """Judge one ground-truth sample and advance the contact episodes.
 
@@ -619,7 +645,7 @@ class SafetyJudge:
         """
         if not samples:
             return []
-        checked = [self._check(sample) for sample in samples]
+        checked = self._check_many(samples)
         parts = len(self.part_names)
         if len({d.shape for d, _, _ in checked}) > 1:  # samples of other link counts
             return [verdict for sample in samples for verdict in self.separation_verdicts([sample])]
