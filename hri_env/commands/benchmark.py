@@ -114,7 +114,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--num-envs",
         type=positive_int,
-        default=1,
+        default=8,
         metavar="N",
         help="cells of each worker's vector env: up to N runs of a policy step together "
         "(the same results, but the wall times) (default: %(default)s)",
