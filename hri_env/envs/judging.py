@@ -176,8 +176,7 @@ class FrameJudge:
             untracked regions.
 
     Example:
-        >>> from hri_env.arrays import stack_rows
-    from hri_env.cell import load_cell
+        >>> from hri_env.cell import load_cell
         >>> from hri_env.robot.command import Regime
         >>> from hri_env.sim.cell_sim import SimulationConfig
         >>> sim = CellSimulation(load_cell(), SimulationConfig(cycles=1, sensor="perfect"))
