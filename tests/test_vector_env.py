@@ -12,6 +12,7 @@ from gymnasium.vector import AutoresetMode
 
 import hri_env  # noqa: F401 (registers the envs)
 from hri_env.envs.vector_env import IiwaCellContinuousVectorEnv, IiwaCellVectorEnv
+from hri_env.envs.wrappers import StepHooks, StepResult
 from hri_env.human import KeypointRecorder
 from hri_env.robot.command import Regime
 
@@ -247,6 +248,35 @@ def test_disabled_autoreset_parks_ended_cells_until_reset_by_mask():
     _, _, _, truncated, infos = envs.step(np.array([1, 1]))
     assert not truncated.any() and infos["time_s"][0] > infos["time_s"][1] > 0.0
     envs.close()
+
+
+class LateClock(StepHooks):
+    """Changes the observation it returns (a copy, ``time_s`` plus a second)."""
+
+    def after_step(self, result: StepResult) -> StepResult:
+        obs, reward, terminated, truncated, info = result
+        return {**obs, "time_s": obs["time_s"] + 1.0}, reward, terminated, truncated, info
+
+
+def test_a_wrapper_that_changes_observations_gets_its_own_rows():
+    """The batch's rows are bypassed for a cell whose wrapper returns another observation."""
+    envs = make_vec(3, wrap=LateClock, sensor="perfect", **SHORT)
+    plain = make_vec(3, sensor="perfect", **SHORT)
+    envs.reset(seed=4)
+    plain.reset(seed=4)
+    resets = 0
+    for step in range(35):  # past the 30-step episodes: the next-step resets come through
+        actions = np.array([step % 3, 2, 1])
+        obs, *_ = envs.step(actions)
+        expected, *_ = plain.step(actions)
+        after_reset = obs["time_s"][:, 0] == 0.0
+        shift = np.where(after_reset, 0.0, 1.0).astype(np.float32)
+        np.testing.assert_array_equal(obs["time_s"][:, 0], expected["time_s"][:, 0] + shift)
+        np.testing.assert_array_equal(obs["distances_m"], expected["distances_m"])
+        resets += int(after_reset.sum())
+    assert resets == 3, "every cell's episode ended and was reset once"
+    envs.close()
+    plain.close()
 
 
 @pytest.mark.parametrize(
