@@ -36,13 +36,7 @@ from hri_env.robot.command import Regime, SpeedCommand
 from hri_env.robot.model import RobotModel
 from hri_env.robot.motion import JointState
 from hri_env.robot.stop_bound import StopBound
-from hri_env.safety.judge import (
-    CLAMP,
-    ContactInput,
-    JudgeInput,
-    SafetyJudge,
-    Verdict,
-)
+from hri_env.safety.judge import CLAMP, ContactInput, JudgeInput, SafetyJudge, Verdict
 from hri_env.safety.metrics import EpisodeMetrics
 from hri_env.sim.cell_sim import CellSimulation, FrameResult
 from hri_env.sim.ground_truth import GroundTruthSample, human_normal_speeds
@@ -245,7 +239,7 @@ class FrameJudge:
         inputs: list[tuple[GroundTruthSample, JudgeInput, float]],
         verdicts: list[Verdict],
     ) -> FrameJudgement:
-        """The frame's judgement from its samples' SSM and PFL verdicts (:meth:`_inputs`').
+        """The frame's judgement from its samples' inputs and SSM and PFL verdicts.
 
         Sample by sample in time order: the windows that closed go to the metrics, a new
         command revises the open samples, then the sample's contacts complete its verdict.
